@@ -1,0 +1,32 @@
+# Each target creates .venv and installs what it needs (the CPU torch wheel first, so that no
+# dependency pulls a CUDA build), then runs.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+.PHONY: install demo test bench paper evaluate clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q torch==2.13.0
+	$(PY) -m pip install -q -e ".[rl,dev]"
+	touch $(STAMP)
+
+install: $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/sc-gym demo
+
+test: $(STAMP)
+	$(PY) -m pytest -q -n 2 tests
+
+bench: $(STAMP)
+	$(PY) bench/step_speed.py
+
+paper: $(STAMP)
+	$(VENV)/bin/sc-gym paper --out results/paper
+
+clean:
+	rm -rf $(VENV) build dist *.egg-info .pytest_cache

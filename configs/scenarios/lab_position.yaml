@@ -1,0 +1,27 @@
+# One run (SPEC §7). Angles rad, speeds rad/tau, times tau = omega_1 t, x_P0 m, current_limit A.
+name: lab_position
+description: "Default env task: the paper's position task (pi -> 2 pi, P at half stroke) slowed to kappa = 0.1, 20 A limit"
+task: position
+theta0: 3.141592653589793
+dtheta0: 0.0
+theta_star: 6.283185307179586
+reference_time_scale: 0.1
+reference_form: printed
+tau_end: 100.0
+control_dt: 0.1
+tau_switch: 60.0
+impact: cfm
+x_P0: 0.30
+side: 1
+# current_limit left out: the rig's rating (20 A)
+integrator: rk4
+hold: zoh
+controller: vsc_stabilizer
+randomize_ranges:          # env only: relative (+-) or absolute ranges drawn at reset when randomize=True
+  slider_mass: 0.20          # +-20 % of m_B
+  free_slider_mass: 0.20     # +-20 % of m_P
+  crank_inertia: 0.20        # +-20 % of J
+  EI: 0.10                   # +-10 % of EI (via the Young modulus)
+  restitution: [0.4, 0.8]    # absolute range of r_e
+  x_P0: 0.01                 # +-0.01 m
+  theta0: 0.05               # +-0.05 rad

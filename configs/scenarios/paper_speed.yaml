@@ -1,0 +1,26 @@
+# One run (SPEC §7). Angles rad, speeds rad/tau, times tau = omega_1 t, x_P0 m, current_limit A.
+name: paper_speed
+description: "The paper's speed task at its own timing (theta'* = 1) under the rig's 20 A limit"
+task: speed
+theta0: 0.0
+dtheta0: 0.0
+dtheta_star: 1.0
+reference_time_scale: 1.0
+reference_form: printed
+tau_end: 20.0
+control_dt: 0.02
+tau_switch: 10.0
+impact: cfm
+x_P0: 0.30
+side: -1
+integrator: rk4
+hold: zoh
+controller: vsc_speed
+randomize_ranges:          # env only: relative (+-) or absolute ranges drawn at reset when randomize=True
+  slider_mass: 0.20          # +-20 % of m_B
+  free_slider_mass: 0.20     # +-20 % of m_P
+  crank_inertia: 0.20        # +-20 % of J
+  EI: 0.10                   # +-10 % of EI (via the Young modulus)
+  restitution: [0.4, 0.8]    # absolute range of r_e
+  x_P0: 0.01                 # +-0.01 m
+  theta0: 0.05               # +-0.05 rad

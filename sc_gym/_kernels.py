@@ -1,0 +1,363 @@
+"""Compiled right-hand side and the fixed-step RK4 integrator with impact handling.
+
+State vector in tau units (``ny = 2k + 3``, ``k = n_modes + 1``)::
+
+    y = [q (k), q' (k), x_P, v_P, I]
+
+with ``q' = dq/dtau``, ``v_P = dx_P/dtau`` (m/tau) and ``I = int F dt`` (N s), the contact impulse
+accumulator.  Everything is a pure function of arrays (numba, ``cache=True``); the contact
+state lives in a small array ``cs`` owned by the caller:
+
+    cs = [active, K, mu, m_i, tau_start, I_start, xi_dot_in, h_contact]
+
+Impact model codes: 0 none, 1 GMB, 2 CFM, 3 CFM+EMC.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .dynamics import MP_, OMEGA_, _kinematics, _reduced_terms, _solve_accel, _solve_small
+
+# contact-state slots
+CS_ACTIVE, CS_K, CS_MU, CS_MI, CS_TAU0, CS_I0, CS_XID_IN, CS_H = range(8)
+N_CS = 8
+# event record columns
+EV_CODE, EV_TAU0, EV_TAU1, EV_IMP, EV_XID_IN, EV_XID_OUT, EV_K, EV_MU, EV_MI = range(9)
+N_EV = 9
+# status codes
+OK, ERR_STAGE_BUFFER, ERR_TRACE_BUFFER, ERR_EVENT_BUFFER, ERR_ZENO, ERR_NONFINITE = range(6)
+
+#: sub-steps per contact half-period pi sqrt(m*/K) (SPEC §5 asks for >= 50)
+STEPS_PER_HALF_PERIOD = 64.0
+
+
+@njit(cache=True)
+def gap(y, side, prm, k):
+    """Penetration xi = side (x_B - x_P), m."""
+    _, _, _, xB, _ = _kinematics(y[0], 0.0, prm)
+    return side * (xB - y[2 * k])
+
+
+@njit(cache=True)
+def contact_force(y, side, K, mu, prm, k):
+    """CFM force max(0, K xi + mu xi xi_dot) for xi > 0 (N), from a tau-unit state."""
+    w = prm[OMEGA_]
+    _, _, _, xB, dxB = _kinematics(y[0], w * y[k], prm)
+    xi = side * (xB - y[2 * k])
+    if xi <= 0.0:
+        return 0.0
+    xid = side * (dxB * w * y[k] - w * y[2 * k + 1])
+    F = xi * (K + mu * xid)
+    return F if F > 0.0 else 0.0
+
+
+@njit(cache=True)
+def rhs(y, U, side, active, K, mu, prm, a, b, kmod, cmod, dy):
+    """dy/dtau for current U (A); a CFM contact force acts when ``active``. Returns F (N)."""
+    n = a.shape[0]
+    k = n + 1
+    w = prm[OMEGA_]
+    q = y[:k]
+    qd = np.empty(k)
+    for i in range(k):
+        qd[i] = w * y[k + i]
+    Mf = np.empty((n + 2, n + 2))
+    Nf = np.empty(n + 2)
+    Mh = np.empty((k, k))
+    Nh = np.empty(k)
+    JB = np.empty(k)
+    qdd = np.empty(k)
+    phi, phid, xB, xdB = _reduced_terms(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB)
+    F = 0.0
+    if active:
+        xi = side * (xB - y[2 * k])
+        if xi > 0.0:
+            xid = side * (xdB - w * y[2 * k + 1])
+            F = xi * (K + mu * xid)
+            if F < 0.0:
+                F = 0.0
+    _solve_accel(q, qd, U, -side * F, prm, Mh, Nh, JB, qdd)
+    w2 = w * w
+    for i in range(k):
+        dy[i] = y[k + i]
+        dy[k + i] = qdd[i] / w2
+    dy[2 * k] = y[2 * k + 1]
+    dy[2 * k + 1] = side * F / (prm[MP_] * w2)
+    dy[2 * k + 2] = F / w
+    return F
+
+
+@njit(cache=True)
+def rk4_step(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, yout, stages):
+    """One classical RK4 step of length h (tau); the 4 stage states go to ``stages`` rows
+    (column 0 the stage time)."""
+    ny = y.shape[0]
+    k1 = np.empty(ny)
+    k2 = np.empty(ny)
+    k3 = np.empty(ny)
+    k4 = np.empty(ny)
+    yt = np.empty(ny)
+    stages[0, 0] = tau
+    stages[0, 1:] = y
+    rhs(y, U, side, active, K, mu, prm, a, b, kmod, cmod, k1)
+    for i in range(ny):
+        yt[i] = y[i] + 0.5 * h * k1[i]
+    stages[1, 0] = tau + 0.5 * h
+    stages[1, 1:] = yt
+    rhs(yt, U, side, active, K, mu, prm, a, b, kmod, cmod, k2)
+    for i in range(ny):
+        yt[i] = y[i] + 0.5 * h * k2[i]
+    stages[2, 0] = tau + 0.5 * h
+    stages[2, 1:] = yt
+    rhs(yt, U, side, active, K, mu, prm, a, b, kmod, cmod, k3)
+    for i in range(ny):
+        yt[i] = y[i] + h * k3[i]
+    stages[3, 0] = tau + h
+    stages[3, 1:] = yt
+    rhs(yt, U, side, active, K, mu, prm, a, b, kmod, cmod, k4)
+    for i in range(ny):
+        yout[i] = y[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+
+@njit(cache=True)
+def _locate(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, k, upward, ytmp, stg):
+    """Step length h* in (0, h] at which the gap crosses 0 (Illinois regula falsi on the RK4
+    step length).  Returns the bracket end on the non-penetrating side (xi <= 0)."""
+    lo = 0.0
+    hi = h
+    g_lo = gap(y, side, prm, k)
+    rk4_step(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, ytmp, stg)
+    g_hi = gap(ytmp, side, prm, k)
+    # orientation: f(lo) <= 0 side is "outside" for upward, f(hi) <= 0 for downward
+    side_lo = 0
+    for it in range(200):
+        if hi - lo <= 1e-13 * max(1.0, abs(tau)):
+            break
+        if g_hi != g_lo:
+            m = hi - g_hi * (hi - lo) / (g_hi - g_lo)
+        else:
+            m = 0.5 * (lo + hi)
+        if not (lo < m < hi):
+            m = 0.5 * (lo + hi)
+        rk4_step(y, tau, m, U, side, active, K, mu, prm, a, b, kmod, cmod, ytmp, stg)
+        g_m = gap(ytmp, side, prm, k)
+        if (g_m > 0.0) == (g_hi > 0.0):
+            hi = m
+            g_hi = g_m
+            if side_lo == -1:
+                g_lo *= 0.5
+            side_lo = -1
+        else:
+            lo = m
+            g_lo = g_m
+            if side_lo == 1:
+                g_hi *= 0.5
+            side_lo = 1
+    return lo if upward else hi
+
+
+@njit(cache=True)
+def _record_stages(stages, h, rec, nrec, cap):
+    if nrec + 4 > cap:
+        return -1
+    for s in range(4):
+        rec[nrec + s, 0] = stages[s, 0]
+        rec[nrec + s, 1] = h
+        rec[nrec + s, 2:] = stages[s, 1:]
+    return nrec + 4
+
+
+@njit(cache=True)
+def advance(
+    y, tau0, tau1, U, h_free, model, side, r_e, c_ratio, xi_m, m_B, cs,
+    prm, a, b, kmod, cmod, record, rec, trace, events, counts,
+):
+    """Integrate the plant from tau0 to tau1 with constant current U (zero-order hold).
+
+    ``counts = [n_rec, n_trace, n_events, status]`` is updated in place; ``rec`` receives the
+    stage states of every accepted step when ``record`` (for the controller's states),
+    ``trace`` the (tau, F) samples of CFM contacts and ``events`` finished impacts.
+    """
+    n = a.shape[0]
+    k = n + 1
+    ny = y.shape[0]
+    w = prm[OMEGA_]
+    m_P = prm[MP_]
+    y1 = np.empty(ny)
+    ytmp = np.empty(ny)
+    stg = np.empty((4, ny + 1))
+    Mf = np.empty((n + 2, n + 2))
+    Nf = np.empty(n + 2)
+    Mh = np.empty((k, k))
+    Nh = np.empty(k)
+    JB = np.empty(k)
+    qd = np.empty(k)
+    tau = tau0
+    n_jumps = 0
+    span = tau1 - tau0
+    while tau1 - tau > 1e-12 * span:
+        h = min(h_free, tau1 - tau)
+        active = cs[CS_ACTIVE] != 0.0
+        if active:
+            h = min(h, cs[CS_H])
+        K = cs[CS_K]
+        mu = cs[CS_MU]
+        rk4_step(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, y1, stg)
+        if model != 0 and not active:
+            g1 = gap(y1, side, prm, k)
+            if g1 > 0.0:
+                # contact onset inside this step: locate it, step there, act
+                hs = _locate(y, tau, h, U, side, False, 0.0, 0.0, prm, a, b, kmod, cmod, k, True, ytmp, stg)
+                rk4_step(y, tau, hs, U, side, False, 0.0, 0.0, prm, a, b, kmod, cmod, y1, stg)
+                if record:
+                    r = _record_stages(stg, hs, rec, counts[0], rec.shape[0])
+                    if r < 0:
+                        counts[3] = ERR_STAGE_BUFFER
+                        return
+                    counts[0] = r
+                y[:] = y1
+                tau = tau + hs
+                for i in range(k):
+                    qd[i] = w * y[k + i]
+                _reduced_terms(y[:k], qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB)
+                xdB = 0.0
+                for i in range(k):
+                    xdB += JB[i] * qd[i]
+                vP = w * y[2 * k + 1]
+                xid = side * (xdB - vP)
+                n_jumps += 1
+                if n_jumps > 10000:
+                    counts[3] = ERR_ZENO
+                    return
+                if xid <= 0.0:
+                    # grazing touch with no closing speed: nothing to resolve
+                    continue
+                ne = counts[2]
+                if ne >= events.shape[0]:
+                    counts[3] = ERR_EVENT_BUFFER
+                    return
+                if model == 1:
+                    # GMB jump: H = (1 + r_e) xid / (1/m_eff + 1/m_P)
+                    from_solve = JB.copy()
+                    _solve_small(Mh.copy(), from_solve, k)  # Mhat^-1 J_B^T
+                    jmj = 0.0
+                    for i in range(k):
+                        jmj += JB[i] * from_solve[i]
+                    H = (1.0 + r_e) * xid / (jmj + 1.0 / m_P)
+                    for i in range(k):
+                        y[k + i] -= side * from_solve[i] * H / w
+                    y[2 * k + 1] += side * H / (m_P * w)
+                    y[2 * k + 2] += H
+                    xdB2 = 0.0
+                    for i in range(k):
+                        xdB2 += JB[i] * w * y[k + i]
+                    events[ne, EV_CODE] = 1.0
+                    events[ne, EV_TAU0] = tau
+                    events[ne, EV_TAU1] = tau
+                    events[ne, EV_IMP] = H
+                    events[ne, EV_XID_IN] = xid
+                    events[ne, EV_XID_OUT] = side * (xdB2 - w * y[2 * k + 1])
+                    events[ne, EV_K] = np.nan
+                    events[ne, EV_MU] = np.nan
+                    events[ne, EV_MI] = 1.0 / jmj
+                    counts[2] = ne + 1
+                else:
+                    if model == 3:
+                        two_T = 0.0
+                        for i in range(k):
+                            for j in range(k):
+                                two_T += qd[i] * Mh[i, j] * qd[j]
+                        m_i = two_T / (xdB * xdB)
+                    else:
+                        m_i = m_B
+                    m_star = m_i * m_P / (m_i + m_P)
+                    Kc = m_star * (xid / xi_m) ** 2
+                    # the mechanism's own effective mass at B bounds the contact period too
+                    sol = JB.copy()
+                    _solve_small(Mh.copy(), sol, k)
+                    jmj = 0.0
+                    for i in range(k):
+                        jmj += JB[i] * sol[i]
+                    m_eff = 1.0 / jmj
+                    m_eff_star = m_eff * m_P / (m_eff + m_P)
+                    m_min = min(m_star, m_eff_star)
+                    half = math.pi * math.sqrt(m_min / Kc) * w
+                    cs[CS_ACTIVE] = 1.0
+                    cs[CS_K] = Kc
+                    cs[CS_MU] = c_ratio * Kc / xid
+                    cs[CS_MI] = m_i
+                    cs[CS_TAU0] = tau
+                    cs[CS_I0] = y[2 * k + 2]
+                    cs[CS_XID_IN] = xid
+                    cs[CS_H] = half / STEPS_PER_HALF_PERIOD
+                    nt = counts[1]
+                    if nt >= trace.shape[0]:
+                        counts[3] = ERR_TRACE_BUFFER
+                        return
+                    trace[nt, 0] = tau
+                    trace[nt, 1] = 0.0
+                    counts[1] = nt + 1
+                continue
+        if active:
+            g1 = gap(y1, side, prm, k)
+            if g1 <= 0.0:
+                # contact ends inside this step
+                hs = _locate(y, tau, h, U, side, True, K, mu, prm, a, b, kmod, cmod, k, False, ytmp, stg)
+                rk4_step(y, tau, hs, U, side, True, K, mu, prm, a, b, kmod, cmod, y1, stg)
+                if record:
+                    r = _record_stages(stg, hs, rec, counts[0], rec.shape[0])
+                    if r < 0:
+                        counts[3] = ERR_STAGE_BUFFER
+                        return
+                    counts[0] = r
+                y[:] = y1
+                tau = tau + hs
+                ne = counts[2]
+                if ne >= events.shape[0]:
+                    counts[3] = ERR_EVENT_BUFFER
+                    return
+                _, _, _, xB, dxB = _kinematics(y[0], w * y[k], prm)
+                events[ne, EV_CODE] = float(model)
+                events[ne, EV_TAU0] = cs[CS_TAU0]
+                events[ne, EV_TAU1] = tau
+                events[ne, EV_IMP] = y[2 * k + 2] - cs[CS_I0]
+                events[ne, EV_XID_IN] = cs[CS_XID_IN]
+                events[ne, EV_XID_OUT] = side * (dxB * w * y[k] - w * y[2 * k + 1])
+                events[ne, EV_K] = K
+                events[ne, EV_MU] = mu
+                events[ne, EV_MI] = cs[CS_MI]
+                counts[2] = ne + 1
+                cs[CS_ACTIVE] = 0.0
+                nt = counts[1]
+                if nt >= trace.shape[0]:
+                    counts[3] = ERR_TRACE_BUFFER
+                    return
+                trace[nt, 0] = tau
+                trace[nt, 1] = 0.0
+                counts[1] = nt + 1
+                continue
+        # accept the full step
+        if record:
+            r = _record_stages(stg, h, rec, counts[0], rec.shape[0])
+            if r < 0:
+                counts[3] = ERR_STAGE_BUFFER
+                return
+            counts[0] = r
+        y[:] = y1
+        tau = tau + h
+        if active:
+            nt = counts[1]
+            if nt >= trace.shape[0]:
+                counts[3] = ERR_TRACE_BUFFER
+                return
+            trace[nt, 0] = tau
+            trace[nt, 1] = contact_force(y, side, K, mu, prm, k)
+            counts[1] = nt + 1
+        for i in range(ny):
+            if not math.isfinite(y[i]):
+                counts[3] = ERR_NONFINITE
+                return
