@@ -1,0 +1,220 @@
+"""Classical controllers (layer 2, on the physics): the paper's VSC and stabilizer and further
+baselines, in the controller protocol of SPEC §5.
+
+Public API::
+
+    ctrl = baselines.make(name, model, scenario=None, current_limit=None, **gains)
+    baselines.default_for(task)            # "vsc_stabilizer" | "vsc_speed"
+    baselines.names(task=None)             # registered names
+    M_bar, Q_bar = baselines.linearized_model(model, theta_star, zeta, omega_n, k, eps)
+    L = baselines.stabilizer_gain(M_bar, Q_bar, poles)
+
+A controller has ``name``, ``task``, ``n_states``, ``state_names``, ``initial_state(plant)``,
+``derivative(tau, xc, plant, u_applied)`` and ``current(tau, xc, plant)`` (amperes, before the
+limit).  Default gains live in ``configs/controllers.yaml``; every gain is overridable by keyword.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from functools import lru_cache
+from typing import Optional
+
+import yaml
+
+from sc_gym.dynamics import SliderCrankModel
+from sc_gym.params import ConfigError, Scenario, config_dir, load_scenario
+
+from .lqr import LQR
+from .pid import PID, PISpeed
+from .reference import reference_coefficients
+from .shaping import shaper, zv, zvd
+from .stabilizer import linearized_model, paper_poles, stabilizer_gain
+from .vsc import VSC, rigid_model
+
+__all__ = [
+    "make",
+    "default_for",
+    "names",
+    "describe",
+    "linearized_model",
+    "stabilizer_gain",
+    "paper_poles",
+    "reference_coefficients",
+    "default_gains",
+    "VSC",
+    "PID",
+    "PISpeed",
+    "LQR",
+    "zv",
+    "zvd",
+    "shaper",
+    "rigid_model",
+]
+
+#: name -> (task, sections of controllers.yaml it reads, one-line description)
+_REGISTRY = {
+    "vsc": ("position", ("reference", "vsc"),
+            "paper's VSC (eq. 24-27) tracking the position reference (47); A1, Nhat of the nominal flexible model"),
+    "vsc_stabilizer": ("position", ("reference", "vsc", "stabilizer"),
+                       "VSC plus the paper's pole-placement stabilizer (eq. 28-43) from tau >= tau_t"),
+    "stabilizer_from_start": ("position", ("reference", "vsc", "stabilizer"),
+                              "VSC plus the stabilizer from tau = 0 (tau_t = 0; far from theta* the linearization "
+                              "is poor, expect a large transient)"),
+    "vsc_shaped": ("position", ("reference", "vsc", "shaper"),
+                   "VSC on a ZV/ZVD input-shaped command for modes 1-2 at the rig's pinned-pinned frequencies"),
+    "vsc_rigid": ("position", ("reference", "vsc"),
+                  "VSC designed on the rigid-rod (n_modes = 0) model, applied to the flexible plant"),
+    "pid": ("position", ("reference", "pid"),
+            "PID on theta tracking the reference (47), designed on the rigid-crank approximation, anti-windup"),
+    "lqr": ("position", ("reference", "lqr"),
+            "LQR (control.lqr) on the plant linearized at theta*, rigid-model reference feed-forward"),
+    "vsc_speed": ("speed", ("reference", "vsc"),
+                  "paper's speed VSC (eq. 44-45) tracking the speed reference (46)"),
+    "vsc_speed_rigid": ("speed", ("reference", "vsc"),
+                        "speed VSC designed on the rigid-rod (n_modes = 0) model, applied to the flexible plant"),
+    "pid_speed": ("speed", ("reference", "pid_speed"),
+                  "PI on theta' tracking the speed reference (46), anti-windup"),
+}
+
+_DEFAULTS = {"position": "vsc_stabilizer", "speed": "vsc_speed"}
+
+#: the paper's stabilizer switch time, used when neither the call nor the scenario gives one
+PAPER_TAU_SWITCH = 10.0
+
+
+@lru_cache(maxsize=1)
+def _load_yaml() -> dict:
+    path = config_dir() / "controllers.yaml"
+    try:
+        with open(path, "r", encoding="utf-8") as fh:
+            data = yaml.safe_load(fh) or {}
+    except FileNotFoundError:
+        raise ConfigError(f"controller defaults file not found: {path}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path} must hold a mapping of sections")
+    needed = {s for _, secs, _ in _REGISTRY.values() for s in secs}
+    missing = sorted(needed - set(data))
+    if missing:
+        raise ConfigError(f"{path}: missing section(s) {missing}")
+    for sec, body in data.items():
+        if not isinstance(body, dict):
+            raise ConfigError(f"{path}: section '{sec}' must be a mapping of gains")
+    return data
+
+
+def names(task: Optional[str] = None) -> list:
+    """Registered controller names (of one task, or all)."""
+    if task is not None and task not in ("position", "speed"):
+        raise ConfigError(f"task = {task!r}: must be 'position' or 'speed'")
+    return [n for n, (t, _, _) in _REGISTRY.items() if task is None or t == task]
+
+
+def describe(name: str) -> str:
+    """One-line description of a controller."""
+    _check_name(name)
+    return _REGISTRY[name][2]
+
+
+def default_for(task: str) -> str:
+    """The default (reference) controller of a task: ``vsc_stabilizer`` (position), ``vsc_speed``
+    (speed)."""
+    if task not in _DEFAULTS:
+        raise ConfigError(f"task = {task!r}: must be 'position' or 'speed' (the 'free' task has no controller)")
+    return _DEFAULTS[task]
+
+
+def default_gains(name: str) -> dict:
+    """The default gains of a controller (a copy of its sections of controllers.yaml)."""
+    _check_name(name)
+    data = _load_yaml()
+    out = {}
+    for sec in _REGISTRY[name][1]:
+        out.update(copy.deepcopy(data[sec]))
+    return out
+
+
+def _check_name(name):
+    if name not in _REGISTRY:
+        raise ConfigError(f"controller = {name!r}: unknown; known controllers are "
+                          f"position {names('position')}, speed {names('speed')}")
+
+
+def make(name: str, model: SliderCrankModel, scenario=None, current_limit: Optional[float] = None, **gains):
+    """Build a controller.
+
+    Parameters
+    ----------
+    name : str
+        One of :func:`names` (position: vsc, vsc_stabilizer, stabilizer_from_start, pid, lqr,
+        vsc_shaped, vsc_rigid; speed: vsc_speed, pid_speed, vsc_speed_rigid).
+    model : SliderCrankModel
+        The nominal model the controller is designed on (the plant may differ).
+    scenario : Scenario or str, optional
+        Gives theta* / theta'*, kappa, the reference form, tau_t and the limit; default the
+        ``lab`` scenario of the controller's task.
+    current_limit : float, optional
+        The limit the controller designs for (anti-windup), A; default the scenario's.
+    **gains
+        Overrides of the defaults in ``configs/controllers.yaml``.
+    """
+    _check_name(name)
+    if not isinstance(model, SliderCrankModel):
+        raise ConfigError(f"model = {model!r}: must be a SliderCrankModel (sc_gym.SliderCrankModel(rig))")
+    task, sections, desc = _REGISTRY[name]
+    if scenario is None:
+        scenario = load_scenario("lab", task=task)
+    elif isinstance(scenario, str):
+        scenario = load_scenario(scenario, task=task)
+    elif not isinstance(scenario, Scenario):
+        raise ConfigError(f"scenario = {scenario!r}: must be a Scenario, a scenario name or None")
+    if scenario.task != task:
+        raise ConfigError(f"controller '{name}' is for the {task} task; scenario '{scenario.name}' has task "
+                          f"'{scenario.task}' (use one of {names(scenario.task) if scenario.task != 'free' else []})")
+    if current_limit is None:
+        current_limit = scenario.resolved_current_limit(model.rig)
+    if current_limit is not None:
+        try:
+            current_limit = float(current_limit)
+        except (TypeError, ValueError):
+            raise ConfigError(f"current_limit = {current_limit!r}: must be a number > 0 (A) or None") from None
+        if not (math.isfinite(current_limit) and current_limit > 0):
+            raise ConfigError(f"current_limit = {current_limit!r}: must be a finite number > 0 (A) or None")
+    p = default_gains(name)
+    unknown = sorted(set(gains) - set(p))
+    if unknown:
+        raise ConfigError(f"controller '{name}': unknown gain(s) {unknown}; allowed: {sorted(p)}")
+    p.update(gains)
+    target = scenario.theta_star if task == "position" else scenario.dtheta_star
+    ref = dict(kappa=scenario.reference_time_scale, form=scenario.reference_form,
+               zeta_r=p.pop("zeta_r"), omega_nr=p.pop("omega_nr"), lambda_r=p.pop("lambda_r"))
+    common = dict(current_limit=current_limit, description=desc, **ref)
+    if name in ("pid",):
+        return PID(name, model, target, **p, **common)
+    if name == "pid_speed":
+        return PISpeed(name, model, target, **p, **common)
+    if name == "lqr":
+        return LQR(name, model, target, **p, **common)
+    # the VSC family
+    vsc_gains = {g: p.pop(g) for g in ("zeta", "omega_n", "k", "eps")}
+    nominal = rigid_model(model) if name in ("vsc_rigid", "vsc_speed_rigid") else model
+    extra = {}
+    if name in ("vsc_stabilizer", "stabilizer_from_start"):
+        ts = p.pop("tau_switch")
+        if name == "stabilizer_from_start":
+            if ts not in (None, 0, 0.0):
+                raise ConfigError(f"controller 'stabilizer_from_start' has tau_switch = 0 by definition (got "
+                                  f"{ts!r}); use 'vsc_stabilizer' with tau_switch=...")
+            ts = 0.0
+        elif ts is None:
+            ts = scenario.tau_switch if scenario.tau_switch is not None else PAPER_TAU_SWITCH
+        extra = dict(tau_switch=float(ts), poles=p.pop("poles"), mode_pole_real=float(p.pop("mode_pole_real")))
+    elif name == "vsc_shaped":
+        extra = dict(shaper_kind=p.pop("shaper"), shaper_modes=int(p.pop("shaper_modes")),
+                     shaper_zeta=float(p.pop("shaper_zeta")))
+        if extra["shaper_kind"] not in ("zv", "zvd"):
+            raise ConfigError(f"controller 'vsc_shaped' shaper = {extra['shaper_kind']!r}: must be 'zv' or 'zvd'")
+    if p:  # pragma: no cover - every section key is consumed above
+        raise ConfigError(f"controller '{name}': gains {sorted(p)} are not used")
+    return VSC(name, nominal, task, target, **vsc_gains, **extra, **common)

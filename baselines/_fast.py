@@ -1,0 +1,174 @@
+"""Compiled control laws (numba, ``cache=True``): one call of the VSC(+stabilizer) law is a few
+microseconds, because the env's step and the residual wrapper call it at every control instant
+(and the reference integrator at every right-hand-side evaluation).
+
+Everything is in tau units at the interface: ``q = [theta, g]``, ``dq = dq/dtau``; the nominal
+model's SI terms are converted with ``omega_ref`` inside.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from sc_gym.dynamics import KT_, _reduced_terms, _solve_small
+
+# slots of the VSC parameter vector ``cp``
+(
+    CP_TASK,  # 0 position, 1 speed
+    CP_ZETA,
+    CP_OMEGA_N,
+    CP_K,
+    CP_EPS,
+    CP_TARGET,  # theta* (rad) or theta'* (rad/tau)
+    CP_TAU_SWITCH,  # tau_t of the stabilizer (inf: no stabilizer)
+    CP_OMEGA_REF,  # rad/s
+    CP_NQ,  # entries of q the nominal model uses (1 for a rigid design)
+    CP_LIMIT,  # A (inf: none)
+    CP_SHAPED,  # 1: the position command is shaped (state 4 holds the start angle)
+    CP_A0,
+    CP_A1,
+    CP_A2,  # reference-model coefficients (A2 unused for speed)
+    CP_THETA_EQ,  # theta* of the stabilizer's linearization
+) = range(15)
+N_CP = 15
+
+
+@njit(cache=True)
+def theta_terms(q, dq, nq, omega, prm, a, b, kmod, cmod):
+    """``(bq, cn)`` with ``theta'' = bq U - cn`` for the nominal model without contact (tau units):
+    ``bq = A1 Qhat / omega^2`` (rad/tau^2 per A) and ``cn = A1 Nhat / omega^2`` (rad/tau^2), with
+    ``A1`` the first row of ``Mhat^-1`` and Nhat at ``qdot = omega dq``."""
+    n = nq - 1
+    qn = np.empty(nq)
+    qdn = np.empty(nq)
+    for i in range(nq):
+        qn[i] = q[i]
+        qdn[i] = omega * dq[i]
+    Mf = np.empty((n + 2, n + 2))
+    Nf = np.empty(n + 2)
+    Mh = np.empty((nq, nq))
+    Nh = np.empty(nq)
+    JB = np.empty(nq)
+    _reduced_terms(qn, qdn, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB)
+    x = np.zeros(nq)
+    x[0] = 1.0
+    _solve_small(Mh, x, nq)  # Mhat symmetric: x = A1^T
+    a1n = 0.0
+    for i in range(nq):
+        a1n += x[i] * Nh[i]
+    w2 = omega * omega
+    return x[0] * prm[KT_] / w2, a1n / w2
+
+
+@njit(cache=True)
+def shaped_target(tau, start, target, shA, sht):
+    out = start
+    for i in range(shA.shape[0]):
+        if tau >= sht[i]:
+            out += shA[i] * (target - start)
+    return out
+
+
+@njit(cache=True)
+def vsc_signals(tau, xc, q, dq, cp):
+    """Tracking error e, its derivative e', the reference acceleration and the sliding variable s
+    (eq. 22-24 position, eq. 44 speed), tau units."""
+    zeta = cp[CP_ZETA]
+    wn = cp[CP_OMEGA_N]
+    if cp[CP_TASK] == 0.0:
+        e = q[0] - xc[0]
+        de = dq[0] - xc[1]
+        ref_acc = xc[2]
+    else:
+        e = xc[2]
+        de = dq[0] - xc[0]
+        ref_acc = xc[1]
+    zs = xc[3]
+    s = de + 2.0 * zeta * wn * e + wn * wn * zs
+    return e, de, ref_acc, s
+
+
+@njit(cache=True)
+def vsc_current(tau, xc, q, dq, cp, L, gstar, prm, a, b, kmod, cmod):
+    """The VSC law (25)/(45) with sat(s/eps) (27), plus the stabilizer (28), (41), (43) for
+    tau >= tau_t.  Returns the demanded current (A)."""
+    zeta = cp[CP_ZETA]
+    wn = cp[CP_OMEGA_N]
+    k = cp[CP_K]
+    eps = cp[CP_EPS]
+    nq = int(cp[CP_NQ])
+    bq, cn = theta_terms(q, dq, nq, cp[CP_OMEGA_REF], prm, a, b, kmod, cmod)
+    e, de, ref_acc, s = vsc_signals(tau, xc, q, dq, cp)
+    W = 2.0 * zeta * wn * de + wn * wn * e - ref_acc - cn
+    x = s / eps
+    if x > 1.0:
+        x = 1.0
+    elif x < -1.0:
+        x = -1.0
+    u = -(W + k * x) / bq
+    if tau >= cp[CP_TAU_SWITCH]:
+        # X = (Delta e, s, Delta g, Delta g', z_s), Delta e = theta - theta*
+        n = gstar.shape[0]
+        sd = L[0] * (q[0] - cp[CP_THETA_EQ]) + L[1] * s
+        for i in range(n):
+            sd += L[2 + i] * (q[1 + i] - gstar[i]) + L[2 + n + i] * dq[1 + i]
+        sd += L[2 + 2 * n] * xc[3]
+        u += -sd / bq
+    return u
+
+
+@njit(cache=True)
+def _freeze(u, push, limit):
+    """Conditional integration: True when the current sits at the limit and integrating would push
+    it further into saturation (``push`` = sign of the integral's effect on the current)."""
+    if not math.isfinite(limit):
+        return False
+    if abs(u) < limit * (1.0 - 1e-9):
+        return False
+    return push * u > 0.0
+
+
+@njit(cache=True)
+def vsc_derivative(tau, xc, q, dq, u, cp, shA, sht):
+    """d xc / d tau of the VSC states: reference model (46)/(47), the speed task's e (44) and
+    z_s = int e dtau (24), with z_s frozen while the current is saturated and e would wind it up."""
+    out = np.zeros(xc.shape[0])
+    a0 = cp[CP_A0]
+    a1 = cp[CP_A1]
+    if cp[CP_TASK] == 0.0:
+        target = cp[CP_TARGET]
+        if cp[CP_SHAPED] != 0.0:
+            target = shaped_target(tau, xc[4], target, shA, sht)
+        out[0] = xc[1]
+        out[1] = xc[2]
+        out[2] = -cp[CP_A2] * xc[2] - a1 * xc[1] - a0 * (xc[0] - target)
+        e = q[0] - xc[0]
+    else:
+        out[0] = xc[1]
+        out[1] = -a1 * xc[1] - a0 * (xc[0] - cp[CP_TARGET])
+        out[2] = dq[0] - xc[0]
+        e = xc[2]
+    # z_s enters U with a negative sign (U ~ -k s / (eps bq), bq > 0): its increment e pushes U by -e
+    if not _freeze(u, -e, cp[CP_LIMIT]):
+        out[3] = e
+    return out
+
+
+@njit(cache=True)
+def rigid_inverse_dynamics(theta, dtheta, ddtheta, omega, prm, a, b, kmod, cmod):
+    """Current (A) that drives a rigid-rod model (n_modes = 0 arrays) along theta(tau):
+    ``K_t U = Mhat theta_dd + Nhat`` in SI."""
+    q = np.empty(1)
+    qd = np.empty(1)
+    q[0] = theta
+    qd[0] = omega * dtheta
+    Mf = np.empty((2, 2))
+    Nf = np.empty(2)
+    Mh = np.empty((1, 1))
+    Nh = np.empty(1)
+    JB = np.empty(1)
+    _reduced_terms(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB)
+    return (Mh[0, 0] * omega * omega * ddtheta + Nh[0]) / prm[KT_]

@@ -1,0 +1,170 @@
+"""LQR position tracking on the linearized plant, with rigid-model reference feed-forward
+(beyond the paper).
+
+The plant (eq. 5, tau units) linearized at rest at ``(theta_0, g*)`` with the current as input::
+
+    x = [theta - theta_rm, g - g*, theta' - theta_rm', g', z],   z = int (theta - theta_rm) dtau
+    x' = A(theta_0) x + B(theta_0) dU
+
+(``z`` adds integral action).  ``K = control.lqr(A, B, Q, R)`` with Bryson's rule:
+``Q = diag(1/x_max^2)``, ``R = 1/u_max^2`` (``theta_max``, ``g_max``, ``dtheta_max``,
+``dg_max``, ``z_max``, ``u_max`` in ``configs/controllers.yaml``).  The current is::
+
+    U = U_ff(theta_rm, theta_rm', theta_rm'') - K(theta) x
+
+``U_ff`` is the inverse dynamics of the rigid-rod (n_modes = 0) model of the rig along the
+reference (47).  Why K depends on theta (``schedule: true``, the default): the crank-rod
+coupling Mhat_{theta, g_i} changes sign along a half revolution (it is +rhoA r l/pi at theta = 0 and
+the opposite at theta = pi), and the input gain A1 Qhat varies about 4x, so a single LQR designed at
+theta* = 2 pi drives the rod's modes unstable when it starts from theta = pi.  K(theta) is therefore
+designed on a grid of frozen-theta linearizations (every ``grid_deg`` degrees, linear interpolation,
+periodic in theta).  Where a mode decouples from the crank (mode 2 at theta = pi/2, 3pi/2) the pair is
+not stabilizable in the undamped model, so the design model carries a small modal damping ratio
+``design_damping`` (the plant keeps its own).  ``schedule: false`` gives the plain LQR designed at
+theta* alone.
+
+Anti-windup: conditional integration of z (frozen while the applied current sits at the limit and
+integrating would push the demand further past it).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sc_gym.params import ConfigError
+
+from . import _fast as F
+from .reference import reference_coefficients
+from .stabilizer import _jacobians, equilibrium
+from .vsc import rigid_model
+
+__all__ = ["LQR", "plant_linearization"]
+
+
+def plant_linearization(model, theta_star):
+    """(A, B) of the plant linearized at rest at (theta*, g*), tau units, for
+    ``x = [dq (n+1), dq' (n+1), z]`` with z' = x[0]."""
+    k = model.n_q
+    w = model.omega_ref
+    qs = equilibrium(model, theta_star)
+    Mh = model.M_hat(qs)
+    Nq, Nd = _jacobians(model, qs)
+    Mi = np.linalg.inv(Mh)
+    A = np.zeros((2 * k + 1, 2 * k + 1))
+    A[:k, k : 2 * k] = np.eye(k)
+    A[k : 2 * k, :k] = -Mi @ Nq / w**2
+    A[k : 2 * k, k : 2 * k] = -Mi @ Nd / w
+    A[2 * k, 0] = 1.0
+    B = np.zeros(2 * k + 1)
+    B[k : 2 * k] = Mi @ model.Q_hat() / w**2
+    return A, B, qs
+
+
+def _lqr_gain(name, A, B, Q, R, where):
+    import control
+
+    try:
+        K, _, E = control.lqr(A, B[:, None], Q, R)
+    except Exception as exc:  # the Riccati solver fails on an unstabilizable pair
+        raise ConfigError(f"controller '{name}': LQR design failed at {where} ({exc}); the linearized plant is "
+                          "not stabilizable there") from None
+    return np.asarray(K, float).reshape(-1), np.asarray(E)
+
+
+class LQR:
+    """LQR tracking of the reference model (47); states ``[theta_rm, theta_rm', theta_rm'', z]``."""
+
+    task = "position"
+    n_states = 4
+    state_names = ["theta_rm", "dtheta_rm", "ddtheta_rm", "z"]
+
+    def __init__(self, name, model, target, *, kappa=1.0, form="printed", theta_max=0.02, g_max=1e-3,
+                 dtheta_max=0.2, dg_max=1e-2, z_max=0.2, u_max=1.0, schedule=True, grid_deg=2.0,
+                 design_damping=0.01, zeta_r=0.707, omega_nr=2.828, lambda_r=2.0, current_limit=None,
+                 description=""):
+        for gname, v in (("theta_max", theta_max), ("g_max", g_max), ("dtheta_max", dtheta_max),
+                         ("dg_max", dg_max), ("z_max", z_max), ("u_max", u_max), ("grid_deg", grid_deg)):
+            if not (isinstance(v, (int, float, np.floating)) and math.isfinite(v) and v > 0):
+                raise ConfigError(f"controller '{name}' {gname} = {v!r}: must be a finite number > 0")
+        if not (isinstance(design_damping, (int, float)) and 0 <= design_damping < 1):
+            raise ConfigError(f"controller '{name}' design_damping = {design_damping!r}: must be in [0, 1)")
+        self.name = name
+        self.description = description
+        self.model = model
+        self.target = float(target)
+        self.current_limit = current_limit
+        self.reference = reference_coefficients("position", kappa, form, zeta_r, omega_nr, lambda_r)
+        n = model.n_modes
+        k = model.n_q
+        self._k = k
+        xmax = np.concatenate([[theta_max], np.full(n, g_max), [dtheta_max], np.full(n, dg_max), [z_max]])
+        Q = np.diag(1.0 / xmax**2)
+        R = np.array([[1.0 / u_max**2]])
+        # modal damping of the design model (2 zeta omega_i on the g' columns, tau units)
+        wi = model.rig.modal_frequencies / model.omega_ref
+        Dd = np.zeros((2 * k + 1, 2 * k + 1))
+        Dd[k + 1 : 2 * k, k + 1 : 2 * k] = -2.0 * design_damping * np.diag(wi)
+
+        def design(theta0):
+            A, B, qs = plant_linearization(model, theta0)
+            return (*_lqr_gain(name, A + Dd, B, Q, R, f"theta = {theta0:.4g} rad"), qs)
+
+        self.K, self.closed_loop_poles, qs = design(self.target)
+        self.A, self.B = plant_linearization(model, self.target)[:2]
+        self.g_star = qs[1:].copy()
+        self.schedule = bool(schedule)
+        if self.schedule:
+            m = max(int(round(360.0 / grid_deg)), 8)
+            self._grid = np.linspace(0.0, 2.0 * math.pi, m, endpoint=False)
+            self._Ks = np.array([design(th)[0] for th in self._grid])
+            self._Ks = np.vstack([self._Ks, self._Ks[:1]])  # periodic
+            self._dth = 2.0 * math.pi / m
+        self._rigid = rigid_model(model)
+        self._rargs = self._rigid.kernel_args
+        self._w = model.omega_ref
+        self.gains = dict(K_at_target=self.K.tolist())
+        self._a = tuple(float(x) for x in self.reference.a)
+
+    def gain(self, theta: float) -> np.ndarray:
+        """K used at crank angle theta."""
+        if not self.schedule:
+            return self.K
+        x = (theta % (2.0 * math.pi)) / self._dth
+        i = int(x)
+        if i >= len(self._grid):
+            i = len(self._grid) - 1
+        f = x - i
+        return (1.0 - f) * self._Ks[i] + f * self._Ks[i + 1]
+
+    def initial_state(self, plant):
+        if len(plant.q) < self._k:
+            raise ConfigError(f"controller '{self.name}' is designed on {self._k - 1} modes; the plant has "
+                              f"{len(plant.q) - 1}")
+        return np.array([plant.q[0], 0.0, 0.0, 0.0])
+
+    def derivative(self, tau, xc, plant, u_applied):
+        a0, a1, a2 = self._a
+        e = plant.q[0] - xc[0]
+        dz = e
+        # U depends on z through -K_z z: the increment e pushes U by -K_z e
+        if (self.current_limit is not None and abs(u_applied) >= self.current_limit * (1 - 1e-9)
+                and -self.gain(plant.q[0])[-1] * e * u_applied > 0):
+            dz = 0.0
+        return np.array([xc[1], xc[2], -a2 * xc[2] - a1 * xc[1] - a0 * (xc[0] - self.target), dz])
+
+    def current(self, tau, xc, plant):
+        k = self._k
+        q, dq = plant.q, plant.dq
+        x = np.empty(2 * k + 1)
+        x[0] = q[0] - xc[0]
+        x[1:k] = q[1:k] - self.g_star
+        x[k] = dq[0] - xc[1]
+        x[k + 1 : 2 * k] = dq[1:k]
+        x[2 * k] = xc[3]
+        u_ff = F.rigid_inverse_dynamics(xc[0], xc[1], xc[2], self._w, *self._rargs)
+        return u_ff - float(self.gain(q[0]) @ x)
+
+    def __repr__(self):
+        return f"<{self.name}: LQR K(theta*)={np.array2string(self.K, precision=4)}>"

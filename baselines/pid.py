@@ -1,0 +1,159 @@
+"""PID on the crank angle and PI on the crank speed (beyond the paper).
+
+Both track the paper's reference model (47)/(46) of the scenario (so they see the same reference as
+the VSC) and read the exact plant state (no derivative filter is needed: theta' is measured).
+
+* ``pid`` (position): ``e = theta_rm - theta``, ``U = kp e + ki z + kd e'`` with
+  ``z = int e dtau``.
+* ``pid_speed`` (speed): ``e_w = omega_rm - theta'``, ``U = kp e_w + ki z`` with ``z = int e_w dtau``.
+
+Default gains (``configs/controllers.yaml``) are designed, not typed in: on the rigid-crank
+approximation ``theta'' = b U`` with ``b = A1 Qhat / omega_ref^2`` of the nominal model, taken as
+the geometric mean of b over a crank revolution (b varies about 4x with theta on this rig), the
+closed loop has poles at ``-omega_c`` and ``omega_c (-zeta_c +- j sqrt(1 - zeta_c^2))`` (PID) or
+``omega_c (-zeta_c +- j sqrt(1 - zeta_c^2))`` (PI), ``omega_c`` = ``bandwidth`` in rad/tau.
+Explicit ``kp``, ``ki``, ``kd`` override the design.
+
+Anti-windup: conditional integration. While the applied current sits at the limit the controller
+was made for, z is frozen whenever integrating e would push the demand further past the limit.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+import numpy as np
+
+from sc_gym.dynamics import SliderCrankModel
+from sc_gym.params import ConfigError
+
+from . import _fast as F
+from .reference import reference_coefficients
+
+__all__ = ["PID", "PISpeed", "mean_input_gain"]
+
+
+def mean_input_gain(model: SliderCrankModel, n: int = 72) -> float:
+    """Geometric mean over a revolution of b(theta) = A1 Qhat / omega_ref^2 at rest, g = 0
+    (rad/tau^2 per A)."""
+    z = np.zeros(model.n_q)
+    bs = []
+    for th in np.linspace(0.0, 2.0 * math.pi, n, endpoint=False):
+        q = z.copy()
+        q[0] = th
+        bq, _ = F.theta_terms(q, z, model.n_q, model.omega_ref, *model.kernel_args)
+        bs.append(bq)
+    return float(np.exp(np.mean(np.log(bs))))
+
+
+def _gain(name, cname, v):
+    if v is None:
+        return None
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        raise ConfigError(f"controller '{cname}' gain {name} = {v!r}: must be a finite number >= 0") from None
+    if not (math.isfinite(x) and x >= 0):
+        raise ConfigError(f"controller '{cname}' gain {name} = {v!r}: must be a finite number >= 0")
+    return x
+
+
+def _design(name, bandwidth, zeta_c):
+    for gname, v in (("bandwidth", bandwidth), ("zeta", zeta_c)):
+        if not (isinstance(v, (int, float, np.floating)) and math.isfinite(v) and v > 0):
+            raise ConfigError(f"controller '{name}' {gname} = {v!r}: must be a finite number > 0")
+
+
+def _saturated(u: float, limit: Optional[float]) -> bool:
+    return limit is not None and abs(u) >= limit * (1.0 - 1e-9)
+
+
+class PID:
+    """PID position tracking of the reference model (47); states ``[theta_rm, theta_rm',
+    theta_rm'', z]``."""
+
+    task = "position"
+    n_states = 4
+    state_names = ["theta_rm", "dtheta_rm", "ddtheta_rm", "z"]
+
+    def __init__(self, name, model, target, *, kappa=1.0, form="printed", bandwidth=0.5, zeta=0.707,
+                 kp=None, ki=None, kd=None, zeta_r=0.707, omega_nr=2.828, lambda_r=2.0,
+                 current_limit=None, description=""):
+        _design(name, bandwidth, zeta)
+        self.name = name
+        self.description = description
+        self.model = model
+        self.target = float(target)
+        self.current_limit = current_limit
+        self.reference = reference_coefficients("position", kappa, form, zeta_r, omega_nr, lambda_r)
+        self.b = mean_input_gain(model)
+        w = float(bandwidth)
+        kp, ki, kd = _gain("kp", name, kp), _gain("ki", name, ki), _gain("kd", name, kd)
+        self.kp = (1 + 2 * zeta) * w * w / self.b if kp is None else kp
+        self.ki = w**3 / self.b if ki is None else ki
+        self.kd = (1 + 2 * zeta) * w / self.b if kd is None else kd
+        self.gains = dict(kp=self.kp, ki=self.ki, kd=self.kd)
+        self._a = tuple(float(x) for x in self.reference.a)
+
+    def initial_state(self, plant):
+        return np.array([plant.q[0], 0.0, 0.0, 0.0])
+
+    def derivative(self, tau, xc, plant, u_applied):
+        a0, a1, a2 = self._a
+        e = xc[0] - plant.q[0]
+        dz = e
+        if _saturated(u_applied, self.current_limit) and self.ki * e * u_applied > 0:
+            dz = 0.0
+        return np.array([xc[1], xc[2], -a2 * xc[2] - a1 * xc[1] - a0 * (xc[0] - self.target), dz])
+
+    def current(self, tau, xc, plant):
+        e = xc[0] - plant.q[0]
+        de = xc[1] - plant.dq[0]
+        return self.kp * e + self.ki * xc[3] + self.kd * de
+
+    def __repr__(self):
+        return f"<{self.name}: PID kp={self.kp:.4g} ki={self.ki:.4g} kd={self.kd:.4g}>"
+
+
+class PISpeed:
+    """PI speed tracking of the reference model (46); states ``[omega_rm, omega_rm', z]``."""
+
+    task = "speed"
+    n_states = 3
+    state_names = ["omega_rm", "domega_rm", "z"]
+
+    def __init__(self, name, model, target, *, kappa=1.0, form="printed", bandwidth=3.0, zeta=0.707,
+                 kp=None, ki=None, zeta_r=0.707, omega_nr=2.828, lambda_r=2.0, current_limit=None,
+                 description=""):
+        _design(name, bandwidth, zeta)
+        self.name = name
+        self.description = description
+        self.model = model
+        self.target = float(target)
+        self.current_limit = current_limit
+        self.reference = reference_coefficients("speed", kappa, form, zeta_r, omega_nr, lambda_r)
+        self.b = mean_input_gain(model)
+        w = float(bandwidth)
+        kp, ki = _gain("kp", name, kp), _gain("ki", name, ki)
+        self.kp = 2 * zeta * w / self.b if kp is None else kp
+        self.ki = w * w / self.b if ki is None else ki
+        self.gains = dict(kp=self.kp, ki=self.ki)
+        self._a = tuple(float(x) for x in self.reference.a)
+
+    def initial_state(self, plant):
+        return np.array([plant.dq[0], 0.0, 0.0])
+
+    def derivative(self, tau, xc, plant, u_applied):
+        a0, a1 = self._a
+        e = xc[0] - plant.dq[0]
+        dz = e
+        if _saturated(u_applied, self.current_limit) and self.ki * e * u_applied > 0:
+            dz = 0.0
+        return np.array([xc[1], -a1 * xc[1] - a0 * (xc[0] - self.target), dz])
+
+    def current(self, tau, xc, plant):
+        return self.kp * (xc[0] - plant.dq[0]) + self.ki * xc[2]
+
+    def __repr__(self):
+        return f"<{self.name}: PI kp={self.kp:.4g} ki={self.ki:.4g}>"

@@ -1,0 +1,101 @@
+"""Reference models of the paper (eq. 46, 47; SPEC §6), in tau units.
+
+Speed (46), a second-order model driven by the desired speed ``theta'*``::
+
+    w'' + (2 zr wr + lr) w' + c1 w = c1 theta'*
+
+Position (47), a third-order model driven by the desired angle ``theta*``::
+
+    th''' + (2 zr wr + lr) th'' + c1 th' + wr^2 lr th = wr^2 lr theta*
+
+with ``zr = 0.707``, ``wr = 2.828``, ``lr = 2`` (the paper's) and the s-coefficient ``c1``:
+
+* ``form = "printed"`` (default): ``c1 = 2 (zr wr lr + wr^2)``, exactly as the paper prints it in
+  both (46) and (47).  (47) then has a slow real pole at about -0.81 kappa: its step is within 2 %
+  at about 5.1 tau / kappa and within 0.1 % at about 8.8 tau / kappa.
+* ``form = "factored"``: ``c1 = wr^2 + 2 zr wr lr``, i.e. (47) is ``(s + lr)(s^2 + 2 zr wr s + wr^2)``
+  (a real pole at -lr and a pair of damping zr), what the paper most likely meant.  For (46) the
+  same coefficient is used (so both models carry the same correction); it keeps unit DC gain.
+
+The scenario's ``reference_time_scale`` kappa multiplies ``wr`` and ``lr`` (kappa = 1: the paper's
+timing; the ``lab`` scenarios use kappa = 0.1).  Initial values: position ``th(0) = theta(0)``,
+``th'(0) = th''(0) = 0``; speed ``w(0) = theta'(0)``, ``w'(0) = 0`` (read from the plant at
+tau = 0 by the controller's ``initial_state``).
+
+The reference models are states of the controllers (integrated with the plant by
+``sc_gym.simulate``); this module only fixes their coefficients.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sc_gym.params import REFERENCE_FORMS, ConfigError
+
+__all__ = ["ReferenceCoefficients", "reference_coefficients", "PAPER_REFERENCE"]
+
+#: the paper's reference-model parameters (zeta_r, omega_nr, lambda_r)
+PAPER_REFERENCE = {"zeta_r": 0.707, "omega_nr": 2.828, "lambda_r": 2.0}
+
+
+@dataclass(frozen=True)
+class ReferenceCoefficients:
+    """Coefficients of a reference model in tau units.
+
+    ``order`` 2 (speed): ``w'' = -a[1] w' - a[0] (w - target)``.
+    ``order`` 3 (position): ``th''' = -a[2] th'' - a[1] th' - a[0] (th - target)``.
+    """
+
+    order: int
+    a: np.ndarray
+    form: str
+    kappa: float
+
+    def poles(self) -> np.ndarray:
+        """Roots of the characteristic polynomial (rad/tau)."""
+        return np.roots(np.concatenate([[1.0], self.a[::-1]]))
+
+    def denominator(self) -> np.ndarray:
+        """Characteristic polynomial, highest power first (numerator = a[0]: unit DC gain)."""
+        return np.concatenate([[1.0], self.a[::-1]])
+
+
+def reference_coefficients(
+    task: str,
+    kappa: float = 1.0,
+    form: str = "printed",
+    zeta_r: float = PAPER_REFERENCE["zeta_r"],
+    omega_nr: float = PAPER_REFERENCE["omega_nr"],
+    lambda_r: float = PAPER_REFERENCE["lambda_r"],
+) -> ReferenceCoefficients:
+    """Coefficients of the speed (46) or position (47) reference model.
+
+    Parameters
+    ----------
+    task : {"position", "speed"}
+    kappa : float
+        ``reference_time_scale``; multiplies ``omega_nr`` and ``lambda_r``.
+    form : {"printed", "factored"}
+    zeta_r, omega_nr, lambda_r : float
+        The model's parameters (the paper's by default; omega_nr, lambda_r in rad/tau).
+    """
+    if task not in ("position", "speed"):
+        raise ConfigError(f"reference model task = {task!r}: must be 'position' or 'speed'")
+    if form not in REFERENCE_FORMS:
+        raise ConfigError(f"reference_form = {form!r}: must be one of {list(REFERENCE_FORMS)}")
+    for name, v in (("reference_time_scale", kappa), ("omega_nr", omega_nr), ("lambda_r", lambda_r),
+                    ("zeta_r", zeta_r)):
+        if not (isinstance(v, (int, float, np.floating)) and math.isfinite(v) and v > 0):
+            raise ConfigError(f"reference model {name} = {v!r}: must be a finite number > 0")
+    wr = kappa * omega_nr
+    lr = kappa * lambda_r
+    zr = zeta_r
+    c2 = 2.0 * zr * wr + lr
+    c1 = 2.0 * (zr * wr * lr + wr * wr) if form == "printed" else wr * wr + 2.0 * zr * wr * lr
+    if task == "speed":
+        return ReferenceCoefficients(2, np.array([c1, c2]), form, float(kappa))
+    c0 = wr * wr * lr
+    return ReferenceCoefficients(3, np.array([c0, c1, c2]), form, float(kappa))

@@ -1,0 +1,214 @@
+"""The paper's variable structure controller (eq. 22-27, 44-45) and its stabilizer (28-43).
+
+Tau units throughout (gains as the paper prints them).  With the nominal model's
+``theta'' = bq U - cn`` (``bq = A1 Qhat / omega_ref^2``, ``cn = A1 Nhat / omega_ref^2``, A1 the
+first row of Mhat^-1, Nhat at qdot = omega_ref q') the law is::
+
+    s = e' + 2 zeta omega_n e + omega_n^2 z_s,            z_s = int_0^tau e dtau
+    W = 2 zeta omega_n e' + omega_n^2 e - r'' - cn
+    U_VSC = -(W + k sat(s / eps)) / bq                    =>  s' = -k sat(s / eps) (nominal, no contact)
+
+position: ``e = theta - theta_rm``, ``r'' = theta_rm''`` (reference model 47);
+speed: ``e = int (theta' - omega_rm) dtau`` (44, a state), ``e' = theta' - omega_rm``,
+``r'' = omega_rm'`` (reference model 46).
+
+The stabilizer adds, for tau >= tau_t, ``U_s = -(L X) / bq`` with
+``X = (theta - theta*, s, g - g*, g', z_s)`` and L from ``control.place`` on the linearized model
+(38) (:mod:`baselines.stabilizer`); z_s runs on across the switch (no reset).
+
+Controller states (integrated with the plant by ``sc_gym.simulate`` and the env):
+position ``[theta_rm, theta_rm', theta_rm'', z_s]`` (+ the start angle for ``vsc_shaped``),
+speed ``[omega_rm, omega_rm', e, z_s]``.
+
+Anti-windup: z_s is integrated conditionally: while the applied current (``u_applied``) sits at
+the limit the controller was made for and integrating e would push the demand further past it,
+z_s is frozen.  The speed task's e is the tracking error itself (eq. 44) and always integrates.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+import numpy as np
+
+from sc_gym.dynamics import SliderCrankModel
+from sc_gym.params import ConfigError
+
+from . import _fast as F
+from .reference import reference_coefficients
+from .shaping import shaper
+from .stabilizer import equilibrium, linearized_model, paper_poles, parse_poles, stabilizer_gain
+
+__all__ = ["VSC", "rigid_model"]
+
+
+def rigid_model(model: SliderCrankModel) -> SliderCrankModel:
+    """The n_modes = 0 model of the same rig (the rod as a rigid body), on the same time base."""
+    return SliderCrankModel(model.rig.replace(n_modes=0), omega_ref=model.omega_ref)
+
+
+class VSC:
+    """VSC position or speed tracking, optionally with the stabilizer or a shaped command.
+
+    Parameters
+    ----------
+    name : str
+        Registry name (``vsc``, ``vsc_stabilizer``, ...).
+    model : SliderCrankModel
+        The nominal model the law is designed on (A1, Nhat); for a rigid design the n_modes = 0
+        model of the rig.
+    task : {"position", "speed"}
+    target : float
+        theta* (rad) or theta'* (rad/tau).
+    kappa, form : reference-model time scale and form (scenario fields).
+    zeta, omega_n, k, eps : VSC gains (tau units).
+    zeta_r, omega_nr, lambda_r : reference-model parameters.
+    tau_switch : float or None
+        Stabilizer switch time tau_t (None: no stabilizer).
+    poles : "paper" or a list of 2n+3 poles, mode_pole_real : float
+        The stabilizer's pole choice.
+    shaper_kind : {"none", "zv", "zvd"}, shaper_modes : int, shaper_zeta : float
+        Input shaping of the position command for the first ``shaper_modes`` modes.
+    current_limit : float or None
+        The limit designed for (anti-windup).
+    """
+
+    def __init__(
+        self,
+        name: str,
+        model: SliderCrankModel,
+        task: str,
+        target: float,
+        *,
+        kappa: float = 1.0,
+        form: str = "printed",
+        zeta: float = 0.707,
+        omega_n: float = 3.0,
+        k: float = 3.0,
+        eps: float = 0.5,
+        zeta_r: float = 0.707,
+        omega_nr: float = 2.828,
+        lambda_r: float = 2.0,
+        tau_switch: Optional[float] = None,
+        poles="paper",
+        mode_pole_real: float = -1.0,
+        shaper_kind: str = "none",
+        shaper_modes: int = 2,
+        shaper_zeta: float = 0.0,
+        shaper_frequencies=None,
+        current_limit: Optional[float] = None,
+        description: str = "",
+    ):
+        for gname, v in (("zeta", zeta), ("omega_n", omega_n), ("k", k), ("eps", eps)):
+            if not (isinstance(v, (int, float, np.floating)) and math.isfinite(v) and v > 0):
+                raise ConfigError(f"controller '{name}' gain {gname} = {v!r}: must be a finite number > 0")
+        self.name = name
+        self.task = task
+        self.model = model
+        self.description = description
+        self.gains = dict(zeta=zeta, omega_n=omega_n, k=k, eps=eps)
+        self.current_limit = current_limit
+        self.reference = reference_coefficients(task, kappa, form, zeta_r, omega_nr, lambda_r)
+        self.target = float(target)
+        self._args = model.kernel_args
+        self._nq = model.n_q
+        n = model.n_modes
+        cp = np.zeros(F.N_CP)
+        cp[F.CP_TASK] = 0.0 if task == "position" else 1.0
+        cp[F.CP_ZETA] = zeta
+        cp[F.CP_OMEGA_N] = omega_n
+        cp[F.CP_K] = k
+        cp[F.CP_EPS] = eps
+        cp[F.CP_TARGET] = self.target
+        cp[F.CP_TAU_SWITCH] = math.inf
+        cp[F.CP_OMEGA_REF] = model.omega_ref
+        cp[F.CP_NQ] = model.n_q
+        cp[F.CP_LIMIT] = math.inf if current_limit is None else float(current_limit)
+        a = self.reference.a
+        cp[F.CP_A0] = a[0]
+        cp[F.CP_A1] = a[1]
+        cp[F.CP_A2] = a[2] if a.shape[0] > 2 else 0.0
+        cp[F.CP_THETA_EQ] = self.target
+        # stabilizer ---------------------------------------------------------------------
+        self.L = np.zeros(2 * n + 3)
+        self.g_star = np.zeros(n)
+        self.M_bar = self.Q_bar = self.poles = None
+        self.tau_switch = None
+        if tau_switch is not None:
+            if task != "position":
+                raise ConfigError(f"controller '{name}': the stabilizer is designed for the position task")
+            if not (math.isfinite(tau_switch) and tau_switch >= 0):
+                raise ConfigError(f"controller '{name}' tau_switch = {tau_switch!r}: must be a finite time >= 0 (tau)")
+            self.tau_switch = float(tau_switch)
+            Mb, Qb = linearized_model(model, self.target, zeta, omega_n, k, eps)
+            if isinstance(poles, str):
+                if poles != "paper":
+                    raise ConfigError(f"controller '{name}' poles = {poles!r}: must be 'paper' or a list of "
+                                      f"{2 * n + 3} poles")
+                P = paper_poles(model, self.target, zeta, omega_n, k, eps, mode_pole_real)
+            else:
+                P = parse_poles(poles)
+            self.L = stabilizer_gain(Mb, Qb, P)
+            self.M_bar, self.Q_bar, self.poles = Mb, Qb, P
+            self.g_star = equilibrium(model, self.target)[1:].copy()
+            cp[F.CP_TAU_SWITCH] = self.tau_switch
+        # shaped command -------------------------------------------------------------------
+        self.shaper = (np.array([1.0]), np.array([0.0]))
+        if shaper_kind != "none":
+            if task != "position":
+                raise ConfigError(f"controller '{name}': input shaping is implemented for the position task")
+            if shaper_frequencies is None:
+                i = np.arange(1, int(shaper_modes) + 1, dtype=float)
+                freqs = i**2 * model.rig.omega_1 / model.omega_ref  # pinned-pinned modes
+            else:
+                freqs = np.asarray(shaper_frequencies, float)
+            self.shaper = shaper(shaper_kind, list(freqs), shaper_zeta)
+            cp[F.CP_SHAPED] = 1.0
+        self._shA = np.ascontiguousarray(self.shaper[0], dtype=float)
+        self._sht = np.ascontiguousarray(self.shaper[1], dtype=float)
+        self._cp = cp
+        self.n_states = 5 if cp[F.CP_SHAPED] else 4
+        if task == "position":
+            self.state_names = ["theta_rm", "dtheta_rm", "ddtheta_rm", "z_s"] + (["theta_start"] if self.n_states == 5 else [])
+        else:
+            self.state_names = ["omega_rm", "domega_rm", "e", "z_s"]
+
+    # protocol ------------------------------------------------------------------------
+    def initial_state(self, plant) -> np.ndarray:
+        """Reference model at the plant's start (theta_rm(0) = theta(0) or omega_rm(0) = theta'(0)),
+        zero error integrals."""
+        if len(plant.q) < self._nq:
+            raise ConfigError(f"controller '{self.name}' is designed on a model with {self._nq - 1} modes; the "
+                              f"plant has only {len(plant.q) - 1}")
+        x = np.zeros(self.n_states)
+        if self.task == "position":
+            x[0] = plant.q[0]
+            if self.n_states == 5:
+                x[4] = plant.q[0]
+        else:
+            x[0] = plant.dq[0]
+        return x
+
+    def derivative(self, tau, xc, plant, u_applied) -> np.ndarray:
+        return F.vsc_derivative(float(tau), xc, plant.q, plant.dq, float(u_applied), self._cp, self._shA, self._sht)
+
+    def current(self, tau, xc, plant) -> float:
+        p, a, b, km, cm = self._args
+        return F.vsc_current(float(tau), xc, plant.q, plant.dq, self._cp, self.L, self.g_star, p, a, b, km, cm)
+
+    # diagnostics -----------------------------------------------------------------------
+    def signals(self, tau, xc, plant):
+        """(e, e', reference acceleration, s) at one instant (tau units)."""
+        return F.vsc_signals(float(tau), np.asarray(xc, float), np.asarray(plant.q, float),
+                             np.asarray(plant.dq, float), self._cp)
+
+    def sliding_history(self, traj) -> dict:
+        """e, e' and s along a Trajectory of this controller (arrays)."""
+        out = np.array([F.vsc_signals(float(t), xc, q, dq, self._cp)
+                        for t, xc, q, dq in zip(traj.tau, traj.xc, traj.q, traj.dq)])
+        return {"e": out[:, 0], "de": out[:, 1], "ref_acc": out[:, 2], "s": out[:, 3]}
+
+    def __repr__(self) -> str:
+        extra = f", tau_switch={self.tau_switch:g}" if self.tau_switch is not None else ""
+        return f"<{self.name}: VSC {self.task}, target={self.target:g}{extra}>"

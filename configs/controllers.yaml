@@ -1,0 +1,53 @@
+# Default gains of the classical baselines (baselines.make, SPEC §6).
+# Times and frequencies in the paper's tau = omega_1 t (rad/tau), angles rad, currents A, g in m.
+# Any field is overridable by keyword: baselines.make("vsc", model, scenario=sc, k=5.0).
+# Each controller reads the sections listed for it in baselines/__init__.py (_REGISTRY); a keyword
+# that is in none of its sections is an error.
+
+reference:          # reference models (46)/(47); kappa and the form come from the scenario
+  zeta_r: 0.707
+  omega_nr: 2.828     # rad/tau (times kappa)
+  lambda_r: 2.0       # rad/tau (times kappa)
+
+vsc:                # paper eq. (24)-(27), (44)-(45): the paper's gains
+  zeta: 0.707
+  omega_n: 3.0        # rad/tau
+  k: 3.0              # rad/tau^2, reaching gain
+  eps: 0.5            # boundary-layer width of sat(s/eps)
+
+stabilizer:         # paper eq. (28)-(43)
+  poles: paper        # "paper": -k/eps, -zeta omega_n (1 +- j), mode_pole_real +- j omega_i per mode
+                      #  (= -6, -2.121 +- 2.121j, -1 +- j, -1 +- 4j on this rig); or a list of 2n+3
+                      #  poles as numbers, strings like "-1+4j" or [re, im] pairs
+  mode_pole_real: -1.0
+  tau_switch: null    # tau_t; null = the scenario's tau_switch (the paper's 10 if it has none)
+
+shaper:             # vsc_shaped: input shaping of the step theta* that drives the reference model
+  shaper: zvd         # zv | zvd
+  shaper_modes: 2     # shape for modes 1..shaper_modes at the rig's pinned-pinned frequencies
+  shaper_zeta: 0.0    # design damping ratio (the rod is undamped)
+
+pid:                # PID on theta (designed on the rigid-crank approximation, see baselines/pid.py)
+  bandwidth: 0.5      # rad/tau, closed-loop poles -w, w(-zeta +- j sqrt(1-zeta^2))
+  zeta: 0.707
+  kp: null            # A/rad; null = from the design
+  ki: null            # A/(rad tau)
+  kd: null            # A tau/rad
+
+pid_speed:          # PI on theta'
+  bandwidth: 3.0      # rad/tau, closed-loop poles w(-zeta +- j sqrt(1-zeta^2))
+  zeta: 0.707
+  kp: null            # A tau/rad
+  ki: null            # A/rad
+
+lqr:                # LQR on the plant linearized at rest (Bryson weights: 1/x_max^2, 1/u_max^2)
+  theta_max: 0.02     # rad
+  g_max: 1.0e-3       # m
+  dtheta_max: 0.2     # rad/tau
+  dg_max: 1.0e-2      # m/tau
+  z_max: 0.2          # rad tau (integral of the angle error)
+  u_max: 1.0          # A
+  schedule: true      # K(theta) from frozen-theta linearizations (the crank-rod coupling changes sign
+                      #  along the stroke); false = one LQR designed at theta*
+  grid_deg: 2.0       # spacing of the design grid, degrees
+  design_damping: 0.01  # modal damping ratio of the design model (makes every frozen theta stabilizable)
