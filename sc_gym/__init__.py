@@ -11,7 +11,22 @@ from .simulate import PlantState, Trajectory, simulate
 
 __version__ = "0.1.0"
 
+ENV_ID = "SliderCrankImpact-v0"
+
+
+def _register() -> None:
+    """Register the env with Gymnasium (by entry point: nothing heavy is imported here)."""
+    from gymnasium.envs.registration import register, registry
+
+    if ENV_ID not in registry:
+        # the env truncates itself at tau_end, so make-time overrides of tau_end/control_dt work
+        register(id=ENV_ID, entry_point="sc_gym.env:SliderCrankImpactEnv", max_episode_steps=None)
+
+
+_register()
+
 __all__ = [
+    "ENV_ID",
     "ConfigError",
     "ImpactEvent",
     "PlantState",

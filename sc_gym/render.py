@@ -1,0 +1,106 @@
+"""Drawing of the mechanism for the env's ``render``: crank, deflected rod (with a magnification
+factor), sliders B and P, a contact marker and tau.  ``rgb_array`` frames come from matplotlib's
+Agg canvas; ``human`` shows them in a pygame window (``pip install pygame``)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["Renderer", "rod_shape"]
+
+
+def rod_shape(model, q, magnification: float = 10.0, n_points: int = 41):
+    """Points (x, y) in m of the deflected rod, deflection scaled by ``magnification``."""
+    r, l = model.rig.crank_length, model.rig.rod_length
+    th = float(q[0])
+    phi = model.phi(q)
+    A = np.array([r * math.cos(th), r * math.sin(th)])
+    e1 = np.array([math.cos(phi), -math.sin(phi)])
+    e2 = np.array([math.sin(phi), math.cos(phi)])
+    x = np.linspace(0.0, l, n_points)
+    w = np.zeros_like(x)
+    for i, g in enumerate(q[1:], start=1):
+        w += g * np.sin(i * np.pi * x / l)
+    return A[None, :] + x[:, None] * e1[None, :] + magnification * w[:, None] * e2[None, :]
+
+
+class Renderer:
+    """Draws frames of one plant; ``mode`` is ``"rgb_array"`` or ``"human"``."""
+
+    def __init__(self, model, mode: str = "rgb_array", size=(600, 300), magnification: float = 10.0, fps: int = 30):
+        import matplotlib
+
+        matplotlib.use("Agg", force=False)
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        self.model = model
+        self.mode = mode
+        self.size = size
+        self.magnification = magnification
+        self.fps = fps
+        dpi = 100
+        self.fig = Figure(figsize=(size[0] / dpi, size[1] / dpi), dpi=dpi)
+        self.canvas = FigureCanvasAgg(self.fig)
+        self.ax = self.fig.add_axes([0, 0, 1, 1])
+        self._screen = None
+        self._clock = None
+
+    def draw(self, q, x_P: float, tau: float, contact: bool) -> np.ndarray:
+        rig = self.model.rig
+        r, l = rig.crank_length, rig.rod_length
+        ax = self.ax
+        ax.clear()
+        ax.set_xlim(-r - 0.03, l + r + 0.08)
+        ax.set_ylim(-0.09, 0.09)
+        ax.set_aspect("equal")
+        ax.axis("off")
+        ax.axhline(0.0, color="0.8", lw=1)
+        th = float(q[0])
+        A = (r * math.cos(th), r * math.sin(th))
+        ax.plot([0, A[0]], [0, A[1]], color="tab:blue", lw=4)
+        ax.plot(0, 0, "ko", ms=6)
+        pts = rod_shape(self.model, q, self.magnification)
+        ax.plot(pts[:, 0], pts[:, 1], color="tab:orange", lw=2.5)
+        xB = self.model.x_B(q)
+        ax.add_patch(_box(xB, 0.012, 0.016, "tab:green"))
+        if x_P is not None and np.isfinite(x_P):
+            ax.add_patch(_box(x_P, 0.012, 0.016, "tab:red"))
+        if contact:
+            ax.plot(0.5 * (xB + x_P), 0.02, marker="*", color="red", ms=14)
+        ax.text(0.01, 0.95, f"tau = {tau:7.2f}   ||G||x{self.magnification:g}", transform=ax.transAxes, va="top")
+        self.canvas.draw()
+        frame = np.asarray(self.canvas.buffer_rgba())[..., :3].copy()
+        if self.mode == "human":
+            self._show(frame)
+        return frame
+
+    def _show(self, frame):
+        try:
+            import pygame
+        except ImportError as exc:  # pragma: no cover - optional dependency
+            raise ImportError("render_mode='human' needs pygame (pip install pygame)") from exc
+        if self._screen is None:
+            pygame.display.init()
+            self._screen = pygame.display.set_mode((frame.shape[1], frame.shape[0]))
+            self._clock = pygame.time.Clock()
+        surf = pygame.surfarray.make_surface(np.transpose(frame, (1, 0, 2)))
+        self._screen.blit(surf, (0, 0))
+        pygame.event.pump()
+        pygame.display.flip()
+        self._clock.tick(self.fps)
+
+    def close(self):
+        if self._screen is not None:  # pragma: no cover - needs a display
+            import pygame
+
+            pygame.display.quit()
+            self._screen = None
+
+
+def _box(x_center, width, height, color):
+    from matplotlib.patches import Rectangle
+
+    return Rectangle((x_center - width / 2, -height / 2), width, height, color=color)
