@@ -62,6 +62,11 @@ def plant_linearization(model, theta_star):
     return A, B, qs
 
 
+#: gain tables K(theta) by (rig, omega_ref, grid, weights): the design is deterministic, and env
+#: episodes or test runs make the same controller many times
+_TABLES: dict = {}
+
+
 def _lqr_gain(name, A, B, Q, R, where):
     import control
 
@@ -70,7 +75,14 @@ def _lqr_gain(name, A, B, Q, R, where):
     except Exception as exc:  # the Riccati solver fails on an unstabilizable pair
         raise ConfigError(f"controller '{name}': LQR design failed at {where} ({exc}); the linearized plant is "
                           "not stabilizable there") from None
-    return np.asarray(K, float).reshape(-1), np.asarray(E)
+    E = np.asarray(E)
+    marginal = E.real >= -1e-9 * np.maximum(1.0, np.abs(E))
+    if np.any(marginal):
+        raise ConfigError(f"controller '{name}': LQR design at {where} leaves closed-loop poles "
+                          f"{[complex(np.round(e, 6)) for e in E[marginal]]} on or right of the imaginary axis; the "
+                          "linearized plant is not stabilizable there (a mode does not couple to the crank; give the "
+                          "design model some design_damping)")
+    return np.asarray(K, float).reshape(-1), E
 
 
 class LQR:
@@ -118,8 +130,13 @@ class LQR:
         if self.schedule:
             m = max(int(round(360.0 / grid_deg)), 8)
             self._grid = np.linspace(0.0, 2.0 * math.pi, m, endpoint=False)
-            self._Ks = np.array([design(th)[0] for th in self._grid])
-            self._Ks = np.vstack([self._Ks, self._Ks[:1]])  # periodic
+            key = (model.rig, model.omega_ref, m, tuple(xmax), float(u_max), float(design_damping))
+            if key not in _TABLES:
+                Ks = np.array([design(th)[0] for th in self._grid])
+                if len(_TABLES) >= 16:
+                    _TABLES.pop(next(iter(_TABLES)))
+                _TABLES[key] = np.vstack([Ks, Ks[:1]])  # periodic
+            self._Ks = _TABLES[key]
             self._dth = 2.0 * math.pi / m
         self._rigid = rigid_model(model)
         self._rargs = self._rigid.kernel_args

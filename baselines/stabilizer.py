@@ -275,6 +275,8 @@ def stabilizer_gain(M_bar: np.ndarray, Q_bar: np.ndarray, poles: Sequence) -> np
     L = np.asarray(control.place(Mb, Qb[:, None], P), dtype=float).reshape(-1)
     got = np.linalg.eigvals(Mb - np.outer(Qb, L))
     err = max(float(np.min(np.abs(got - p))) for p in P)
-    if err > 1e-6 * max(1.0, float(np.max(np.abs(P)))):  # pragma: no cover - guard
+    if err > 1e-4 * max(1.0, float(np.max(np.abs(P)))):  # pragma: no cover - guard
+        # (the closed loop of a single-input placement is far from normal: nearly coincident
+        # poles make its eigenvalues sensitive; well separated poles are placed to ~1e-9)
         raise ConfigError(f"control.place could not place the poles accurately (got {got}); the problem is ill-conditioned")
     return L
