@@ -42,9 +42,19 @@ PAPER_TABLE1 = {
     ("Angular position regulation", "fig8"): {"cfm": (3.14e-3, 1.8487e3), "cfm_emc": (4.02e-3, 3.2653e3)},
 }
 
-#: validity thresholds (SPEC §11)
+#: validity thresholds (SPEC §11) when configs/validity.yaml (sc_gym.fidelity) is not available
 AXIAL_WARN = 0.5
 DEFLECTION_WARN = 0.05
+
+
+def _thresholds():
+    """(axial, deflection) warning thresholds: configs/validity.yaml via sc_gym.fidelity if present."""
+    try:
+        from .fidelity import load_validity_thresholds
+    except ImportError:
+        return AXIAL_WARN, DEFLECTION_WARN
+    t = load_validity_thresholds()
+    return float(t["axial_load_ratio"]), float(t["deflection_ratio"])
 
 
 @dataclass
@@ -430,6 +440,7 @@ def _fmt(x, spec=".4g"):
 
 
 def _validity(results) -> List[str]:
+    axial_warn, defl_warn = _thresholds()
     lines = ["| run | max ‖G‖/l | max compressive N/P_cr | warning |", "|---|---|---|---|"]
     for name, res in results:
         tr = res["traj"]
@@ -437,10 +448,10 @@ def _validity(results) -> List[str]:
         ax = tr.axial_load_ratio
         a = float(np.nanmax(ax)) if np.any(np.isfinite(ax)) else float("nan")
         warn = []
-        if d > DEFLECTION_WARN:
-            warn.append(f"‖G‖/l > {DEFLECTION_WARN}: outside small-deflection rod theory")
-        if math.isfinite(a) and a > AXIAL_WARN:
-            warn.append(f"N/P_cr > {AXIAL_WARN}: axial force couples strongly with bending")
+        if d > defl_warn:
+            warn.append(f"‖G‖/l > {defl_warn}: outside small-deflection rod theory")
+        if math.isfinite(a) and a > axial_warn:
+            warn.append(f"N/P_cr > {axial_warn}: axial force couples strongly with bending")
         lines.append(f"| {name} | {d:.4f} | {_fmt(a, '.3f') if math.isfinite(a) else 'n/a (not computed by this build)'} "
                      f"| {'; '.join(warn) if warn else '-'} |")
     return lines
@@ -566,8 +577,11 @@ def write_report(out: Path, ctx: Context, figs, table1, design, lab, refs, wall,
       + " (its effective mass m_f of the whole mechanism at B exceeds m_B, so K = m*(xi_dot_0/xi_m)^2 is larger), and "
       f"the durations are of the paper's order ({min(dts):.1e} to {max(dts):.1e} tau against its 3.1e-3 to 5.2e-3).  "
       "What does not: with this force law (F = K xi + mu xi xi_dot, mu calibrated to the restitution) the contact "
-      "is a nonlinear spring-damper whose duration scales like sqrt(m*/K) = xi_m / xi_dot_0, so EMC's larger K "
-      + ("gives a *shorter* contact in every row" if t_shorter else "does not always give a shorter contact")
+      "is a spring-damper of stiffness K acting on the mechanism's true effective mass at B (column m_i for EMC; "
+      "more than m_B), so it lasts about pi sqrt(m_true*/K).  CFM builds K on m_B alone, too soft for the real "
+      "mass, and its contact is longer than the design pi xi_m / xi_dot_0; EMC builds K on the effective mass, "
+      "which is larger, and "
+      + ("its contact is *shorter* in every row" if t_shorter else "its contact is not always shorter")
       + f", and the impulse is nearly the same for both (largest relative difference {imp_rel:.1e}: the "
       "restitution depends on mu xi_dot_0 / K alone).  The paper reports EMC's contact as longer; we report that "
       "disagreement rather than tune to it (SPEC §4).  The absolute forces (ours several times the paper's) differ "
@@ -624,7 +638,8 @@ def write_report(out: Path, ctx: Context, figs, table1, design, lab, refs, wall,
     runs += [(f"table1/{s}/{k}", row[k]["res"]) for (lab_, s), row in table1.items() if s != "fig6" for k in ("cfm", "cfm_emc")]
     w("\n".join(_validity(runs)))
     w("")
-    w(f"Thresholds: ‖G‖/l > {DEFLECTION_WARN}, compressive N/P_cr > {AXIAL_WARN}.  At the paper's timing "
+    axial_warn, defl_warn = _thresholds()
+    w(f"Thresholds (configs/validity.yaml): ‖G‖/l > {defl_warn}, compressive N/P_cr > {axial_warn}.  At the paper's timing "
       "(kappa = 1) the rod's deflection reaches a large fraction of l, outside linear rod theory; the runs still "
       "follow the paper's model (axial_stiffening false) so the figures are comparable with it.")
     w("")
