@@ -86,7 +86,9 @@ def _lqr_gain(name, A, B, Q, R, where):
 
 
 class LQR:
-    """LQR tracking of the reference model (47); states ``[theta_rm, theta_rm', theta_rm'', z]``."""
+    """LQR tracking of the reference model (47); states ``[theta_rm, theta_rm', theta_rm'', z]``.
+    Anti-windup: ``derivative`` freezes z while ``u_applied`` is at ``current_limit`` with the same
+    sign as the integral's push -K_z e."""
 
     task = "position"
     n_states = 4

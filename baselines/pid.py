@@ -71,7 +71,8 @@ def _saturated(u: float, limit: Optional[float]) -> bool:
 
 class PID:
     """PID position tracking of the reference model (47); states ``[theta_rm, theta_rm',
-    theta_rm'', z]``."""
+    theta_rm'', z]``.  Anti-windup: ``derivative`` freezes z while ``u_applied`` is at
+    ``current_limit`` with the same sign as ki e (integrating would push further into the limit)."""
 
     task = "position"
     n_states = 4
@@ -117,7 +118,9 @@ class PID:
 
 
 class PISpeed:
-    """PI speed tracking of the reference model (46); states ``[omega_rm, omega_rm', z]``."""
+    """PI speed tracking of the reference model (46); states ``[omega_rm, omega_rm', z]``.
+    Anti-windup: ``derivative`` freezes z while ``u_applied`` is at ``current_limit`` with the same
+    sign as ki e_w."""
 
     task = "speed"
     n_states = 3

@@ -51,6 +51,9 @@ def rigid_model(model: SliderCrankModel) -> SliderCrankModel:
 class VSC:
     """VSC position or speed tracking, optionally with the stabilizer or a shaped command.
 
+    Anti-windup: ``derivative`` freezes z_s while ``u_applied`` is at ``current_limit`` and
+    integrating e would push the demand further past it (z_s lowers U as it grows).
+
     Parameters
     ----------
     name : str
