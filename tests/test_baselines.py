@@ -314,7 +314,8 @@ def test_two_mode_shaper_and_shaped_controller(model):
 # ----------------------------------------------------------------------------------------
 def test_pid_design_places_the_rigid_poles(model):
     p = baselines.make("pid", model)
-    w, z, b = 0.5, 0.707, p.b
+    d = baselines.default_gains("pid")
+    w, z, b = d["bandwidth"], d["zeta"], p.b
     want = [-w] + _vsc_pair(z, w)
     assert _match(np.roots([1, b * p.kd, b * p.kp, b * p.ki]), want) <= 1e-9
     # b is the geometric mean over a revolution of A1 Qhat / omega_ref^2 = Kt [Mhat^-1]_00 / omega^2
@@ -322,7 +323,8 @@ def test_pid_design_places_the_rigid_poles(model):
           for th in np.linspace(0, TWO_PI, 72, endpoint=False)]
     assert b == pytest.approx(math.exp(np.mean(np.log(bs))), rel=1e-10)
     pi = baselines.make("pid_speed", model)
-    assert _match(np.roots([1, pi.b * pi.kp, pi.b * pi.ki]), _vsc_pair(0.707, 3.0)) <= 1e-9
+    d = baselines.default_gains("pid_speed")
+    assert _match(np.roots([1, pi.b * pi.kp, pi.b * pi.ki]), _vsc_pair(d["zeta"], d["bandwidth"])) <= 1e-9
 
 
 def test_lqr_gain_solves_the_riccati_equation(model):
@@ -330,9 +332,10 @@ def test_lqr_gain_solves_the_riccati_equation(model):
     A, B = c.A.copy(), c.B[:, None]
     k = model.n_q
     w = model.rig.modal_frequencies / model.omega_ref
-    A[k + 1 : 2 * k, k + 1 : 2 * k] -= 2 * 0.01 * np.diag(w)  # the design damping
-    xmax = np.array([0.02, 1e-3, 1e-3, 0.2, 1e-2, 1e-2, 0.2])
-    Q, R = np.diag(1 / xmax**2), np.array([[1.0]])
+    d = baselines.default_gains("lqr")
+    A[k + 1 : 2 * k, k + 1 : 2 * k] -= 2 * d["design_damping"] * np.diag(w)  # the design model's damping
+    xmax = np.array([d["theta_max"], d["g_max"], d["g_max"], d["dtheta_max"], d["dg_max"], d["dg_max"], d["z_max"]])
+    Q, R = np.diag(1 / xmax**2), np.array([[1.0 / d["u_max"] ** 2]])
     P = sla.solve_continuous_are(A, B, Q, R)
     assert np.allclose(c.K, (B.T @ P).ravel(), rtol=1e-6)
     assert np.allclose(c.gain(TWO_PI), c.K, rtol=1e-9)
