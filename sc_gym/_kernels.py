@@ -11,6 +11,16 @@ state lives in a small array ``cs`` owned by the caller:
     cs = [active, K, mu, m_i, tau_start, I_start, xi_dot_in, h_contact]
 
 Impact model codes: 0 none, 1 GMB, 2 CFM, 3 CFM+EMC.
+
+Prescribed crank motion (``simulate(..., theta_profile=f)``): the integrator takes an optional
+table ``prof`` (rows ``[tau_j, theta, theta', theta'']`` on a uniform node grid, sampled from f in
+Python once per run).  Between nodes theta is the quintic Hermite interpolant of the node values
+and derivatives (exact at the nodes; the nodes are the RK4 stage times of the regular sub-steps),
+so every stage, the contact root-finding and the refined contact sub-steps see theta, theta',
+theta'' consistently without a Python call.  ``theta`` and ``theta'`` in the state are set from the
+profile at every stage and step end; the g-rows give g'' (``_solve_accel_prescribed``).  Without
+``prof`` (``None``, the default) numba prunes the branch at compile time: the free path is
+unchanged.
 """
 
 from __future__ import annotations
@@ -20,7 +30,18 @@ import math
 import numpy as np
 from numba import njit
 
-from .dynamics import MP_, OMEGA_, _kinematics, _reduced_terms, _solve_accel, _solve_small
+from .dynamics import (
+    EI_,
+    L_,
+    MP_,
+    OMEGA_,
+    _axial_coeffs,
+    _kinematics,
+    _reduced_terms,
+    _solve_accel,
+    _solve_accel_prescribed,
+    _solve_small,
+)
 
 # contact-state slots
 CS_ACTIVE, CS_K, CS_MU, CS_MI, CS_TAU0, CS_I0, CS_XID_IN, CS_H = range(8)
@@ -92,6 +113,87 @@ def rhs(y, U, side, active, K, mu, prm, a, b, kmod, cmod, dy):
 
 
 @njit(cache=True)
+def profile_eval(prof, tau):
+    """(theta, theta', theta'') at tau from the profile table ``prof`` (rows [tau_j, theta,
+    theta', theta''] on a uniform grid): quintic Hermite interpolation, exact at the nodes."""
+    m = prof.shape[0]
+    t0 = prof[0, 0]
+    j = int(math.floor((tau - t0) / (prof[1, 0] - t0)))
+    if j < 0:
+        j = 0
+    if j > m - 2:
+        j = m - 2
+    ta = prof[j, 0]
+    h = prof[j + 1, 0] - ta
+    s = (tau - ta) / h
+    if s == 0.0:
+        return prof[j, 1], prof[j, 2], prof[j, 3]
+    s2 = s * s
+    s3 = s2 * s
+    s4 = s3 * s
+    s5 = s4 * s
+    f0 = prof[j, 1]
+    d0 = prof[j, 2] * h
+    e0 = prof[j, 3] * h * h
+    f1 = prof[j + 1, 1]
+    d1 = prof[j + 1, 2] * h
+    e1 = prof[j + 1, 3] * h * h
+    v = (f0 * (1.0 - 10.0 * s3 + 15.0 * s4 - 6.0 * s5) + d0 * (s - 6.0 * s3 + 8.0 * s4 - 3.0 * s5)
+         + e0 * (0.5 * s2 - 1.5 * s3 + 1.5 * s4 - 0.5 * s5) + f1 * (10.0 * s3 - 15.0 * s4 + 6.0 * s5)
+         + d1 * (-4.0 * s3 + 7.0 * s4 - 3.0 * s5) + e1 * (0.5 * s3 - s4 + 0.5 * s5))
+    dv = (f0 * (-30.0 * s2 + 60.0 * s3 - 30.0 * s4) + d0 * (1.0 - 18.0 * s2 + 32.0 * s3 - 15.0 * s4)
+          + e0 * (s - 4.5 * s2 + 6.0 * s3 - 2.5 * s4) + f1 * (30.0 * s2 - 60.0 * s3 + 30.0 * s4)
+          + d1 * (-12.0 * s2 + 28.0 * s3 - 15.0 * s4) + e1 * (1.5 * s2 - 4.0 * s3 + 2.5 * s4))
+    ddv = (f0 * (-60.0 * s + 180.0 * s2 - 120.0 * s3) + d0 * (-36.0 * s + 96.0 * s2 - 60.0 * s3)
+           + e0 * (1.0 - 9.0 * s + 18.0 * s2 - 10.0 * s3) + f1 * (60.0 * s - 180.0 * s2 + 120.0 * s3)
+           + d1 * (-24.0 * s + 84.0 * s2 - 60.0 * s3) + e1 * (3.0 * s - 12.0 * s2 + 10.0 * s3))
+    return v, dv / h, ddv / (h * h)
+
+
+@njit(cache=True)
+def rhs_given(y, th, thp, thpp, side, active, K, mu, prm, a, b, kmod, cmod, dy):
+    """dy/dtau with the crank prescribed: theta = th, theta' = thp, theta'' = thpp (tau units)
+    replace the state's; g'' from the g-rows, dy[0] = thp, dy[k] = thpp.  Returns (F (N), U (A)),
+    U the current the motor must supply."""
+    n = a.shape[0]
+    k = n + 1
+    w = prm[OMEGA_]
+    q = np.empty(k)
+    qd = np.empty(k)
+    q[0] = th
+    qd[0] = w * thp
+    for i in range(1, k):
+        q[i] = y[i]
+        qd[i] = w * y[k + i]
+    Mf = np.empty((n + 2, n + 2))
+    Nf = np.empty(n + 2)
+    Mh = np.empty((k, k))
+    Nh = np.empty(k)
+    JB = np.empty(k)
+    qdd = np.empty(k)
+    phi, phid, xB, xdB = _reduced_terms(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB)
+    F = 0.0
+    if active:
+        xi = side * (xB - y[2 * k])
+        if xi > 0.0:
+            xid = side * (xdB - w * y[2 * k + 1])
+            F = xi * (K + mu * xid)
+            if F < 0.0:
+                F = 0.0
+    w2 = w * w
+    U = _solve_accel_prescribed(q, qd, thpp * w2, -side * F, prm, Mh, Nh, JB, qdd)
+    dy[0] = thp
+    dy[k] = thpp
+    for i in range(1, k):
+        dy[i] = y[k + i]
+        dy[k + i] = qdd[i] / w2
+    dy[2 * k] = y[2 * k + 1]
+    dy[2 * k + 1] = side * F / (prm[MP_] * w2)
+    dy[2 * k + 2] = F / w
+    return F, U
+
+
+@njit(cache=True)
 def rk4_step(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, yout, stages):
     """One classical RK4 step of length h (tau); the 4 stage states go to ``stages`` rows
     (column 0 the stage time)."""
@@ -124,13 +226,69 @@ def rk4_step(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, yout, sta
 
 
 @njit(cache=True)
-def _locate(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, k, upward, ytmp, stg):
+def _rk4_stage_profile(y, t, side, active, K, mu, prm, a, b, kmod, cmod, dy, prof):
+    """Right-hand side with the crank on the profile at t; y's theta, theta' are set to it."""
+    k = a.shape[0] + 1
+    th, thp, thpp = profile_eval(prof, t)
+    y[0] = th
+    y[k] = thp
+    rhs_given(y, th, thp, thpp, side, active, K, mu, prm, a, b, kmod, cmod, dy)
+
+
+@njit(cache=True)
+def rk4_step_profile(y, tau, h, side, active, K, mu, prm, a, b, kmod, cmod, yout, stages, prof):
+    """:func:`rk4_step` with the crank on the profile table: each stage's theta, theta' are the
+    profile's at the stage time (so the g-rows see the prescribed motion), and so are yout's."""
+    ny = y.shape[0]
+    k = a.shape[0] + 1
+    k1 = np.empty(ny)
+    k2 = np.empty(ny)
+    k3 = np.empty(ny)
+    k4 = np.empty(ny)
+    yt = np.empty(ny)
+    y0 = y.copy()
+    _rk4_stage_profile(y0, tau, side, active, K, mu, prm, a, b, kmod, cmod, k1, prof)
+    stages[0, 0] = tau
+    stages[0, 1:] = y0
+    for i in range(ny):
+        yt[i] = y0[i] + 0.5 * h * k1[i]
+    _rk4_stage_profile(yt, tau + 0.5 * h, side, active, K, mu, prm, a, b, kmod, cmod, k2, prof)
+    stages[1, 0] = tau + 0.5 * h
+    stages[1, 1:] = yt
+    for i in range(ny):
+        yt[i] = y0[i] + 0.5 * h * k2[i]
+    _rk4_stage_profile(yt, tau + 0.5 * h, side, active, K, mu, prm, a, b, kmod, cmod, k3, prof)
+    stages[2, 0] = tau + 0.5 * h
+    stages[2, 1:] = yt
+    for i in range(ny):
+        yt[i] = y0[i] + h * k3[i]
+    _rk4_stage_profile(yt, tau + h, side, active, K, mu, prm, a, b, kmod, cmod, k4, prof)
+    stages[3, 0] = tau + h
+    stages[3, 1:] = yt
+    for i in range(ny):
+        yout[i] = y0[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    th, thp, thpp = profile_eval(prof, tau + h)
+    yout[0] = th
+    yout[k] = thp
+
+
+@njit(cache=True)
+def _step(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, yout, stages, prof):
+    """rk4_step, or rk4_step_profile when a profile table is given (chosen at compile time)."""
+    if prof is None:
+        rk4_step(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, yout, stages)
+    else:
+        rk4_step_profile(y, tau, h, side, active, K, mu, prm, a, b, kmod, cmod, yout, stages, prof)
+
+
+@njit(cache=True)
+def _locate(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, k, upward, ytmp, stg, prof=None):
     """Step length h* in (0, h] at which the gap crosses 0 (Illinois regula falsi on the RK4
     step length).  Returns the bracket end on the non-penetrating side (xi <= 0)."""
     lo = 0.0
     hi = h
     g_lo = gap(y, side, prm, k)
-    rk4_step(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, ytmp, stg)
+    _step(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, ytmp, stg, prof)
     g_hi = gap(ytmp, side, prm, k)
     # orientation: f(lo) <= 0 side is "outside" for upward, f(hi) <= 0 for downward
     side_lo = 0
@@ -143,7 +301,7 @@ def _locate(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, k, upward,
             m = 0.5 * (lo + hi)
         if not (lo < m < hi):
             m = 0.5 * (lo + hi)
-        rk4_step(y, tau, m, U, side, active, K, mu, prm, a, b, kmod, cmod, ytmp, stg)
+        _step(y, tau, m, U, side, active, K, mu, prm, a, b, kmod, cmod, ytmp, stg, prof)
         g_m = gap(ytmp, side, prm, k)
         if (g_m > 0.0) == (g_hi > 0.0):
             hi = m
@@ -174,13 +332,16 @@ def _record_stages(stages, h, rec, nrec, cap):
 @njit(cache=True)
 def advance(
     y, tau0, tau1, U, h_free, model, side, r_e, c_ratio, xi_m, m_B, cs,
-    prm, a, b, kmod, cmod, record, rec, trace, events, counts,
+    prm, a, b, kmod, cmod, record, rec, trace, events, counts, prof=None,
 ):
     """Integrate the plant from tau0 to tau1 with constant current U (zero-order hold).
 
     ``counts = [n_rec, n_trace, n_events, status]`` is updated in place; ``rec`` receives the
     stage states of every accepted step when ``record`` (for the controller's states),
     ``trace`` the (tau, F) samples of CFM contacts and ``events`` finished impacts.
+    With a profile table ``prof`` the crank follows it (U is then ignored); a GMB jump then
+    leaves the crank's speed alone (the drive takes the impulse: m_B,eff = infinity) and
+    g' (the g-rows carry no impulse), and gives P H = (1 + r_e) m_P xi_dot^-.
     """
     n = a.shape[0]
     k = n + 1
@@ -206,13 +367,13 @@ def advance(
             h = min(h, cs[CS_H])
         K = cs[CS_K]
         mu = cs[CS_MU]
-        rk4_step(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, y1, stg)
+        _step(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, y1, stg, prof)
         if model != 0 and not active:
             g1 = gap(y1, side, prm, k)
             if g1 > 0.0:
                 # contact onset inside this step: locate it, step there, act
-                hs = _locate(y, tau, h, U, side, False, 0.0, 0.0, prm, a, b, kmod, cmod, k, True, ytmp, stg)
-                rk4_step(y, tau, hs, U, side, False, 0.0, 0.0, prm, a, b, kmod, cmod, y1, stg)
+                hs = _locate(y, tau, h, U, side, False, 0.0, 0.0, prm, a, b, kmod, cmod, k, True, ytmp, stg, prof)
+                _step(y, tau, hs, U, side, False, 0.0, 0.0, prm, a, b, kmod, cmod, y1, stg, prof)
                 if record:
                     r = _record_stages(stg, hs, rec, counts[0], rec.shape[0])
                     if r < 0:
@@ -243,7 +404,10 @@ def advance(
                 if model == 1:
                     # GMB jump: H = (1 + r_e) xid / (1/m_eff + 1/m_P)
                     from_solve = JB.copy()
-                    _solve_small(Mh.copy(), from_solve, k)  # Mhat^-1 J_B^T
+                    if prof is None:
+                        _solve_small(Mh.copy(), from_solve, k)  # Mhat^-1 J_B^T
+                    else:
+                        from_solve[:] = 0.0  # prescribed crank: no velocity jump, 1/m_eff = 0
                     jmj = 0.0
                     for i in range(k):
                         jmj += JB[i] * from_solve[i]
@@ -263,7 +427,7 @@ def advance(
                     events[ne, EV_XID_OUT] = side * (xdB2 - w * y[2 * k + 1])
                     events[ne, EV_K] = np.nan
                     events[ne, EV_MU] = np.nan
-                    events[ne, EV_MI] = 1.0 / jmj
+                    events[ne, EV_MI] = 1.0 / jmj if jmj != 0.0 else np.inf
                     counts[2] = ne + 1
                 else:
                     if model == 3:
@@ -277,13 +441,16 @@ def advance(
                     m_star = m_i * m_P / (m_i + m_P)
                     Kc = m_star * (xid / xi_m) ** 2
                     # the mechanism's own effective mass at B bounds the contact period too
-                    sol = JB.copy()
-                    _solve_small(Mh.copy(), sol, k)
-                    jmj = 0.0
-                    for i in range(k):
-                        jmj += JB[i] * sol[i]
-                    m_eff = 1.0 / jmj
-                    m_eff_star = m_eff * m_P / (m_eff + m_P)
+                    if prof is None:
+                        sol = JB.copy()
+                        _solve_small(Mh.copy(), sol, k)
+                        jmj = 0.0
+                        for i in range(k):
+                            jmj += JB[i] * sol[i]
+                        m_eff = 1.0 / jmj
+                        m_eff_star = m_eff * m_P / (m_eff + m_P)
+                    else:
+                        m_eff_star = m_P  # prescribed crank: m_eff = infinity
                     m_min = min(m_star, m_eff_star)
                     half = math.pi * math.sqrt(m_min / Kc) * w
                     cs[CS_ACTIVE] = 1.0
@@ -306,8 +473,8 @@ def advance(
             g1 = gap(y1, side, prm, k)
             if g1 <= 0.0:
                 # contact ends inside this step
-                hs = _locate(y, tau, h, U, side, True, K, mu, prm, a, b, kmod, cmod, k, False, ytmp, stg)
-                rk4_step(y, tau, hs, U, side, True, K, mu, prm, a, b, kmod, cmod, y1, stg)
+                hs = _locate(y, tau, h, U, side, True, K, mu, prm, a, b, kmod, cmod, k, False, ytmp, stg, prof)
+                _step(y, tau, hs, U, side, True, K, mu, prm, a, b, kmod, cmod, y1, stg, prof)
                 if record:
                     r = _record_stages(stg, hs, rec, counts[0], rec.shape[0])
                     if r < 0:
@@ -361,3 +528,45 @@ def advance(
             if not math.isfinite(y[i]):
                 counts[3] = ERR_NONFINITE
                 return
+
+
+@njit(cache=True)
+def sample_figures(Y, U, F, thpp, prescribed, side, prm, a, b, kmod, cmod, u_req, ratio):
+    """Per grid sample: the largest compressive axial force over P_cr (into ``ratio``) and, for a
+    prescribed crank (``prescribed``; theta'' per sample in ``thpp``, tau units), the current the
+    motor must supply (into ``u_req``).
+
+    The axial force is N(x) = N_0 + N_1 theta_tt of the rigid-body kinematics (SI,
+    ``dynamics._axial_coeffs``) with theta_tt from the acceleration solve at the sample (current
+    ``U[i]``, contact force ``F[i]``) or from the profile; N is concave in x, so its minimum over
+    the rod is at an end.
+    """
+    n = a.shape[0]
+    k = n + 1
+    w = prm[OMEGA_]
+    l = prm[L_]
+    Pcr = math.pi * math.pi * prm[EI_] / (l * l)
+    Mf = np.empty((n + 2, n + 2))
+    Nf = np.empty(n + 2)
+    Mh = np.empty((k, k))
+    Nh = np.empty(k)
+    JB = np.empty(k)
+    qd = np.empty(k)
+    qdd = np.empty(k)
+    for s in range(Y.shape[0]):
+        q = Y[s, :k]
+        for i in range(k):
+            qd[i] = w * Y[s, k + i]
+        _reduced_terms(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB)
+        FBx = -side * F[s]
+        if prescribed:
+            thdd = thpp[s] * w * w
+            u_req[s] = _solve_accel_prescribed(q, qd, thdd, FBx, prm, Mh, Nh, JB, qdd)
+        else:
+            _solve_accel(q, qd, U[s], FBx, prm, Mh, Nh, JB, qdd)
+            thdd = qdd[0]
+        c0, c1, c2, d0, d1 = _axial_coeffs(q[0], qd[0], FBx, prm)
+        N0 = c0 + d0 * thdd
+        Nl = c0 + c1 * l + c2 * l * l + (d0 + d1 * l) * thdd
+        Nmin = N0 if N0 < Nl else Nl
+        ratio[s] = -Nmin / Pcr if Nmin < 0.0 else 0.0

@@ -43,6 +43,9 @@ __all__ = ["SliderCrankModel"]
 # indices into the packed parameter vector ``prm``
 R_, L_, RHOA_, J_, MB_, KT_, BM_, GRAV_, OMEGA_, MP_, EI_, AXIAL_ = range(12)
 N_PRM = 12
+#: offset of the packed geometric-stiffness integrals D_0, D_1, D_2 (n x n each, row-major) that
+#: follow the scalars in ``prm``: D_p[i, j] = int_0^l x^p psi_i' psi_j' dx (``sc_gym.fidelity``)
+KG_ = N_PRM
 
 
 # ----------------------------------------------------------------------------------------
@@ -208,18 +211,132 @@ def _reduced_terms(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB):
 
 
 @njit(cache=True)
+def _axial_coeffs(theta, thd, FBx, prm):
+    """Axial force of the rod from the rigid-body (g = 0) kinematics (SI; ``sc_gym.fidelity``).
+
+    ``N(x) = (c0 + c1 x + c2 x^2) + (d0 + d1 x) thetadd`` (tension > 0) at chord distance x from
+    the crank pin A, for crank angle/speed (theta, thd), crank acceleration thetadd and the
+    x-force ``FBx`` on slider B: Newton-Euler of the rigid rod (moment about A for the shear at
+    B), of slider B along x, and of the rod part [x, l] along the chord.
+    """
+    r = prm[R_]
+    l = prm[L_]
+    rA = prm[RHOA_]
+    mB = prm[MB_]
+    gr = prm[GRAV_]
+    phi, phi_th, phid, xB, dxB = _kinematics(theta, thd, prm)
+    st = math.sin(theta)
+    ct = math.cos(theta)
+    sphi = math.sin(phi)
+    cphi = math.cos(phi)
+    s = math.sin(theta + phi)
+    c = math.cos(theta + phi)
+    thd2 = thd * thd
+    phid2 = phid * phid
+    # phidd = phidd0 + phidd1 thetadd (twice-differentiated constraint)
+    phidd0 = -(r * st * thd2 - l * sphi * phid2) / (l * cphi)
+    phidd1 = phi_th
+    # acceleration of A along e1 and e2
+    aA1_0 = -r * c * thd2
+    aA1_1 = -r * s
+    aA2_0 = -r * s * thd2
+    aA2_1 = r * c
+    # slider acceleration
+    xBdd0 = -r * ct * thd2 - l * cphi * phid2 - l * sphi * phidd0
+    xBdd1 = -r * st - l * sphi * phidd1
+    # pin force of the slider on the rod at B: normal part from the rod's moments about A,
+    # chord part from the slider's x-balance m_B xBdd = FBx - F_B . x
+    FB2_0 = rA * (0.5 * l * aA2_0 - l * l / 3.0 * phidd0) + 0.5 * rA * gr * l * cphi
+    FB2_1 = rA * (0.5 * l * aA2_1 - l * l / 3.0 * phidd1)
+    FB1_0 = (FBx - mB * xBdd0 - sphi * FB2_0) / cphi
+    FB1_1 = (-mB * xBdd1 - sphi * FB2_1) / cphi
+    # rod part [x, l] along e1: N(x) = F_B1 + int_x^l rhoA (grav sin(phi) - a(s).e1) ds,
+    # a(s).e1 = aA1 - s phid^2
+    p0 = gr * sphi - aA1_0
+    c0 = FB1_0 + rA * l * p0 + 0.5 * rA * phid2 * l * l
+    c1 = -rA * p0
+    c2 = -0.5 * rA * phid2
+    d0 = FB1_1 - rA * l * aA1_1
+    d1 = rA * aA1_1
+    return c0, c1, c2, d0, d1
+
+
+@njit(cache=True)
+def _geometric_forces(q, thd, FBx, prm, f0, f1):
+    """K_G[N_0] g into ``f0`` and K_G[N_1] g into ``f1`` (n each; SI), K_G[N]_ij = int N psi_i' psi_j'."""
+    n = q.shape[0] - 1
+    c0, c1, c2, d0, d1 = _axial_coeffs(q[0], thd, FBx, prm)
+    nn = n * n
+    for i in range(n):
+        s0 = 0.0
+        s1 = 0.0
+        for j in range(n):
+            idx = KG_ + i * n + j
+            D0 = prm[idx]
+            D1 = prm[idx + nn]
+            D2 = prm[idx + 2 * nn]
+            gj = q[1 + j]
+            s0 += (c0 * D0 + c1 * D1 + c2 * D2) * gj
+            s1 += (d0 * D0 + d1 * D1) * gj
+        f0[i] = s0
+        f1[i] = s1
+
+
+@njit(cache=True)
 def _solve_accel(q, qd, U, FBx, prm, Mh, Nh, JB, out):
     """Accelerations qdd (SI) from the reduced terms: Mhat qdd = Qhat U + J_B^T F_Bx - Nhat.
 
     ``Mh``, ``Nh``, ``JB`` come from :func:`_reduced_terms` at (q, qd) and are overwritten
     (``Mh`` by its factorisation).  ``U`` is the q-axis current (A), ``FBx`` the x-force on
-    slider B (N).
+    slider B (N).  With ``prm[AXIAL_]`` set the g-rows gain the geometric stiffness
+    ``K_G[N] g`` of the rod's axial force N = N_0 + N_1 thetadd (``sc_gym.fidelity``): K_G[N_0] g
+    goes to the right-hand side, K_G[N_1] g into column theta of the matrix, one solve.
     """
     k = q.shape[0]
     for i in range(k):
         out[i] = -Nh[i] + JB[i] * FBx
     out[0] += prm[KT_] * U
+    if prm[AXIAL_] != 0.0 and k > 1:
+        f0 = np.empty(k - 1)
+        f1 = np.empty(k - 1)
+        _geometric_forces(q, qd[0], FBx, prm, f0, f1)
+        for i in range(k - 1):
+            out[1 + i] -= f0[i]
+            Mh[1 + i, 0] += f1[i]
     _solve_small(Mh, out, k)
+
+
+@njit(cache=True)
+def _solve_accel_prescribed(q, qd, thdd, FBx, prm, Mh, Nh, JB, out):
+    """Prescribed crank: qdd (SI) with qdd[0] = ``thdd`` given, and the current U (A) it takes.
+
+    The g-rows of eq. (17) (with the geometric stiffness when ``prm[AXIAL_]`` is set) give g'';
+    the theta-row then gives the motor torque K_t U = Mhat[0] qdd + Nhat[0] - J_B[0] F_Bx.
+    ``Mh`` is left intact.
+    """
+    k = q.shape[0]
+    n = k - 1
+    out[0] = thdd
+    if n > 0:
+        A = np.empty((n, n))
+        rhs = np.empty(n)
+        for i in range(n):
+            rhs[i] = -Nh[1 + i] + JB[1 + i] * FBx - Mh[1 + i, 0] * thdd
+            for j in range(n):
+                A[i, j] = Mh[1 + i, 1 + j]
+        if prm[AXIAL_] != 0.0:
+            f0 = np.empty(n)
+            f1 = np.empty(n)
+            _geometric_forces(q, qd[0], FBx, prm, f0, f1)
+            for i in range(n):
+                rhs[i] -= f0[i] + f1[i] * thdd
+        _solve_small(A, rhs, n)
+        for i in range(n):
+            out[1 + i] = rhs[i]
+    torque = Nh[0] - JB[0] * FBx
+    for j in range(k):
+        torque += Mh[0, j] * out[j]
+    return torque / prm[KT_]
 
 
 @njit(cache=True)
@@ -239,6 +356,32 @@ def _accel(q, qd, U, FBx, prm, a, b, kmod, cmod, out):
 # ----------------------------------------------------------------------------------------
 # the model
 # ----------------------------------------------------------------------------------------
+def _geometric_integrals(n: int, l: float) -> np.ndarray:
+    """D_p[i, j] = int_0^l x^p psi_i'(x) psi_j'(x) dx for p = 0, 1, 2 (closed form), shape (3, n, n).
+
+    psi_i = sin(i pi x / l); with C_p(m) = int_0^l x^p cos(m pi x / l) dx and
+    cos a cos b = (cos(a - b) + cos(a + b)) / 2.
+    """
+
+    def C(p, m):
+        if m == 0:
+            return l ** (p + 1) / (p + 1)
+        km2 = (m * math.pi) ** 2
+        sign = -1.0 if m % 2 else 1.0
+        if p == 0:
+            return 0.0
+        if p == 1:
+            return l * l * (sign - 1.0) / km2
+        return 2.0 * l**3 * sign / km2
+
+    D = np.zeros((3, n, n))
+    for p in range(3):
+        for i in range(1, n + 1):
+            for j in range(1, n + 1):
+                D[p, i - 1, j - 1] = (i * math.pi / l) * (j * math.pi / l) * 0.5 * (C(p, abs(i - j)) + C(p, i + j))
+    return D
+
+
 def _modal_integrals(n: int, l: float):
     """a_i = int_0^l sin(i pi x/l) dx and b_i = int_0^l x sin(i pi x/l) dx (closed form)."""
     i = np.arange(1, n + 1, dtype=float)
@@ -283,7 +426,7 @@ class SliderCrankModel:
         self._b = b
         self._k = rig.modal_stiffness.astype(float)
         self._c = 2.0 * rig.structural_damping * rig.modal_frequencies * rig.modal_mass
-        prm = np.zeros(N_PRM)
+        prm = np.zeros(N_PRM + 3 * n * n)
         prm[R_] = rig.crank_length
         prm[L_] = rig.rod_length
         prm[RHOA_] = rig.rho_A
@@ -296,6 +439,7 @@ class SliderCrankModel:
         prm[MP_] = rig.free_slider_mass
         prm[EI_] = rig.EI
         prm[AXIAL_] = 1.0 if rig.axial_stiffening else 0.0
+        prm[KG_:] = _geometric_integrals(n, rig.rod_length).reshape(-1)
         self._prm = prm
         k = self.n_q
         self._Mf = np.empty((n + 2, n + 2))
@@ -375,6 +519,18 @@ class SliderCrankModel:
         out = np.empty(self.n_q)
         _accel(q, qd, U, float(F_Bx), self._prm, self._a, self._b, self._k, self._c, out)
         return out
+
+    def accel_prescribed(self, q, qd, thetadd: float, F_Bx: float = 0.0):
+        """Prescribed crank (inverse dynamics): ``(qdd, U)`` for crank acceleration ``thetadd``
+        (rad/s^2) given; qdd[0] = thetadd, qdd[1:] from the g-rows of eq. (17) and U (A) the
+        current the motor must supply (SI; the geometric stiffness is in when the rig's
+        ``axial_stiffening`` is set)."""
+        q = self._vec(q, "q")
+        qd = self._vec(qd, "qd")
+        Mh, Nh, JB = self._reduced(q, qd)
+        out = np.empty(self.n_q)
+        U = _solve_accel_prescribed(q, qd, float(thetadd), float(F_Bx), self._prm, Mh, Nh, JB, out)
+        return out, float(U)
 
     # the unreduced system of eq. (3) ----------------------------------------------------
     def augmented_system(self, q, qd, U: float = 0.0, F_Bx: float = 0.0):

@@ -15,6 +15,23 @@ Controllers follow the python-control input/output convention (SPEC §5): ``n_st
 ``initial_state(plant)``, ``derivative(tau, xc, plant, u_applied)`` and
 ``current(tau, xc, plant)``; their states are integrated with the plant by both integrators.
 A plain callable ``(tau, plant) -> amperes`` is a stateless controller.
+
+Prescribed crank motion (``theta_profile=f``, ``f(tau) -> (theta, theta', theta'')``; SPEC §11):
+theta follows f exactly and g, x_P, v_P are integrated with it (the g-rows of eq. 17);
+``traj.u`` is the current the motor must supply (inverse dynamics from the theta-row).  The
+reference integrator calls f at every right-hand-side and event evaluation.  The rk4 path calls
+f once per run on a node grid of spacing substep/2 (the stage times of the regular sub-steps;
+vectorised when f accepts an array and agrees with its scalar calls) and the compiled kernel
+interpolates between nodes by quintic Hermite polynomials from (theta, theta', theta''),
+exact at the nodes and O(h^6) between them (contact root-finding, refined contact sub-steps);
+the grid samples hold f's own values.  An impact then meets a crank of infinite drive
+stiffness: GMB gives H = (1 + r_e) m_P xi_dot^- and no jump of the mechanism's velocities (the
+impulsive motor torque is not in ``traj.u``); CFM's force acts on B and, with
+``axial_stiffening``, on the rod's bending through the axial force.
+
+Validity figures (SPEC §11): every Trajectory has ``deflection_ratio`` = ||G||/l and
+``axial_load_ratio`` = the largest compressive axial force along the rod over P_cr, from the
+rigid-body axial force at each sample (``sc_gym.fidelity``).
 """
 
 from __future__ import annotations
@@ -35,6 +52,7 @@ from .impact import (
     cfm_coefficients,
     cfm_damping_ratio,
     emc_effective_mass,
+    gmb_impulse,
     gmb_jump,
 )
 from .params import HOLDS, IMPACT_MODELS, INTEGRATORS, ConfigError, Scenario
@@ -289,9 +307,10 @@ class _RK4Run(_Run):
     TRACE_ROWS = 1 << 16
     EVENT_ROWS = 256
 
-    def __init__(self, model, impact, side, ctrl, substep):
+    def __init__(self, model, impact, side, ctrl, substep, prof=None):
         super().__init__(model, impact, side, ctrl)
         self.h = float(substep)
+        self.prof = prof  # profile table (theta_profile) or None
         self.record = self.nc > 0
         self.rec = np.empty((self.STAGE_ROWS if self.record else 4, self.ny + 2))
         self.trace = np.empty((self.TRACE_ROWS, 2))
@@ -307,11 +326,18 @@ class _RK4Run(_Run):
     def interval(self, t0, t1, y, xc, u):
         c = self.counts
         c[:] = 0
-        kern.advance(
-            y, t0, t1, u, self.h, self.code, self.side, self.r_e, self.c_ratio, self.xi_m, self.m_B,
-            self.cs, self.prm, self.a, self.b, self.kmod, self.cmod, self.record, self.rec,
-            self.trace, self.evbuf, c,
-        )
+        if self.prof is None:
+            kern.advance(
+                y, t0, t1, u, self.h, self.code, self.side, self.r_e, self.c_ratio, self.xi_m, self.m_B,
+                self.cs, self.prm, self.a, self.b, self.kmod, self.cmod, self.record, self.rec,
+                self.trace, self.evbuf, c,
+            )
+        else:
+            kern.advance(
+                y, t0, t1, u, self.h, self.code, self.side, self.r_e, self.c_ratio, self.xi_m, self.m_B,
+                self.cs, self.prm, self.a, self.b, self.kmod, self.cmod, self.record, self.rec,
+                self.trace, self.evbuf, c, self.prof,
+            )
         status = int(c[3])
         if status != kern.OK:
             msg = {
@@ -321,7 +347,7 @@ class _RK4Run(_Run):
                 kern.ERR_ZENO: "more than 10000 contact onsets in one control interval (chattering contact)",
                 kern.ERR_NONFINITE: "the state became non-finite",
             }[status]
-            raise RuntimeError(f"rk4 integrator stopped in tau [{t0:g}, {t1:g}]: {msg}")
+            raise RuntimeError(f"rk4 integrator stopped in tau [{t0:g}, {t1:g}]: {msg}{_stiffening_hint(self.model, y)}")
         # contact traces and finished events
         nt = int(c[1])
         if nt:
@@ -362,10 +388,11 @@ class _RK4Run(_Run):
 class _ReferenceRun(_Run):
     """SciPy DOP853 with event location (SPEC §5)."""
 
-    def __init__(self, model, impact, side, ctrl, limit, continuous):
+    def __init__(self, model, impact, side, ctrl, limit, continuous, profile=None):
         super().__init__(model, impact, side, ctrl)
         self.limit = limit
         self.continuous = continuous
+        self.profile = profile  # _Profile (theta_profile) or None
         self._contact_segments: list = []  # dense outputs of the running contact
         self._dy = np.empty(self.ny)
 
@@ -377,6 +404,8 @@ class _ReferenceRun(_Run):
         K, mu = cs[kern.CS_K], cs[kern.CS_MU]
         args = (self.prm, self.a, self.b, self.kmod, self.cmod)
 
+        profile = self.profile
+
         def fun(t, Y):
             y = Y[:ny]
             out = np.empty(ny + nc)
@@ -387,6 +416,10 @@ class _ReferenceRun(_Run):
                 if self.continuous:
                     u = _apply_limit(_checked_current(ctrl, t, xc, plant), self.limit) if ctrl is not None else 0.0
             dy = out[:ny]
+            if profile is not None:
+                th, thp, thpp = profile(t)
+                kern.rhs_given(np.ascontiguousarray(y), th, thp, thpp, side, active, K, mu, *args, dy)
+                return out
             kern.rhs(np.ascontiguousarray(y), u, side, active, K, mu, *args, dy)
             if nc:
                 out[ny:] = ctrl.derivative(t, xc, plant, u)
@@ -398,7 +431,7 @@ class _ReferenceRun(_Run):
         ny, side, prm, k = self.ny, self.side, self.prm, self.k
 
         def ev(t, Y):
-            return kern.gap(np.ascontiguousarray(Y[:ny]), side, prm, k)
+            return kern.gap(self._pin(t, Y[:ny]), side, prm, k)
 
         ev.terminal = True
         ev.direction = direction
@@ -411,6 +444,7 @@ class _ReferenceRun(_Run):
         w = self.model.omega_ref
 
         def ev(t, Y):
+            Y = self._pin(t, Y[: self.ny])
             _, _, _, _, dxB = kern._kinematics(Y[0], w * Y[k], prm)
             xid = side * (dxB * w * Y[k] - w * Y[2 * k + 1])
             return K + mu * xid
@@ -418,6 +452,16 @@ class _ReferenceRun(_Run):
         ev.terminal = True
         ev.direction = -1
         return ev
+
+    def _pin(self, t, Y):
+        """Y (contiguous) with theta, theta' set to the profile's at t (a copy when pinned)."""
+        Y = np.array(Y, dtype=float)
+        if self.profile is None:
+            return Y
+        th, thp, _ = self.profile(t)
+        Y[0] = th
+        Y[self.k] = thp
+        return Y
 
     def interval(self, t0, t1, y, xc, u):
         Y = np.concatenate([y, xc])
@@ -440,18 +484,19 @@ class _ReferenceRun(_Run):
                 events=events or None, dense_output=active,
             )
             if not sol.success and sol.status != 1:
-                raise RuntimeError(f"reference integrator failed at tau = {sol.t[-1]:g}: {sol.message}")
+                raise RuntimeError(f"reference integrator failed at tau = {sol.t[-1]:g}: {sol.message}"
+                                   f"{_stiffening_hint(self.model, sol.y[:, -1])}")
             t_stop = sol.t[-1]
             if active:
                 self._contact_segments.append((sol.t[0], t_stop, sol.sol))
             fired = [i for i, te in enumerate(sol.t_events or []) if len(te)] if sol.status == 1 else []
             if not fired:
-                Y = sol.y[:, -1].copy()
+                Y = self._pin(t1, sol.y[:, -1])
                 tau = t1
                 break
             i = fired[0]
             te = float(sol.t_events[i][0])
-            Y = np.array(sol.y_events[i][0], dtype=float)
+            Y = self._pin(te, np.array(sol.y_events[i][0], dtype=float))
             tau = te
             if active and i == 1:
                 continue  # kink of the force law: restart the step sequence there
@@ -472,6 +517,15 @@ class _ReferenceRun(_Run):
         if xid <= 0:
             return Y
         rig = model.rig
+        if self.code == 1 and self.profile is not None:
+            # prescribed crank: the drive takes the impulse (m_B,eff = infinity), q' unchanged
+            H = gmb_impulse(math.inf, rig.free_slider_mass, xid, rig.restitution)
+            Y = Y.copy()
+            Y[2 * k + 1] += side * H / rig.free_slider_mass / w
+            Y[2 * k + 2] += H
+            xid_out = side * (float(model.J_B(q) @ qd) - (vP + side * H / rig.free_slider_mass))
+            self._event(1, te, te, H, xid, xid_out, np.nan, np.nan, math.inf, [], [], np.nan)
+            return Y
         if self.code == 1:
             dqd, dvP, H = gmb_jump(model, q, qd, vP, int(side))
             Y = Y.copy()
@@ -505,7 +559,7 @@ class _ReferenceRun(_Run):
         best = (-1.0, None)
         for a, b, dense in self._contact_segments:
             ts = np.linspace(a, b, 129)
-            Fs = np.array([self._force_of(dense(t)) for t in ts])
+            Fs = np.array([self._force_of(self._pin(t, dense(t)[: self.ny])) for t in ts])
             tr_t.append(ts)
             tr_F.append(Fs)
             j = int(np.argmax(Fs))
@@ -515,7 +569,8 @@ class _ReferenceRun(_Run):
         if best[1] is not None:
             dense, lo, hi = best[1]
             if hi > lo:
-                r = minimize_scalar(lambda t: -self._force_of(dense(t)), bounds=(lo, hi), method="bounded",
+                r = minimize_scalar(lambda t: -self._force_of(self._pin(t, dense(t)[: self.ny])), bounds=(lo, hi),
+                                    method="bounded",
                                     options={"xatol": 1e-15})
                 peak = max(peak, -r.fun)
         tt = np.concatenate(tr_t) if tr_t else np.empty(0)
@@ -528,6 +583,16 @@ class _ReferenceRun(_Run):
     def _force_of(self, Y):
         return kern.contact_force(np.ascontiguousarray(Y[: self.ny]), self.side, self.cs[kern.CS_K],
                                   self.cs[kern.CS_MU], self.prm, self.k)
+
+
+def _stiffening_hint(model, y) -> str:
+    """Why a run with axial_stiffening may stop: the first-order model's acceleration matrix
+    (Mhat with K_G[N_1] g in column theta of the g-rows) turns singular at large deflection."""
+    if not model.rig.axial_stiffening or model.n_modes == 0:
+        return ""
+    G = float(np.linalg.norm(np.asarray(y, float)[1 : model.n_q]))
+    return (f" (axial_stiffening: ||G||/l = {G / model.rig.rod_length:.3g} here; far past the validity range "
+            "the first-order geometric-stiffness model's acceleration matrix becomes singular, see sc_gym.fidelity)")
 
 
 def _checked_current(ctrl, tau, xc, plant) -> float:
@@ -623,6 +688,8 @@ def simulate(
             raise ConfigError("tau_end is required (or pass scenario=)")
         tau_end = sc.tau_end
     tau_end = _pos("tau_end", tau_end)
+    theta0_given = q0 is not None and np.size(q0) > 0
+    dtheta0_given = dq0 is not None and np.size(dq0) > 0
     if q0 is None:
         q0 = [sc.theta0] if sc is not None else []
     if dq0 is None:
@@ -661,11 +728,22 @@ def simulate(
         current_limit = sc.resolved_current_limit(model.rig)
     if current_limit is not None:
         current_limit = _pos("current_limit", current_limit)
-    if controller is None and sc is not None and sc.controller:
+    profile = None
+    if theta_profile is not None:
+        if controller is not None:
+            raise ConfigError("theta_profile prescribes the crank's motion; controller must be None with it "
+                              f"(got {controller!r})")
+        profile = _Profile(theta_profile)
+        th0, thp0, _ = profile(0.0)
+        for given, name, val, ref in ((theta0_given, "q0[0]", q0[0], th0), (dtheta0_given, "dq0[0]", dq0[0], thp0)):
+            if given and abs(val - ref) > 1e-9 * max(1.0, abs(ref)):
+                raise ConfigError(f"{name} = {val!r} disagrees with theta_profile at tau = 0 ({ref!r}); "
+                                  "leave it out or make them equal")
+        q0[0] = th0
+        dq0[0] = thp0
+    if controller is None and sc is not None and sc.controller and profile is None:
         controller = _resolve_controller(sc.controller, model, sc, current_limit)
     ctrl = as_controller(controller)
-    if theta_profile is not None:
-        raise ConfigError("theta_profile is not available in this build")
     if substep is None:
         substep = DEFAULT_SUBSTEP
     substep = _pos("substep", substep)
@@ -688,13 +766,60 @@ def simulate(
     # --- run
     grid = _grid(tau_end, dt)
     if integrator == "rk4":
-        run = _RK4Run(model, impact, side, ctrl, substep)
+        prof = profile.table(tau_end, substep) if profile is not None else None
+        run = _RK4Run(model, impact, side, ctrl, substep, prof)
     else:
-        run = _ReferenceRun(model, impact, side, ctrl, current_limit, hold == "continuous")
-    return _drive(run, model, grid, q0, dq0, x_P0, ctrl, current_limit, impact, integrator, hold, dt, side)
+        run = _ReferenceRun(model, impact, side, ctrl, current_limit, hold == "continuous", profile)
+    return _drive(run, model, grid, q0, dq0, x_P0, ctrl, current_limit, impact, integrator, hold, dt, side, profile)
 
 
-def _drive(run, model, grid, q0, dq0, x_P0, ctrl, limit, impact, integrator, hold, dt, side):
+class _Profile:
+    """A prescribed crank motion f(tau) -> (theta, theta', theta''), checked at every call."""
+
+    def __init__(self, f):
+        if not callable(f):
+            raise ConfigError(f"theta_profile = {f!r}: must be a callable tau -> (theta, theta', theta'')")
+        self.f = f
+
+    def __call__(self, tau: float):
+        v = self.f(float(tau))
+        try:
+            th, thp, thpp = (float(c) for c in v)
+        except (TypeError, ValueError):
+            raise ConfigError(f"theta_profile({tau:g}) returned {v!r}: must return three numbers "
+                              "(theta (rad), theta' (rad/tau), theta'' (rad/tau^2))") from None
+        if not (math.isfinite(th) and math.isfinite(thp) and math.isfinite(thpp)):
+            raise ValueError(f"theta_profile({tau:g}) = {(th, thp, thpp)!r}: must be finite")
+        return th, thp, thpp
+
+    def table(self, tau_end: float, substep: float) -> np.ndarray:
+        """Rows [tau_j, theta, theta', theta''] on a uniform grid of spacing <= substep / 2 over
+        [0, tau_end] (one node past the end), for the compiled rk4 path."""
+        m = int(math.ceil(tau_end / (0.5 * substep) - 1e-9))
+        delta = tau_end / m
+        nodes = np.arange(m + 2, dtype=float) * delta
+        vals = None
+        try:  # vectorised, if f takes an array and agrees with its scalar calls
+            with np.errstate(all="ignore"):
+                v = self.f(nodes)
+            if len(v) == 3:
+                arr = np.array([np.broadcast_to(np.asarray(c, dtype=float), nodes.shape) for c in v])
+                if arr.shape == (3, nodes.size) and np.all(np.isfinite(arr)):
+                    probe = [0, nodes.size // 2, nodes.size - 1]
+                    ok = all(np.allclose(arr[:, j], self(nodes[j]), rtol=1e-12, atol=1e-12) for j in probe)
+                    if ok:
+                        vals = arr
+        except Exception:  # noqa: BLE001 - any failure of the vectorised call: fall back to scalar calls
+            vals = None
+        if vals is None:
+            vals = np.array([self(t) for t in nodes]).T
+        tab = np.empty((nodes.size, 4))
+        tab[:, 0] = nodes
+        tab[:, 1:] = vals.T
+        return tab
+
+
+def _drive(run, model, grid, q0, dq0, x_P0, ctrl, limit, impact, integrator, hold, dt, side, profile=None):
     k = model.n_q
     ny = run.ny
     N = grid.shape[0]
@@ -714,8 +839,11 @@ def _drive(run, model, grid, q0, dq0, x_P0, ctrl, limit, impact, integrator, hol
     U = np.zeros(N)
     UC = np.zeros(N)
     F = np.zeros(N)
+    THPP = np.zeros(N)
     for i in range(N):
         tau = grid[i]
+        if profile is not None:  # the samples hold f's own values
+            y[0], y[k], THPP[i] = profile(tau)
         Y[i] = y
         XC[i] = xc
         F[i] = run.force(y)
@@ -729,6 +857,14 @@ def _drive(run, model, grid, q0, dq0, x_P0, ctrl, limit, impact, integrator, hol
             raise RuntimeError(f"the state became non-finite in tau [{tau:g}, {grid[i + 1]:g}]")
     q = Y[:, :k]
     G = np.sqrt(np.sum(q[:, 1:] ** 2, axis=1))
+    # validity figures and, for a prescribed crank, the current it takes (inverse dynamics)
+    u_req = np.zeros(N)
+    ratio = np.empty(N)
+    kern.sample_figures(Y, U, F, THPP, profile is not None, float(side) if side is not None else 1.0,
+                        *model.kernel_args, u_req, ratio)
+    if profile is not None:
+        U = u_req
+        UC = u_req.copy()
     return Trajectory(
         tau=grid,
         q=q.copy(),
@@ -741,7 +877,7 @@ def _drive(run, model, grid, q0, dq0, x_P0, ctrl, limit, impact, integrator, hol
         impacts=run.events,
         xc=XC,
         deflection_ratio=G / model.rig.rod_length,
-        axial_load_ratio=np.full(N, np.nan),
+        axial_load_ratio=ratio,
         impact=impact,
         integrator=integrator,
         hold=hold,
