@@ -25,6 +25,9 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(PY) bench/step_speed.py
 
+evaluate: $(STAMP)
+	$(VENV)/bin/sc-gym evaluate
+
 paper: $(STAMP)
 	$(VENV)/bin/sc-gym paper --out results/paper
 

@@ -364,15 +364,24 @@ class SliderCrankImpactEnv(gym.Env):
     def _info(self, u, u_cmd, events, terms) -> dict:
         k = self.plant_model.n_q
         q = self._y[:k]
+        e, _ = self._tracker.error(self._xc[:4], q, self._y[k: 2 * k])
+        G = float(np.linalg.norm(q[1:]))
+        # validity (SPEC §11): largest compressive axial force / P_cr at this state, with the current
+        # of the step just taken and the contact force now
+        ratio = np.empty(1)
+        kern.sample_figures(self._y[None, :], np.array([float(u)]), np.array([self._run.force(self._y)]),
+                            np.zeros(1), False, float(self.side), *self.plant_model.kernel_args, np.empty(1), ratio)
         return {
             "tau": self.tau,
             "reference": self._tracker.reference_value(self._xc[:4]),
+            "tracking_error": float(e),
+            "G_norm": G,
             "current": float(u),
             "current_demand": float(u_cmd),
             "contact": bool(self._run.cs[kern.CS_ACTIVE] != 0.0),
             "impacts": list(events),
             "reward_terms": dict(terms) if terms else {},
-            "validity": {"deflection_ratio": float(np.linalg.norm(q[1:]) / self.rig.rod_length)},
+            "validity": {"deflection_ratio": G / self.rig.rod_length, "axial_load_ratio": float(ratio[0])},
         }
 
     # ----------------------------------------------------------------------------------

@@ -1,0 +1,118 @@
+"""Trained agents: building their env from a config, and loading a saved agent (SPEC §8).
+
+A run folder (``runs/<name>/``, written by ``agents.train``) or a shipped agent's folder
+(``agents/pretrained/<name>/``) holds ``model.zip`` (the SB3 model) and ``config.yaml`` (the
+resolved training config, with the seed).  ``load_agent(path)`` gives an :class:`Agent` whose
+``make_env`` builds the env with the wrappers it was trained with and returns the raw SPEC §7
+reward; ``predict`` takes the raw observation.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Optional
+
+import gymnasium as gym
+import numpy as np
+import yaml
+
+import sc_gym
+from sc_gym.params import ConfigError
+from sc_gym.wrappers import ResidualWrapper
+
+__all__ = ["Agent", "load_agent", "make_env", "load_config", "ALGOS", "PRETRAINED_DIR"]
+
+PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
+
+
+def _algos():
+    from stable_baselines3 import PPO, SAC, TD3
+
+    return {"sac": SAC, "td3": TD3, "ppo": PPO}
+
+
+ALGOS = ("sac", "td3", "ppo")
+
+
+def load_config(path) -> dict:
+    """Read a training config (YAML) and check its fields."""
+    p = Path(path)
+    try:
+        cfg = yaml.safe_load(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"agent config not found: {p}") from None
+    if not isinstance(cfg, dict):
+        raise ConfigError(f"agent config {p} must be a mapping")
+    for key in ("name", "algo", "task", "env_kwargs"):
+        if key not in cfg:
+            raise ConfigError(f"agent config {p}: missing field '{key}'")
+    if cfg["algo"] not in ALGOS:
+        raise ConfigError(f"agent config {p}: algo = {cfg['algo']!r}: must be one of {list(ALGOS)}")
+    if cfg["env_kwargs"].get("task", cfg["task"]) != cfg["task"]:
+        raise ConfigError(f"agent config {p}: env_kwargs.task differs from task = {cfg['task']!r}")
+    return cfg
+
+
+def make_env(cfg: dict, **env_overrides) -> gym.Env:
+    """The env of a config: ``gymnasium.make`` with its env_kwargs (overridable) and its wrapper."""
+    kwargs = {**cfg["env_kwargs"], "task": cfg["task"], **env_overrides}
+    env = gym.make(sc_gym.ENV_ID, **kwargs)
+    w = cfg.get("wrapper") or {}
+    if w.get("residual", False):
+        env = ResidualWrapper(env, base=w.get("base", "default"), scale=w.get("scale"))
+    return env
+
+
+class Agent:
+    """A trained policy with the env it was trained on.
+
+    Attributes
+    ----------
+    name, task : str
+    config : dict
+        The resolved training config (algo, env kwargs, wrapper, hyperparameters, seed).
+    """
+
+    def __init__(self, model, config: dict, path: Path):
+        self.model = model
+        self.config = config
+        self.path = Path(path)
+        self.name = config["name"]
+        self.task = config["task"]
+
+    def make_env(self, **env_overrides) -> gym.Env:
+        """The env with the agent's wrappers; env kwargs such as ``impact``, ``randomize``,
+        ``scenario`` are overridable."""
+        return make_env(self.config, **env_overrides)
+
+    def predict(self, obs, deterministic: bool = True) -> np.ndarray:
+        action, _ = self.model.predict(obs, deterministic=deterministic)
+        return action
+
+    def __repr__(self) -> str:
+        return f"Agent({self.name!r}, task={self.task!r}, algo={self.config['algo']!r}, path={str(self.path)!r})"
+
+
+def load_agent(path) -> Agent:
+    """Load an agent from a run folder or a shipped agent's folder (``model.zip`` + ``config.yaml``)."""
+    import torch
+
+    torch.set_num_threads(1)
+    p = Path(path)
+    if not (p / "model.zip").is_file() or not (p / "config.yaml").is_file():
+        raise ConfigError(f"agent folder {p} must hold model.zip and config.yaml (a runs/<name>/ folder of "
+                          "agents.train or a shipped agent in agents/pretrained/)")
+    cfg = load_config(p / "config.yaml")
+    model = _algos()[cfg["algo"]].load(str(p / "model.zip"), device="cpu")
+    return Agent(model, cfg, p)
+
+
+def shipped_agents(task: Optional[str] = None) -> list:
+    """Folders of the agents shipped in ``agents/pretrained`` (of one task, or all)."""
+    out = []
+    if PRETRAINED_DIR.is_dir():
+        for d in sorted(PRETRAINED_DIR.iterdir()):
+            if (d / "config.yaml").is_file() and (d / "model.zip").is_file():
+                if task is None or load_config(d / "config.yaml")["task"] == task:
+                    out.append(d)
+    return out

@@ -1,0 +1,102 @@
+"""Train an SB3 agent on SliderCrankImpact-v0 from a YAML config (rl-baselines3-zoo style).
+
+    python -m agents.train --algo sac --config configs/agents/sac_position.yaml --seed 0
+    python -m agents.train --algo sac --config configs/agents/sac_position.yaml --no-residual
+
+Writes ``runs/<name>_seed<seed>/``: ``model.zip``, the resolved ``config.yaml`` (with seed, algo
+and the total steps), TensorBoard logs (``tb/``), checkpoints (``checkpoints/``) and validation
+results.  Training and validation use seeds below 1,000,000 (evaluation uses seeds from 1,000,000
+up, see ``agents.evaluate``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import sys
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from .agent import ALGOS, _algos, load_config, make_env
+
+VALIDATION_SEED_OFFSET = 500_000  # validation seeds: 500,000 + ..., below the evaluation range
+
+
+def build_model(cfg: dict, env, seed: int, tb_dir: Path):
+    """The SB3 model of a config (hyperparameters passed through; TD3's action noise built)."""
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    hp = copy.deepcopy(cfg.get("hyperparameters") or {})
+    noise_std = hp.pop("action_noise_std", None)
+    if noise_std is not None:
+        n = env.action_space.shape[0]
+        hp["action_noise"] = NormalActionNoise(np.zeros(n), float(noise_std) * np.ones(n))
+    cls = _algos()[cfg["algo"]]
+    return cls(cfg.get("policy", "MlpPolicy"), env, seed=seed, tensorboard_log=str(tb_dir), verbose=0, device="cpu",
+               **hp)
+
+
+def train(cfg: dict, seed: int, out_root: Path = Path("runs"), progress: bool = True) -> Path:
+    """Train one agent; returns its run folder."""
+    import torch
+    from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+    from stable_baselines3.common.monitor import Monitor
+
+    torch.set_num_threads(1)
+    if not 0 <= seed < VALIDATION_SEED_OFFSET:
+        raise ValueError(f"seed = {seed}: training seeds must be in [0, {VALIDATION_SEED_OFFSET})")
+    run = Path(out_root) / f"{cfg['name']}_seed{seed}"
+    run.mkdir(parents=True, exist_ok=True)
+    cfg = {**cfg, "seed": int(seed)}
+    (run / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False), encoding="utf-8")
+    env = Monitor(make_env(cfg))
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+    eval_env = Monitor(make_env(cfg))
+    eval_env.reset(seed=VALIDATION_SEED_OFFSET + seed)
+    model = build_model(cfg, env, seed, run / "tb")
+    ev = cfg.get("eval") or {}
+    callbacks = [
+        CheckpointCallback(save_freq=int(cfg.get("checkpoint_freq", 10000)), save_path=str(run / "checkpoints"),
+                           name_prefix="model"),
+        EvalCallback(eval_env, eval_freq=int(ev.get("freq", 10000)), n_eval_episodes=int(ev.get("episodes", 2)),
+                     log_path=str(run / "validation"), best_model_save_path=None, deterministic=True, verbose=0),
+    ]
+    model.learn(total_timesteps=int(cfg["total_timesteps"]), callback=callbacks, progress_bar=progress)
+    model.save(str(run / "model.zip"))
+    env.close()
+    eval_env.close()
+    return run
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m agents.train", description=__doc__.splitlines()[0])
+    ap.add_argument("--algo", choices=ALGOS, required=True)
+    ap.add_argument("--config", required=True, help="configs/agents/<file>.yaml")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default="runs", help="parent folder of the run (default runs/)")
+    ap.add_argument("--total-steps", type=int, default=None, help="override total_timesteps")
+    ap.add_argument("--residual", dest="residual", action="store_true", default=None,
+                    help="residual policy on top of the task's default controller (the config's default)")
+    ap.add_argument("--no-residual", dest="residual", action="store_false", help="pure RL: the action is the current")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = ap.parse_args(argv)
+    cfg = load_config(args.config)
+    if cfg["algo"] != args.algo:
+        ap.error(f"--algo {args.algo} but {args.config} configures {cfg['algo']!r} (its hyperparameters are "
+                 f"{cfg['algo']}'s); pick the matching config, e.g. configs/agents/{args.algo}_{cfg['task']}.yaml")
+    if args.total_steps is not None:
+        cfg["total_timesteps"] = int(args.total_steps)
+    if args.residual is not None:
+        cfg["wrapper"] = {**(cfg.get("wrapper") or {}), "residual": bool(args.residual)}
+        if not args.residual and not cfg["name"].endswith("_pure"):
+            cfg["name"] = cfg["name"].replace("_residual", "") + "_pure"
+    run = train(cfg, args.seed, Path(args.out), progress=not args.no_progress)
+    print(f"saved {run / 'model.zip'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,126 @@
+"""agents/: training pipeline, agent loading, and the evaluation harness (SPEC §8)."""
+
+import csv
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import yaml
+from scipy import stats
+
+import baselines
+import sc_gym
+from agents import evaluate as ev
+from agents.agent import load_agent, load_config, shipped_agents
+from agents.train import main as train_main
+from sc_gym import ConfigError
+from sc_gym.wrappers import ResidualWrapper
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    """A smoke-size SAC run (short episodes, few steps) through the real training script."""
+    root = tmp_path_factory.mktemp("runs")
+    cfg = load_config("configs/agents/sac_position.yaml")
+    cfg["name"] = "tiny_sac"
+    cfg["env_kwargs"] = {**cfg["env_kwargs"], "tau_end": 3.0}  # 30 steps per episode
+    cfg["total_timesteps"] = 240
+    cfg["hyperparameters"] = {**cfg["hyperparameters"], "learning_starts": 60, "batch_size": 32}
+    cfg["eval"] = {"freq": 120, "episodes": 1}
+    cfg["checkpoint_freq"] = 120
+    p = root / "tiny.yaml"
+    p.write_text(yaml.safe_dump(cfg))
+    assert train_main(["--algo", "sac", "--config", str(p), "--seed", "3", "--out", str(root), "--no-progress"]) == 0
+    return root / "tiny_sac_seed3"
+
+
+def test_training_writes_model_config_logs_checkpoints(tiny_run):
+    assert (tiny_run / "model.zip").is_file()
+    cfg = yaml.safe_load((tiny_run / "config.yaml").read_text())
+    assert cfg["seed"] == 3 and cfg["algo"] == "sac" and cfg["total_timesteps"] == 240
+    assert any((tiny_run / "tb").iterdir())
+    assert any((tiny_run / "checkpoints").glob("model_*_steps.zip"))
+    assert (tiny_run / "validation" / "evaluations.npz").is_file()
+
+
+def test_loaded_agent_builds_its_env_and_predicts(tiny_run):
+    agent = load_agent(tiny_run)
+    assert agent.task == "position" and agent.name == "tiny_sac"
+    env = agent.make_env(impact="gmb", randomize=False)
+    assert isinstance(env, ResidualWrapper) and env.unwrapped.impact == "gmb"
+    obs, _ = env.reset(seed=1_000_000)
+    a = agent.predict(obs)
+    assert env.action_space.contains(np.asarray(a, np.float32))
+    assert np.array_equal(agent.predict(obs), a)  # deterministic
+
+
+def test_train_rejects_mismatched_algo():
+    with pytest.raises(SystemExit):
+        train_main(["--algo", "td3", "--config", "configs/agents/sac_position.yaml", "--no-progress"])
+
+
+def test_load_agent_bad_folder(tmp_path):
+    with pytest.raises(ConfigError, match="model.zip"):
+        load_agent(tmp_path)
+
+
+def test_episode_metrics_match_an_independent_simulate_run():
+    """The harness's metrics of vsc_stabilizer equal those recomputed from simulate()."""
+    env = ResidualWrapper(gym.make(sc_gym.ENV_ID, impact="cfm"), base="vsc_stabilizer")
+    m = ev.run_episode(env, ev._zero, seed=ev.EVAL_SEED0)
+    core = env.unwrapped
+    ctrl = baselines.make("vsc_stabilizer", core.model, scenario=core.scenario)
+    traj = sc_gym.simulate(core.model, scenario=core.scenario, controller=ctrl, integrator="rk4")
+    e = (traj.q[:, 0] - traj.xc[:, 0])[1:]
+    G = traj.G_norm[1:]
+    u = traj.u[:-1]
+    dt = np.diff(traj.tau)
+    assert m["rms_error"] == pytest.approx(math.sqrt(np.sum(dt * e**2) / np.sum(dt)), rel=1e-9)
+    assert m["final_error"] == pytest.approx(abs(e[-1]), rel=1e-9)
+    assert m["int_G2"] == pytest.approx(np.sum(dt * G**2), rel=1e-9)
+    assert m["max_G"] == pytest.approx(G.max(), rel=1e-12)
+    assert m["residual_G"] == pytest.approx(G[800:].max(), rel=1e-12)
+    assert m["peak_current"] == pytest.approx(np.abs(u).max(), rel=1e-12)
+    assert m["n_impacts"] == len(traj.impacts)
+    assert m["impulse"] == pytest.approx(traj.impacts[0].impulse, rel=1e-12)
+    assert m["success"] == 1.0 and m["diverged"] == 0.0
+
+
+def test_mean_ci_is_student_t():
+    x = np.array([1.0, 2.0, 4.0, 8.0, 9.0])
+    m, h = ev.mean_ci(x)
+    lo, hi = stats.t.interval(0.95, len(x) - 1, loc=x.mean(), scale=stats.sem(x))
+    assert m == pytest.approx(x.mean()) and h == pytest.approx((hi - lo) / 2)
+
+
+def test_suite_runs_every_controller_and_the_agent(tiny_run, tmp_path):
+    out = tmp_path / "eval"
+    rc = ev.main(["--seeds", "2", "--tasks", "position", "--impacts", "gmb", "--agents", str(tiny_run), "--out", str(out), "--workers", "1",
+                  "--no-progress"])
+    assert rc == 0
+    rows = list(csv.DictReader(open(out / "metrics.csv")))
+    whos = {r["controller"] for r in rows}
+    assert set(baselines.names("position")) | {"agent:tiny_sac"} == whos
+    for r in rows:
+        assert int(r["seed"]) >= 1_000_000
+        n = 1 if r["randomized"] == "0" else 2
+        assert sum(1 for s in rows if s["controller"] == r["controller"] and s["task"] == r["task"]
+                   and s["randomized"] == r["randomized"]) == n
+    text = (out / "summary.md").read_text()
+    for who in whos:
+        assert who in text
+    assert "agents vs the default controller" in text
+    assert (out / "cost.png").stat().st_size > 0
+
+
+def test_shipped_agents_one_per_task():
+    found = {load_config(p / "config.yaml")["task"]: p for p in shipped_agents()}
+    assert set(found) == {"position", "speed"}
+    for task, p in found.items():
+        cfg = load_config(p / "config.yaml")
+        assert cfg["wrapper"]["residual"] and "seed" in cfg and cfg["seed"] < 1_000_000
+        agent = load_agent(p)
+        env = agent.make_env()
+        obs, _ = env.reset(seed=ev.EVAL_SEED0)
+        assert env.action_space.contains(np.asarray(agent.predict(obs), np.float32))
