@@ -224,7 +224,10 @@ def validity_summary(traj, thresholds: Optional[dict] = None) -> dict:
     Keys: ``max_axial_load_ratio`` (largest compressive |N| / P_cr over the run) and
     ``tau_at_max_axial_load_ratio``; ``max_deflection_ratio`` (max ||G|| / l) and
     ``tau_at_max_deflection_ratio``; the thresholds used (``axial_load_ratio_threshold``,
-    ``deflection_ratio_threshold``, default ``configs/validity.yaml``); ``above_euler_load``
+    ``deflection_ratio_threshold``, default ``configs/validity.yaml``); ``tau_above_axial_threshold``
+    and ``tau_above_deflection_threshold`` (time in tau spent past each threshold: samples past it
+    times their grid spacing; a short burst, e.g. the motor's reaction to an impact, shows as a
+    small time); ``above_euler_load``
     (compression past P_cr: mode 1 of the model loses its stiffness); ``ok`` (no threshold
     exceeded) and ``warnings`` (list of str, see :func:`validity_warnings`).
     """
@@ -232,6 +235,7 @@ def validity_summary(traj, thresholds: Optional[dict] = None) -> dict:
     tau = _series(traj, "tau")
     ax, ia = _argmax(_series(traj, "axial_load_ratio"))
     de, idf = _argmax(_series(traj, "deflection_ratio"))
+    dtau = np.gradient(tau) if tau.size > 1 else np.zeros_like(tau)
     out = {
         "max_axial_load_ratio": ax,
         "tau_at_max_axial_load_ratio": float(tau[ia]) if ia >= 0 else float("nan"),
@@ -239,19 +243,22 @@ def validity_summary(traj, thresholds: Optional[dict] = None) -> dict:
         "tau_at_max_deflection_ratio": float(tau[idf]) if idf >= 0 else float("nan"),
         "axial_load_ratio_threshold": float(th["axial_load_ratio"]),
         "deflection_ratio_threshold": float(th["deflection_ratio"]),
+        "tau_above_axial_threshold": float(np.sum(dtau[_series(traj, "axial_load_ratio") > th["axial_load_ratio"]])),
+        "tau_above_deflection_threshold": float(np.sum(dtau[_series(traj, "deflection_ratio") > th["deflection_ratio"]])),
         "above_euler_load": bool(ax > 1.0),
     }
     warns = []
     if not math.isfinite(ax) or ax > th["axial_load_ratio"]:
         msg = (f"axial compression of the rod reaches {ax:.3g} P_cr at tau = {out['tau_at_max_axial_load_ratio']:.4g} "
-               f"(threshold {th['axial_load_ratio']:g} P_cr): the axial-bending coupling neglected by the paper's "
-               "model is not small here")
+               f"(threshold {th['axial_load_ratio']:g} P_cr, exceeded for {out['tau_above_axial_threshold']:.3g} tau): "
+               "the axial-bending coupling neglected by the paper's model is not small here")
         if ax > 1.0:
             msg += "; past the Euler load the model predicts buckling (exponential growth of mode 1)"
         warns.append(msg)
     if not math.isfinite(de) or de > th["deflection_ratio"]:
         warns.append(f"rod deflection reaches ||G|| = {de:.3g} l at tau = {out['tau_at_max_deflection_ratio']:.4g} "
-                     f"(threshold {th['deflection_ratio']:g} l): outside linear (small-deflection) rod theory")
+                     f"(threshold {th['deflection_ratio']:g} l, exceeded for {out['tau_above_deflection_threshold']:.3g} tau): "
+                     "outside linear (small-deflection) rod theory")
     out["ok"] = not warns
     out["warnings"] = warns
     return out

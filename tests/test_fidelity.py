@@ -369,6 +369,8 @@ def test_validity_summary_and_warnings(model):
     assert s["max_axial_load_ratio"] > 1.0 and s["above_euler_load"] and not s["ok"]
     assert any("P_cr" in w for w in s["warnings"])
     assert fidelity.validity_warnings(tr) == s["warnings"]
+    n_above = np.count_nonzero(tr.axial_load_ratio > 0.5)
+    assert 0 < n_above < len(tr.tau) and s["tau_above_axial_threshold"] == pytest.approx(n_above * tr.dt)
     # the lab pace is inside both thresholds
     lab = sc_gym.simulate(model, tau_end=100.0, theta_profile=_lab_like_profile(), integrator="rk4", dt=0.1)
     sl = fidelity.validity_summary(lab)
