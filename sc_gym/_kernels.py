@@ -32,6 +32,8 @@ from numba import njit
 
 from .dynamics import (
     EI_,
+    J_,
+    KT_,
     L_,
     MP_,
     OMEGA_,
@@ -54,6 +56,12 @@ OK, ERR_STAGE_BUFFER, ERR_TRACE_BUFFER, ERR_EVENT_BUFFER, ERR_ZENO, ERR_NONFINIT
 
 #: sub-steps per contact half-period pi sqrt(m*/K) (SPEC §5 asks for >= 50)
 STEPS_PER_HALF_PERIOD = 64.0
+#: sub-step refinement for fast crank motion, so that the accuracy contract holds through the
+#: violent stabilizer switch of the paper-timing runs (hundreds of amperes): the crank may turn at
+#: most MAX_DTHETA_PER_STEP (rad) per sub-step through its speed, and at most MAX_DDTHETA_PER_STEP
+#: (rad) through the motor's acceleration bound K_t |U| / J (tau units)
+MAX_DTHETA_PER_STEP = 0.01
+MAX_DDTHETA_PER_STEP = 2.5e-4
 
 
 @njit(cache=True)
@@ -360,8 +368,13 @@ def advance(
     tau = tau0
     n_jumps = 0
     span = tau1 - tau0
+    acc_U = abs(U) * prm[KT_] / (prm[J_] * w * w)  # rad/tau^2, bound of the motor's acceleration
+    h_U = h_free if 0.5 * acc_U * h_free * h_free <= MAX_DDTHETA_PER_STEP else math.sqrt(2.0 * MAX_DDTHETA_PER_STEP / acc_U)
     while tau1 - tau > 1e-12 * span:
-        h = min(h_free, tau1 - tau)
+        h = min(h_free, h_U, tau1 - tau)
+        spin = abs(y[k])
+        if spin * h > MAX_DTHETA_PER_STEP:
+            h = MAX_DTHETA_PER_STEP / spin
         active = cs[CS_ACTIVE] != 0.0
         if active:
             h = min(h, cs[CS_H])

@@ -247,3 +247,14 @@ def test_configs_load_from_any_directory(tmp_path, monkeypatch):
     assert sc_gym.load_scenario("paper", task="speed").name == "paper_speed"
     assert set(sc_gym.scenario_names()) >= {"fig3", "fig4", "fig5", "fig6", "fig7", "fig8", "lab_position",
                                             "lab_speed", "paper_position", "paper_speed"}
+
+
+@pytest.mark.parametrize("name", ["fig4", "fig5", "fig7", "fig8"])
+def test_rk4_matches_reference_on_controlled_figure_scenarios(model, name):
+    """SPEC §5 accuracy contract over the controlled figure scenarios (their controllers from the
+    scenario, hold zoh in both), including fig5/fig8's violent stabilizer switch."""
+    sc = sc_gym.load_scenario(name)
+    ref = sc_gym.simulate(model, scenario=sc, hold="zoh")
+    fast = sc_gym.simulate(model, scenario=sc, integrator="rk4")
+    assert ref.integrator == "reference" and fast.hold == "zoh" and np.abs(ref.u).max() > 0
+    _compare(ref, fast, model.rig.rod_length)
