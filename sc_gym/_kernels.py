@@ -72,16 +72,21 @@ def gap(y, side, prm, k):
 
 
 @njit(cache=True)
+def _cfm_force(xB, xdB, xP, vP, side, K, mu):
+    """CFM force max(0, K xi + mu xi xi_dot) for xi = side (x_B - x_P) > 0, else 0 (SI: m, m/s, N)."""
+    xi = side * (xB - xP)
+    if xi <= 0.0:
+        return 0.0
+    F = xi * (K + mu * side * (xdB - vP))
+    return F if F > 0.0 else 0.0
+
+
+@njit(cache=True)
 def contact_force(y, side, K, mu, prm, k):
     """CFM force max(0, K xi + mu xi xi_dot) for xi > 0 (N), from a tau-unit state."""
     w = prm[OMEGA_]
     _, _, _, xB, dxB = _kinematics(y[0], w * y[k], prm)
-    xi = side * (xB - y[2 * k])
-    if xi <= 0.0:
-        return 0.0
-    xid = side * (dxB * w * y[k] - w * y[2 * k + 1])
-    F = xi * (K + mu * xid)
-    return F if F > 0.0 else 0.0
+    return _cfm_force(xB, dxB * w * y[k], y[2 * k], w * y[2 * k + 1], side, K, mu)
 
 
 @njit(cache=True)
@@ -101,14 +106,7 @@ def rhs(y, U, side, active, K, mu, prm, a, b, kmod, cmod, dy):
     JB = np.empty(k)
     qdd = np.empty(k)
     phi, phid, xB, xdB = _reduced_terms(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB)
-    F = 0.0
-    if active:
-        xi = side * (xB - y[2 * k])
-        if xi > 0.0:
-            xid = side * (xdB - w * y[2 * k + 1])
-            F = xi * (K + mu * xid)
-            if F < 0.0:
-                F = 0.0
+    F = _cfm_force(xB, xdB, y[2 * k], w * y[2 * k + 1], side, K, mu) if active else 0.0
     _solve_accel(q, qd, U, -side * F, prm, Mh, Nh, JB, qdd)
     w2 = w * w
     for i in range(k):
@@ -180,14 +178,7 @@ def rhs_given(y, th, thp, thpp, side, active, K, mu, prm, a, b, kmod, cmod, dy):
     JB = np.empty(k)
     qdd = np.empty(k)
     phi, phid, xB, xdB = _reduced_terms(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB)
-    F = 0.0
-    if active:
-        xi = side * (xB - y[2 * k])
-        if xi > 0.0:
-            xid = side * (xdB - w * y[2 * k + 1])
-            F = xi * (K + mu * xid)
-            if F < 0.0:
-                F = 0.0
+    F = _cfm_force(xB, xdB, y[2 * k], w * y[2 * k + 1], side, K, mu) if active else 0.0
     w2 = w * w
     U = _solve_accel_prescribed(q, qd, thpp * w2, -side * F, prm, Mh, Nh, JB, qdd)
     dy[0] = thp
