@@ -159,7 +159,10 @@ def suite_jobs(tasks, impacts, n_seeds: int, agents: dict) -> list:
 def run_suite(jobs, workers: int = 2, executor: str = "process", progress: bool = True) -> list:
     rows = []
     if executor == "ray":
-        import ray
+        try:
+            import ray
+        except ImportError:
+            raise SystemExit("--executor ray needs Ray (pip install ray); the default is a local process pool") from None
 
         ray.init(num_cpus=workers, ignore_reinit_error=True, include_dashboard=False)
         remote = ray.remote(_job)
@@ -315,6 +318,55 @@ def plot_costs(rows, path: Path) -> None:
     plt.close(fig)
 
 
+def plot_episodes(agents: dict, path: Path, impact: str = "cfm") -> None:
+    """Time histories on the nominal lab plant: each task's default controller against its agents
+    (tracking error, ||G|| and current)."""
+    import gymnasium as gym
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    import baselines
+    import sc_gym
+    from sc_gym.wrappers import ResidualWrapper
+
+    from .agent import load_agent
+
+    tasks = [t for t in TASKS if agents.get(t)]
+    if not tasks:
+        return
+    fig, axes = plt.subplots(3, len(tasks), figsize=(6.5 * len(tasks), 8), squeeze=False, sharex=True)
+    for j, task in enumerate(tasks):
+        runs = [(baselines.default_for(task), ResidualWrapper(gym.make(sc_gym.ENV_ID, task=task, impact=impact),
+                                                             base="default"), _zero)]
+        for p in agents[task]:
+            a = load_agent(p)
+            runs.append((f"agent:{a.name}", a.make_env(impact=impact, randomize=False, scenario="lab"), a.predict))
+        for label, env, policy in runs:
+            obs, info = env.reset(seed=EVAL_SEED0)
+            hist = []
+            while True:
+                obs, r, term, trunc, info = env.step(policy(obs))
+                hist.append((info["tau"], info["tracking_error"], info["G_norm"], info["current"]))
+                if term or trunc:
+                    break
+            h = np.array(hist)
+            axes[0, j].plot(h[:, 0], h[:, 1], label=label)
+            axes[1, j].plot(h[:, 0], 1e3 * h[:, 2], label=label)
+            axes[2, j].plot(h[:, 0], h[:, 3], label=label)
+            env.close()
+        axes[0, j].set_title(f"{task} task, lab scenario, {impact} impact, nominal plant")
+        axes[0, j].set_ylabel("tracking error e [rad]")
+        axes[1, j].set_ylabel("||G|| [mm]")
+        axes[2, j].set_ylabel("current [A]")
+        axes[2, j].set_xlabel("tau")
+        axes[0, j].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 # ---------------------------------------------------------------------------------------
 def main(argv=None) -> int:
     from .agent import shipped_agents
@@ -349,8 +401,9 @@ def main(argv=None) -> int:
     write_csv(rows, out / "metrics.csv")
     (out / "summary.md").write_text(summarize(rows, n_seeds), encoding="utf-8")
     plot_costs(rows, out / "cost.png")
+    plot_episodes({t: [p for p in ps] for t, ps in agents.items() if t in args.tasks}, out / "episodes.png")
     print(f"{len(rows)} episodes in {time.perf_counter() - t0:.0f} s -> {out / 'metrics.csv'}, {out / 'summary.md'}, "
-          f"{out / 'cost.png'}")
+          f"{out / 'cost.png'}, {out / 'episodes.png'}")
     return 0
 
 

@@ -112,6 +112,7 @@ def test_suite_runs_every_controller_and_the_agent(tiny_run, tmp_path):
         assert who in text
     assert "agents vs the default controller" in text
     assert (out / "cost.png").stat().st_size > 0
+    assert (out / "episodes.png").stat().st_size > 0
 
 
 def test_shipped_agents_one_per_task():
