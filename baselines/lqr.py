@@ -36,7 +36,7 @@ import numpy as np
 from sc_gym.params import ConfigError
 
 from . import _fast as F
-from .reference import reference_coefficients
+from .reference import check_positive, reference_coefficients, saturated
 from .stabilizer import _jacobians, equilibrium
 from .vsc import rigid_model
 
@@ -98,10 +98,8 @@ class LQR:
                  dtheta_max=0.2, dg_max=1e-2, z_max=0.2, u_max=1.0, schedule=True, grid_deg=2.0,
                  design_damping=0.01, zeta_r=0.707, omega_nr=2.828, lambda_r=2.0, current_limit=None,
                  description=""):
-        for gname, v in (("theta_max", theta_max), ("g_max", g_max), ("dtheta_max", dtheta_max),
-                         ("dg_max", dg_max), ("z_max", z_max), ("u_max", u_max), ("grid_deg", grid_deg)):
-            if not (isinstance(v, (int, float, np.floating)) and math.isfinite(v) and v > 0):
-                raise ConfigError(f"controller '{name}' {gname} = {v!r}: must be a finite number > 0")
+        check_positive(f"controller '{name}'", theta_max=theta_max, g_max=g_max, dtheta_max=dtheta_max,
+                       dg_max=dg_max, z_max=z_max, u_max=u_max, grid_deg=grid_deg)
         if not (isinstance(design_damping, (int, float)) and 0 <= design_damping < 1):
             raise ConfigError(f"controller '{name}' design_damping = {design_damping!r}: must be in [0, 1)")
         self.name = name
@@ -144,7 +142,6 @@ class LQR:
         self._rargs = self._rigid.kernel_args
         self._w = model.omega_ref
         self.gains = dict(K_at_target=self.K.tolist())
-        self._a = tuple(float(x) for x in self.reference.a)
 
     def gain(self, theta: float) -> np.ndarray:
         """K used at crank angle theta."""
@@ -164,14 +161,12 @@ class LQR:
         return np.array([plant.q[0], 0.0, 0.0, 0.0])
 
     def derivative(self, tau, xc, plant, u_applied):
-        a0, a1, a2 = self._a
         e = plant.q[0] - xc[0]
         dz = e
         # U depends on z through -K_z z: the increment e pushes U by -K_z e
-        if (self.current_limit is not None and abs(u_applied) >= self.current_limit * (1 - 1e-9)
-                and -self.gain(plant.q[0])[-1] * e * u_applied > 0):
+        if saturated(u_applied, self.current_limit) and -self.gain(plant.q[0])[-1] * e * u_applied > 0:
             dz = 0.0
-        return np.array([xc[1], xc[2], -a2 * xc[2] - a1 * xc[1] - a0 * (xc[0] - self.target), dz])
+        return np.array(self.reference.derivative(xc, self.target) + [dz])
 
     def current(self, tau, xc, plant):
         k = self._k

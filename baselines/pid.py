@@ -21,7 +21,6 @@ was made for, z is frozen whenever integrating e would push the demand further p
 from __future__ import annotations
 
 import math
-from typing import Optional
 
 import numpy as np
 
@@ -29,7 +28,7 @@ from sc_gym.dynamics import SliderCrankModel
 from sc_gym.params import ConfigError
 
 from . import _fast as F
-from .reference import reference_coefficients
+from .reference import check_positive, reference_coefficients, saturated
 
 __all__ = ["PID", "PISpeed", "mean_input_gain"]
 
@@ -60,13 +59,7 @@ def _gain(name, cname, v):
 
 
 def _design(name, bandwidth, zeta_c):
-    for gname, v in (("bandwidth", bandwidth), ("zeta", zeta_c)):
-        if not (isinstance(v, (int, float, np.floating)) and math.isfinite(v) and v > 0):
-            raise ConfigError(f"controller '{name}' {gname} = {v!r}: must be a finite number > 0")
-
-
-def _saturated(u: float, limit: Optional[float]) -> bool:
-    return limit is not None and abs(u) >= limit * (1.0 - 1e-9)
+    check_positive(f"controller '{name}'", bandwidth=bandwidth, zeta=zeta_c)
 
 
 class PID:
@@ -95,18 +88,14 @@ class PID:
         self.ki = w**3 / self.b if ki is None else ki
         self.kd = (1 + 2 * zeta) * w / self.b if kd is None else kd
         self.gains = dict(kp=self.kp, ki=self.ki, kd=self.kd)
-        self._a = tuple(float(x) for x in self.reference.a)
 
     def initial_state(self, plant):
         return np.array([plant.q[0], 0.0, 0.0, 0.0])
 
     def derivative(self, tau, xc, plant, u_applied):
-        a0, a1, a2 = self._a
         e = xc[0] - plant.q[0]
-        dz = e
-        if _saturated(u_applied, self.current_limit) and self.ki * e * u_applied > 0:
-            dz = 0.0
-        return np.array([xc[1], xc[2], -a2 * xc[2] - a1 * xc[1] - a0 * (xc[0] - self.target), dz])
+        dz = 0.0 if saturated(u_applied, self.current_limit) and self.ki * e * u_applied > 0 else e
+        return np.array(self.reference.derivative(xc, self.target) + [dz])
 
     def current(self, tau, xc, plant):
         e = xc[0] - plant.q[0]
@@ -142,18 +131,14 @@ class PISpeed:
         self.kp = 2 * zeta * w / self.b if kp is None else kp
         self.ki = w * w / self.b if ki is None else ki
         self.gains = dict(kp=self.kp, ki=self.ki)
-        self._a = tuple(float(x) for x in self.reference.a)
 
     def initial_state(self, plant):
         return np.array([plant.dq[0], 0.0, 0.0])
 
     def derivative(self, tau, xc, plant, u_applied):
-        a0, a1 = self._a
         e = xc[0] - plant.dq[0]
-        dz = e
-        if _saturated(u_applied, self.current_limit) and self.ki * e * u_applied > 0:
-            dz = 0.0
-        return np.array([xc[1], -a1 * xc[1] - a0 * (xc[0] - self.target), dz])
+        dz = 0.0 if saturated(u_applied, self.current_limit) and self.ki * e * u_applied > 0 else e
+        return np.array(self.reference.derivative(xc, self.target) + [dz])
 
     def current(self, tau, xc, plant):
         return self.kp * (xc[0] - plant.dq[0]) + self.ki * xc[2]

@@ -35,7 +35,7 @@ import numpy as np
 
 from sc_gym.params import REFERENCE_FORMS, ConfigError
 
-__all__ = ["ReferenceCoefficients", "reference_coefficients", "PAPER_REFERENCE"]
+__all__ = ["ReferenceCoefficients", "reference_coefficients", "PAPER_REFERENCE", "check_positive", "saturated"]
 
 #: the paper's reference-model parameters (zeta_r, omega_nr, lambda_r)
 PAPER_REFERENCE = {"zeta_r": 0.707, "omega_nr": 2.828, "lambda_r": 2.0}
@@ -62,6 +62,27 @@ class ReferenceCoefficients:
         """Characteristic polynomial, highest power first (numerator = a[0]: unit DC gain)."""
         return np.concatenate([[1.0], self.a[::-1]])
 
+    def derivative(self, x, target: float) -> list:
+        """d/dtau of the model's states ``x`` (speed: ``[w, w']``; position: ``[th, th', th'']``)
+        driven by ``target``."""
+        a = self.a
+        if self.order == 2:
+            return [x[1], -a[1] * x[1] - a[0] * (x[0] - target)]
+        return [x[1], x[2], -a[2] * x[2] - a[1] * x[1] - a[0] * (x[0] - target)]
+
+
+def check_positive(where: str, **values) -> None:
+    """Raise ConfigError unless every value is a finite number > 0 (``where`` names the owner)."""
+    for name, v in values.items():
+        if isinstance(v, bool) or not (isinstance(v, (int, float, np.floating, np.integer)) and math.isfinite(v)
+                                       and v > 0):
+            raise ConfigError(f"{where} {name} = {v!r}: must be a finite number > 0")
+
+
+def saturated(u: float, limit) -> bool:
+    """True when the applied current ``u`` sits at the limit (A; None = no limit)."""
+    return limit is not None and abs(u) >= limit * (1.0 - 1e-9)
+
 
 def reference_coefficients(
     task: str,
@@ -86,10 +107,8 @@ def reference_coefficients(
         raise ConfigError(f"reference model task = {task!r}: must be 'position' or 'speed'")
     if form not in REFERENCE_FORMS:
         raise ConfigError(f"reference_form = {form!r}: must be one of {list(REFERENCE_FORMS)}")
-    for name, v in (("reference_time_scale", kappa), ("omega_nr", omega_nr), ("lambda_r", lambda_r),
-                    ("zeta_r", zeta_r)):
-        if not (isinstance(v, (int, float, np.floating)) and math.isfinite(v) and v > 0):
-            raise ConfigError(f"reference model {name} = {v!r}: must be a finite number > 0")
+    check_positive("reference model", reference_time_scale=kappa, omega_nr=omega_nr, lambda_r=lambda_r,
+                   zeta_r=zeta_r)
     wr = kappa * omega_nr
     lr = kappa * lambda_r
     zr = zeta_r

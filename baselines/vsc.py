@@ -36,7 +36,7 @@ from sc_gym.dynamics import SliderCrankModel
 from sc_gym.params import ConfigError
 
 from . import _fast as F
-from .reference import reference_coefficients
+from .reference import check_positive, reference_coefficients
 from .shaping import shaper
 from .stabilizer import equilibrium, linearized_model, paper_poles, parse_poles, stabilizer_gain
 
@@ -103,9 +103,7 @@ class VSC:
         current_limit: Optional[float] = None,
         description: str = "",
     ):
-        for gname, v in (("zeta", zeta), ("omega_n", omega_n), ("k", k), ("eps", eps)):
-            if not (isinstance(v, (int, float, np.floating)) and math.isfinite(v) and v > 0):
-                raise ConfigError(f"controller '{name}' gain {gname} = {v!r}: must be a finite number > 0")
+        check_positive(f"controller '{name}' gain", zeta=zeta, omega_n=omega_n, k=k, eps=eps)
         self.name = name
         self.task = task
         self.model = model

@@ -40,11 +40,9 @@ class TrackingReference:
         return x
 
     def derivative(self, tau, x, plant, u_applied) -> np.ndarray:
-        a = self.coef.a
         if self.task == "position":
-            return np.array([x[1], x[2], -a[2] * x[2] - a[1] * x[1] - a[0] * (x[0] - self.target),
-                             plant.q[0] - x[0]])
-        return np.array([x[1], -a[1] * x[1] - a[0] * (x[0] - self.target), plant.dq[0] - x[0], x[2]])
+            return np.array(self.coef.derivative(x, self.target) + [plant.q[0] - x[0]])
+        return np.array(self.coef.derivative(x, self.target) + [plant.dq[0] - x[0], x[2]])
 
     def current(self, tau, x, plant) -> float:  # a reference draws no current
         return 0.0
