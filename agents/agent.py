@@ -10,7 +10,7 @@ reward; ``predict`` takes the raw observation.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Optional
+from typing import Optional
 
 import gymnasium as gym
 import numpy as np

@@ -226,7 +226,7 @@ def on_grid(tau_src, w_src, tau):
 def validity_rows(extra):
     rows = []
     try:
-        import baselines  # noqa: F401
+        import baselines
         from sc_gym import paper
     except ImportError as exc:  # pragma: no cover
         print(f"validity: baselines / sc_gym.paper not importable ({exc}); figure runs skipped")
@@ -238,8 +238,6 @@ def validity_rows(extra):
                 res = ctx.simulate(run)
                 s = fidelity.validity_summary(res["traj"])
                 rows.append({"run": f"{fig} {run.key}", "what": run.label, **_v(s), "wall": res["wall"]})
-        import baselines
-
         m = sc_gym.SliderCrankModel(sc_gym.load_rig())
         for name in ("lab", "paper"):
             for task in ("position", "speed"):

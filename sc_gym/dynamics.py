@@ -31,7 +31,7 @@ The compiled kernels are pure functions of arrays (numba ``cache=True``); the
 from __future__ import annotations
 
 import math
-from typing import Optional, Sequence
+from typing import Optional
 
 import numpy as np
 from numba import njit
@@ -441,7 +441,6 @@ class SliderCrankModel:
         prm[AXIAL_] = 1.0 if rig.axial_stiffening else 0.0
         prm[KG_:] = _geometric_integrals(n, rig.rod_length).reshape(-1)
         self._prm = prm
-        k = self.n_q
         self._Mf = np.empty((n + 2, n + 2))
         self._Nf = np.empty(n + 2)
 

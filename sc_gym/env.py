@@ -335,7 +335,6 @@ class SliderCrankImpactEnv(gym.Env):
                        + self.w_u)
 
     def _success(self) -> bool:
-        k = self.plant_model.n_q
         if self.task == "position":
             return abs(self._y[0] - self.target) <= self._success_cfg["position_tol"]
         tail = np.asarray(self._dtheta_tail)

@@ -37,7 +37,7 @@ rigid-body axial force at each sample (``sc_gym.fidelity``).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Callable, List, NamedTuple, Optional, Sequence
 
 import numpy as np
@@ -466,7 +466,7 @@ class _ReferenceRun(_Run):
     def interval(self, t0, t1, y, xc, u):
         Y = np.concatenate([y, xc])
         tau = t0
-        ny, k = self.ny, self.k
+        ny = self.ny
         guard = 0
         while tau < t1:
             guard += 1

@@ -75,14 +75,12 @@ def full_equations(rig, q, qd):
     Jx[0] = -l * np.sin(phi)
     Jx[1] = -r * np.sin(th)
     M += mB * np.outer(Jx, Jx)
-    # velocity terms of T_B: d/dt(m_B Jx xdot) - dT_B/dQ = m_B Jx (dJx/dt . Qd) + ... ; with
-    # xdot = Jx.Qd and dJx/dt = [-l cos(phi) phid, -r cos(theta) thd]
-    xdot = Jx @ np.array(Qd, float)
+    # velocity terms of T_B = 1/2 m_B xdot^2 with xdot = Jx.Qd and dJx/dt = Jxd =
+    # [-l cos(phi) phid, -r cos(theta) thd]: d/dt(m_B xdot Jx) - dT_B/dQ = m_B Jx (Jx.Qdd + Jxd.Qd)
+    # + m_B xdot Jxd - m_B xdot Jxd; the Qdd part is in M, what is left is m_B Jx (Jxd.Qd)
     Jxd = np.zeros(m)
     Jxd[0] = -l * np.cos(phi) * phid
     Jxd[1] = -r * np.cos(th) * thd
-    # d/dt(dT/dQd) = m_B (Jx xddot + Jxd xdot); the xddot part is in M; the rest:
-    # m_B Jxd xdot + m_B Jx (Jxd . Qd)  minus dT_B/dQ = m_B xdot dxdot/dQ = m_B xdot Jxd
     N += mB * Jx * (Jxd @ np.array(Qd, float))
     # stiffness, damping, friction
     k = rig.modal_stiffness
