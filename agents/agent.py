@@ -68,7 +68,10 @@ class Agent:
 
     Attributes
     ----------
-    name, task : str
+    name : str
+        The agent's folder name (``<config name>_seed<N>`` for a training run, the shipped agent's
+        folder otherwise); the evaluation's ``agent:<name>``.
+    task : str
     config : dict
         The resolved training config (algo, env kwargs, wrapper, hyperparameters, seed).
     """
@@ -77,7 +80,8 @@ class Agent:
         self.model = model
         self.config = config
         self.path = Path(path)
-        self.name = config["name"]
+        # the folder's name: unique per run (runs/<name>_seed<N>) and per shipped agent
+        self.name = self.path.resolve().name
         self.task = config["task"]
 
     def make_env(self, **env_overrides) -> gym.Env:

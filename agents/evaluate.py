@@ -141,12 +141,16 @@ def _job(spec) -> list:
 # ---------------------------------------------------------------------------------------
 # the suite
 # ---------------------------------------------------------------------------------------
-def suite_jobs(tasks, impacts, n_seeds: int, agents: dict) -> list:
+def suite_jobs(tasks, impacts, n_seeds: int, agents: dict, controllers=None) -> list:
+    """Jobs of the suite; ``controllers`` limits the classical controllers (None: all of each task)."""
     import baselines
 
     jobs = []
     for task in tasks:
-        whos = baselines.names(task) + [f"agent:{p}" for p in agents.get(task, [])]
+        names = baselines.names(task)
+        if controllers is not None:
+            names = [c for c in names if c in controllers]
+        whos = names + [f"agent:{p}" for p in agents.get(task, [])]
         for impact in impacts:
             for randomized in (False, True):
                 seeds = list(range(EVAL_SEED0, EVAL_SEED0 + (n_seeds if randomized else 1)))
@@ -376,6 +380,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, default=None, help="randomized seeds per cell (default 10, quick 3)")
     ap.add_argument("--agents", nargs="*", default=None,
                     help="agent folders (runs/<name> or agents/pretrained/<name>); default the shipped agents")
+    ap.add_argument("--controllers", nargs="*", default=None,
+                    help="classical controllers to run (default: all of each task; none given: agents only)")
     ap.add_argument("--tasks", nargs="*", default=list(TASKS), choices=TASKS)
     ap.add_argument("--impacts", nargs="*", default=list(IMPACTS), choices=IMPACTS)
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
@@ -390,11 +396,21 @@ def main(argv=None) -> int:
     from .agent import load_config
 
     paths = [Path(p) for p in args.agents] if args.agents is not None else shipped_agents()
+    labels = [p.resolve().name for p in paths]
+    dup = sorted({n for n in labels if labels.count(n) > 1})
+    if dup:
+        ap.error(f"--agents: several folders share the name(s) {dup}; each agent is reported as agent:<folder name>")
     agents: dict = {}
     for p in paths:
         cfg = load_config(p / "config.yaml")
         agents.setdefault(cfg["task"], []).append(str(p))
-    jobs = suite_jobs(args.tasks, args.impacts, n_seeds, agents)
+    if args.controllers:
+        import baselines
+
+        unknown = sorted(set(args.controllers) - set(baselines.names()))
+        if unknown:
+            ap.error(f"--controllers: unknown {unknown}; known: {baselines.names()}")
+    jobs = suite_jobs(args.tasks, args.impacts, n_seeds, agents, args.controllers)
     t0 = time.perf_counter()
     rows = run_suite(jobs, workers=args.workers, executor=args.executor, progress=not args.no_progress)
     write_csv(rows, out / "metrics.csv")

@@ -46,7 +46,7 @@ def test_training_writes_model_config_logs_checkpoints(tiny_run):
 
 def test_loaded_agent_builds_its_env_and_predicts(tiny_run):
     agent = load_agent(tiny_run)
-    assert agent.task == "position" and agent.name == "tiny_sac"
+    assert agent.task == "position" and agent.name == "tiny_sac_seed3"
     env = agent.make_env(impact="gmb", randomize=False)
     assert isinstance(env, ResidualWrapper) and env.unwrapped.impact == "gmb"
     obs, _ = env.reset(seed=1_000_000)
@@ -58,6 +58,11 @@ def test_loaded_agent_builds_its_env_and_predicts(tiny_run):
 def test_train_rejects_mismatched_algo():
     with pytest.raises(SystemExit):
         train_main(["--algo", "td3", "--config", "configs/agents/sac_position.yaml", "--no-progress"])
+
+
+def test_agents_with_the_same_folder_name_are_refused(tiny_run, tmp_path):
+    with pytest.raises(SystemExit):
+        ev.main(["--agents", str(tiny_run), str(tiny_run), "--out", str(tmp_path), "--no-progress"])
 
 
 def test_load_agent_bad_folder(tmp_path):
@@ -101,7 +106,7 @@ def test_suite_runs_every_controller_and_the_agent(tiny_run, tmp_path):
     assert rc == 0
     rows = list(csv.DictReader(open(out / "metrics.csv")))
     whos = {r["controller"] for r in rows}
-    assert set(baselines.names("position")) | {"agent:tiny_sac"} == whos
+    assert set(baselines.names("position")) | {"agent:tiny_sac_seed3"} == whos
     for r in rows:
         assert int(r["seed"]) >= 1_000_000
         n = 1 if r["randomized"] == "0" else 2
