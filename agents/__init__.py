@@ -1,5 +1,15 @@
 """RL agents and the evaluation harness (layer 4: on the environment, controllers and physics).
 
-Training (``python -m agents.train``) and evaluation (``sc-gym evaluate``) land with their own
-issue; this package exists now so the layout of SPEC §1 is in place.
+* ``python -m agents.train --algo sac --config configs/agents/sac_position.yaml --seed 0``: training
+  (Stable-Baselines3, rl-zoo-style YAML configs).
+* ``agents.load_agent(path)``: a trained or shipped agent with ``make_env``, ``predict``, ``name``,
+  ``task``, ``config``.
+* ``sc-gym evaluate`` / ``python -m agents.evaluate``: every classical controller and every agent
+  over the suite, with statistics, tables and plots.
+
+Importing this package does not import torch; loading an agent does.
 """
+
+from .agent import Agent, load_agent, shipped_agents
+
+__all__ = ["Agent", "load_agent", "shipped_agents"]

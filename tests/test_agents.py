@@ -12,7 +12,8 @@ from scipy import stats
 import baselines
 import sc_gym
 from agents import evaluate as ev
-from agents.agent import load_agent, load_config, shipped_agents
+from agents import load_agent
+from agents.agent import load_config, make_env, shipped_agents
 from agents.train import main as train_main
 from sc_gym import ConfigError
 from sc_gym.wrappers import ResidualWrapper
@@ -53,6 +54,17 @@ def test_loaded_agent_builds_its_env_and_predicts(tiny_run):
     a = agent.predict(obs)
     assert env.action_space.contains(np.asarray(a, np.float32))
     assert np.array_equal(agent.predict(obs), a)  # deterministic
+
+
+@pytest.mark.parametrize("path", sorted(__import__("pathlib").Path("configs/agents").glob("*.yaml")))
+def test_every_shipped_config_builds_its_model(path, tmp_path):
+    from agents.train import build_model
+
+    cfg = load_config(path)
+    env = make_env(cfg, tau_end=1.0)
+    model = build_model(cfg, env, seed=0, tb_dir=tmp_path)
+    assert type(model).__name__.lower() == cfg["algo"] and env.unwrapped.task == cfg["task"]
+    env.close()
 
 
 def test_train_rejects_mismatched_algo():

@@ -1,0 +1,18 @@
+# Residual PPO on top of the speed VSC (agents.train --algo ppo).
+name: ppo_speed_residual
+algo: ppo
+task: speed
+env_kwargs: {task: speed, impact: cfm, scenario: lab, randomize: true}
+wrapper: {residual: true, base: default, scale: 2.0}
+total_timesteps: 100000
+policy: MlpPolicy
+hyperparameters:
+  learning_rate: 3.0e-4
+  n_steps: 2048
+  batch_size: 64
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  policy_kwargs: {net_arch: [64, 64]}
+eval: {freq: 20000, episodes: 2}
+checkpoint_freq: 20000

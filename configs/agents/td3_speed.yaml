@@ -1,0 +1,18 @@
+# Residual TD3 on top of the speed VSC (agents.train --algo td3).
+name: td3_speed_residual
+algo: td3
+task: speed
+env_kwargs: {task: speed, impact: cfm, scenario: lab, randomize: true}
+wrapper: {residual: true, base: default, scale: 2.0}
+total_timesteps: 30000
+policy: MlpPolicy
+hyperparameters:
+  learning_rate: 1.0e-3
+  buffer_size: 100000
+  batch_size: 256
+  learning_starts: 2000
+  gamma: 0.99
+  action_noise_std: 0.1     # Gaussian exploration noise (agents.train builds NormalActionNoise)
+  policy_kwargs: {net_arch: [64, 64]}
+eval: {freq: 10000, episodes: 2}
+checkpoint_freq: 10000
