@@ -28,6 +28,7 @@ import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 
@@ -225,10 +226,15 @@ def write_csv(rows, path: Path) -> None:
             w.writerow(r)
 
 
-def summarize(rows, n_seeds: int, validity_thresholds=(0.5, 0.05)) -> str:
+def summarize(rows, n_seeds: int, thresholds: Optional[dict] = None) -> str:
+    """The summary.md text: per-cell tables, paired agent comparisons, validity."""
     import baselines
     from scipy import stats
 
+    from sc_gym.fidelity import load_validity_thresholds
+
+    th = thresholds or load_validity_thresholds()
+    th_ax, th_G = th["axial_load_ratio"], th["deflection_ratio"]
     shown = ["cost", "rms_error", "final_error", "int_G2", "max_G", "residual_G", "rms_current", "peak_current",
              "success", "max_deflection_ratio", "max_axial_load_ratio"]
     label = dict(METRICS)
@@ -236,7 +242,7 @@ def summarize(rows, n_seeds: int, validity_thresholds=(0.5, 0.05)) -> str:
            f"Suite: lab scenario, impact none/gmb/cfm/cfm_emc × nominal (1 episode: the plant is deterministic) / "
            f"randomized (N = {n_seeds} seeds from {EVAL_SEED0}). Cells: mean ± 95 % CI (Student t). Episode cost = "
            "−return with the SPEC §7 defaults, the same for every controller and agent.", ""]
-    warn = []
+    validity: dict = {}
     for task in TASKS:
         trows = [r for r in rows if r["task"] == task]
         if not trows:
@@ -256,10 +262,8 @@ def summarize(rows, n_seeds: int, validity_thresholds=(0.5, 0.05)) -> str:
                     ax = np.array([r["max_axial_load_ratio"] for r in rs], float)
                     mx_ax = float(ax[np.isfinite(ax)].max()) if np.any(np.isfinite(ax)) else float("nan")
                     mx_G = max(r["max_deflection_ratio"] for r in rs)
-                    if (np.isfinite(mx_ax) and mx_ax > validity_thresholds[0]) or mx_G > validity_thresholds[1]:
-                        warn.append(f"- {task}/{impact}/{'rand' if randomized else 'nom'}/{who}: max N/P_cr = "
-                                    f"{mx_ax:.3g}, max ||G||/l = {mx_G:.3g} (beyond the validity thresholds "
-                                    f"{validity_thresholds[0]}, {validity_thresholds[1]}: outside the model's range)")
+                    past = (np.isfinite(mx_ax) and mx_ax > th_ax) or mx_G > th_G
+                    validity.setdefault((task, who), []).append((past, mx_ax, mx_G))
                 out.append("")
         # paired comparison of agents with the default controller on the randomized plants
         default = baselines.default_for(task)
@@ -286,8 +290,21 @@ def summarize(rows, n_seeds: int, validity_thresholds=(0.5, 0.05)) -> str:
                     out.append(f"| {a} | {impact} | {len(seeds)} | {_fmt(*mean_ci(a_c))} | {_fmt(*mean_ci(d_c))} | "
                                f"{_fmt(*mean_ci(diff))} | {np.mean(diff) / np.mean(d_c):+.1%} | {p:.3g} |")
             out.append("")
-    if warn:
-        out += ["## Validity warnings", ""] + warn + [""]
+    if validity:
+        out += ["## Validity of the runs (SPEC §11)", "",
+                f"Cells (impact × plant) in which a controller's episodes pass a validity threshold "
+                f"(largest compressive N/P_cr > {th_ax:g} or ||G||/l > {th_G:g}, configs/validity.yaml): "
+                "there the paper's rod model is outside its range and the numbers are the model's, not a "
+                "real rod's.", "",
+                "| task | controller | cells past a threshold | worst N/P_cr | worst ‖G‖/l |", "|---|---|---|---|---|"]
+        for (task, who), cells in validity.items():
+            n_past = sum(1 for c in cells if c[0])
+            axs = [c[1] for c in cells if np.isfinite(c[1])]
+            flag = " ⚠" if n_past else ""
+            out.append(f"| {task} | {who} | {n_past} of {len(cells)}{flag} | "
+                       f"{max(axs):.3g} | {max(c[2] for c in cells):.3g} |" if axs else
+                       f"| {task} | {who} | {n_past} of {len(cells)}{flag} | – | {max(c[2] for c in cells):.3g} |")
+        out.append("")
     return "\n".join(out)
 
 
