@@ -188,6 +188,7 @@ class SliderCrankImpactEnv(gym.Env):
         self._base = None
         self._renderer = None
         self._run = None
+        self._done = False
 
     # ----------------------------------------------------------------------------------
     @staticmethod
@@ -273,6 +274,7 @@ class SliderCrankImpactEnv(gym.Env):
         self._xc = self._states.initial_state(self._run.plant(0.0, y))
         self._n_events = 0
         self._dtheta_tail = []
+        self._done = False
         obs = self._observation()
         info = self._info(0.0, 0.0, [], None)
         if self.render_mode == "human":
@@ -282,6 +284,8 @@ class SliderCrankImpactEnv(gym.Env):
     def step(self, action):
         if self._run is None:
             raise RuntimeError("call reset() before step()")
+        if self._done:
+            raise RuntimeError("the episode has ended (terminated or truncated); call reset() before step()")
         a = np.asarray(action, dtype=np.float64).reshape(-1)
         if a.shape != (1,):
             raise ValueError(f"action = {action!r}: must hold one number (shape (1,))")
@@ -322,6 +326,7 @@ class SliderCrankImpactEnv(gym.Env):
             self._dtheta_tail.append(float(self._y[self.plant_model.n_q]))
         obs = self._observation()
         info = self._info(u, u_cmd, new_events, terms)
+        self._done = diverged or truncated
         if diverged or truncated:
             info["success"] = bool((not diverged) and self._success())
         if self.render_mode == "human":

@@ -140,6 +140,10 @@ def test_make_time_overrides_and_truncation():
     env = gym.make(sc_gym.ENV_ID, tau_end=10.0, control_dt=0.05)
     run = _rollout(env)
     assert len(run["rew"]) == 200 and run["trunc"]
+    with pytest.raises(RuntimeError, match="reset"):
+        env.unwrapped.step(np.zeros(1, np.float32))
+    env.reset(seed=0)
+    env.step(np.zeros(1, np.float32))  # usable again after reset
     assert run["info"][-1]["tau"] == 10.0
     assert env.unwrapped.task == "position"
     paper = gym.make(sc_gym.ENV_ID, task="speed", scenario="paper")
