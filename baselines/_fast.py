@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
-from sc_gym.dynamics import KT_, _reduced_terms, _solve_small
+from sc_gym.dynamics import KT_, _reduced, _solve_small
 
 # slots of the VSC parameter vector ``cp``
 (
@@ -41,18 +41,12 @@ def theta_terms(q, dq, nq, omega, prm, a, b, kmod, cmod):
     """``(bq, cn)`` with ``theta'' = bq U - cn`` for the nominal model without contact (tau units):
     ``bq = A1 Qhat / omega^2`` (rad/tau^2 per A) and ``cn = A1 Nhat / omega^2`` (rad/tau^2), with
     ``A1`` the first row of ``Mhat^-1`` and Nhat at ``qdot = omega dq``."""
-    n = nq - 1
     qn = np.empty(nq)
     qdn = np.empty(nq)
     for i in range(nq):
         qn[i] = q[i]
         qdn[i] = omega * dq[i]
-    Mf = np.empty((n + 2, n + 2))
-    Nf = np.empty(n + 2)
-    Mh = np.empty((nq, nq))
-    Nh = np.empty(nq)
-    JB = np.empty(nq)
-    _reduced_terms(qn, qdn, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB)
+    Mh, Nh, JB, _, _ = _reduced(qn, qdn, prm, a, b, kmod, cmod)
     x = np.zeros(nq)
     x[0] = 1.0
     _solve_small(Mh, x, nq)  # Mhat symmetric: x = A1^T
@@ -165,10 +159,5 @@ def rigid_inverse_dynamics(theta, dtheta, ddtheta, omega, prm, a, b, kmod, cmod)
     qd = np.empty(1)
     q[0] = theta
     qd[0] = omega * dtheta
-    Mf = np.empty((2, 2))
-    Nf = np.empty(2)
-    Mh = np.empty((1, 1))
-    Nh = np.empty(1)
-    JB = np.empty(1)
-    _reduced_terms(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB)
+    Mh, Nh, _, _, _ = _reduced(q, qd, prm, a, b, kmod, cmod)
     return (Mh[0, 0] * omega * omega * ddtheta + Nh[0]) / prm[KT_]

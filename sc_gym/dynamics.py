@@ -340,8 +340,11 @@ def _solve_accel_prescribed(q, qd, thdd, FBx, prm, Mh, Nh, JB, out):
 
 
 @njit(cache=True)
-def _accel(q, qd, U, FBx, prm, a, b, kmod, cmod, out):
-    """Accelerations qdd (SI) of eq. (17) at (q, qd) for current U (A) and x-force FBx (N)."""
+def _reduced(q, qd, prm, a, b, kmod, cmod):
+    """Allocating form of :func:`_reduced_terms`: ``(Mh, Nh, JB, x_B, xdot_B)`` at (q, qd), SI.
+
+    ``q``, ``qd`` may be shorter than the model's n+1 only where the caller designs on fewer
+    modes (the arrays a, b, kmod, cmod then have that many entries)."""
     n = a.shape[0]
     k = n + 1
     Mf = np.empty((n + 2, n + 2))
@@ -349,7 +352,14 @@ def _accel(q, qd, U, FBx, prm, a, b, kmod, cmod, out):
     Mh = np.empty((k, k))
     Nh = np.empty(k)
     JB = np.empty(k)
-    _reduced_terms(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB)
+    _, _, xB, xdB = _reduced_terms(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB)
+    return Mh, Nh, JB, xB, xdB
+
+
+@njit(cache=True)
+def _accel(q, qd, U, FBx, prm, a, b, kmod, cmod, out):
+    """Accelerations qdd (SI) of eq. (17) at (q, qd) for current U (A) and x-force FBx (N)."""
+    Mh, Nh, JB, _, _ = _reduced(q, qd, prm, a, b, kmod, cmod)
     _solve_accel(q, qd, U, FBx, prm, Mh, Nh, JB, out)
 
 
