@@ -36,7 +36,7 @@ import numpy as np
 from sc_gym.params import ConfigError
 
 from . import _fast as F
-from .reference import check_positive, reference_coefficients, saturated
+from .reference import ReferenceTracker, check_positive, saturated
 from .stabilizer import _jacobians, equilibrium
 from .vsc import rigid_model
 
@@ -85,7 +85,7 @@ def _lqr_gain(name, A, B, Q, R, where):
     return np.asarray(K, float).reshape(-1), E
 
 
-class LQR:
+class LQR(ReferenceTracker):
     """LQR tracking of the reference model (47); states ``[theta_rm, theta_rm', theta_rm'', z]``.
     Anti-windup: ``derivative`` freezes z while ``u_applied`` is at ``current_limit`` with the same
     sign as the integral's push -K_z e."""
@@ -102,12 +102,8 @@ class LQR:
                        dg_max=dg_max, z_max=z_max, u_max=u_max, grid_deg=grid_deg)
         if not (isinstance(design_damping, (int, float)) and 0 <= design_damping < 1):
             raise ConfigError(f"controller '{name}' design_damping = {design_damping!r}: must be in [0, 1)")
-        self.name = name
-        self.description = description
-        self.model = model
-        self.target = float(target)
-        self.current_limit = current_limit
-        self.reference = reference_coefficients("position", kappa, form, zeta_r, omega_nr, lambda_r)
+        super().__init__(name, model, target, "position", kappa, form, zeta_r, omega_nr, lambda_r, current_limit,
+                         description)
         n = model.n_modes
         k = model.n_q
         self._k = k

@@ -28,7 +28,7 @@ from sc_gym.dynamics import SliderCrankModel
 from sc_gym.params import ConfigError
 
 from . import _fast as F
-from .reference import check_positive, reference_coefficients, saturated
+from .reference import ReferenceTracker, check_positive, saturated
 
 __all__ = ["PID", "PISpeed", "mean_input_gain"]
 
@@ -62,7 +62,7 @@ def _design(name, bandwidth, zeta_c):
     check_positive(f"controller '{name}'", bandwidth=bandwidth, zeta=zeta_c)
 
 
-class PID:
+class PID(ReferenceTracker):
     """PID position tracking of the reference model (47); states ``[theta_rm, theta_rm',
     theta_rm'', z]``.  Anti-windup: ``derivative`` freezes z while ``u_applied`` is at
     ``current_limit`` with the same sign as ki e (integrating would push further into the limit)."""
@@ -75,12 +75,8 @@ class PID:
                  kp=None, ki=None, kd=None, zeta_r=0.707, omega_nr=2.828, lambda_r=2.0,
                  current_limit=None, description=""):
         _design(name, bandwidth, zeta)
-        self.name = name
-        self.description = description
-        self.model = model
-        self.target = float(target)
-        self.current_limit = current_limit
-        self.reference = reference_coefficients("position", kappa, form, zeta_r, omega_nr, lambda_r)
+        super().__init__(name, model, target, "position", kappa, form, zeta_r, omega_nr, lambda_r, current_limit,
+                         description)
         self.b = mean_input_gain(model)
         w = float(bandwidth)
         kp, ki, kd = _gain("kp", name, kp), _gain("ki", name, ki), _gain("kd", name, kd)
@@ -106,7 +102,7 @@ class PID:
         return f"<{self.name}: PID kp={self.kp:.4g} ki={self.ki:.4g} kd={self.kd:.4g}>"
 
 
-class PISpeed:
+class PISpeed(ReferenceTracker):
     """PI speed tracking of the reference model (46); states ``[omega_rm, omega_rm', z]``.
     Anti-windup: ``derivative`` freezes z while ``u_applied`` is at ``current_limit`` with the same
     sign as ki e_w."""
@@ -119,12 +115,8 @@ class PISpeed:
                  kp=None, ki=None, zeta_r=0.707, omega_nr=2.828, lambda_r=2.0, current_limit=None,
                  description=""):
         _design(name, bandwidth, zeta)
-        self.name = name
-        self.description = description
-        self.model = model
-        self.target = float(target)
-        self.current_limit = current_limit
-        self.reference = reference_coefficients("speed", kappa, form, zeta_r, omega_nr, lambda_r)
+        super().__init__(name, model, target, "speed", kappa, form, zeta_r, omega_nr, lambda_r, current_limit,
+                         description)
         self.b = mean_input_gain(model)
         w = float(bandwidth)
         kp, ki = _gain("kp", name, kp), _gain("ki", name, ki)

@@ -35,7 +35,8 @@ import numpy as np
 
 from sc_gym.params import REFERENCE_FORMS, ConfigError
 
-__all__ = ["ReferenceCoefficients", "reference_coefficients", "PAPER_REFERENCE", "check_positive", "saturated"]
+__all__ = ["ReferenceCoefficients", "reference_coefficients", "PAPER_REFERENCE", "check_positive", "saturated",
+           "ReferenceTracker"]
 
 #: the paper's reference-model parameters (zeta_r, omega_nr, lambda_r)
 PAPER_REFERENCE = {"zeta_r": 0.707, "omega_nr": 2.828, "lambda_r": 2.0}
@@ -118,3 +119,18 @@ def reference_coefficients(
         return ReferenceCoefficients(2, np.array([c1, c2]), form, float(kappa))
     c0 = wr * wr * lr
     return ReferenceCoefficients(3, np.array([c0, c1, c2]), form, float(kappa))
+
+
+class ReferenceTracker:
+    """What every reference-tracking controller holds: its registry name and description, the
+    nominal model, the target (theta* rad or theta'* rad/tau), the current limit it designs for (A)
+    and the coefficients of its reference model (46)/(47)."""
+
+    def __init__(self, name, model, target, task, kappa, form, zeta_r, omega_nr, lambda_r, current_limit,
+                 description):
+        self.name = name
+        self.description = description
+        self.model = model
+        self.target = float(target)
+        self.current_limit = current_limit
+        self.reference = reference_coefficients(task, kappa, form, zeta_r, omega_nr, lambda_r)
