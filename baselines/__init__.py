@@ -17,14 +17,13 @@ limit).  Default gains live in ``configs/controllers.yaml``; every gain is overr
 from __future__ import annotations
 
 import copy
-import math
 from functools import lru_cache
 from typing import Optional
 
 import yaml
 
 from sc_gym.dynamics import SliderCrankModel
-from sc_gym.params import ConfigError, Scenario, config_dir, load_scenario
+from sc_gym.params import ConfigError, Scenario, config_dir, load_scenario, positive_number
 
 from .lqr import LQR
 from .pid import PID, PISpeed
@@ -175,12 +174,7 @@ def make(name: str, model: SliderCrankModel, scenario=None, current_limit: Optio
     if current_limit is None:
         current_limit = scenario.resolved_current_limit(model.rig)
     if current_limit is not None:
-        try:
-            current_limit = float(current_limit)
-        except (TypeError, ValueError):
-            raise ConfigError(f"current_limit = {current_limit!r}: must be a number > 0 (A) or None") from None
-        if not (math.isfinite(current_limit) and current_limit > 0):
-            raise ConfigError(f"current_limit = {current_limit!r}: must be a finite number > 0 (A) or None")
+        current_limit = positive_number("current_limit", current_limit, "A; or None for no limit")
     p = default_gains(name)
     unknown = sorted(set(gains) - set(p))
     if unknown:

@@ -28,12 +28,11 @@ The reference models are states of the controllers (integrated with the plant by
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from sc_gym.params import REFERENCE_FORMS, ConfigError
+from sc_gym.params import REFERENCE_FORMS, ConfigError, positive_number
 
 __all__ = ["ReferenceCoefficients", "reference_coefficients", "PAPER_REFERENCE", "check_positive", "saturated",
            "ReferenceTracker"]
@@ -75,9 +74,9 @@ class ReferenceCoefficients:
 def check_positive(where: str, **values) -> None:
     """Raise ConfigError unless every value is a finite number > 0 (``where`` names the owner)."""
     for name, v in values.items():
-        if isinstance(v, bool) or not (isinstance(v, (int, float, np.floating, np.integer)) and math.isfinite(v)
-                                       and v > 0):
+        if not isinstance(v, (int, float, np.floating, np.integer)):  # no numeric strings for gains
             raise ConfigError(f"{where} {name} = {v!r}: must be a finite number > 0")
+        positive_number(f"{where} {name}", v)
 
 
 def saturated(u: float, limit) -> bool:

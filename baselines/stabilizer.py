@@ -31,19 +31,14 @@ from typing import Sequence, Tuple
 import numpy as np
 
 from sc_gym.dynamics import SliderCrankModel
-from sc_gym.params import ConfigError
+from sc_gym.params import ConfigError, positive_number
 
 __all__ = ["equilibrium", "linearized_model", "stabilizer_gain", "paper_poles", "parse_poles", "zero_dynamics"]
 
 
 def _check_gains(zeta, omega_n, k, eps):
     for name, v in (("zeta", zeta), ("omega_n", omega_n), ("k", k), ("eps", eps)):
-        try:
-            x = float(v)
-        except (TypeError, ValueError):
-            raise ConfigError(f"VSC gain {name} = {v!r}: must be a finite number > 0") from None
-        if not (math.isfinite(x) and x > 0):
-            raise ConfigError(f"VSC gain {name} = {v!r}: must be a finite number > 0")
+        positive_number(f"VSC gain {name}", v)
 
 
 def equilibrium(model: SliderCrankModel, theta_star: float) -> np.ndarray:

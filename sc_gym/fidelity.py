@@ -81,7 +81,7 @@ import numpy as np
 import yaml
 
 from .dynamics import SliderCrankModel, _axial_coeffs, _geometric_integrals
-from .params import ConfigError, config_dir
+from .params import ConfigError, config_dir, positive_number
 
 __all__ = [
     "DEFAULT_THRESHOLDS",
@@ -121,13 +121,7 @@ def load_validity_thresholds(path: Union[str, Path, None] = None) -> dict:
         raise ConfigError(f"validity thresholds {p}: unknown field(s) {unknown}; allowed {sorted(DEFAULT_THRESHOLDS)}")
     out = dict(DEFAULT_THRESHOLDS)
     for k, v in data.items():
-        try:
-            x = float(v)
-        except (TypeError, ValueError):
-            raise ConfigError(f"validity thresholds field '{k}' = {v!r}: must be a number > 0") from None
-        if not (math.isfinite(x) and x > 0):
-            raise ConfigError(f"validity thresholds field '{k}' = {v!r}: must be a finite number > 0")
-        out[k] = x
+        out[k] = positive_number(f"validity thresholds field '{k}'", v)
     return out
 
 

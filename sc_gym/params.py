@@ -24,6 +24,7 @@ __all__ = [
     "Rig",
     "Scenario",
     "config_dir",
+    "positive_number",
     "load_rig",
     "load_scenario",
     "scenario_names",
@@ -89,6 +90,17 @@ def _nonneg(where: str, name: str, value: Any, unit: str) -> float:
     if v < 0.0:
         raise _bad(where, name, value, f"must be >= 0 ({unit})")
     return v
+
+
+def positive_number(name: str, value: Any, unit: str = "") -> float:
+    """``value`` as a float, or ConfigError "<name> = <value>: must be a finite number > 0 (<unit>)"."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        x = float("nan")
+    if isinstance(value, bool) or not (math.isfinite(x) and x > 0):
+        raise ConfigError(f"{name} = {value!r}: must be a finite number > 0" + (f" ({unit})" if unit else ""))
+    return x
 
 
 def _choice(where: str, name: str, value: Any, allowed: tuple) -> str:

@@ -55,7 +55,7 @@ from .impact import (
     gmb_impulse,
     gmb_jump,
 )
-from .params import HOLDS, IMPACT_MODELS, INTEGRATORS, ConfigError, Scenario
+from .params import HOLDS, IMPACT_MODELS, INTEGRATORS, ConfigError, Scenario, positive_number
 
 __all__ = ["PlantState", "Trajectory", "simulate", "as_controller", "DEFAULT_SUBSTEP"]
 
@@ -195,14 +195,6 @@ def _finite_vec(v, name: str, n_q: int) -> np.ndarray:
     return out
 
 
-def _pos(name: str, v) -> float:
-    try:
-        x = float(v)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{name} = {v!r}: must be a number > 0") from None
-    if not (math.isfinite(x) and x > 0):
-        raise ConfigError(f"{name} = {v!r}: must be a finite number > 0")
-    return x
 
 
 def _resolve_controller(name: str, model, scenario, current_limit):
@@ -687,7 +679,7 @@ def simulate(
         if sc is None:
             raise ConfigError("tau_end is required (or pass scenario=)")
         tau_end = sc.tau_end
-    tau_end = _pos("tau_end", tau_end)
+    tau_end = positive_number("tau_end", tau_end)
     theta0_given = q0 is not None and np.size(q0) > 0
     dtheta0_given = dq0 is not None and np.size(dq0) > 0
     if q0 is None:
@@ -706,7 +698,7 @@ def simulate(
         raise ConfigError(f"integrator = {integrator!r}: must be one of {list(INTEGRATORS)}")
     if dt is None:
         dt = sc.control_dt if sc is not None else 0.02
-    dt = _pos("dt", dt)
+    dt = positive_number("dt", dt)
     if dt > tau_end:
         raise ConfigError(f"dt = {dt!r}: must be <= tau_end = {tau_end!r}")
     if hold is None:
@@ -727,7 +719,7 @@ def simulate(
     if current_limit is None and sc is not None:
         current_limit = sc.resolved_current_limit(model.rig)
     if current_limit is not None:
-        current_limit = _pos("current_limit", current_limit)
+        current_limit = positive_number("current_limit", current_limit)
     profile = None
     if theta_profile is not None:
         if controller is not None:
@@ -746,7 +738,7 @@ def simulate(
     ctrl = as_controller(controller)
     if substep is None:
         substep = DEFAULT_SUBSTEP
-    substep = _pos("substep", substep)
+    substep = positive_number("substep", substep)
     # --- impact set-up
     if impact != "none":
         if x_P0 is None or side is None:
