@@ -20,7 +20,8 @@ import sc_gym
 from sc_gym.params import ConfigError
 from sc_gym.wrappers import ResidualWrapper
 
-__all__ = ["Agent", "load_agent", "make_env", "load_config", "ALGOS", "PRETRAINED_DIR"]
+__all__ = ["Agent", "load_agent", "make_env", "make_vec_env", "load_config", "ALGOS", "PRETRAINED_DIR",
+           "VECTORIZATION_MODES"]
 
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
 
@@ -32,6 +33,7 @@ def _algos():
 
 
 ALGOS = ("sac", "td3", "ppo")
+VECTORIZATION_MODES = ("vector_entry_point", "sync", "async")
 
 
 def load_config(path) -> dict:
@@ -50,6 +52,12 @@ def load_config(path) -> dict:
         raise ConfigError(f"agent config {p}: algo = {cfg['algo']!r}: must be one of {list(ALGOS)}")
     if cfg["env_kwargs"].get("task", cfg["task"]) != cfg["task"]:
         raise ConfigError(f"agent config {p}: env_kwargs.task differs from task = {cfg['task']!r}")
+    n = cfg.get("n_envs", 1)
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ConfigError(f"agent config {p}: n_envs = {n!r}: must be an integer >= 1")
+    if cfg.get("vectorization_mode", VECTORIZATION_MODES[0]) not in VECTORIZATION_MODES:
+        raise ConfigError(f"agent config {p}: vectorization_mode = {cfg['vectorization_mode']!r}: must be one of "
+                          f"{list(VECTORIZATION_MODES)}")
     return cfg
 
 
@@ -61,6 +69,36 @@ def make_env(cfg: dict, **env_overrides) -> gym.Env:
     if w.get("residual", False):
         env = ResidualWrapper(env, base=w.get("base", "default"), scale=w.get("scale"))
     return env
+
+
+def make_vec_env(cfg: dict, num_envs: int, vectorization_mode: str = "vector_entry_point", **env_overrides):
+    """The Gymnasium vector env of a config (``gymnasium.make_vec``), with its wrapper.
+
+    ``vector_entry_point`` (the env's native batched face): the residual wrapper is
+    ``sc_gym.wrappers.ResidualVectorWrapper`` over the vector env.  ``sync`` / ``async``
+    (Gymnasium's vectorizers of single envs): every sub-env gets the single-env
+    ``ResidualWrapper``, exactly the env of :func:`make_env`.
+    """
+    if vectorization_mode not in VECTORIZATION_MODES:
+        raise ConfigError(f"vectorization_mode = {vectorization_mode!r}: must be one of {list(VECTORIZATION_MODES)}")
+    kwargs = {**cfg["env_kwargs"], "task": cfg["task"], **env_overrides}
+    w = cfg.get("wrapper") or {}
+    residual = bool(w.get("residual", False))
+    base, scale = w.get("base", "default"), w.get("scale")
+    if vectorization_mode == "vector_entry_point":
+        venv = gym.make_vec(sc_gym.ENV_ID, num_envs=num_envs, vectorization_mode=vectorization_mode, **kwargs)
+        if residual:
+            try:
+                from sc_gym.wrappers import ResidualVectorWrapper
+            except ImportError:
+                venv.close()
+                raise ConfigError("a residual config with vectorization_mode = vector_entry_point needs "
+                                  "sc_gym.wrappers.ResidualVectorWrapper; use vectorization_mode: sync") from None
+            venv = ResidualVectorWrapper(venv, base=base, scale=scale)
+        return venv
+    wrappers = [lambda e: ResidualWrapper(e, base=base, scale=scale)] if residual else None
+    return gym.make_vec(sc_gym.ENV_ID, num_envs=num_envs, vectorization_mode=vectorization_mode, wrappers=wrappers,
+                        **kwargs)
 
 
 class Agent:

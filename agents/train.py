@@ -3,6 +3,12 @@
     python -m agents.train --algo sac --config configs/agents/sac_position.yaml --seed 0
     python -m agents.train --algo sac --config configs/agents/sac_position.yaml --no-residual
 
+A config with ``n_envs: N > 1`` trains on N envs stepped together: ``gymnasium.make_vec`` with the
+config's ``vectorization_mode`` (default ``vector_entry_point``, the env's batched face; ``sync`` or
+``async`` for Gymnasium's vectorizers) behind ``agents.vec_env.Sb3VecEnv``; env i is seeded
+``seed + i``.  ``eval.freq`` and ``checkpoint_freq`` stay in env steps (all envs together).
+Validation runs on one env as with ``n_envs: 1``.
+
 Writes ``runs/<name>_seed<seed>/``: ``model.zip``, the resolved ``config.yaml`` (with seed, algo
 and the total steps), TensorBoard logs (``tb/``), checkpoints (``checkpoints/``) and validation
 results.  Training and validation use seeds below 1,000,000 (evaluation uses seeds from 1,000,000
@@ -19,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from .agent import ALGOS, _algos, load_config, make_env
+from .agent import ALGOS, VECTORIZATION_MODES, _algos, load_config, make_env, make_vec_env
 
 VALIDATION_SEED_OFFSET = 500_000  # validation seeds: 500,000 + ..., below the evaluation range
 
@@ -38,6 +44,28 @@ def build_model(cfg: dict, env, seed: int, tb_dir: Path):
                **hp)
 
 
+def make_training_env(cfg: dict, seed: int):
+    """The training env of a config: a Monitor-ed env, or for ``n_envs > 1`` a VecMonitor-ed
+    :class:`~agents.vec_env.Sb3VecEnv` over ``make_vec_env`` (env i seeded ``seed + i``)."""
+    from stable_baselines3.common.monitor import Monitor
+
+    n_envs = int(cfg.get("n_envs", 1))
+    if n_envs == 1:
+        env = Monitor(make_env(cfg))
+        env.reset(seed=seed)
+        env.action_space.seed(seed)
+        return env
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from .vec_env import Sb3VecEnv
+
+    mode = cfg.get("vectorization_mode", VECTORIZATION_MODES[0])
+    env = VecMonitor(Sb3VecEnv(make_vec_env(cfg, n_envs, mode)))
+    env.seed(seed)  # used at the first reset (model.learn)
+    env.action_space.seed(seed)
+    return env
+
+
 def train(cfg: dict, seed: int, out_root: Path = Path("runs"), progress: bool = True) -> Path:
     """Train one agent; returns its run folder."""
     import torch
@@ -45,23 +73,24 @@ def train(cfg: dict, seed: int, out_root: Path = Path("runs"), progress: bool = 
     from stable_baselines3.common.monitor import Monitor
 
     torch.set_num_threads(1)
-    if not 0 <= seed < VALIDATION_SEED_OFFSET:
-        raise ValueError(f"seed = {seed}: training seeds must be in [0, {VALIDATION_SEED_OFFSET})")
+    n_envs = int(cfg.get("n_envs", 1))
+    if not (0 <= seed and seed + n_envs <= VALIDATION_SEED_OFFSET):
+        raise ValueError(f"seed = {seed} with n_envs = {n_envs}: training seeds (seed .. seed + n_envs - 1) must be in "
+                         f"[0, {VALIDATION_SEED_OFFSET})")
     run = Path(out_root) / f"{cfg['name']}_seed{seed}"
     run.mkdir(parents=True, exist_ok=True)
     cfg = {**cfg, "seed": int(seed)}
     (run / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False), encoding="utf-8")
-    env = Monitor(make_env(cfg))
-    env.reset(seed=seed)
-    env.action_space.seed(seed)
+    env = make_training_env(cfg, seed)
     eval_env = Monitor(make_env(cfg))
     eval_env.reset(seed=VALIDATION_SEED_OFFSET + seed)
     model = build_model(cfg, env, seed, run / "tb")
     ev = cfg.get("eval") or {}
+    per_call = lambda steps: max(int(steps) // n_envs, 1)  # noqa: E731  callbacks count vector steps
     callbacks = [
-        CheckpointCallback(save_freq=int(cfg.get("checkpoint_freq", 10000)), save_path=str(run / "checkpoints"),
+        CheckpointCallback(save_freq=per_call(cfg.get("checkpoint_freq", 10000)), save_path=str(run / "checkpoints"),
                            name_prefix="model"),
-        EvalCallback(eval_env, eval_freq=int(ev.get("freq", 10000)), n_eval_episodes=int(ev.get("episodes", 2)),
+        EvalCallback(eval_env, eval_freq=per_call(ev.get("freq", 10000)), n_eval_episodes=int(ev.get("episodes", 2)),
                      log_path=str(run / "validation"), best_model_save_path=None, deterministic=True, verbose=0),
     ]
     model.learn(total_timesteps=int(cfg["total_timesteps"]), callback=callbacks, progress_bar=progress)

@@ -8,6 +8,7 @@ Public API::
     baselines.names(task=None)             # registered names
     M_bar, Q_bar = baselines.linearized_model(model, theta_star, zeta, omega_n, k, eps)
     L = baselines.stabilizer_gain(M_bar, Q_bar, poles)
+    law = baselines.compiled_law(ctrl)    # numba form (baselines.compiled), None for vsc_shaped / user code
 
 A controller has ``name``, ``task``, ``n_states``, ``state_names``, ``initial_state(plant)``,
 ``derivative(tau, xc, plant, u_applied)`` and ``current(tau, xc, plant)`` (amperes, before the
@@ -25,6 +26,7 @@ import yaml
 from sc_gym.dynamics import SliderCrankModel
 from sc_gym.params import ConfigError, Scenario, config_dir, load_scenario, positive_number
 
+from .compiled import CompiledLaw, compiled_law
 from .lqr import LQR
 from .pid import PID, PISpeed
 from .reference import reference_coefficients
@@ -50,6 +52,8 @@ __all__ = [
     "zvd",
     "shaper",
     "rigid_model",
+    "CompiledLaw",
+    "compiled_law",
 ]
 
 #: name -> (task, sections of controllers.yaml it reads, one-line description)

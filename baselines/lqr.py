@@ -36,6 +36,7 @@ import numpy as np
 from sc_gym.params import ConfigError
 
 from . import _fast as F
+from . import compiled as C
 from .reference import ReferenceTracker, check_positive, saturated
 from .stabilizer import _jacobians, equilibrium
 from .vsc import rigid_model
@@ -175,6 +176,25 @@ class LQR(ReferenceTracker):
         x[2 * k] = xc[3]
         u_ff = F.rigid_inverse_dynamics(xc[0], xc[1], xc[2], self._w, *self._rargs)
         return u_ff - float(self.gain(q[0]) @ x)
+
+    def compiled(self) -> C.CompiledLaw:
+        """The compiled law (:mod:`baselines.compiled`, ``LAW_LQR``): ``vec`` = g*, ``table`` the
+        periodic K(theta) table (scheduled) or the single row K(theta*)."""
+        cp = np.zeros(C.N_LQR)
+        cp[C.LQR_NQ] = self._k
+        cp[C.LQR_SCHEDULE] = 1.0 if self.schedule else 0.0
+        if self.schedule:
+            cp[C.LQR_DTH], cp[C.LQR_M] = self._dth, len(self._grid)
+            table = self._Ks
+        else:
+            cp[C.LQR_DTH], cp[C.LQR_M] = 2.0 * math.pi, 1.0
+            table = self.K[None, :]
+        cp[C.LQR_OMEGA] = self._w
+        cp[C.LQR_LIMIT] = C.limit_value(self.current_limit)
+        cp[C.LQR_TARGET] = self.target
+        cp[C.LQR_A0], cp[C.LQR_A1], cp[C.LQR_A2] = self.reference.a
+        return C.make_law(C.LAW_LQR, cp, self.g_star, table, self.model.kernel_args, self._rargs, self.n_states, 3,
+                          self.reference.a, self.target)
 
     def __repr__(self):
         return f"<{self.name}: LQR K(theta*)={np.array2string(self.K, precision=4)}>"

@@ -28,6 +28,7 @@ from sc_gym.dynamics import SliderCrankModel
 from sc_gym.params import ConfigError
 
 from . import _fast as F
+from . import compiled as C
 from .reference import ReferenceTracker, check_positive, saturated
 
 __all__ = ["PID", "PISpeed", "mean_input_gain"]
@@ -98,6 +99,17 @@ class PID(ReferenceTracker):
         de = xc[1] - plant.dq[0]
         return self.kp * e + self.ki * xc[3] + self.kd * de
 
+    def compiled(self) -> C.CompiledLaw:
+        """The compiled law (:mod:`baselines.compiled`, ``LAW_PID``)."""
+        cp = np.zeros(C.N_PID)
+        cp[C.PID_KP], cp[C.PID_KI], cp[C.PID_KD] = self.kp, self.ki, self.kd
+        cp[C.PID_LIMIT] = C.limit_value(self.current_limit)
+        cp[C.PID_TARGET] = self.target
+        cp[C.PID_A0], cp[C.PID_A1], cp[C.PID_A2] = self.reference.a
+        args = self.model.kernel_args
+        return C.make_law(C.LAW_PID, cp, np.zeros(1), np.zeros((1, 1)), args, args, self.n_states, 3,
+                          self.reference.a, self.target)
+
     def __repr__(self):
         return f"<{self.name}: PID kp={self.kp:.4g} ki={self.ki:.4g} kd={self.kd:.4g}>"
 
@@ -134,6 +146,17 @@ class PISpeed(ReferenceTracker):
 
     def current(self, tau, xc, plant):
         return self.kp * (xc[0] - plant.dq[0]) + self.ki * xc[2]
+
+    def compiled(self) -> C.CompiledLaw:
+        """The compiled law (:mod:`baselines.compiled`, ``LAW_PI_SPEED``)."""
+        cp = np.zeros(C.N_PI)
+        cp[C.PI_KP], cp[C.PI_KI] = self.kp, self.ki
+        cp[C.PI_LIMIT] = C.limit_value(self.current_limit)
+        cp[C.PI_TARGET] = self.target
+        cp[C.PI_A0], cp[C.PI_A1] = self.reference.a
+        args = self.model.kernel_args
+        return C.make_law(C.LAW_PI_SPEED, cp, np.zeros(1), np.zeros((1, 1)), args, args, self.n_states, 2,
+                          self.reference.a, self.target)
 
     def __repr__(self):
         return f"<{self.name}: PI kp={self.kp:.4g} ki={self.ki:.4g}>"

@@ -36,6 +36,7 @@ from sc_gym.dynamics import SliderCrankModel
 from sc_gym.params import ConfigError
 
 from . import _fast as F
+from .compiled import LAW_VSC, CompiledLaw, make_law
 from .reference import check_positive, reference_coefficients
 from .shaping import shaper
 from .stabilizer import equilibrium, linearized_model, paper_poles, parse_poles, stabilizer_gain
@@ -197,6 +198,14 @@ class VSC:
     def current(self, tau, xc, plant) -> float:
         p, a, b, km, cm = self._args
         return F.vsc_current(float(tau), xc, plant.q, plant.dq, self._cp, self.L, self.g_star, p, a, b, km, cm)
+
+    def compiled(self) -> Optional[CompiledLaw]:
+        """The compiled law (:mod:`baselines.compiled`): ``cp`` the ``_fast.CP_*`` vector,
+        ``vec`` = L then g*; None for a shaped command (no compiled form)."""
+        if self._cp[F.CP_SHAPED]:
+            return None
+        return make_law(LAW_VSC, self._cp, np.concatenate([self.L, self.g_star]), np.zeros((1, 1)), self._args,
+                        self._args, self.n_states, 3, self.reference.a, self.target)
 
     # diagnostics -----------------------------------------------------------------------
     def signals(self, tau, xc, plant):

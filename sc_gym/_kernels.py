@@ -51,6 +51,9 @@ N_CS = 8
 # event record columns
 EV_CODE, EV_TAU0, EV_TAU1, EV_IMP, EV_XID_IN, EV_XID_OUT, EV_K, EV_MU, EV_MI = range(9)
 N_EV = 9
+# slots of the per-interval counters ``counts``
+CT_REC, CT_TRACE, CT_EVENTS, CT_STATUS, CT_JUMPS = range(5)
+N_CT = 5
 # status codes
 OK, ERR_STAGE_BUFFER, ERR_TRACE_BUFFER, ERR_EVENT_BUFFER, ERR_ZENO, ERR_NONFINITE = range(6)
 
@@ -329,227 +332,304 @@ def _record_stages(stages, h, rec, nrec, cap):
 
 
 @njit(cache=True)
+def motor_substep(U, h_free, prm, max_ddtheta):
+    """Largest sub-step (tau) for which the motor's acceleration bound K_t |U| / J turns the crank by
+    at most ``max_ddtheta`` rad in one sub-step (``h_free`` when that bound allows it)."""
+    w = prm[OMEGA_]
+    acc_U = abs(U) * prm[KT_] / (prm[J_] * w * w)  # rad/tau^2, bound of the motor's acceleration
+    if 0.5 * acc_U * h_free * h_free <= max_ddtheta:
+        return h_free
+    return math.sqrt(2.0 * max_ddtheta / acc_U)
+
+
+@njit(cache=True)
+def _push_trace(trace, counts, tau, F):
+    """Append a (tau, F) contact sample; False (and the status set) when the buffer is full."""
+    nt = counts[CT_TRACE]
+    if nt >= trace.shape[0]:
+        counts[CT_STATUS] = ERR_TRACE_BUFFER
+        return False
+    trace[nt, 0] = tau
+    trace[nt, 1] = F
+    counts[CT_TRACE] = nt + 1
+    return True
+
+
+@njit(cache=True)
+def _gmb_jump(y, tau, xid, side, r_e, prm, Mh, JB, k, prescribed, events, ne):
+    """Apply the GMB impulse H = (1 + r_e) xid / (1/m_eff + 1/m_P) to y (tau units) and record it."""
+    w = prm[OMEGA_]
+    m_P = prm[MP_]
+    from_solve = JB.copy()
+    if not prescribed:
+        _solve_small(Mh.copy(), from_solve, k)  # Mhat^-1 J_B^T
+    else:
+        from_solve[:] = 0.0  # prescribed crank: no velocity jump, 1/m_eff = 0
+    jmj = 0.0
+    for i in range(k):
+        jmj += JB[i] * from_solve[i]
+    H = (1.0 + r_e) * xid / (jmj + 1.0 / m_P)
+    for i in range(k):
+        y[k + i] -= side * from_solve[i] * H / w
+    y[2 * k + 1] += side * H / (m_P * w)
+    y[2 * k + 2] += H
+    xdB2 = 0.0
+    for i in range(k):
+        xdB2 += JB[i] * w * y[k + i]
+    events[ne, EV_CODE] = 1.0
+    events[ne, EV_TAU0] = tau
+    events[ne, EV_TAU1] = tau
+    events[ne, EV_IMP] = H
+    events[ne, EV_XID_IN] = xid
+    events[ne, EV_XID_OUT] = side * (xdB2 - w * y[2 * k + 1])
+    events[ne, EV_K] = np.nan
+    events[ne, EV_MU] = np.nan
+    events[ne, EV_MI] = 1.0 / jmj if jmj != 0.0 else np.inf
+
+
+@njit(cache=True)
+def _cfm_start(y, tau, xid, xdB, qd, model, c_ratio, xi_m, m_B, prm, Mh, JB, k, prescribed, cs):
+    """Open a CFM contact in ``cs``: K from m* (m_i = m_B, or the EMC mass of eq. 19), mu from the
+    damping law, and the refined sub-step (64 per contact half-period)."""
+    w = prm[OMEGA_]
+    m_P = prm[MP_]
+    if model == 3:
+        two_T = 0.0
+        for i in range(k):
+            for j in range(k):
+                two_T += qd[i] * Mh[i, j] * qd[j]
+        m_i = two_T / (xdB * xdB)
+    else:
+        m_i = m_B
+    m_star = m_i * m_P / (m_i + m_P)
+    Kc = m_star * (xid / xi_m) ** 2
+    # the mechanism's own effective mass at B bounds the contact period too
+    if not prescribed:
+        sol = JB.copy()
+        _solve_small(Mh.copy(), sol, k)
+        jmj = 0.0
+        for i in range(k):
+            jmj += JB[i] * sol[i]
+        m_eff = 1.0 / jmj
+        m_eff_star = m_eff * m_P / (m_eff + m_P)
+    else:
+        m_eff_star = m_P  # prescribed crank: m_eff = infinity
+    m_min = min(m_star, m_eff_star)
+    half = math.pi * math.sqrt(m_min / Kc) * w
+    cs[CS_ACTIVE] = 1.0
+    cs[CS_K] = Kc
+    cs[CS_MU] = c_ratio * Kc / xid
+    cs[CS_MI] = m_i
+    cs[CS_TAU0] = tau
+    cs[CS_I0] = y[2 * k + 2]
+    cs[CS_XID_IN] = xid
+    cs[CS_H] = half / STEPS_PER_HALF_PERIOD
+
+
+@njit(cache=True)
+def _contact_onset(y, tau, h, U, model, side, r_e, c_ratio, xi_m, m_B, cs, prm, a, b, kmod, cmod,
+                   trace, events, counts, y1, ytmp, stg, prof):
+    """The gap opens into penetration inside the trial step of length h: locate the onset, step
+    there (``stg`` holds that step's stages), then apply the GMB jump or open the CFM contact.
+    Returns the accepted step length."""
+    n = a.shape[0]
+    k = n + 1
+    w = prm[OMEGA_]
+    hs = _locate(y, tau, h, U, side, False, 0.0, 0.0, prm, a, b, kmod, cmod, k, True, ytmp, stg, prof)
+    _step(y, tau, hs, U, side, False, 0.0, 0.0, prm, a, b, kmod, cmod, y1, stg, prof)
+    y[:] = y1
+    t = tau + hs
+    qd = np.empty(k)
+    for i in range(k):
+        qd[i] = w * y[k + i]
+    Mf = np.empty((n + 2, n + 2))
+    Nf = np.empty(n + 2)
+    Mh = np.empty((k, k))
+    Nh = np.empty(k)
+    JB = np.empty(k)
+    _reduced_terms(y[:k], qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB)
+    xdB = 0.0
+    for i in range(k):
+        xdB += JB[i] * qd[i]
+    xid = side * (xdB - w * y[2 * k + 1])
+    counts[CT_JUMPS] += 1
+    if counts[CT_JUMPS] > 10000:
+        counts[CT_STATUS] = ERR_ZENO
+        return hs
+    if xid <= 0.0:
+        return hs  # grazing touch with no closing speed: nothing to resolve
+    ne = counts[CT_EVENTS]
+    if ne >= events.shape[0]:
+        counts[CT_STATUS] = ERR_EVENT_BUFFER
+        return hs
+    if model == 1:
+        _gmb_jump(y, t, xid, side, r_e, prm, Mh, JB, k, prof is not None, events, ne)
+        counts[CT_EVENTS] = ne + 1
+    else:
+        _cfm_start(y, t, xid, xdB, qd, model, c_ratio, xi_m, m_B, prm, Mh, JB, k, prof is not None, cs)
+        _push_trace(trace, counts, t, 0.0)
+    return hs
+
+
+@njit(cache=True)
+def _contact_end(y, tau, h, U, model, side, cs, prm, a, b, kmod, cmod, trace, events, counts, y1, ytmp, stg,
+                 prof):
+    """The CFM contact ends inside the trial step of length h: locate the end, step there (``stg``
+    holds its stages), record the finished event.  Returns the accepted step length."""
+    k = a.shape[0] + 1
+    w = prm[OMEGA_]
+    K = cs[CS_K]
+    mu = cs[CS_MU]
+    hs = _locate(y, tau, h, U, side, True, K, mu, prm, a, b, kmod, cmod, k, False, ytmp, stg, prof)
+    _step(y, tau, hs, U, side, True, K, mu, prm, a, b, kmod, cmod, y1, stg, prof)
+    y[:] = y1
+    t = tau + hs
+    ne = counts[CT_EVENTS]
+    if ne >= events.shape[0]:
+        counts[CT_STATUS] = ERR_EVENT_BUFFER
+        return hs
+    _, _, _, xB, dxB = _kinematics(y[0], w * y[k], prm)
+    events[ne, EV_CODE] = float(model)
+    events[ne, EV_TAU0] = cs[CS_TAU0]
+    events[ne, EV_TAU1] = t
+    events[ne, EV_IMP] = y[2 * k + 2] - cs[CS_I0]
+    events[ne, EV_XID_IN] = cs[CS_XID_IN]
+    events[ne, EV_XID_OUT] = side * (dxB * w * y[k] - w * y[2 * k + 1])
+    events[ne, EV_K] = K
+    events[ne, EV_MU] = mu
+    events[ne, EV_MI] = cs[CS_MI]
+    counts[CT_EVENTS] = ne + 1
+    cs[CS_ACTIVE] = 0.0
+    _push_trace(trace, counts, t, 0.0)
+    return hs
+
+
+@njit(cache=True)
+def advance_step(y, tau, tau1, U, h_free, h_U, max_dtheta, model, side, r_e, c_ratio, xi_m, m_B, cs,
+                 prm, a, b, kmod, cmod, trace, events, counts, y1, ytmp, stg, prof=None):
+    """One accepted RK4 sub-step from tau toward tau1 with constant current U (zero-order hold).
+
+    The trial step is ``min(h_free, h_U, tau1 - tau)``, shortened for a fast crank (at most
+    ``max_dtheta`` rad per sub-step) and to the contact's refined sub-step while a CFM contact
+    lasts.  A contact onset inside it (:func:`_contact_onset`) or a contact end
+    (:func:`_contact_end`) shortens it to the located instant; otherwise the whole step is
+    accepted.  ``y`` and ``cs`` are advanced in place, ``stg`` holds the accepted step's four stage
+    states (column 0 the stage time: a caller integrating states of its own along the plant uses
+    them), ``trace``/``events`` receive contact samples and finished impacts, and
+    ``counts[CT_STATUS]`` an error code (``OK`` = 0).  Returns the accepted step length (tau).
+    """
+    k = a.shape[0] + 1
+    h = min(h_free, h_U, tau1 - tau)
+    spin = abs(y[k])
+    if spin * h > max_dtheta:
+        h = max_dtheta / spin
+    active = cs[CS_ACTIVE] != 0.0
+    if active:
+        h = min(h, cs[CS_H])
+    K = cs[CS_K]
+    mu = cs[CS_MU]
+    _step(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, y1, stg, prof)
+    if model != 0 and not active and gap(y1, side, prm, k) > 0.0:
+        return _contact_onset(y, tau, h, U, model, side, r_e, c_ratio, xi_m, m_B, cs, prm, a, b, kmod, cmod,
+                              trace, events, counts, y1, ytmp, stg, prof)
+    if active and gap(y1, side, prm, k) <= 0.0:
+        return _contact_end(y, tau, h, U, model, side, cs, prm, a, b, kmod, cmod, trace, events, counts, y1,
+                            ytmp, stg, prof)
+    y[:] = y1
+    if active:
+        if not _push_trace(trace, counts, tau + h, contact_force(y, side, K, mu, prm, k)):
+            return h
+    for i in range(y.shape[0]):
+        if not math.isfinite(y[i]):
+            counts[CT_STATUS] = ERR_NONFINITE
+            return h
+    return h
+
+
+@njit(cache=True)
 def advance(
     y, tau0, tau1, U, h_free, model, side, r_e, c_ratio, xi_m, m_B, cs,
     prm, a, b, kmod, cmod, record, rec, trace, events, counts, prof=None,
 ):
     """Integrate the plant from tau0 to tau1 with constant current U (zero-order hold).
 
-    ``counts = [n_rec, n_trace, n_events, status]`` is updated in place; ``rec`` receives the
-    stage states of every accepted step when ``record`` (for the controller's states),
-    ``trace`` the (tau, F) samples of CFM contacts and ``events`` finished impacts.
+    ``counts = [n_rec, n_trace, n_events, status, n_jumps]`` is updated in place; ``rec``
+    receives the stage states of every accepted step when ``record`` (for the controller's
+    states), ``trace`` the (tau, F) samples of CFM contacts and ``events`` finished impacts.
     With a profile table ``prof`` the crank follows it (U is then ignored); a GMB jump then
     leaves the crank's speed alone (the drive takes the impulse: m_B,eff = infinity) and
     g' (the g-rows carry no impulse), and gives P H = (1 + r_e) m_P xi_dot^-.
     """
-    n = a.shape[0]
-    k = n + 1
     ny = y.shape[0]
-    w = prm[OMEGA_]
-    m_P = prm[MP_]
     y1 = np.empty(ny)
     ytmp = np.empty(ny)
     stg = np.empty((4, ny + 1))
-    Mf = np.empty((n + 2, n + 2))
-    Nf = np.empty(n + 2)
-    Mh = np.empty((k, k))
-    Nh = np.empty(k)
-    JB = np.empty(k)
-    qd = np.empty(k)
+    h_U = motor_substep(U, h_free, prm, MAX_DDTHETA_PER_STEP)
     tau = tau0
-    n_jumps = 0
     span = tau1 - tau0
-    acc_U = abs(U) * prm[KT_] / (prm[J_] * w * w)  # rad/tau^2, bound of the motor's acceleration
-    h_U = h_free if 0.5 * acc_U * h_free * h_free <= MAX_DDTHETA_PER_STEP else math.sqrt(2.0 * MAX_DDTHETA_PER_STEP / acc_U)
     while tau1 - tau > 1e-12 * span:
-        h = min(h_free, h_U, tau1 - tau)
-        spin = abs(y[k])
-        if spin * h > MAX_DTHETA_PER_STEP:
-            h = MAX_DTHETA_PER_STEP / spin
-        active = cs[CS_ACTIVE] != 0.0
-        if active:
-            h = min(h, cs[CS_H])
-        K = cs[CS_K]
-        mu = cs[CS_MU]
-        _step(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, y1, stg, prof)
-        if model != 0 and not active:
-            g1 = gap(y1, side, prm, k)
-            if g1 > 0.0:
-                # contact onset inside this step: locate it, step there, act
-                hs = _locate(y, tau, h, U, side, False, 0.0, 0.0, prm, a, b, kmod, cmod, k, True, ytmp, stg, prof)
-                _step(y, tau, hs, U, side, False, 0.0, 0.0, prm, a, b, kmod, cmod, y1, stg, prof)
-                if record:
-                    r = _record_stages(stg, hs, rec, counts[0], rec.shape[0])
-                    if r < 0:
-                        counts[3] = ERR_STAGE_BUFFER
-                        return
-                    counts[0] = r
-                y[:] = y1
-                tau = tau + hs
-                for i in range(k):
-                    qd[i] = w * y[k + i]
-                _reduced_terms(y[:k], qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB)
-                xdB = 0.0
-                for i in range(k):
-                    xdB += JB[i] * qd[i]
-                vP = w * y[2 * k + 1]
-                xid = side * (xdB - vP)
-                n_jumps += 1
-                if n_jumps > 10000:
-                    counts[3] = ERR_ZENO
-                    return
-                if xid <= 0.0:
-                    # grazing touch with no closing speed: nothing to resolve
-                    continue
-                ne = counts[2]
-                if ne >= events.shape[0]:
-                    counts[3] = ERR_EVENT_BUFFER
-                    return
-                if model == 1:
-                    # GMB jump: H = (1 + r_e) xid / (1/m_eff + 1/m_P)
-                    from_solve = JB.copy()
-                    if prof is None:
-                        _solve_small(Mh.copy(), from_solve, k)  # Mhat^-1 J_B^T
-                    else:
-                        from_solve[:] = 0.0  # prescribed crank: no velocity jump, 1/m_eff = 0
-                    jmj = 0.0
-                    for i in range(k):
-                        jmj += JB[i] * from_solve[i]
-                    H = (1.0 + r_e) * xid / (jmj + 1.0 / m_P)
-                    for i in range(k):
-                        y[k + i] -= side * from_solve[i] * H / w
-                    y[2 * k + 1] += side * H / (m_P * w)
-                    y[2 * k + 2] += H
-                    xdB2 = 0.0
-                    for i in range(k):
-                        xdB2 += JB[i] * w * y[k + i]
-                    events[ne, EV_CODE] = 1.0
-                    events[ne, EV_TAU0] = tau
-                    events[ne, EV_TAU1] = tau
-                    events[ne, EV_IMP] = H
-                    events[ne, EV_XID_IN] = xid
-                    events[ne, EV_XID_OUT] = side * (xdB2 - w * y[2 * k + 1])
-                    events[ne, EV_K] = np.nan
-                    events[ne, EV_MU] = np.nan
-                    events[ne, EV_MI] = 1.0 / jmj if jmj != 0.0 else np.inf
-                    counts[2] = ne + 1
-                else:
-                    if model == 3:
-                        two_T = 0.0
-                        for i in range(k):
-                            for j in range(k):
-                                two_T += qd[i] * Mh[i, j] * qd[j]
-                        m_i = two_T / (xdB * xdB)
-                    else:
-                        m_i = m_B
-                    m_star = m_i * m_P / (m_i + m_P)
-                    Kc = m_star * (xid / xi_m) ** 2
-                    # the mechanism's own effective mass at B bounds the contact period too
-                    if prof is None:
-                        sol = JB.copy()
-                        _solve_small(Mh.copy(), sol, k)
-                        jmj = 0.0
-                        for i in range(k):
-                            jmj += JB[i] * sol[i]
-                        m_eff = 1.0 / jmj
-                        m_eff_star = m_eff * m_P / (m_eff + m_P)
-                    else:
-                        m_eff_star = m_P  # prescribed crank: m_eff = infinity
-                    m_min = min(m_star, m_eff_star)
-                    half = math.pi * math.sqrt(m_min / Kc) * w
-                    cs[CS_ACTIVE] = 1.0
-                    cs[CS_K] = Kc
-                    cs[CS_MU] = c_ratio * Kc / xid
-                    cs[CS_MI] = m_i
-                    cs[CS_TAU0] = tau
-                    cs[CS_I0] = y[2 * k + 2]
-                    cs[CS_XID_IN] = xid
-                    cs[CS_H] = half / STEPS_PER_HALF_PERIOD
-                    nt = counts[1]
-                    if nt >= trace.shape[0]:
-                        counts[3] = ERR_TRACE_BUFFER
-                        return
-                    trace[nt, 0] = tau
-                    trace[nt, 1] = 0.0
-                    counts[1] = nt + 1
-                continue
-        if active:
-            g1 = gap(y1, side, prm, k)
-            if g1 <= 0.0:
-                # contact ends inside this step
-                hs = _locate(y, tau, h, U, side, True, K, mu, prm, a, b, kmod, cmod, k, False, ytmp, stg, prof)
-                _step(y, tau, hs, U, side, True, K, mu, prm, a, b, kmod, cmod, y1, stg, prof)
-                if record:
-                    r = _record_stages(stg, hs, rec, counts[0], rec.shape[0])
-                    if r < 0:
-                        counts[3] = ERR_STAGE_BUFFER
-                        return
-                    counts[0] = r
-                y[:] = y1
-                tau = tau + hs
-                ne = counts[2]
-                if ne >= events.shape[0]:
-                    counts[3] = ERR_EVENT_BUFFER
-                    return
-                _, _, _, xB, dxB = _kinematics(y[0], w * y[k], prm)
-                events[ne, EV_CODE] = float(model)
-                events[ne, EV_TAU0] = cs[CS_TAU0]
-                events[ne, EV_TAU1] = tau
-                events[ne, EV_IMP] = y[2 * k + 2] - cs[CS_I0]
-                events[ne, EV_XID_IN] = cs[CS_XID_IN]
-                events[ne, EV_XID_OUT] = side * (dxB * w * y[k] - w * y[2 * k + 1])
-                events[ne, EV_K] = K
-                events[ne, EV_MU] = mu
-                events[ne, EV_MI] = cs[CS_MI]
-                counts[2] = ne + 1
-                cs[CS_ACTIVE] = 0.0
-                nt = counts[1]
-                if nt >= trace.shape[0]:
-                    counts[3] = ERR_TRACE_BUFFER
-                    return
-                trace[nt, 0] = tau
-                trace[nt, 1] = 0.0
-                counts[1] = nt + 1
-                continue
-        # accept the full step
+        hs = advance_step(y, tau, tau1, U, h_free, h_U, MAX_DTHETA_PER_STEP, model, side, r_e, c_ratio, xi_m,
+                          m_B, cs, prm, a, b, kmod, cmod, trace, events, counts, y1, ytmp, stg, prof)
         if record:
-            r = _record_stages(stg, h, rec, counts[0], rec.shape[0])
+            r = _record_stages(stg, hs, rec, counts[CT_REC], rec.shape[0])
             if r < 0:
-                counts[3] = ERR_STAGE_BUFFER
+                counts[CT_STATUS] = ERR_STAGE_BUFFER
                 return
-            counts[0] = r
-        y[:] = y1
-        tau = tau + h
-        if active:
-            nt = counts[1]
-            if nt >= trace.shape[0]:
-                counts[3] = ERR_TRACE_BUFFER
-                return
-            trace[nt, 0] = tau
-            trace[nt, 1] = contact_force(y, side, K, mu, prm, k)
-            counts[1] = nt + 1
-        for i in range(ny):
-            if not math.isfinite(y[i]):
-                counts[3] = ERR_NONFINITE
-                return
+            counts[CT_REC] = r
+        if counts[CT_STATUS] != OK:
+            return
+        tau = tau + hs
+
+
+@njit(cache=True)
+def _axial_figures(q, qd, U, FBx, thdd_given, prescribed, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB, qdd):
+    """(largest compressive axial force / P_cr, current the motor supplies) at one state (SI qd).
+
+    The axial force is N(x) = N_0 + N_1 theta_tt of the rigid-body kinematics (SI,
+    ``dynamics._axial_coeffs``) with theta_tt from the acceleration solve (current ``U``, x-force
+    ``FBx`` on B) or, for a prescribed crank, ``thdd_given`` (then the current is the one it takes;
+    else U); N is concave in x, so its minimum over the rod is at an end.
+    """
+    l = prm[L_]
+    Pcr = math.pi * math.pi * prm[EI_] / (l * l)
+    _reduced_terms(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB)
+    u = U
+    if prescribed:
+        thdd = thdd_given
+        u = _solve_accel_prescribed(q, qd, thdd, FBx, prm, Mh, Nh, JB, qdd)
+    else:
+        _solve_accel(q, qd, U, FBx, prm, Mh, Nh, JB, qdd)
+        thdd = qdd[0]
+    c0, c1, c2, d0, d1 = _axial_coeffs(q[0], qd[0], FBx, prm)
+    N0 = c0 + d0 * thdd
+    Nl = c0 + c1 * l + c2 * l * l + (d0 + d1 * l) * thdd
+    Nmin = N0 if N0 < Nl else Nl
+    return (-Nmin / Pcr if Nmin < 0.0 else 0.0), u
+
+
+@njit(cache=True)
+def axial_ratio(y, U, F, side, prm, a, b, kmod, cmod):
+    """Largest compressive axial force over P_cr at the tau-unit state y with current U (A) and
+    contact force F (N) (the validity figure of SPEC §11)."""
+    n = a.shape[0]
+    k = n + 1
+    w = prm[OMEGA_]
+    qd = np.empty(k)
+    for i in range(k):
+        qd[i] = w * y[k + i]
+    ratio, _ = _axial_figures(y[:k], qd, U, -side * F, 0.0, False, prm, a, b, kmod, cmod, np.empty((n + 2, n + 2)),
+                              np.empty(n + 2), np.empty((k, k)), np.empty(k), np.empty(k), np.empty(k))
+    return ratio
 
 
 @njit(cache=True)
 def sample_figures(Y, U, F, thpp, prescribed, side, prm, a, b, kmod, cmod, u_req, ratio):
     """Per grid sample: the largest compressive axial force over P_cr (into ``ratio``) and, for a
     prescribed crank (``prescribed``; theta'' per sample in ``thpp``, tau units), the current the
-    motor must supply (into ``u_req``).
-
-    The axial force is N(x) = N_0 + N_1 theta_tt of the rigid-body kinematics (SI,
-    ``dynamics._axial_coeffs``) with theta_tt from the acceleration solve at the sample (current
-    ``U[i]``, contact force ``F[i]``) or from the profile; N is concave in x, so its minimum over
-    the rod is at an end.
-    """
+    motor must supply (into ``u_req``); see :func:`_axial_figures`."""
     n = a.shape[0]
     k = n + 1
     w = prm[OMEGA_]
-    l = prm[L_]
-    Pcr = math.pi * math.pi * prm[EI_] / (l * l)
     Mf = np.empty((n + 2, n + 2))
     Nf = np.empty(n + 2)
     Mh = np.empty((k, k))
@@ -561,16 +641,7 @@ def sample_figures(Y, U, F, thpp, prescribed, side, prm, a, b, kmod, cmod, u_req
         q = Y[s, :k]
         for i in range(k):
             qd[i] = w * Y[s, k + i]
-        _reduced_terms(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB)
-        FBx = -side * F[s]
+        ratio[s], u = _axial_figures(q, qd, U[s], -side * F[s], thpp[s] * w * w, prescribed, prm, a, b, kmod, cmod,
+                                     Mf, Nf, Mh, Nh, JB, qdd)
         if prescribed:
-            thdd = thpp[s] * w * w
-            u_req[s] = _solve_accel_prescribed(q, qd, thdd, FBx, prm, Mh, Nh, JB, qdd)
-        else:
-            _solve_accel(q, qd, U[s], FBx, prm, Mh, Nh, JB, qdd)
-            thdd = qdd[0]
-        c0, c1, c2, d0, d1 = _axial_coeffs(q[0], qd[0], FBx, prm)
-        N0 = c0 + d0 * thdd
-        Nl = c0 + c1 * l + c2 * l * l + (d0 + d1 * l) * thdd
-        Nmin = N0 if N0 < Nl else Nl
-        ratio[s] = -Nmin / Pcr if Nmin < 0.0 else 0.0
+            u_req[s] = u

@@ -83,23 +83,24 @@ import yaml
 from gymnasium import spaces
 
 from . import _kernels as kern
+from . import observation as obsm
+from . import reward as rwm
+from . import termination as tmm
+from .core import IN_CONTACT, IN_E, IN_G, IN_RATIO, IN_REF, IN_SUCCESS, IN_TAU, IN_U, IN_UBASE, IN_UCMD, IN_URES
+from .core import CoreSpec, EnvCore
 from .dynamics import SliderCrankModel
-from .params import IMPACT_MODELS, ConfigError, Rig, Scenario, config_dir, load_rig, load_scenario
-from .simulate import DEFAULT_SUBSTEP, PlantState, _apply_limit, _grid, _RK4Run
-from .tracking import CompositeStates, TrackingReference
+from .impact import MODEL_CODES
+from .params import IMPACT_MODELS, ConfigError, Rig, Scenario, config_dir, load_rig, load_scenario, positive_number
+from .randomization import DEFAULT_RANDOMIZE_RANGES, draw_plant, resolve_ranges
+from .simulate import DEFAULT_SUBSTEP, PlantState, controller_rk4, grid_of, impact_events
+from .tracking import TrackingReference
 
-__all__ = ["SliderCrankImpactEnv", "DEFAULT_RANDOMIZE_RANGES", "env_config"]
+__all__ = ["SliderCrankImpactEnv", "DEFAULT_RANDOMIZE_RANGES", "env_config", "make_spec", "EnvSpec"]
 
-#: SPEC §7 defaults: relative (+-) spreads, or absolute [lo, hi] ranges
-DEFAULT_RANDOMIZE_RANGES = {
-    "slider_mass": 0.20,
-    "free_slider_mass": 0.20,
-    "crank_inertia": 0.20,
-    "EI": 0.10,
-    "restitution": [0.4, 0.8],
-    "x_P0": 0.01,
-    "theta0": 0.05,
-}
+#: the env's RK4 sub-step settings (tau; rad per sub-step): see the README's "Speed" section
+ENV_SUBSTEP = DEFAULT_SUBSTEP
+ENV_MAX_DTHETA = kern.MAX_DTHETA_PER_STEP
+ENV_MAX_DDTHETA = kern.MAX_DDTHETA_PER_STEP
 
 
 def env_config() -> dict:
@@ -108,20 +109,11 @@ def env_config() -> dict:
         return yaml.safe_load(fh)
 
 
-class SliderCrankImpactEnv(gym.Env):
-    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
+class EnvSpec:
+    """The env's arguments, validated and resolved (shared by the single and the vector face)."""
 
-    def __init__(
-        self,
-        task: str = "position",
-        impact: str = "cfm",
-        scenario: Any = "lab",
-        rig: Any = None,
-        control_dt: Optional[float] = None,
-        tau_end: Optional[float] = None,
-        randomize: Any = False,
-        render_mode: Optional[str] = None,
-    ):
+    def __init__(self, task="position", impact="cfm", scenario="lab", rig=None, control_dt=None, tau_end=None,
+                 randomize=False, substep=None):
         if task not in ("position", "speed"):
             raise ConfigError(f"task = {task!r}: must be 'position' or 'speed'")
         if impact not in IMPACT_MODELS:
@@ -140,22 +132,14 @@ class SliderCrankImpactEnv(gym.Env):
             rig = load_rig(overrides=rig)
         elif not isinstance(rig, Rig):
             raise ConfigError(f"rig = {rig!r}: must be a Rig, a dict of rig overrides or None")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ConfigError(f"render_mode = {render_mode!r}: must be one of {self.metadata['render_modes']} or None")
-        self.task = task
-        self.impact = impact
-        self.scenario = sc
-        self.rig = rig
+        self.task, self.impact, self.scenario, self.rig = task, impact, sc, rig
         self.model = SliderCrankModel(rig)  # the nominal model (controllers, scales)
-        self.render_mode = render_mode
-        self.control_dt = float(sc.control_dt if control_dt is None else control_dt)
-        self.tau_end = float(sc.tau_end if tau_end is None else tau_end)
-        for name, v in (("control_dt", self.control_dt), ("tau_end", self.tau_end)):
-            if not (math.isfinite(v) and v > 0):
-                raise ConfigError(f"{name} = {v!r}: must be a finite number > 0 (tau)")
+        self.control_dt = positive_number("control_dt", sc.control_dt if control_dt is None else control_dt, "tau")
+        self.tau_end = positive_number("tau_end", sc.tau_end if tau_end is None else tau_end, "tau")
         if self.control_dt > self.tau_end:
             raise ConfigError(f"control_dt = {self.control_dt!r}: must be <= tau_end = {self.tau_end!r}")
-        self.grid = _grid(self.tau_end, self.control_dt)
+        self.substep = positive_number("substep", ENV_SUBSTEP if substep is None else substep, "tau")
+        self.grid = grid_of(self.tau_end, self.control_dt)
         self.n_steps = len(self.grid) - 1
         limit = sc.resolved_current_limit(rig)
         if limit is None:
@@ -166,227 +150,268 @@ class SliderCrankImpactEnv(gym.Env):
             raise ConfigError(f"impact = {impact!r} needs x_P0 and side in scenario '{sc.name}'")
         self.side = int(sc.side) if sc.side is not None else 1
         self.target = float(sc.theta_star if task == "position" else sc.dtheta_star)
-        self.randomize_ranges = self._ranges(randomize, sc)
+        self.randomize_ranges = resolve_ranges(randomize, sc)
+        self.tracker = TrackingReference(task, self.target, sc.reference_time_scale, sc.reference_form)
         cfg = env_config()
-        self._scales = cfg["observation_scales"]
-        rw = cfg["reward"]
+        self.config = cfg
+        self.g_max = float(cfg["divergence"]["g_max_over_l"]) * rig.rod_length
+        self.e_max = float(cfg["divergence"]["e_max"])
+        self.observation_names = obsm.observation_names(task, rig.n_modes)
+
+    def core_spec(self) -> CoreSpec:
+        cfg = self.config
+        return CoreSpec(
+            task=self.task, model=self.model, grid=self.grid, current_limit=self.current_limit, side=self.side,
+            target=self.target, reference_a=self.tracker.coef.a,
+            reward=rwm.reward_params(cfg["reward"], self.e_max, self.g_max, self.current_limit),
+            termination=tmm.termination_params(cfg["divergence"], cfg["success"], self.rig.rod_length),
+            observation=obsm.observation_params(cfg["observation_scales"]),
+            substep=self.substep, max_dtheta=ENV_MAX_DTHETA, max_ddtheta=ENV_MAX_DDTHETA)
+
+    def episode_start(self, rng):
+        """(plant model, y0, xr0) of one episode from the RNG (randomized plant or the nominal one)."""
+        rig, theta0, x_P0 = draw_plant(rng, self.randomize_ranges, self.rig, self.scenario)
+        plant = self.model if rig is self.rig else SliderCrankModel(rig, omega_ref=self.model.omega_ref)
+        k = plant.n_q
+        y = np.zeros(2 * k + 3)
+        y[0] = theta0
+        y[k] = self.scenario.dtheta0
+        y[2 * k] = x_P0 if x_P0 is not None else 0.0
+        if self.impact != "none":
+            xi0 = self.side * (plant.x_B(y[:k]) - y[2 * k])
+            if xi0 > 0:
+                raise ConfigError(f"reset: x_P0 = {y[2 * k]!r} m starts P inside B (penetration {xi0:.3g} m)")
+        plant_state = PlantState(0.0, y[:k].copy(), y[k:2 * k].copy(), float(y[2 * k]), float(y[2 * k + 1]))
+        return plant, y, self.tracker.initial_state(plant_state), plant_state
+
+
+def make_spec(**kwargs) -> EnvSpec:
+    """An :class:`EnvSpec` from the env's keyword arguments."""
+    return EnvSpec(**kwargs)
+
+
+def residual_base(core_env, base):
+    """The controller object for a residual wrapper's ``base`` ("default", a name, or an object)."""
+    import baselines
+
+    if isinstance(base, str):
+        name = baselines.default_for(core_env.task) if base == "default" else base
+        base = baselines.make(name, core_env.model, scenario=core_env.scenario, current_limit=core_env.current_limit)
+    if getattr(base, "task", core_env.task) not in (None, core_env.task):
+        raise ConfigError(f"base controller '{base.name}' is for the {base.task} task; the env's task is {core_env.task}")
+    return base
+
+
+def residual_scale(scale, current_limit: float) -> float:
+    """The residual's amperes per unit action (default 10 % of the limit)."""
+    return positive_number("scale", 0.1 * current_limit if scale is None else scale, "A per unit action")
+
+
+class SliderCrankImpactEnv(gym.Env):
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
+
+    def __init__(
+        self,
+        task: str = "position",
+        impact: str = "cfm",
+        scenario: Any = "lab",
+        rig: Any = None,
+        control_dt: Optional[float] = None,
+        tau_end: Optional[float] = None,
+        randomize: Any = False,
+        render_mode: Optional[str] = None,
+        substep: Optional[float] = None,
+    ):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ConfigError(f"render_mode = {render_mode!r}: must be one of {self.metadata['render_modes']} or None")
+        spec = EnvSpec(task, impact, scenario, rig, control_dt, tau_end, randomize, substep)
+        self.spec_ = spec
+        self.task, self.impact, self.scenario, self.rig, self.model = spec.task, spec.impact, spec.scenario, spec.rig, spec.model
+        self.render_mode = render_mode
+        self.control_dt, self.tau_end, self.grid, self.n_steps = spec.control_dt, spec.tau_end, spec.grid, spec.n_steps
+        self.current_limit, self.side, self.target = spec.current_limit, spec.side, spec.target
+        self.randomize_ranges = spec.randomize_ranges
+        rw = spec.config["reward"]
         self.e_scale, self.G_scale = float(rw["e_scale"]), float(rw["G_scale"])
         self.w_e, self.w_G, self.w_u = float(rw["w_e"]), float(rw["w_G"]), float(rw["w_u"])
-        dv = cfg["divergence"]
-        self.g_max = float(dv["g_max_over_l"]) * rig.rod_length
-        self.e_max = float(dv["e_max"])
-        self._success_cfg = cfg["success"]
-        n = rig.n_modes
-        names = ["sin_theta", "cos_theta", "tau_frac", "e", "de", "z_s", "dtheta", "ref", "dref"]
-        if task == "position":
-            names.append("ddref")
-        names += [f"g{i}" for i in range(1, n + 1)] + [f"dg{i}" for i in range(1, n + 1)]
-        names += ["gap", "closing_speed"]
-        self.observation_names = names
-        self.observation_space = spaces.Box(-1.0, 1.0, shape=(len(names),), dtype=np.float32)
+        self.g_max, self.e_max = spec.g_max, spec.e_max
+        self.observation_names = spec.observation_names
+        self.observation_space = spaces.Box(-1.0, 1.0, shape=(len(spec.observation_names),), dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
-        self._base = None
+        self._core = EnvCore(spec.core_spec(), 1)
+        self._core.set_impact(0, MODEL_CODES[impact])
+        self._base = None  # a Python base controller (slow path) or None
+        self._base_xc = np.zeros(0)
+        self._mask = np.ones(1, dtype=bool)
+        self._act = np.zeros(1)
+        self._ub = np.zeros(1)
         self._renderer = None
-        self._run = None
-        self._done = False
+        self._started = False
+        self._trace = []
 
     # ----------------------------------------------------------------------------------
-    @staticmethod
-    def _ranges(randomize, sc):
-        if randomize is False or randomize is None:
-            return None
-        if randomize is True:
-            return dict(sc.randomize_ranges or DEFAULT_RANDOMIZE_RANGES)
-        if isinstance(randomize, dict):
-            unknown = sorted(set(randomize) - set(DEFAULT_RANDOMIZE_RANGES))
-            if unknown:
-                raise ConfigError(f"randomize: unknown field(s) {unknown}; allowed {sorted(DEFAULT_RANDOMIZE_RANGES)}")
-            return {**(sc.randomize_ranges or DEFAULT_RANDOMIZE_RANGES), **randomize}
-        raise ConfigError(f"randomize = {randomize!r}: must be True, False or a dict of ranges")
+    def set_residual(self, base, scale: float) -> None:
+        """Residual control over ``base`` from the next reset on: the applied current is
+        ``clip(base.current(tau, xc, plant) + scale a)``.  A controller with a compiled law
+        (``baselines.compiled``) runs inside the core; any other controller object (the SPEC §5
+        protocol) is evaluated in Python at each step and its states integrated along the
+        recorded RK4 stages (the slow path)."""
+        from baselines.compiled import compiled_law
 
-    def _draw(self, name, nominal, relative=True):
-        """Draw one randomized value: a pair is an absolute range; a number a spread around the
-        nominal value, relative (+- fraction) or absolute (+- amount)."""
-        spec = self.randomize_ranges.get(name)
-        if spec is None:
-            return nominal
-        if isinstance(spec, (list, tuple)):
-            return float(self.np_random.uniform(float(spec[0]), float(spec[1])))
-        spread = float(spec) * (abs(nominal) if relative else 1.0)
-        return float(nominal + self.np_random.uniform(-spread, spread))
+        law = compiled_law(base)
+        if law is not None and law.n_states >= law.n_shared and law.n_shared > 0:
+            self._core = EnvCore(self._core.spec, 1)
+            self._core.set_base(law, scale)
+            self._base = None
+        else:
+            self._core = EnvCore(self._core.spec, 1, record=True)
+            self._core.set_base(None, scale)
+            self._base = base
+        self._core.set_impact(0, MODEL_CODES[self.impact])
+        self._base_obj = base
+        self._started = False
 
     def attach_controller(self, controller) -> None:
-        """Integrate a (base) controller's states with the plant from the next reset on.
-
-        Used by :class:`sc_gym.wrappers.ResidualWrapper` and the evaluation harness; the env
-        itself still takes its current from the action."""
-        self._base = controller
+        """Integrate a controller's states with the plant (kept for callers of the v0 protocol):
+        the same as a residual over ``controller`` with the action's own scale."""
+        self.set_residual(controller, self.current_limit)
 
     # ----------------------------------------------------------------------------------
+    @property
+    def tau(self) -> float:
+        return float(self.grid[self._core.step_index(0)]) if self._started else 0.0
+
     @property
     def plant_state(self) -> PlantState:
         """The exact plant state at the current instant (tau units)."""
-        return self._run.plant(self.tau, self._y)
+        y = self._core.y(0)
+        k = self.model.n_q
+        return PlantState(self.tau, y[:k].copy(), y[k:2 * k].copy(), float(y[2 * k]), float(y[2 * k + 1]))
 
     @property
     def controller_state(self) -> np.ndarray:
-        """States of the attached controller (empty without one)."""
-        return self._xc[4:].copy()
+        """States of the base controller in its own layout (empty without one)."""
+        if self._base is not None:
+            return self._base_xc.copy()
+        return self._core.base_state(0) if self._core.n_shared else np.zeros(0)
 
     @property
     def reference_state(self) -> np.ndarray:
-        return self._xc[:4].copy()
+        """The tracker's states (``sc_gym.tracking``)."""
+        return self._core.xr(0).copy()
+
+    @property
+    def plant_model(self) -> SliderCrankModel:
+        return self._core.plant_models[0]
+
+    @property
+    def plant_rig(self) -> Rig:
+        return self.plant_model.rig
 
     def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
         super().reset(seed=seed)
-        rig = self.rig
-        sc = self.scenario
-        theta0, x_P0 = sc.theta0, sc.x_P0
-        if self.randomize_ranges is not None:
-            EI_factor = self._draw("EI", 1.0)
-            rig = rig.replace(
-                slider_mass=self._draw("slider_mass", rig.slider_mass),
-                free_slider_mass=self._draw("free_slider_mass", rig.free_slider_mass),
-                crank_inertia=self._draw("crank_inertia", rig.crank_inertia),
-                rod_youngs_modulus=rig.rod_youngs_modulus * EI_factor,
-                restitution=self._draw("restitution", rig.restitution),
-            )
-            theta0 = self._draw("theta0", theta0, relative=False)
-            if x_P0 is not None:
-                x_P0 = self._draw("x_P0", x_P0, relative=False)
-        self.plant_rig = rig
-        self.plant_model = SliderCrankModel(rig, omega_ref=self.model.omega_ref)
-        k = self.plant_model.n_q
-        y = np.zeros(2 * k + 3)
-        y[0] = theta0
-        y[k] = sc.dtheta0
-        y[2 * k] = x_P0 if x_P0 is not None else 0.0
-        if self.impact != "none":
-            xi0 = self.side * (self.plant_model.x_B(y[:k]) - y[2 * k])
-            if xi0 > 0:
-                raise ConfigError(f"reset: x_P0 = {y[2 * k]!r} m starts P inside B (penetration {xi0:.3g} m)")
-        self._tracker = TrackingReference(self.task, self.target, sc.reference_time_scale, sc.reference_form)
-        self._states = CompositeStates([self._tracker, self._base])
-        self._run = _RK4Run(self.plant_model, self.impact, self.side, self._states, DEFAULT_SUBSTEP)
-        self._y = y
-        self._k = 0
-        self.tau = 0.0
-        self._xc = self._states.initial_state(self._run.plant(0.0, y))
-        self._n_events = 0
-        self._dtheta_tail = []
-        self._done = False
-        obs = self._observation()
-        info = self._info(0.0, 0.0, [], None)
+        plant, y, xr0, plant_state = self.spec_.episode_start(self.np_random)
+        core = self._core
+        core.load_plant(0, plant)
+        xo0 = np.zeros(core.layout.n_own)
+        if self._base is not None:
+            self._base_xc = np.asarray(self._base.initial_state(plant_state), float).reshape(-1).copy()
+        elif core.n_shared:
+            x0 = np.asarray(self._base_obj.initial_state(plant_state), float).reshape(-1)
+            xo0 = x0[core.n_shared:].copy()
+        core.reset_state(0, y, xr0, xo0)
+        core.observe(self._mask)
+        self._started = True
+        self._trace = []
+        info = self._info_reset()
         if self.render_mode == "human":
             self.render()
-        return obs, info
+        return core.obs[0].copy(), info
 
     def step(self, action):
-        if self._run is None:
+        if not self._started:
             raise RuntimeError("call reset() before step()")
-        if self._done:
+        core = self._core
+        if core.done(0):
             raise RuntimeError("the episode has ended (terminated or truncated); call reset() before step()")
         a = np.asarray(action, dtype=np.float64).reshape(-1)
         if a.shape != (1,):
             raise ValueError(f"action = {action!r}: must hold one number (shape (1,))")
         if not np.isfinite(a[0]):
             raise ValueError(f"action = {action!r}: must be finite (the state was not changed)")
-        u_cmd = float(a[0]) * self.current_limit
-        u = _apply_limit(u_cmd, self.current_limit)
-        t0, t1 = self.grid[self._k], self.grid[self._k + 1]
-        dtau = t1 - t0
-        diverged = False
-        try:
-            y, xc = self._run.interval(t0, t1, self._y.copy(), self._xc.copy(), u)
-        except RuntimeError:
-            y, xc, diverged = self._y, self._xc, True
-        if not (np.all(np.isfinite(y)) and np.all(np.isfinite(xc))):
-            diverged = True
-        if not diverged:
-            self._y, self._xc = y, xc
-        self._k += 1
-        self.tau = float(t1)
-        new_events = self._run.events[self._n_events:]
-        self._n_events = len(self._run.events)
-        e, _ = self._tracker.error(self._xc[:4], self._y[: self.plant_model.n_q], self._y[self.plant_model.n_q:])
-        G = float(np.linalg.norm(self._y[1: self.plant_model.n_q]))
-        diverged = diverged or G > self.g_max or abs(e) > self.e_max
-        terms = {  # a diverged step's own terms are capped at e_max, g_max
-            "tracking": -dtau * self.w_e * (min(abs(float(e)), self.e_max) / self.e_scale) ** 2,
-            "vibration": -dtau * self.w_G * (min(G, self.g_max) / self.G_scale) ** 2,
-            "current": -dtau * self.w_u * (u / self.current_limit) ** 2,
-        }
-        reward = sum(terms.values())
-        steps_left = self.n_steps - self._k
-        if diverged:
-            terms["divergence"] = -steps_left * self.c_max(dtau)
-            reward += terms["divergence"]
-        truncated = (not diverged) and self._k >= self.n_steps
-        if self.task == "speed" and self._k >= 0.9 * self.n_steps:
-            self._dtheta_tail.append(float(self._y[self.plant_model.n_q]))
-        obs = self._observation()
-        info = self._info(u, u_cmd, new_events, terms)
-        self._done = diverged or truncated
-        if diverged or truncated:
-            info["success"] = bool((not diverged) and self._success())
+        self._act[0] = a[0]
+        if self._base is not None:
+            self._ub[0] = _checked_current(self._base, self.tau, self._base_xc, self.plant_state)
+            tau0 = self.tau
+        core.step(self._act, self._mask, self._ub)
+        if self._base is not None and not core.info[0, IN_E] != core.info[0, IN_E]:
+            self._base_xc = controller_rk4(self._base, core.rec[0], int(core.counts[0, kern.CT_REC]), self._base_xc,
+                                           float(core.info[0, IN_U]), self.model.n_q)
+        del_tau = tau0 if self._base is not None else None  # noqa: F841 - kept for clarity of the slow path
+        terms = core.terms[0]
+        term = bool(core.info[0, 10] != 0.0)
+        trunc = bool(core.info[0, 11] != 0.0)
+        info = self._info(terms, term)
+        if term or trunc:
+            info["success"] = bool(core.info[0, IN_SUCCESS] != 0.0)
         if self.render_mode == "human":
             self.render()
-        return obs, float(reward), bool(diverged), bool(truncated), info
+        return core.obs[0].copy(), float(core.rew[0]), term, trunc, info
 
     def c_max(self, dtau: Optional[float] = None) -> float:
         """The largest per-step cost of a non-diverged step."""
         dtau = self.control_dt if dtau is None else dtau
-        return dtau * (self.w_e * (self.e_max / self.e_scale) ** 2 + self.w_G * (self.g_max / self.G_scale) ** 2
-                       + self.w_u)
-
-    def _success(self) -> bool:
-        if self.task == "position":
-            return abs(self._y[0] - self.target) <= self._success_cfg["position_tol"]
-        tail = np.asarray(self._dtheta_tail)
-        return bool(tail.size) and bool(np.all(np.abs(tail - self.target) <= self._success_cfg["speed_rel_tol"] * abs(self.target)))
+        return float(rwm.c_max(dtau, self._core.spec.reward))
 
     # ----------------------------------------------------------------------------------
-    def _observation(self) -> np.ndarray:
-        sc = self._scales
-        k = self.plant_model.n_q
-        y, x = self._y, self._xc
-        q, dq = y[:k], y[k: 2 * k]
-        e, de = self._tracker.error(x[:4], q, dq)
-        feats = [math.sin(q[0]), math.cos(q[0]), self.tau / self.tau_end]
-        raw = [(e, sc["e"]), (de, sc["de"]), (x[3], sc["z_s"]), (dq[0], sc["dtheta"]),
-               (x[0] - self.target, sc["ref"]), (x[1], sc["dref"])]
-        if self.task == "position":
-            raw.append((x[2], sc["ddref"]))
-        raw += [(g, sc["g"]) for g in q[1:]] + [(g, sc["dg"]) for g in dq[1:]]
-        xB = self.plant_model.x_B(q)
-        gap = -self.side * (xB - y[2 * k])
-        closing = self.side * (float(self.plant_model.J_B(q)[0]) * dq[0] - y[2 * k + 1])
-        raw += [(gap, sc["gap"]), (closing, sc["closing_speed"])]
-        feats += [math.tanh(v / s) for v, s in raw]
-        return np.asarray(feats, dtype=np.float32)  # tanh, sin, cos and tau/tau_end lie in [-1, 1]
+    def _info_reset(self) -> dict:
+        core = self._core
+        y = core.y(0)
+        k = self.model.n_q
+        e = self.spec_.tracker.error(core.xr(0), y[:k], y[k:2 * k])[0]
+        G = float(np.linalg.norm(y[1:k]))
+        ratio = kern.axial_ratio(y, 0.0, 0.0, float(self.side), *self.plant_model.kernel_args)
+        return {"tau": 0.0, "reference": float(core.xr(0)[0]), "tracking_error": float(e), "G_norm": G,
+                "current": 0.0, "current_demand": 0.0, "contact": False, "impacts": [], "reward_terms": {},
+                "validity": {"deflection_ratio": G / self.rig.rod_length, "axial_load_ratio": float(ratio)}}
 
-    def _info(self, u, u_cmd, events, terms) -> dict:
-        k = self.plant_model.n_q
-        q = self._y[:k]
-        e, _ = self._tracker.error(self._xc[:4], q, self._y[k: 2 * k])
-        G = float(np.linalg.norm(q[1:]))
-        # validity (SPEC §11): largest compressive axial force / P_cr at this state, with the current
-        # of the step just taken and the contact force now
-        ratio = np.empty(1)
-        kern.sample_figures(self._y[None, :], np.array([float(u)]), np.array([self._run.force(self._y)]),
-                            np.zeros(1), False, float(self.side), *self.plant_model.kernel_args, np.empty(1), ratio)
-        return {
-            "tau": self.tau,
-            "reference": self._tracker.reference_value(self._xc[:4]),
-            "tracking_error": float(e),
-            "G_norm": G,
-            "current": float(u),
-            "current_demand": float(u_cmd),
-            "contact": bool(self._run.cs[kern.CS_ACTIVE] != 0.0),
-            "impacts": list(events),
-            "reward_terms": dict(terms) if terms else {},
-            "validity": {"deflection_ratio": G / self.rig.rod_length, "axial_load_ratio": float(ratio[0])},
+    def _info(self, terms, term) -> dict:
+        core = self._core
+        inf = core.info[0]
+        rt = {"tracking": float(terms[0]), "vibration": float(terms[1]), "current": float(terms[2])}
+        if term:
+            rt["divergence"] = float(terms[3])
+        info = {
+            "tau": float(inf[IN_TAU]),
+            "reference": float(inf[IN_REF]),
+            "tracking_error": float(inf[IN_E]),
+            "G_norm": float(inf[IN_G]),
+            "current": float(inf[IN_U]),
+            "current_demand": float(inf[IN_UCMD]),
+            "contact": bool(inf[IN_CONTACT] != 0.0),
+            "impacts": self._events(),
+            "reward_terms": rt,
+            "validity": {"deflection_ratio": float(inf[IN_G]) / self.rig.rod_length,
+                         "axial_load_ratio": float(inf[IN_RATIO])},
         }
+        if core.cfg[2] != 0.0:  # residual
+            info["base_current"] = float(inf[IN_UBASE])
+            info["residual_current"] = float(inf[IN_URES])
+        return info
+
+    def _events(self) -> list:
+        core = self._core
+        c = core.counts[0]
+        if c[kern.CT_STATUS] != kern.OK:
+            return []
+        nt = int(c[kern.CT_TRACE])
+        if nt:
+            self._trace.append(core.trace[0, :nt].copy())
+        ne = int(c[kern.CT_EVENTS])
+        if not ne:
+            return []
+        events, self._trace = impact_events(core.events[0, :ne], self._trace)
+        return events
 
     # ----------------------------------------------------------------------------------
     def render(self):
@@ -397,12 +422,19 @@ class SliderCrankImpactEnv(gym.Env):
 
         if self._renderer is None:
             self._renderer = Renderer(self.plant_model, mode=self.render_mode, fps=self.metadata["render_fps"])
-        k = self.plant_model.n_q
-        frame = self._renderer.draw(self._y[:k], float(self._y[2 * k]), self.tau,
-                                    bool(self._run.cs[kern.CS_ACTIVE] != 0.0))
+        self._renderer.model = self.plant_model
+        k = self.model.n_q
+        y = self._core.y(0)
+        frame = self._renderer.draw(y[:k], float(y[2 * k]), self.tau, bool(self._core.cs(0)[kern.CS_ACTIVE] != 0.0))
         return frame if self.render_mode == "rgb_array" else None
 
     def close(self):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+def _checked_current(ctrl, tau, xc, plant) -> float:
+    from .simulate import checked_current
+
+    return checked_current(ctrl, tau, xc, plant)

@@ -57,7 +57,8 @@ from .impact import (
 )
 from .params import HOLDS, IMPACT_MODELS, INTEGRATORS, ConfigError, Scenario, positive_number
 
-__all__ = ["PlantState", "Trajectory", "simulate", "as_controller", "DEFAULT_SUBSTEP"]
+__all__ = ["PlantState", "Trajectory", "simulate", "as_controller", "DEFAULT_SUBSTEP", "grid_of", "controller_rk4",
+           "impact_events", "checked_current"]
 
 #: largest RK4 sub-step in tau outside contact (the accuracy contract of SPEC §5 holds with it)
 DEFAULT_SUBSTEP = 0.005
@@ -212,7 +213,8 @@ def _resolve_controller(name: str, model, scenario, current_limit):
     return baselines.make(name, model, scenario=scenario, current_limit=current_limit)
 
 
-def _grid(tau_end: float, dt: float) -> np.ndarray:
+def grid_of(tau_end: float, dt: float) -> np.ndarray:
+    """The sample grid 0, dt, 2 dt, ..., tau_end (a last shorter interval ends exactly at tau_end)."""
     n = int(math.floor(tau_end / dt + 1e-9))
     grid = np.arange(n + 1, dtype=float) * dt
     if abs(grid[-1] - tau_end) <= 1e-9 * dt:
@@ -307,9 +309,8 @@ class _RK4Run(_Run):
         self.rec = np.empty((self.STAGE_ROWS if self.record else 4, self.ny + 2))
         self.trace = np.empty((self.TRACE_ROWS, 2))
         self.evbuf = np.empty((self.EVENT_ROWS, kern.N_EV))
-        self.counts = np.zeros(4, dtype=np.int64)
-        self._tr_tau: list = []
-        self._tr_F: list = []
+        self.counts = np.zeros(kern.N_CT, dtype=np.int64)
+        self._tr_tau: list = []  # (tau, F) samples of the running contact, one array per interval
         rig = model.rig
         self.r_e = rig.restitution
         self.xi_m = rig.max_penetration
@@ -343,38 +344,68 @@ class _RK4Run(_Run):
         # contact traces and finished events
         nt = int(c[1])
         if nt:
-            self._tr_tau.append(self.trace[:nt, 0].copy())
-            self._tr_F.append(self.trace[:nt, 1].copy())
-        for e in self.evbuf[: int(c[2])]:
-            code = int(e[kern.EV_CODE])
-            if code == 1:
-                self._event(code, e[1], e[2], e[3], e[4], e[5], np.nan, np.nan, e[8], [], [], np.nan)
-            else:
-                tt = np.concatenate(self._tr_tau) if self._tr_tau else np.empty(0)
-                FF = np.concatenate(self._tr_F) if self._tr_F else np.empty(0)
-                sel = (tt >= e[1]) & (tt <= e[2])
-                tt, FF = tt[sel], FF[sel]
-                self._event(code, e[1], e[2], e[3], e[4], e[5], e[6], e[7], e[8], tt, FF, _parabolic_peak(tt, FF))
-                self._tr_tau, self._tr_F = [], []
-        # controller states: RK4 on the recorded plant stages (the plant does not depend on
-        # xc inside a zero-order-hold interval, so this is the coupled RK4 step)
+            self._tr_tau.append(self.trace[:nt].copy())
+        if int(c[2]):
+            evs, self._tr_tau = impact_events(self.evbuf[: int(c[2])], self._tr_tau)
+            self.events.extend(evs)
         if self.nc:
-            nrec = int(c[0])
-            rec = self.rec
-            ctrl = self.ctrl
-            for s0 in range(0, nrec, 4):
-                h = rec[s0, 1]
-                ks = []
-                xs = xc
-                for st in range(4):
-                    row = rec[s0 + st]
-                    if st == 1 or st == 2:
-                        xs = xc + 0.5 * h * ks[-1]
-                    elif st == 3:
-                        xs = xc + h * ks[-1]
-                    ks.append(np.asarray(ctrl.derivative(row[0], xs, self.plant(row[0], row[2:]), u), float))
-                xc = xc + h / 6.0 * (ks[0] + 2 * ks[1] + 2 * ks[2] + ks[3])
+            xc = controller_rk4(self.ctrl, self.rec, int(c[0]), xc, u, self.k)
         return y, xc
+
+
+
+def _plant_of(tau: float, y: np.ndarray, k: int) -> PlantState:
+    return PlantState(float(tau), y[:k].copy(), y[k : 2 * k].copy(), float(y[2 * k]), float(y[2 * k + 1]))
+
+
+def controller_rk4(ctrl, rec: np.ndarray, nrec: int, xc: np.ndarray, u: float, k: int) -> np.ndarray:
+    """A controller's states after one zero-order-hold interval: RK4 along the plant's recorded
+    stage states ``rec`` (rows [tau, h, y], four per accepted sub-step; the plant does not depend
+    on xc inside the interval, so this is the coupled RK4 step).  ``u``: the applied current (A)."""
+    for s0 in range(0, nrec, 4):
+        h = rec[s0, 1]
+        ks = []
+        xs = xc
+        for st in range(4):
+            row = rec[s0 + st]
+            if st == 1 or st == 2:
+                xs = xc + 0.5 * h * ks[-1]
+            elif st == 3:
+                xs = xc + h * ks[-1]
+            ks.append(np.asarray(ctrl.derivative(row[0], xs, _plant_of(row[0], row[2:], k), u), float))
+        xc = xc + h / 6.0 * (ks[0] + 2 * ks[1] + 2 * ks[2] + ks[3])
+    return xc
+
+
+_MODEL_NAMES = {1: "gmb", 2: "cfm", 3: "cfm_emc"}
+
+
+def impact_events(rows: np.ndarray, traces: list):
+    """ImpactEvents from the rk4 kernel's event rows (``_kernels.EV_*`` columns) and the contact
+    samples gathered since the last finished CFM event (a list of (m, 2) arrays [tau, F]).
+    Returns (events, traces left for a contact still running)."""
+    out = []
+    for e in rows:
+        code = int(e[kern.EV_CODE])
+        if code == 1:
+            tt = FF = np.empty(0)
+            peak = float("nan")
+        else:
+            tr = np.concatenate(traces) if traces else np.empty((0, 2))
+            sel = (tr[:, 0] >= e[kern.EV_TAU0]) & (tr[:, 0] <= e[kern.EV_TAU1])
+            tt, FF = tr[sel, 0], tr[sel, 1]
+            peak = _parabolic_peak(tt, FF)
+            # samples after this contact's end belong to the next one (a second contact in the same interval)
+            rest = tr[tr[:, 0] > e[kern.EV_TAU1]]
+            traces = [rest] if rest.shape[0] else []
+        out.append(ImpactEvent(model=_MODEL_NAMES[code], tau_start=float(e[kern.EV_TAU0]),
+                               tau_end=float(e[kern.EV_TAU1]), impulse=float(e[kern.EV_IMP]), peak_force=float(peak),
+                               xi_dot_in=float(e[kern.EV_XID_IN]), xi_dot_out=float(e[kern.EV_XID_OUT]),
+                               trace_tau=np.asarray(tt, float), trace_F=np.asarray(FF, float),
+                               stiffness=float(e[kern.EV_K]) if code != 1 else float("nan"),
+                               hysteresis=float(e[kern.EV_MU]) if code != 1 else float("nan"),
+                               mass_i=float(e[kern.EV_MI])))
+    return out, traces
 
 
 class _ReferenceRun(_Run):
@@ -406,7 +437,7 @@ class _ReferenceRun(_Run):
                 plant = self.plant(t, y)
                 xc = Y[ny:]
                 if self.continuous:
-                    u = _apply_limit(_checked_current(ctrl, t, xc, plant), self.limit) if ctrl is not None else 0.0
+                    u = _apply_limit(checked_current(ctrl, t, xc, plant), self.limit) if ctrl is not None else 0.0
             dy = out[:ny]
             if profile is not None:
                 th, thp, thpp = profile(t)
@@ -587,7 +618,8 @@ def _stiffening_hint(model, y) -> str:
             "the first-order geometric-stiffness model's acceleration matrix becomes singular, see sc_gym.fidelity)")
 
 
-def _checked_current(ctrl, tau, xc, plant) -> float:
+def checked_current(ctrl, tau, xc, plant) -> float:
+    """The controller's current as a finite float (A), or a clear ValueError."""
     u = ctrl.current(tau, xc, plant)
     try:
         u = float(u)
@@ -756,7 +788,7 @@ def simulate(
     else:
         x_P0 = float(x_P0) if x_P0 is not None else 0.0
     # --- run
-    grid = _grid(tau_end, dt)
+    grid = grid_of(tau_end, dt)
     if integrator == "rk4":
         prof = profile.table(tau_end, substep) if profile is not None else None
         run = _RK4Run(model, impact, side, ctrl, substep, prof)
@@ -840,7 +872,7 @@ def _drive(run, model, grid, q0, dq0, x_P0, ctrl, limit, impact, integrator, hol
         XC[i] = xc
         F[i] = run.force(y)
         if ctrl is not None:
-            UC[i] = _checked_current(ctrl, tau, xc, run.plant(tau, y))
+            UC[i] = checked_current(ctrl, tau, xc, run.plant(tau, y))
             U[i] = _apply_limit(UC[i], limit)
         if i == N - 1:
             break

@@ -1,4 +1,5 @@
-"""Wrappers of ``SliderCrankImpact-v0`` (SPEC §7)."""
+"""Wrappers of ``SliderCrankImpact-v0`` (SPEC §7): residual control on a classical base, for the
+single env and for the native vector env."""
 
 from __future__ import annotations
 
@@ -9,16 +10,22 @@ import numpy as np
 
 from .params import ConfigError
 
-__all__ = ["ResidualWrapper"]
+__all__ = ["ResidualWrapper", "ResidualVectorWrapper"]
 
 
-class ResidualWrapper(gym.ActionWrapper):
+class ResidualWrapper(gym.Wrapper):
     """Residual control on top of a classical base controller.
 
     The applied current is ``clip(base.current(tau, xc, plant) + scale * a, -limit, limit)`` for the
     agent's action ``a`` in [-1, 1]; the base controller reads the exact plant state (not the
     observation), is re-initialised at every reset, and its states are integrated with the plant
-    by the env.  With ``a = 0`` the episode is exactly the base controller's.
+    by the env.  With ``a = 0`` the episode is exactly the base controller's.  ``info`` gains
+    ``base_current`` and ``residual_current`` (A).
+
+    A base with a compiled law (every ``baselines`` controller but ``vsc_shaped``) runs inside the
+    env's compiled core; any other object of the controller protocol (SPEC §5: ``n_states``,
+    ``initial_state``, ``derivative``, ``current``) works too, evaluated in Python once per step
+    with its states integrated along the RK4 stages (the slow path, about 10x slower).
 
     Parameters
     ----------
@@ -33,32 +40,43 @@ class ResidualWrapper(gym.ActionWrapper):
 
     def __init__(self, env: gym.Env, base="default", scale: Optional[float] = None):
         super().__init__(env)
-        import baselines
+        from .env import residual_base, residual_scale
 
         core = env.unwrapped
-        if not hasattr(core, "attach_controller"):
+        if not hasattr(core, "set_residual"):
             raise ConfigError("ResidualWrapper needs a SliderCrankImpact-v0 env")
-        if isinstance(base, str):
-            name = baselines.default_for(core.task) if base == "default" else base
-            base = baselines.make(name, core.model, scenario=core.scenario, current_limit=core.current_limit)
-        if getattr(base, "task", core.task) not in (None, core.task):
-            raise ConfigError(f"base controller '{base.name}' is for the {base.task} task; the env's task is {core.task}")
-        if scale is None:
-            scale = 0.1 * core.current_limit
-        scale = float(scale)
-        if not (np.isfinite(scale) and scale > 0):
-            raise ConfigError(f"scale = {scale!r}: must be a finite number > 0 (A per unit action)")
-        self.base = base
-        self.scale = scale
-        core.attach_controller(base)
-        self.action_space = core.action_space
+        self.base = residual_base(core, base)
+        self.scale = residual_scale(scale, core.current_limit)
+        core.set_residual(self.base, self.scale)
 
-    def action(self, action):
-        core = self.env.unwrapped
+    def step(self, action):
         a = np.asarray(action, dtype=np.float64).reshape(-1)
         if a.shape != (1,) or not np.isfinite(a[0]):
             raise ValueError(f"action = {action!r}: must be one finite number")
-        u_base = float(self.base.current(core.tau, core.controller_state, core.plant_state))
-        limit = core.current_limit
-        u = min(max(u_base + self.scale * float(a[0]), -limit), limit)
-        return np.array([u / limit], dtype=np.float64)
+        return self.env.step(action)
+
+
+class ResidualVectorWrapper(gym.vector.VectorWrapper):
+    """:class:`ResidualWrapper`'s contract for the native vector env
+    (``gymnasium.make_vec("SliderCrankImpact-v0", vectorization_mode="vector_entry_point")``): every
+    sub-env runs residual on its own copy of the base controller's states, inside the compiled
+    core (the base needs a compiled law).
+
+    Parameters
+    ----------
+    env : gymnasium.vector.VectorEnv
+        A ``SliderCrankImpactVectorEnv`` (possibly wrapped).
+    base, scale : as :class:`ResidualWrapper`.
+    """
+
+    def __init__(self, env, base="default", scale: Optional[float] = None):
+        super().__init__(env)
+        from .env import residual_base, residual_scale
+
+        core = env.unwrapped
+        if not hasattr(core, "set_residual"):
+            raise ConfigError("ResidualVectorWrapper needs the native SliderCrankImpact-v0 vector env "
+                              "(vectorization_mode='vector_entry_point')")
+        self.base = residual_base(core, base)
+        self.scale = residual_scale(scale, core.current_limit)
+        core.set_residual(self.base, self.scale)

@@ -1,0 +1,529 @@
+"""The compiled env core of ``SliderCrankImpact-v0``: N envs in arrays, one compiled call a step.
+
+Both faces of the env use it: :class:`sc_gym.env.SliderCrankImpactEnv` is the core with N = 1 and
+:class:`sc_gym.vector.SliderCrankImpactVectorEnv` the core with N envs.  One call of
+:meth:`EnvCore.step` advances every env of a mask by one control interval, with no Python inside
+the interval:
+
+1. the current, held over the interval (zero-order hold): the action ``a`` times the limit, or
+   with a base controller ``base(tau, xc, plant) + scale a`` (its compiled law, ``baselines.compiled``),
+   clipped at the limit (the only clipping);
+2. RK4 sub-steps of the plant with contact onset/end located per env and the CFM refinement
+   (the physics kernel :func:`sc_gym._kernels.advance_step`, the same one ``simulate`` uses), and
+   the reference model, the error integrals and the base controller's states integrated along
+   the same stages;
+3. the reward terms (:mod:`sc_gym.reward`), divergence and success (:mod:`sc_gym.termination`),
+   the observation (:mod:`sc_gym.observation`) and the info figures.
+
+Per-plant parameters (randomized plants, :mod:`sc_gym.randomization`) are drawn in Python at
+reset and written into the env's row of the plant table.  Time is tau; SI otherwise.
+
+State layout of one env (a row of ``EnvCore.state``; :class:`StateLayout` names the slices):
+``y = [q (k), q' (k), x_P, v_P, I]`` (the plant, ``sc_gym._kernels``), ``xr`` (4: the task's
+reference and error integrals, ``sc_gym.tracking``), ``xo`` (the base controller's own states),
+``cs`` (the contact state), the step index, the speed-tail counters and the done flag.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+from numba import njit, prange
+
+from baselines.compiled import LAW_NONE, CompiledLaw, law_current, law_derivative
+
+from . import _kernels as kern
+from . import observation as obsm
+from . import reward as rwm
+from . import termination as tmm
+from .dynamics import SliderCrankModel
+from .impact import cfm_damping_ratio
+
+__all__ = ["StateLayout", "CoreSpec", "EnvCore", "LAW_EXTERNAL", "N_INFO", "INFO_NAMES"]
+
+#: law code of a base controller evaluated in Python (the slow path of a user's controller)
+LAW_EXTERNAL = -1
+
+# slots of the config vector ``cfg``
+(CF_LIMIT, CF_SCALE, CF_RESIDUAL, CF_HFREE, CF_MAXDTH, CF_MAXDDTH, CF_XIM, CF_SIDE, CF_TARGET,
+ CF_POSITION, CF_TAU_END, CF_NSTEPS, CF_RA0, CF_RA1, CF_RA2, CF_RECORD) = range(16)
+N_CF = 16
+# columns of the per-env info table
+(IN_TAU, IN_REF, IN_E, IN_G, IN_U, IN_UCMD, IN_UBASE, IN_URES, IN_CONTACT, IN_RATIO, IN_TERM, IN_TRUNC,
+ IN_SUCCESS, IN_STATUS) = range(14)
+N_INFO = 14
+INFO_NAMES = ("tau", "reference", "tracking_error", "G_norm", "current", "current_demand", "base_current",
+              "residual_current", "contact", "axial_load_ratio", "terminated", "truncated", "success", "status")
+# columns of the plant table after prm, kmod, cmod
+PL_RE, PL_CRATIO, PL_MB, PL_CODE = range(4)
+N_PL = 4
+# slots of the layout vector (column offsets into a state row)
+LY_Y, LY_XR, LY_XO, LY_NO, LY_CS, LY_K, LY_TN, LY_TOK, LY_DONE, LY_W = range(10)
+
+EVENT_ROWS = 16
+TRACE_ROWS = 2048
+
+
+@dataclass(frozen=True)
+class StateLayout:
+    """Column slices of one env's state row (see the module docstring)."""
+
+    n_q: int
+    n_own: int
+
+    @property
+    def ny(self) -> int:
+        return 2 * self.n_q + 3
+
+    def offsets(self) -> np.ndarray:
+        y = 0
+        xr = y + self.ny
+        xo = xr + 4
+        cs = xo + self.n_own
+        k = cs + kern.N_CS
+        return np.array([y, xr, xo, self.n_own, cs, k, k + 1, k + 2, k + 3, k + 4], dtype=np.int64)
+
+    @property
+    def width(self) -> int:
+        return int(self.offsets()[LY_W])
+
+    def slices(self) -> dict:
+        o = self.offsets()
+        return {"y": slice(o[LY_Y], o[LY_Y] + self.ny), "xr": slice(o[LY_XR], o[LY_XR] + 4),
+                "xo": slice(o[LY_XO], o[LY_XO] + self.n_own), "cs": slice(o[LY_CS], o[LY_CS] + kern.N_CS),
+                "step": o[LY_K], "tail_n": o[LY_TN], "tail_ok": o[LY_TOK], "done": o[LY_DONE]}
+
+
+@dataclass
+class CoreSpec:
+    """Everything an env core needs that does not change between episodes (built by
+    ``sc_gym.env.make_spec`` from the env's arguments)."""
+
+    task: str
+    model: SliderCrankModel  # the nominal model (controllers, observation, tau base)
+    grid: np.ndarray  # tau
+    current_limit: float  # A
+    side: int
+    target: float  # theta* (rad) or theta'* (rad/tau)
+    reference_a: np.ndarray  # tracker's reference-model coefficients
+    reward: np.ndarray  # reward.reward_params
+    termination: np.ndarray  # termination.termination_params
+    observation: np.ndarray  # observation.observation_params
+    substep: float  # largest RK4 sub-step, tau
+    max_dtheta: float  # rad per sub-step through the crank's speed
+    max_ddtheta: float  # rad per sub-step through the motor's acceleration bound
+
+
+# ------------------------------------------------------------------------------------------
+# compiled parts
+# ------------------------------------------------------------------------------------------
+@njit(cache=True)
+def _tracker_derivative(position, x, y, k, cfg, out):
+    """d/dtau of the tracker's states (``sc_gym.tracking``) at plant state y."""
+    target = cfg[CF_TARGET]
+    if position:
+        out[0] = x[1]
+        out[1] = x[2]
+        out[2] = -cfg[CF_RA2] * x[2] - cfg[CF_RA1] * x[1] - cfg[CF_RA0] * (x[0] - target)
+        out[3] = y[0] - x[0]
+    else:
+        out[0] = x[1]
+        out[1] = -cfg[CF_RA1] * x[1] - cfg[CF_RA0] * (x[0] - target)
+        out[2] = y[k] - x[0]
+        out[3] = x[2]
+
+
+@njit(cache=True)
+def _tracking_error(position, x, y, k):
+    """(e, e') of the task (rad, rad/tau)."""
+    if position:
+        return y[0] - x[0], y[k] - x[1]
+    return x[2], y[k] - x[0]
+
+
+@njit(cache=True)
+def _compose(xr, xo, n_shared, xcv):
+    """The base controller's state vector: the shared reference states, then its own."""
+    for j in range(n_shared):
+        xcv[j] = xr[j]
+    for j in range(xo.shape[0]):
+        xcv[n_shared + j] = xo[j]
+
+
+@njit(cache=True)
+def _companion_rk4(stg, h, u, xr, xo, position, k, cfg, law, n_shared, cp, vec, table, kx, xs, xcv, dxc):
+    """RK4 of the tracker's and the base controller's states along the plant's four stage states
+    of one accepted sub-step (``stg`` rows [tau, y]); the plant does not depend on them inside a
+    zero-order-hold interval, so this is the coupled RK4 step."""
+    no = xo.shape[0]
+    nx = 4 + no
+    for st in range(4):
+        c = 0.0 if st == 0 else (0.5 * h if st < 3 else h)
+        for j in range(4):
+            xs[j] = xr[j] + c * kx[st - 1, j] if st > 0 else xr[j]
+        for j in range(no):
+            xs[4 + j] = xo[j] + c * kx[st - 1, 4 + j] if st > 0 else xo[j]
+        ys = stg[st, 1:]
+        _tracker_derivative(position, xs[:4], ys, k, cfg, kx[st, :4])
+        if no > 0:
+            _compose(xs[:4], xs[4:nx], n_shared, xcv)
+            law_derivative(law, stg[st, 0], xcv, ys[:k], ys[k:2 * k], u, cp, vec, table, dxc)
+            for j in range(no):
+                kx[st, 4 + j] = dxc[n_shared + j]
+    for j in range(4):
+        xr[j] = xr[j] + h / 6.0 * (kx[0, j] + 2.0 * kx[1, j] + 2.0 * kx[2, j] + kx[3, j])
+    for j in range(no):
+        xo[j] = xo[j] + h / 6.0 * (kx[0, 4 + j] + 2.0 * kx[1, 4 + j] + 2.0 * kx[2, 4 + j] + kx[3, 4 + j])
+
+
+@njit(cache=True)
+def _interval(y, xr, xo, cs, t0, t1, u, position, cfg, prm, a, b, kmod, cmod, pl, law, n_shared, cp, vec, table,
+              trace, events, counts, rec, y1, ytmp, stg, kx, xs, xcv, dxc):
+    """Integrate one control interval [t0, t1] of one env with constant current u (A)."""
+    k = a.shape[0] + 1
+    model = int(pl[PL_CODE])
+    side = cfg[CF_SIDE]
+    h_free = cfg[CF_HFREE]
+    h_U = kern.motor_substep(u, h_free, prm, cfg[CF_MAXDDTH])
+    record = cfg[CF_RECORD] != 0.0
+    tau = t0
+    span = t1 - t0
+    while t1 - tau > 1e-12 * span:
+        hs = kern.advance_step(y, tau, t1, u, h_free, h_U, cfg[CF_MAXDTH], model, side, pl[PL_RE], pl[PL_CRATIO],
+                               cfg[CF_XIM], pl[PL_MB], cs, prm, a, b, kmod, cmod, trace, events, counts, y1, ytmp,
+                               stg)
+        if counts[kern.CT_STATUS] != kern.OK:
+            return
+        _companion_rk4(stg, hs, u, xr, xo, position, k, cfg, law, n_shared, cp, vec, table, kx, xs, xcv, dxc)
+        if record:
+            r = kern._record_stages(stg, hs, rec, counts[kern.CT_REC], rec.shape[0])
+            if r < 0:
+                counts[kern.CT_STATUS] = kern.ERR_STAGE_BUFFER
+                return
+            counts[kern.CT_REC] = r
+        tau = tau + hs
+
+
+@njit(cache=True)
+def _observe_env(i, S, P, lay, npr, n, cfg, a, b, sp, grid, OBS):
+    """The observation of env i at its current state into OBS[i]."""
+    k = n + 1
+    y = S[i, lay[LY_Y]:lay[LY_Y] + 2 * k + 3]
+    xr = S[i, lay[LY_XR]:lay[LY_XR] + 4]
+    prm = P[i, :npr]
+    position = cfg[CF_POSITION] != 0.0
+    side = cfg[CF_SIDE]
+    e, de = _tracking_error(position, xr, y, k)
+    w = prm[kern.OMEGA_]
+    _, _, _, xB, dxB = kern._kinematics(y[0], w * y[k], prm)
+    gap = -side * (xB - y[2 * k])
+    closing = side * (dxB * y[k] - y[2 * k + 1])
+    step = int(S[i, lay[LY_K]])
+    obsm.observe(position, grid[step] / cfg[CF_TAU_END], e, de, xr, cfg[CF_TARGET], y, k, gap, closing, sp, OBS[i])
+
+
+@njit(cache=True)
+def _step_env(i, act, ub, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp, vec, table,
+              mprm, ma, mb, mkmod, mcmod, aprm, aa, ab, akmod, acmod,
+              OBS, REW, TERMS, INFO, EV, TR, REC, CNT, WK, STG, KX):
+    """Advance env i by one control interval (see the module docstring)."""
+    k = n + 1
+    ny = 2 * k + 3
+    no = lay[LY_NO]
+    y = S[i, lay[LY_Y]:lay[LY_Y] + ny]
+    xr = S[i, lay[LY_XR]:lay[LY_XR] + 4]
+    xo = S[i, lay[LY_XO]:lay[LY_XO] + no]
+    cs = S[i, lay[LY_CS]:lay[LY_CS] + kern.N_CS]
+    prm = P[i, :npr]
+    kmod = P[i, npr:npr + n]
+    cmod = P[i, npr + n:npr + 2 * n]
+    pl = P[i, npr + 2 * n:npr + 2 * n + N_PL]
+    position = cfg[CF_POSITION] != 0.0
+    limit = cfg[CF_LIMIT]
+    w = WK[i]
+    y1 = w[:ny]
+    ytmp = w[ny:2 * ny]
+    save = w[2 * ny:2 * ny + lay[LY_W]]
+    o = 2 * ny + lay[LY_W]
+    xs = w[o:o + 4 + no]
+    xcv = w[o + 4 + no:o + 8 + 2 * no]
+    dxc = w[o + 8 + 2 * no:o + 12 + 3 * no]
+    row = S[i]
+    for j in range(lay[LY_W]):
+        save[j] = row[j]
+    step = int(row[lay[LY_K]])
+    t0 = grid[step]
+    t1 = grid[step + 1]
+    dtau = t1 - t0
+    # the current held over the interval
+    if cfg[CF_RESIDUAL] != 0.0:
+        if law == LAW_EXTERNAL:
+            u_base = ub
+        else:
+            _compose(xr, xo, n_shared, xcv)
+            u_base = law_current(law, t0, xcv, y[:k], y[k:2 * k], cp, vec, table, mprm, ma, mb, mkmod, mcmod,
+                                 aprm, aa, ab, akmod, acmod)
+        u_res = cfg[CF_SCALE] * act
+        u_cmd = u_base + u_res
+    else:
+        u_base = 0.0
+        u_res = 0.0
+        u_cmd = act * limit
+    u = min(max(u_cmd, -limit), limit)
+    cnt = CNT[i]
+    for j in range(cnt.shape[0]):
+        cnt[j] = 0
+    _interval(y, xr, xo, cs, t0, t1, u, position, cfg, prm, a, b, kmod, cmod, pl, law, n_shared, cp, vec, table,
+              TR[i], EV[i], cnt, REC[i], y1, ytmp, STG[i], KX[i], xs, xcv, dxc)
+    bad = cnt[kern.CT_STATUS] != kern.OK
+    if not bad:
+        for j in range(lay[LY_CS]):
+            if not math.isfinite(row[j]):
+                bad = True
+                break
+    if bad:  # the step failed: the state stays as it was
+        for j in range(lay[LY_W]):
+            row[j] = save[j]
+    step += 1
+    row[lay[LY_K]] = step
+    e, _ = _tracking_error(position, xr, y, k)
+    G2 = 0.0
+    for j in range(1, k):
+        G2 += y[j] * y[j]
+    G = math.sqrt(G2)
+    div = bad or tmm.diverged(e, G, tp)
+    terms = TERMS[i]
+    r = rwm.step_terms(e, G, u, dtau, rp, terms)
+    n_steps = grid.shape[0] - 1
+    terms[rwm.TERM_DIVERGENCE] = 0.0
+    if div:
+        terms[rwm.TERM_DIVERGENCE] = -(n_steps - step) * rwm.c_max(dtau, rp)
+        r += terms[rwm.TERM_DIVERGENCE]
+    REW[i] = r
+    trunc = (not div) and step >= n_steps
+    if not position and step >= tmm.TAIL_FRACTION * n_steps:
+        row[lay[LY_TN]] += 1.0
+        if not tmm.speed_in_band(y[k], cfg[CF_TARGET], tp):
+            row[lay[LY_TOK]] = 0.0
+    success = False
+    if div or trunc:
+        row[lay[LY_DONE]] = 1.0
+        if not div:
+            if position:
+                success = tmm.position_success(y[0], cfg[CF_TARGET], tp)
+            else:
+                success = row[lay[LY_TN]] > 0.0 and row[lay[LY_TOK]] != 0.0
+    _observe_env(i, S, P, lay, npr, n, cfg, a, b, sp, grid, OBS)
+    # info figures
+    inf = INFO[i]
+    active = cs[kern.CS_ACTIVE] != 0.0
+    F = kern.contact_force(y, cfg[CF_SIDE], cs[kern.CS_K], cs[kern.CS_MU], prm, k) if active else 0.0
+    inf[IN_TAU] = t1
+    inf[IN_REF] = xr[0]
+    inf[IN_E] = e
+    inf[IN_G] = G
+    inf[IN_U] = u
+    inf[IN_UCMD] = u_cmd
+    inf[IN_UBASE] = u_base
+    inf[IN_URES] = u_res
+    inf[IN_CONTACT] = 1.0 if active else 0.0
+    inf[IN_RATIO] = kern.axial_ratio(y, u, F, cfg[CF_SIDE], prm, a, b, kmod, cmod)
+    inf[IN_TERM] = 1.0 if div else 0.0
+    inf[IN_TRUNC] = 1.0 if trunc else 0.0
+    inf[IN_SUCCESS] = 1.0 if success else 0.0
+    inf[IN_STATUS] = cnt[kern.CT_STATUS]
+
+
+@njit(cache=True)
+def step_serial(mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp, vec, table,
+                mprm, ma, mb, mkmod, mcmod, aprm, aa, ab, akmod, acmod, OBS, REW, TERMS, INFO, EV, TR, REC, CNT,
+                WK, STG, KX):
+    """Step every env i with mask[i] (one thread)."""
+    for i in range(mask.shape[0]):
+        if mask[i]:
+            _step_env(i, ACT[i], UB[i], S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp, vec,
+                      table, mprm, ma, mb, mkmod, mcmod, aprm, aa, ab, akmod, acmod, OBS, REW, TERMS, INFO, EV, TR,
+                      REC, CNT, WK, STG, KX)
+
+
+@njit(cache=True, parallel=True)
+def step_parallel(mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp, vec, table,
+                  mprm, ma, mb, mkmod, mcmod, aprm, aa, ab, akmod, acmod, OBS, REW, TERMS, INFO, EV, TR, REC, CNT,
+                  WK, STG, KX):
+    """Step every env i with mask[i], envs spread over numba's threads."""
+    for i in prange(mask.shape[0]):
+        if mask[i]:
+            _step_env(i, ACT[i], UB[i], S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp, vec,
+                      table, mprm, ma, mb, mkmod, mcmod, aprm, aa, ab, akmod, acmod, OBS, REW, TERMS, INFO, EV, TR,
+                      REC, CNT, WK, STG, KX)
+
+
+@njit(cache=True)
+def observe_envs(mask, S, P, lay, npr, n, cfg, a, b, sp, grid, OBS):
+    """Observations of the envs with mask[i] (after a reset)."""
+    for i in range(mask.shape[0]):
+        if mask[i]:
+            _observe_env(i, S, P, lay, npr, n, cfg, a, b, sp, grid, OBS)
+
+
+# ------------------------------------------------------------------------------------------
+# the Python side: arrays, reset, one call per step
+# ------------------------------------------------------------------------------------------
+class EnvCore:
+    """The state of ``num_envs`` envs in arrays and their compiled step.
+
+    Parameters
+    ----------
+    spec : CoreSpec
+    num_envs : int
+    parallel : bool
+        Spread envs over numba's threads (``NUMBA_NUM_THREADS``); the single env steps serially.
+    record : bool
+        Keep the stage states of each interval (the slow path of a Python base controller, N = 1).
+    """
+
+    def __init__(self, spec: CoreSpec, num_envs: int, parallel: bool = False, record: bool = False):
+        self.spec = spec
+        self.num_envs = N = int(num_envs)
+        model = spec.model
+        self.n = n = model.n_modes
+        self.k = k = n + 1
+        self.ny = 2 * k + 3
+        self.parallel = bool(parallel)
+        self._a, self._b = model.kernel_args[1], model.kernel_args[2]
+        self.npr = model.kernel_args[0].shape[0]
+        self.plant = np.zeros((N, self.npr + 2 * n + N_PL))
+        self.plant_models = [model] * N
+        cfg = np.zeros(N_CF)
+        cfg[CF_LIMIT] = spec.current_limit
+        cfg[CF_HFREE] = spec.substep
+        cfg[CF_MAXDTH] = spec.max_dtheta
+        cfg[CF_MAXDDTH] = spec.max_ddtheta
+        cfg[CF_XIM] = model.rig.max_penetration
+        cfg[CF_SIDE] = float(spec.side)
+        cfg[CF_TARGET] = spec.target
+        cfg[CF_POSITION] = 1.0 if spec.task == "position" else 0.0
+        cfg[CF_TAU_END] = float(spec.grid[-1])
+        cfg[CF_NSTEPS] = len(spec.grid) - 1
+        ra = np.asarray(spec.reference_a, float)
+        cfg[CF_RA0], cfg[CF_RA1] = ra[0], ra[1]
+        cfg[CF_RA2] = ra[2] if ra.shape[0] > 2 else 0.0
+        cfg[CF_RECORD] = 1.0 if record else 0.0
+        self.cfg = cfg
+        self.n_obs = len(obsm.observation_names(spec.task, n))
+        self.obs = np.zeros((N, self.n_obs), dtype=np.float32)
+        self.rew = np.zeros(N)
+        self.terms = np.zeros((N, len(rwm.TERM_NAMES)))
+        self.info = np.zeros((N, N_INFO))
+        self.events = np.zeros((N, EVENT_ROWS, kern.N_EV))
+        self.trace = np.zeros((N, TRACE_ROWS, 2))
+        self.rec = np.zeros((N if record else 1, (1 << 14) if record else 4, self.ny + 2))
+        self.counts = np.zeros((N, kern.N_CT), dtype=np.int64)
+        self.stg = np.zeros((N, 4, self.ny + 1))
+        self.set_base(None)
+
+    # -- base controller ---------------------------------------------------------------
+    def set_base(self, law: Optional[CompiledLaw], scale: float = 0.0, external_states: int = 0) -> None:
+        """Run residual on a compiled law (``law``), on an external (Python) base current given at
+        each step (``law=None`` with ``scale > 0``), or raw (``law=None``, ``scale=0``)."""
+        spec = self.spec
+        model = spec.model
+        if law is None:
+            self.law = LAW_EXTERNAL if scale > 0 else LAW_NONE
+            self.n_shared = 0
+            self.law_arrays = (np.zeros(1), np.zeros(1), np.zeros((1, 1)))
+            self.law_models = model.kernel_args + model.kernel_args
+            n_own = 0
+        else:
+            if not np.array_equal(np.asarray(law.reference_a, float), np.asarray(spec.reference_a, float)) or \
+                    float(law.target) != float(spec.target):
+                raise ValueError("the base controller's reference model or target differs from the env's; the env "
+                                 "integrates one reference for the reward and the controller")
+            self.law = int(law.code)
+            self.n_shared = int(law.n_shared)
+            self.law_arrays = (np.ascontiguousarray(law.cp, float), np.ascontiguousarray(law.vec, float),
+                               np.ascontiguousarray(law.table, float))
+            self.law_models = tuple(law.model_args) + tuple(law.aux_args)
+            n_own = int(law.n_states) - int(law.n_shared)
+        self.cfg[CF_RESIDUAL] = 1.0 if scale > 0 else 0.0
+        self.cfg[CF_SCALE] = float(scale)
+        self.layout = StateLayout(self.k, n_own)
+        self.lay = self.layout.offsets()
+        self.slices = self.layout.slices()
+        W = self.layout.width
+        self.state = np.zeros((self.num_envs, W))
+        self.work = np.zeros((self.num_envs, 2 * self.ny + W + 12 + 3 * n_own))
+        self.kx = np.zeros((self.num_envs, 4, 4 + n_own))
+
+    # -- reset ---------------------------------------------------------------------------
+    def load_plant(self, i: int, plant_model: SliderCrankModel) -> None:
+        """Write a plant's parameters into env i's row of the plant table."""
+        prm, _, _, kmod, cmod = plant_model.kernel_args
+        n, npr = self.n, self.npr
+        row = self.plant[i]
+        row[:npr] = prm
+        row[npr:npr + n] = kmod
+        row[npr + n:npr + 2 * n] = cmod
+        rig = plant_model.rig
+        pl = row[npr + 2 * n:]
+        pl[PL_RE] = rig.restitution
+        pl[PL_CRATIO] = cfm_damping_ratio(rig.restitution, rig.cfm_damping)
+        pl[PL_MB] = rig.slider_mass
+        self.plant_models[i] = plant_model
+
+    def set_impact(self, i: int, code: int) -> None:
+        self.plant[i, self.npr + 2 * self.n + PL_CODE] = float(code)
+
+    def reset_state(self, i: int, y0: np.ndarray, xr0: np.ndarray, xo0: np.ndarray) -> None:
+        """Start env i's episode at plant state y0 with tracker states xr0 and base states xo0."""
+        row = self.state[i]
+        row[:] = 0.0
+        s = self.slices
+        row[s["y"]] = y0
+        row[s["xr"]] = xr0
+        row[s["xo"]] = xo0
+        row[s["tail_ok"]] = 1.0
+
+    def observe(self, mask: np.ndarray) -> np.ndarray:
+        observe_envs(mask, self.state, self.plant, self.lay, self.npr, self.n, self.cfg, self._a, self._b,
+                     self.spec.observation, self.spec.grid, self.obs)
+        return self.obs
+
+    # -- step ----------------------------------------------------------------------------
+    def step(self, actions: np.ndarray, mask: np.ndarray, base_currents: Optional[np.ndarray] = None) -> None:
+        """Advance every env with mask[i] by one control interval; results in ``obs``, ``rew``,
+        ``terms``, ``info`` (columns ``INFO_NAMES``), ``events``/``trace``/``counts``."""
+        ub = base_currents if base_currents is not None else np.zeros(self.num_envs)
+        fn = step_parallel if self.parallel else step_serial
+        cp, vec, table = self.law_arrays
+        sp = self.spec
+        fn(mask, actions, ub, self.state, self.plant, self.lay, self.npr, self.n, self.cfg, self._a, self._b, sp.grid,
+           sp.reward, sp.termination, sp.observation, self.law, self.n_shared, cp, vec, table, *self.law_models,
+           self.obs, self.rew, self.terms, self.info, self.events, self.trace, self.rec, self.counts, self.work,
+           self.stg, self.kx)
+
+    # -- views ---------------------------------------------------------------------------
+    def y(self, i: int) -> np.ndarray:
+        return self.state[i, self.slices["y"]]
+
+    def xr(self, i: int) -> np.ndarray:
+        return self.state[i, self.slices["xr"]]
+
+    def xo(self, i: int) -> np.ndarray:
+        return self.state[i, self.slices["xo"]]
+
+    def cs(self, i: int) -> np.ndarray:
+        return self.state[i, self.slices["cs"]]
+
+    def step_index(self, i: int) -> int:
+        return int(self.state[i, self.slices["step"]])
+
+    def done(self, i: int) -> bool:
+        return bool(self.state[i, self.slices["done"]] != 0.0)
+
+    def base_state(self, i: int) -> np.ndarray:
+        """The base controller's state vector in its own layout (shared reference states, then its own)."""
+        return np.concatenate([self.xr(i)[: self.n_shared], self.xo(i)])
