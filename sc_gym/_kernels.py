@@ -26,6 +26,7 @@ unchanged.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -40,6 +41,7 @@ from .dynamics import (
     _axial_coeffs,
     _kinematics,
     _reduced_terms,
+    _reduced_terms_w,
     _solve_accel,
     _solve_accel_prescribed,
     _solve_small,
@@ -65,6 +67,33 @@ STEPS_PER_HALF_PERIOD = 64.0
 #: (rad) through the motor's acceleration bound K_t |U| / J (tau units)
 MAX_DTHETA_PER_STEP = 0.01
 MAX_DDTHETA_PER_STEP = 2.5e-4
+
+
+class Work(NamedTuple):
+    """Work arrays of the right-hand side and the RK4 step (one set per integrating thread)."""
+
+    Mf: np.ndarray
+    Nf: np.ndarray
+    Mh: np.ndarray
+    Nh: np.ndarray
+    JB: np.ndarray
+    qdd: np.ndarray
+    qd: np.ndarray
+    Qd: np.ndarray
+    k1: np.ndarray
+    k2: np.ndarray
+    k3: np.ndarray
+    k4: np.ndarray
+    yt: np.ndarray
+
+
+@njit(cache=True)
+def workspace(n):
+    """A :class:`Work` for a model with n modes."""
+    k = n + 1
+    ny = 2 * k + 3
+    return Work(np.empty((n + 2, n + 2)), np.empty(n + 2), np.empty((k, k)), np.empty(k), np.empty(k), np.empty(k),
+                np.empty(k), np.empty(n + 2), np.empty(ny), np.empty(ny), np.empty(ny), np.empty(ny), np.empty(ny))
 
 
 @njit(cache=True)
@@ -95,29 +124,33 @@ def contact_force(y, side, K, mu, prm, k):
 @njit(cache=True)
 def rhs(y, U, side, active, K, mu, prm, a, b, kmod, cmod, dy):
     """dy/dtau for current U (A); a CFM contact force acts when ``active``. Returns F (N)."""
+    return rhs_w(y, U, side, active, K, mu, prm, a, b, kmod, cmod, dy, workspace(a.shape[0]))
+
+
+@njit(cache=True)
+def rhs_w(y, U, side, active, K, mu, prm, a, b, kmod, cmod, dy, w):
+    """:func:`rhs` with the work arrays ``w`` (:func:`workspace`) given: no allocation."""
     n = a.shape[0]
     k = n + 1
-    w = prm[OMEGA_]
+    om = prm[OMEGA_]
     q = y[:k]
-    qd = np.empty(k)
+    qd = w.qd
     for i in range(k):
-        qd[i] = w * y[k + i]
-    Mf = np.empty((n + 2, n + 2))
-    Nf = np.empty(n + 2)
-    Mh = np.empty((k, k))
-    Nh = np.empty(k)
-    JB = np.empty(k)
-    qdd = np.empty(k)
-    phi, phid, xB, xdB = _reduced_terms(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB)
-    F = _cfm_force(xB, xdB, y[2 * k], w * y[2 * k + 1], side, K, mu) if active else 0.0
+        qd[i] = om * y[k + i]
+    Mh = w.Mh
+    Nh = w.Nh
+    JB = w.JB
+    qdd = w.qdd
+    phi, phid, xB, xdB = _reduced_terms_w(q, qd, prm, a, b, kmod, cmod, w.Mf, w.Nf, Mh, Nh, JB, w.Qd)
+    F = _cfm_force(xB, xdB, y[2 * k], om * y[2 * k + 1], side, K, mu) if active else 0.0
     _solve_accel(q, qd, U, -side * F, prm, Mh, Nh, JB, qdd)
-    w2 = w * w
+    w2 = om * om
     for i in range(k):
         dy[i] = y[k + i]
         dy[k + i] = qdd[i] / w2
     dy[2 * k] = y[2 * k + 1]
     dy[2 * k + 1] = side * F / (prm[MP_] * w2)
-    dy[2 * k + 2] = F / w
+    dy[2 * k + 2] = F / om
     return F
 
 
@@ -199,30 +232,36 @@ def rhs_given(y, th, thp, thpp, side, active, K, mu, prm, a, b, kmod, cmod, dy):
 def rk4_step(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, yout, stages):
     """One classical RK4 step of length h (tau); the 4 stage states go to ``stages`` rows
     (column 0 the stage time)."""
+    rk4_step_w(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, yout, stages, workspace(a.shape[0]))
+
+
+@njit(cache=True)
+def rk4_step_w(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, yout, stages, w):
+    """:func:`rk4_step` with the work arrays ``w`` given: no allocation."""
     ny = y.shape[0]
-    k1 = np.empty(ny)
-    k2 = np.empty(ny)
-    k3 = np.empty(ny)
-    k4 = np.empty(ny)
-    yt = np.empty(ny)
+    k1 = w.k1
+    k2 = w.k2
+    k3 = w.k3
+    k4 = w.k4
+    yt = w.yt
     stages[0, 0] = tau
     stages[0, 1:] = y
-    rhs(y, U, side, active, K, mu, prm, a, b, kmod, cmod, k1)
+    rhs_w(y, U, side, active, K, mu, prm, a, b, kmod, cmod, k1, w)
     for i in range(ny):
         yt[i] = y[i] + 0.5 * h * k1[i]
     stages[1, 0] = tau + 0.5 * h
     stages[1, 1:] = yt
-    rhs(yt, U, side, active, K, mu, prm, a, b, kmod, cmod, k2)
+    rhs_w(yt, U, side, active, K, mu, prm, a, b, kmod, cmod, k2, w)
     for i in range(ny):
         yt[i] = y[i] + 0.5 * h * k2[i]
     stages[2, 0] = tau + 0.5 * h
     stages[2, 1:] = yt
-    rhs(yt, U, side, active, K, mu, prm, a, b, kmod, cmod, k3)
+    rhs_w(yt, U, side, active, K, mu, prm, a, b, kmod, cmod, k3, w)
     for i in range(ny):
         yt[i] = y[i] + h * k3[i]
     stages[3, 0] = tau + h
     stages[3, 1:] = yt
-    rhs(yt, U, side, active, K, mu, prm, a, b, kmod, cmod, k4)
+    rhs_w(yt, U, side, active, K, mu, prm, a, b, kmod, cmod, k4, w)
     for i in range(ny):
         yout[i] = y[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
@@ -275,22 +314,22 @@ def rk4_step_profile(y, tau, h, side, active, K, mu, prm, a, b, kmod, cmod, yout
 
 
 @njit(cache=True)
-def _step(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, yout, stages, prof):
+def _step(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, yout, stages, prof, w):
     """rk4_step, or rk4_step_profile when a profile table is given (chosen at compile time)."""
     if prof is None:
-        rk4_step(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, yout, stages)
+        rk4_step_w(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, yout, stages, w)
     else:
         rk4_step_profile(y, tau, h, side, active, K, mu, prm, a, b, kmod, cmod, yout, stages, prof)
 
 
 @njit(cache=True)
-def _locate(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, k, upward, ytmp, stg, prof=None):
+def _locate(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, k, upward, ytmp, stg, prof, w):
     """Step length h* in (0, h] at which the gap crosses 0 (Illinois regula falsi on the RK4
     step length).  Returns the bracket end on the non-penetrating side (xi <= 0)."""
     lo = 0.0
     hi = h
     g_lo = gap(y, side, prm, k)
-    _step(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, ytmp, stg, prof)
+    _step(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, ytmp, stg, prof, w)
     g_hi = gap(ytmp, side, prm, k)
     # orientation: f(lo) <= 0 side is "outside" for upward, f(hi) <= 0 for downward
     side_lo = 0
@@ -303,7 +342,7 @@ def _locate(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, k, upward,
             m = 0.5 * (lo + hi)
         if not (lo < m < hi):
             m = 0.5 * (lo + hi)
-        _step(y, tau, m, U, side, active, K, mu, prm, a, b, kmod, cmod, ytmp, stg, prof)
+        _step(y, tau, m, U, side, active, K, mu, prm, a, b, kmod, cmod, ytmp, stg, prof, w)
         g_m = gap(ytmp, side, prm, k)
         if (g_m > 0.0) == (g_hi > 0.0):
             hi = m
@@ -428,20 +467,20 @@ def _cfm_start(y, tau, xid, xdB, qd, model, c_ratio, xi_m, m_B, prm, Mh, JB, k, 
 
 @njit(cache=True)
 def _contact_onset(y, tau, h, U, model, side, r_e, c_ratio, xi_m, m_B, cs, prm, a, b, kmod, cmod,
-                   trace, events, counts, y1, ytmp, stg, prof):
+                   trace, events, counts, y1, ytmp, stg, prof, w):
     """The gap opens into penetration inside the trial step of length h: locate the onset, step
     there (``stg`` holds that step's stages), then apply the GMB jump or open the CFM contact.
     Returns the accepted step length."""
     n = a.shape[0]
     k = n + 1
-    w = prm[OMEGA_]
-    hs = _locate(y, tau, h, U, side, False, 0.0, 0.0, prm, a, b, kmod, cmod, k, True, ytmp, stg, prof)
-    _step(y, tau, hs, U, side, False, 0.0, 0.0, prm, a, b, kmod, cmod, y1, stg, prof)
+    om = prm[OMEGA_]
+    hs = _locate(y, tau, h, U, side, False, 0.0, 0.0, prm, a, b, kmod, cmod, k, True, ytmp, stg, prof, w)
+    _step(y, tau, hs, U, side, False, 0.0, 0.0, prm, a, b, kmod, cmod, y1, stg, prof, w)
     y[:] = y1
     t = tau + hs
     qd = np.empty(k)
     for i in range(k):
-        qd[i] = w * y[k + i]
+        qd[i] = om * y[k + i]
     Mf = np.empty((n + 2, n + 2))
     Nf = np.empty(n + 2)
     Mh = np.empty((k, k))
@@ -451,7 +490,7 @@ def _contact_onset(y, tau, h, U, model, side, r_e, c_ratio, xi_m, m_B, cs, prm, 
     xdB = 0.0
     for i in range(k):
         xdB += JB[i] * qd[i]
-    xid = side * (xdB - w * y[2 * k + 1])
+    xid = side * (xdB - om * y[2 * k + 1])
     counts[CT_JUMPS] += 1
     if counts[CT_JUMPS] > 10000:
         counts[CT_STATUS] = ERR_ZENO
@@ -473,28 +512,28 @@ def _contact_onset(y, tau, h, U, model, side, r_e, c_ratio, xi_m, m_B, cs, prm, 
 
 @njit(cache=True)
 def _contact_end(y, tau, h, U, model, side, cs, prm, a, b, kmod, cmod, trace, events, counts, y1, ytmp, stg,
-                 prof):
+                 prof, w):
     """The CFM contact ends inside the trial step of length h: locate the end, step there (``stg``
     holds its stages), record the finished event.  Returns the accepted step length."""
     k = a.shape[0] + 1
-    w = prm[OMEGA_]
+    om = prm[OMEGA_]
     K = cs[CS_K]
     mu = cs[CS_MU]
-    hs = _locate(y, tau, h, U, side, True, K, mu, prm, a, b, kmod, cmod, k, False, ytmp, stg, prof)
-    _step(y, tau, hs, U, side, True, K, mu, prm, a, b, kmod, cmod, y1, stg, prof)
+    hs = _locate(y, tau, h, U, side, True, K, mu, prm, a, b, kmod, cmod, k, False, ytmp, stg, prof, w)
+    _step(y, tau, hs, U, side, True, K, mu, prm, a, b, kmod, cmod, y1, stg, prof, w)
     y[:] = y1
     t = tau + hs
     ne = counts[CT_EVENTS]
     if ne >= events.shape[0]:
         counts[CT_STATUS] = ERR_EVENT_BUFFER
         return hs
-    _, _, _, xB, dxB = _kinematics(y[0], w * y[k], prm)
+    _, _, _, xB, dxB = _kinematics(y[0], om * y[k], prm)
     events[ne, EV_CODE] = float(model)
     events[ne, EV_TAU0] = cs[CS_TAU0]
     events[ne, EV_TAU1] = t
     events[ne, EV_IMP] = y[2 * k + 2] - cs[CS_I0]
     events[ne, EV_XID_IN] = cs[CS_XID_IN]
-    events[ne, EV_XID_OUT] = side * (dxB * w * y[k] - w * y[2 * k + 1])
+    events[ne, EV_XID_OUT] = side * (dxB * om * y[k] - om * y[2 * k + 1])
     events[ne, EV_K] = K
     events[ne, EV_MU] = mu
     events[ne, EV_MI] = cs[CS_MI]
@@ -506,7 +545,7 @@ def _contact_end(y, tau, h, U, model, side, cs, prm, a, b, kmod, cmod, trace, ev
 
 @njit(cache=True)
 def advance_step(y, tau, tau1, U, h_free, h_U, max_dtheta, model, side, r_e, c_ratio, xi_m, m_B, cs,
-                 prm, a, b, kmod, cmod, trace, events, counts, y1, ytmp, stg, prof=None):
+                 prm, a, b, kmod, cmod, trace, events, counts, y1, ytmp, stg, w, prof=None):
     """One accepted RK4 sub-step from tau toward tau1 with constant current U (zero-order hold).
 
     The trial step is ``min(h_free, h_U, tau1 - tau)``, shortened for a fast crank (at most
@@ -528,13 +567,13 @@ def advance_step(y, tau, tau1, U, h_free, h_U, max_dtheta, model, side, r_e, c_r
         h = min(h, cs[CS_H])
     K = cs[CS_K]
     mu = cs[CS_MU]
-    _step(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, y1, stg, prof)
+    _step(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, y1, stg, prof, w)
     if model != 0 and not active and gap(y1, side, prm, k) > 0.0:
         return _contact_onset(y, tau, h, U, model, side, r_e, c_ratio, xi_m, m_B, cs, prm, a, b, kmod, cmod,
-                              trace, events, counts, y1, ytmp, stg, prof)
+                              trace, events, counts, y1, ytmp, stg, prof, w)
     if active and gap(y1, side, prm, k) <= 0.0:
         return _contact_end(y, tau, h, U, model, side, cs, prm, a, b, kmod, cmod, trace, events, counts, y1,
-                            ytmp, stg, prof)
+                            ytmp, stg, prof, w)
     y[:] = y1
     if active:
         if not _push_trace(trace, counts, tau + h, contact_force(y, side, K, mu, prm, k)):
@@ -564,12 +603,13 @@ def advance(
     y1 = np.empty(ny)
     ytmp = np.empty(ny)
     stg = np.empty((4, ny + 1))
+    w = workspace(a.shape[0])
     h_U = motor_substep(U, h_free, prm, MAX_DDTHETA_PER_STEP)
     tau = tau0
     span = tau1 - tau0
     while tau1 - tau > 1e-12 * span:
         hs = advance_step(y, tau, tau1, U, h_free, h_U, MAX_DTHETA_PER_STEP, model, side, r_e, c_ratio, xi_m,
-                          m_B, cs, prm, a, b, kmod, cmod, trace, events, counts, y1, ytmp, stg, prof)
+                          m_B, cs, prm, a, b, kmod, cmod, trace, events, counts, y1, ytmp, stg, w, prof)
         if record:
             r = _record_stages(stg, hs, rec, counts[CT_REC], rec.shape[0])
             if r < 0:

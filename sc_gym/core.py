@@ -194,7 +194,7 @@ def _interval(y, xr, xo, cs, t0, t1, u, position, cfg, prm, a, b, kmod, cmod, pl
     while t1 - tau > 1e-12 * span:
         hs = kern.advance_step(y, tau, t1, u, h_free, h_U, cfg[CF_MAXDTH], model, side, pl[PL_RE], pl[PL_CRATIO],
                                cfg[CF_XIM], pl[PL_MB], cs, prm, a, b, kmod, cmod, trace, events, counts, y1, ytmp,
-                               stg)
+                               stg, kern.workspace(a.shape[0]))
         if counts[kern.CT_STATUS] != kern.OK:
             return
         _companion_rk4(stg, hs, u, xr, xo, position, k, cfg, law, n_shared, cp, vec, table, kx, xs, xcv, dxc)

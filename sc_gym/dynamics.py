@@ -178,13 +178,18 @@ def _reduced_terms(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB):
     ``Mf``, ``Nf`` are work arrays of size n+2; the results go into ``Mh`` ((n+1)^2), ``Nh`` and
     ``JB`` (n+1).  Returns (phi, phidot, x_B, xdot_B).
     """
+    return _reduced_terms_w(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB, np.empty(a.shape[0] + 2))
+
+
+@njit(cache=True)
+def _reduced_terms_w(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB, Qd):
+    """:func:`_reduced_terms` with the work array ``Qd`` (n+2) given (no allocation)."""
     n = a.shape[0]
     theta = q[0]
     thd = qd[0]
     phi, phi_th, phid, xB, dxB = _kinematics(theta, thd, prm)
     r = prm[R_]
     l = prm[L_]
-    Qd = np.empty(n + 2)
     Qd[0] = phid
     Qd[1] = thd
     for i in range(n):
