@@ -20,7 +20,8 @@ def _register() -> None:
 
     if ENV_ID not in registry:
         # the env truncates itself at tau_end, so make-time overrides of tau_end/control_dt work
-        register(id=ENV_ID, entry_point="sc_gym.env:SliderCrankImpactEnv", max_episode_steps=None)
+        register(id=ENV_ID, entry_point="sc_gym.env:SliderCrankImpactEnv",
+                 vector_entry_point="sc_gym.vector:SliderCrankImpactVectorEnv", max_episode_steps=None)
 
 
 _register()

@@ -1,0 +1,276 @@
+"""The native vector face of ``SliderCrankImpact-v0``: N envs stepped by one compiled call.
+
+``gymnasium.make_vec("SliderCrankImpact-v0", num_envs=N, vectorization_mode="vector_entry_point",
+**env_kwargs)`` returns a :class:`SliderCrankImpactVectorEnv`, a Gymnasium 1.x ``VectorEnv`` over
+the same compiled core as the single env (``sc_gym.core``), envs spread over numba's threads
+(``NUMBA_NUM_THREADS``).  Sub-env i behaves exactly as the single env reset with the same seed.
+
+* Spaces: ``single_observation_space`` / ``single_action_space`` as the single env's; the batched
+  ``observation_space`` (N, n_obs) float32 and ``action_space`` (N, 1) float32.
+* Autoreset: next-step (``metadata["autoreset_mode"] = AutoresetMode.NEXT_STEP``), as Gymnasium's
+  CartPole vector env: the step after env i ended resets it (its action is ignored, its reward 0,
+  its observation the reset one).  ``reset(options={"reset_mask": m})`` resets only the envs of m.
+* Seeding: ``reset(seed=s)`` seeds env i with s + i, ``reset(seed=[s0, s1, ...])`` each with its
+  own; every env keeps its own RNG (plant randomization) across its episodes.
+* Info: a dict of arrays (first axis N) with a boolean ``_key`` mask each, nested for
+  ``reward_terms`` and ``validity``: ``tau``, ``reference``, ``tracking_error``, ``G_norm``,
+  ``current``, ``current_demand``, ``contact``, ``n_impacts``, ``impacts`` (an object array of the
+  ImpactEvent lists, masked where an impact finished), ``reward_terms`` (``divergence`` masked
+  where an env diverged), ``validity``, ``success`` (masked where an episode ended) and, under
+  :class:`sc_gym.wrappers.ResidualVectorWrapper`, ``base_current`` and ``residual_current``.
+* A wrong-shaped or non-finite action raises ``ValueError`` and changes no env's state.
+* ``render_mode="rgb_array"`` draws env 0.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Optional
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode
+from gymnasium.vector.utils import batch_space
+
+from . import _kernels as kern
+from . import core as cm
+from .env import EnvSpec
+from .impact import MODEL_CODES
+from .params import ConfigError
+from .reward import TERM_NAMES
+from .simulate import impact_events
+
+__all__ = ["SliderCrankImpactVectorEnv"]
+
+
+class SliderCrankImpactVectorEnv(gym.vector.VectorEnv):
+    """N envs of ``SliderCrankImpact-v0`` in one compiled core (see the module docstring); the
+    keyword arguments are the single env's."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 30, "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int = 1, task: str = "position", impact: str = "cfm", scenario: Any = "lab",
+                 rig: Any = None, control_dt: Optional[float] = None, tau_end: Optional[float] = None,
+                 randomize: Any = False, render_mode: Optional[str] = None, substep: Optional[float] = None):
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ConfigError(f"num_envs = {num_envs!r}: must be an integer >= 1")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ConfigError(f"render_mode = {render_mode!r}: must be 'rgb_array' or None (env 0 is drawn)")
+        spec = EnvSpec(task, impact, scenario, rig, control_dt, tau_end, randomize, substep)
+        self.spec_ = spec
+        self.num_envs = int(num_envs)
+        self.task, self.impact, self.scenario, self.rig, self.model = spec.task, spec.impact, spec.scenario, spec.rig, spec.model
+        self.current_limit = spec.current_limit
+        self.n_steps = spec.n_steps
+        self.observation_names = spec.observation_names
+        self.render_mode = render_mode
+        self.single_observation_space = spaces.Box(-1.0, 1.0, shape=(len(spec.observation_names),), dtype=np.float32)
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._base = None
+        self._scale = 0.0
+        self._build_core(None, 0.0)
+        self._rngs = [None] * self.num_envs
+        self._seeds = [None] * self.num_envs
+        self._autoreset = np.zeros(self.num_envs, dtype=bool)
+        self._started = np.zeros(self.num_envs, dtype=bool)
+        self._traces = [[] for _ in range(self.num_envs)]
+        self._renderer = None
+
+    def _build_core(self, law, scale):
+        self._core = cm.EnvCore(self.spec_.core_spec(), self.num_envs, parallel=True)
+        self._core.set_base(law, scale)
+        code = MODEL_CODES[self.impact]
+        for i in range(self.num_envs):
+            self._core.set_impact(i, code)
+
+    # ----------------------------------------------------------------------------------
+    def set_residual(self, base, scale: float) -> None:
+        """Residual control over ``base`` (a controller with a compiled law) in every sub-env,
+        from the next reset on (:class:`sc_gym.wrappers.ResidualVectorWrapper`)."""
+        from baselines.compiled import compiled_law
+
+        law = compiled_law(base)
+        if law is None:
+            raise ConfigError(f"base controller '{getattr(base, 'name', base)}' has no compiled law; it runs on the "
+                              "single env (ResidualWrapper) only")
+        self._build_core(law, scale)
+        self._base, self._scale = base, float(scale)
+        self._started[:] = False
+
+    @property
+    def np_random_seeds(self) -> tuple:
+        return tuple(self._seeds)
+
+    def plant_state(self, i: int):
+        """The exact plant state of env i (tau units)."""
+        from .simulate import PlantState
+
+        y = self._core.y(i)
+        k = self.model.n_q
+        tau = float(self.spec_.grid[self._core.step_index(i)])
+        return PlantState(tau, y[:k].copy(), y[k:2 * k].copy(), float(y[2 * k]), float(y[2 * k + 1]))
+
+    # ----------------------------------------------------------------------------------
+    def _reset_env(self, i: int) -> None:
+        rng = self._rngs[i]
+        if rng is None:
+            rng, self._seeds[i] = seeding.np_random(None)
+            self._rngs[i] = rng
+        plant, y, xr0, plant_state = self.spec_.episode_start(rng)
+        core = self._core
+        core.load_plant(i, plant)
+        xo0 = np.zeros(core.layout.n_own)
+        if core.n_shared:
+            xo0 = np.asarray(self._base.initial_state(plant_state), float).reshape(-1)[core.n_shared:].copy()
+        core.reset_state(i, y, xr0, xo0)
+        self._traces[i] = []
+        self._started[i] = True
+
+    def _seed_list(self, seed):
+        if seed is None:
+            return [None] * self.num_envs
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            return [int(seed) + i for i in range(self.num_envs)]
+        seeds = list(seed)
+        if len(seeds) != self.num_envs:
+            raise ValueError(f"seed has {len(seeds)} entries; the vector env has num_envs = {self.num_envs}")
+        return seeds
+
+    def reset(self, *, seed=None, options: Optional[dict] = None):
+        """Reset every env (or those of ``options["reset_mask"]``); see the module docstring."""
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        if mask is None:
+            mask = np.ones(self.num_envs, dtype=bool)
+        else:
+            mask = np.asarray(mask)
+            if mask.shape != (self.num_envs,) or mask.dtype != np.bool_:
+                raise ValueError(f"options['reset_mask'] must be a bool array of shape ({self.num_envs},)")
+        for i, s in enumerate(self._seed_list(seed)):
+            if not mask[i]:
+                continue
+            if s is not None or self._rngs[i] is None:
+                self._rngs[i], self._seeds[i] = seeding.np_random(s)
+            self._reset_env(i)
+        self._core.observe(mask)
+        self._autoreset[mask] = False
+        return self._core.obs.copy(), self._reset_info(mask)
+
+    def step(self, actions):
+        if not np.all(self._started):
+            raise RuntimeError("call reset() before step()")
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape not in ((self.num_envs, 1), (self.num_envs,)):
+            raise ValueError(f"actions of shape {a.shape}: must be ({self.num_envs}, 1)")
+        a = np.ascontiguousarray(a.reshape(self.num_envs))
+        if not np.all(np.isfinite(a)):
+            bad = np.flatnonzero(~np.isfinite(a)).tolist()
+            raise ValueError(f"actions of env(s) {bad} are not finite; no env's state was changed")
+        resetting = self._autoreset.copy()
+        for i in np.flatnonzero(resetting):
+            self._reset_env(int(i))
+        stepping = ~resetting
+        core = self._core
+        if resetting.any():
+            core.observe(resetting)
+        core.step(a, stepping)
+        info = core.info
+        rew = np.where(stepping, core.rew, 0.0)
+        term = stepping & (info[:, cm.IN_TERM] != 0.0)
+        trunc = stepping & (info[:, cm.IN_TRUNC] != 0.0)
+        self._autoreset = term | trunc
+        return core.obs.copy(), rew, term, trunc, self._step_info(stepping, resetting, term, trunc)
+
+    # ----------------------------------------------------------------------------------
+    def _reset_info(self, mask) -> dict:
+        N = self.num_envs
+        core = self._core
+        k = self.model.n_q
+        G = np.array([np.linalg.norm(core.y(i)[1:k]) for i in range(N)])
+        ref = core.state[:, core.slices["xr"].start].copy()
+        out = {"tau": np.zeros(N), "reference": ref, "G_norm": G}
+        return _masked(out, mask)
+
+    def _step_info(self, stepping, resetting, term, trunc) -> dict:
+        core = self._core
+        inf = core.info
+        N = self.num_envs
+        ones = np.ones(N, dtype=bool)
+        cols = {"tau": cm.IN_TAU, "reference": cm.IN_REF, "tracking_error": cm.IN_E, "G_norm": cm.IN_G,
+                "current": cm.IN_U, "current_demand": cm.IN_UCMD}
+        out = {}
+        for name, c in cols.items():
+            out[name] = inf[:, c].copy()
+            out["_" + name] = stepping.copy()
+        out["contact"] = inf[:, cm.IN_CONTACT] != 0.0
+        out["_contact"] = stepping.copy()
+        if self._scale > 0:
+            for name, c in (("base_current", cm.IN_UBASE), ("residual_current", cm.IN_URES)):
+                out[name] = inf[:, c].copy()
+                out["_" + name] = stepping.copy()
+        terms = {TERM_NAMES[j]: core.terms[:, j].copy() for j in range(3)}
+        terms.update({"_" + TERM_NAMES[j]: ones.copy() for j in range(3)})
+        terms["divergence"] = core.terms[:, 3].copy()
+        terms["_divergence"] = term.copy()
+        out["reward_terms"] = terms
+        out["_reward_terms"] = stepping.copy()
+        out["validity"] = {"deflection_ratio": inf[:, cm.IN_G] / self.rig.rod_length,
+                           "axial_load_ratio": inf[:, cm.IN_RATIO].copy(),
+                           "_deflection_ratio": ones.copy(), "_axial_load_ratio": ones.copy()}
+        out["_validity"] = stepping.copy()
+        ended = term | trunc
+        out["success"] = inf[:, cm.IN_SUCCESS] != 0.0
+        out["_success"] = ended
+        n_imp, impacts = self._gather_impacts(stepping)
+        out["n_impacts"] = n_imp
+        out["_n_impacts"] = stepping.copy()
+        out["impacts"] = impacts
+        out["_impacts"] = n_imp > 0
+        return out
+
+    def _gather_impacts(self, stepping):
+        core = self._core
+        N = self.num_envs
+        n_imp = np.zeros(N, dtype=np.int64)
+        impacts = np.empty(N, dtype=object)
+        cnt = core.counts
+        with_trace = np.flatnonzero(stepping & (cnt[:, kern.CT_TRACE] > 0) & (cnt[:, kern.CT_STATUS] == kern.OK))
+        for i in with_trace:
+            self._traces[i].append(core.trace[i, :cnt[i, kern.CT_TRACE]].copy())
+        for i in np.flatnonzero(stepping & (cnt[:, kern.CT_EVENTS] > 0) & (cnt[:, kern.CT_STATUS] == kern.OK)):
+            evs, self._traces[i] = impact_events(core.events[i, :cnt[i, kern.CT_EVENTS]], self._traces[i])
+            impacts[i] = evs
+            n_imp[i] = len(evs)
+        return n_imp, impacts
+
+    # ----------------------------------------------------------------------------------
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without render_mode; pass render_mode='rgb_array'")
+            return None
+        from .render import Renderer
+
+        plant = self._core.plant_models[0]
+        if self._renderer is None:
+            self._renderer = Renderer(plant, mode="rgb_array", fps=self.metadata["render_fps"])
+        self._renderer.model = plant
+        k = self.model.n_q
+        y = self._core.y(0)
+        tau = float(self.spec_.grid[self._core.step_index(0)])
+        return self._renderer.draw(y[:k], float(y[2 * k]), tau, bool(self._core.cs(0)[kern.CS_ACTIVE] != 0.0))
+
+    def close_extras(self, **kwargs):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+def _masked(values: dict, mask) -> dict:
+    out = {}
+    for k, v in values.items():
+        out[k] = v
+        out["_" + k] = np.asarray(mask, dtype=bool).copy()
+    return out
