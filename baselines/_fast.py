@@ -130,6 +130,15 @@ def vsc_derivative(tau, xc, q, dq, u, cp, shA, sht):
     """d xc / d tau of the VSC states: reference model (46)/(47), the speed task's e (44) and
     z_s = int e dtau (24), with z_s frozen while the current is saturated and e would wind it up."""
     out = np.zeros(xc.shape[0])
+    vsc_derivative_into(tau, xc, q, dq, u, cp, shA, sht, out)
+    return out
+
+
+@njit(cache=True)
+def vsc_derivative_into(tau, xc, q, dq, u, cp, shA, sht, out):
+    """:func:`vsc_derivative` written into ``out`` (zeros where the VSC has no rate), no allocation."""
+    for j in range(out.shape[0]):
+        out[j] = 0.0
     a0 = cp[CP_A0]
     a1 = cp[CP_A1]
     if cp[CP_TASK] == 0.0:
@@ -148,7 +157,6 @@ def vsc_derivative(tau, xc, q, dq, u, cp, shA, sht):
     # z_s enters U with a negative sign (U ~ -k s / (eps bq), bq > 0): its increment e pushes U by -e
     if not _freeze(u, -e, cp[CP_LIMIT]):
         out[3] = e
-    return out
 
 
 @njit(cache=True)

@@ -161,6 +161,11 @@ def compiled_law(controller) -> Optional[CompiledLaw]:
 # ----------------------------------------------------------------------------------------
 # shared pieces
 # ----------------------------------------------------------------------------------------
+#: the unshaped command's "shaper" (one impulse of 1 at tau = 0): compile-time constants
+_UNSHAPED_A = np.ones(1)
+_UNSHAPED_T = np.zeros(1)
+
+
 @njit(cache=True)
 def saturated(u, limit):
     """True when the applied current ``u`` (A) sits at ``limit`` (A; inf = none), as
@@ -351,9 +356,7 @@ def law_derivative(code, tau, xc, q, dq, u_applied, cp, vec, table, out):
         Receives the derivative.
     """
     if code == LAW_VSC:
-        d = F.vsc_derivative(tau, xc, q, dq, u_applied, cp, np.ones(1), np.zeros(1))
-        for j in range(d.shape[0]):
-            out[j] = d[j]
+        F.vsc_derivative_into(tau, xc, q, dq, u_applied, cp, _UNSHAPED_A, _UNSHAPED_T, out)
     elif code == LAW_PID:
         pid_derivative(xc, q, u_applied, cp, out)
     elif code == LAW_PI_SPEED:

@@ -51,7 +51,7 @@ KG_ = N_PRM
 # ----------------------------------------------------------------------------------------
 # compiled kernels (SI units)
 # ----------------------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _solve_small(A, b, n):
     """Solve A x = b in place (Gaussian elimination, partial pivoting); x returned in b."""
     for k in range(n):
@@ -86,10 +86,14 @@ def _solve_small(A, b, n):
 @njit(cache=True)
 def _kinematics(theta, thetad, prm):
     """phi, phi_theta = dphi/dtheta, phidot, x_B, dx_B/dtheta (SI)."""
+    return _kinematics_t(math.sin(theta), math.cos(theta), thetad, prm)
+
+
+@njit(cache=True, inline="always")
+def _kinematics_t(st, ct, thetad, prm):
+    """:func:`_kinematics` from st = sin(theta), ct = cos(theta)."""
     r = prm[R_]
     l = prm[L_]
-    st = math.sin(theta)
-    ct = math.cos(theta)
     sphi = r * st / l
     cphi = math.sqrt(1.0 - sphi * sphi)
     phi = math.asin(sphi)
@@ -107,6 +111,14 @@ def _full_terms(phi, q, Qd, prm, a, b, kmod, cmod, M, N):
     ``N`` holds the velocity (Coriolis/centrifugal) terms, the modal stiffness and damping, the
     crank friction and gravity; the input ``K_t U`` and the impact force are not in it.
     """
+    theta = q[0]
+    _full_terms_t(phi, q, Qd, prm, a, b, kmod, cmod, M, N, math.sin(theta), math.cos(theta), math.sin(phi),
+                  math.cos(phi))
+
+
+@njit(cache=True, inline="always")
+def _full_terms_t(phi, q, Qd, prm, a, b, kmod, cmod, M, N, st, ct, sphi, cphi):
+    """:func:`_full_terms` from the sines and cosines of theta and phi (computed once by the caller)."""
     n = a.shape[0]
     r = prm[R_]
     l = prm[L_]
@@ -115,10 +127,6 @@ def _full_terms(phi, q, Qd, prm, a, b, kmod, cmod, M, N):
     theta = q[0]
     phid = Qd[0]
     thd = Qd[1]
-    sphi = math.sin(phi)
-    cphi = math.cos(phi)
-    st = math.sin(theta)
-    ct = math.cos(theta)
     s = math.sin(theta + phi)
     c = math.cos(theta + phi)
     ag = 0.0
@@ -181,22 +189,26 @@ def _reduced_terms(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB):
     return _reduced_terms_w(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB, np.empty(a.shape[0] + 2))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _reduced_terms_w(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB, Qd):
     """:func:`_reduced_terms` with the work array ``Qd`` (n+2) given (no allocation)."""
     n = a.shape[0]
     theta = q[0]
     thd = qd[0]
-    phi, phi_th, phid, xB, dxB = _kinematics(theta, thd, prm)
+    st = math.sin(theta)
+    ct = math.cos(theta)
+    phi, phi_th, phid, xB, dxB = _kinematics_t(st, ct, thd, prm)
+    sp = math.sin(phi)
+    cp = math.cos(phi)
     r = prm[R_]
     l = prm[L_]
     Qd[0] = phid
     Qd[1] = thd
     for i in range(n):
         Qd[2 + i] = qd[1 + i]
-    _full_terms(phi, q, Qd, prm, a, b, kmod, cmod, Mf, Nf)
-    gamma = r * math.sin(theta) * thd * thd - l * math.sin(phi) * phid * phid
-    phidd_c = -gamma / (l * math.cos(phi))
+    _full_terms_t(phi, q, Qd, prm, a, b, kmod, cmod, Mf, Nf, st, ct, sp, cp)
+    gamma = r * st * thd * thd - l * sp * phid * phid
+    phidd_c = -gamma / (l * cp)
     # Mhat = S^T M S with S = [[phi_th, 0], [1, 0], [0, I]]
     Mh[0, 0] = Mf[1, 1] + 2.0 * phi_th * Mf[0, 1] + phi_th * phi_th * Mf[0, 0]
     for i in range(n):
@@ -287,7 +299,7 @@ def _geometric_forces(q, thd, FBx, prm, f0, f1):
         f1[i] = s1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _solve_accel(q, qd, U, FBx, prm, Mh, Nh, JB, out):
     """Accelerations qdd (SI) from the reduced terms: Mhat qdd = Qhat U + J_B^T F_Bx - Nhat.
 
