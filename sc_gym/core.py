@@ -41,6 +41,7 @@ from . import reward as rwm
 from . import termination as tmm
 from .dynamics import SliderCrankModel
 from .impact import cfm_damping_ratio
+from .simulate import PlantState, impact_events
 
 __all__ = ["StateLayout", "CoreSpec", "EnvCore", "LAW_EXTERNAL", "N_INFO", "INFO_NAMES"]
 
@@ -423,6 +424,7 @@ class EnvCore:
         self.rec = np.zeros((N if record else 1, (1 << 14) if record else 4, self.ny + 2))
         self.counts = np.zeros((N, kern.N_CT), dtype=np.int64)
         self.stg = np.zeros((N, 4, self.ny + 1))
+        self._traces = [[] for _ in range(N)]  # contact samples of each env's running contact
         self.set_base(None)
 
     # -- base controller ---------------------------------------------------------------
@@ -486,6 +488,7 @@ class EnvCore:
         row[s["xr"]] = xr0
         row[s["xo"]] = xo0
         row[s["tail_ok"]] = 1.0
+        self._traces[i] = []
 
     def observe(self, mask: np.ndarray) -> np.ndarray:
         observe_envs(mask, self.state, self.plant, self.lay, self.npr, self.n, self.cfg, self._a, self._b,
@@ -495,7 +498,7 @@ class EnvCore:
     # -- step ----------------------------------------------------------------------------
     def step(self, actions: np.ndarray, mask: np.ndarray, base_currents: Optional[np.ndarray] = None) -> None:
         """Advance every env with mask[i] by one control interval; results in ``obs``, ``rew``,
-        ``terms``, ``info`` (columns ``INFO_NAMES``), ``events``/``trace``/``counts``."""
+        ``terms``, ``info`` (columns ``INFO_NAMES``); :meth:`finished_impacts` gives the impacts."""
         ub = base_currents if base_currents is not None else np.zeros(self.num_envs)
         fn = step_parallel if self.parallel else step_serial
         cp, vec, table = self.law_arrays
@@ -523,6 +526,45 @@ class EnvCore:
 
     def done(self, i: int) -> bool:
         return bool(self.state[i, self.slices["done"]] != 0.0)
+
+    def plant_state(self, i: int) -> PlantState:
+        """Env i's exact plant state at its current instant (tau units)."""
+        return PlantState.from_vector(float(self.spec.grid[self.step_index(i)]), self.y(i))
+
+    def contact(self, i: int) -> bool:
+        """True while env i's CFM contact lasts."""
+        return bool(self.cs(i)[kern.CS_ACTIVE] != 0.0)
+
+    def axial_ratio_now(self, i: int, current: float = 0.0) -> float:
+        """Env i's validity figure (largest compressive N / P_cr) at its state, current given (A)."""
+        cs = self.cs(i)
+        y = self.y(i)
+        prm, a, b, kmod, cmod = self.plant_models[i].kernel_args
+        F = kern.contact_force(y, self.cfg[CF_SIDE], cs[kern.CS_K], cs[kern.CS_MU], prm, self.k) if self.contact(i) else 0.0
+        return float(kern.axial_ratio(y, current, F, self.cfg[CF_SIDE], prm, a, b, kmod, cmod))
+
+    def ok(self, i: int) -> bool:
+        """Env i's last step ran without an integrator error."""
+        return bool(self.counts[i, kern.CT_STATUS] == kern.OK)
+
+    def recorded_stages(self, i: int) -> np.ndarray:
+        """Rows [tau, h, y] of the last step's RK4 stages (record mode)."""
+        return self.rec[i, : int(self.counts[i, kern.CT_REC])]
+
+    def finished_impacts(self, i: int) -> list:
+        """The ImpactEvents that finished in env i's last step (contact samples of a contact that
+        runs over several steps are gathered until it ends).  Call once after each step of env i."""
+        c = self.counts[i]
+        if c[kern.CT_STATUS] != kern.OK:
+            return []
+        nt = int(c[kern.CT_TRACE])
+        if nt:
+            self._traces[i].append(self.trace[i, :nt].copy())
+        ne = int(c[kern.CT_EVENTS])
+        if not ne:
+            return []
+        events, self._traces[i] = impact_events(self.events[i, :ne], self._traces[i])
+        return events
 
     def base_state(self, i: int) -> np.ndarray:
         """The base controller's state vector in its own layout (shared reference states, then its own)."""

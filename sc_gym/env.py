@@ -82,25 +82,26 @@ import numpy as np
 import yaml
 from gymnasium import spaces
 
-from . import _kernels as kern
 from . import observation as obsm
 from . import reward as rwm
 from . import termination as tmm
-from .core import IN_CONTACT, IN_E, IN_G, IN_RATIO, IN_REF, IN_SUCCESS, IN_TAU, IN_U, IN_UBASE, IN_UCMD, IN_URES
-from .core import CoreSpec, EnvCore
+from .core import (IN_CONTACT, IN_E, IN_G, IN_RATIO, IN_REF, IN_SUCCESS, IN_TAU, IN_TERM, IN_TRUNC, IN_U, IN_UBASE,
+                   IN_UCMD, IN_URES, CoreSpec, EnvCore)
 from .dynamics import SliderCrankModel
 from .impact import MODEL_CODES
 from .params import IMPACT_MODELS, ConfigError, Rig, Scenario, config_dir, load_rig, load_scenario, positive_number
 from .randomization import DEFAULT_RANDOMIZE_RANGES, draw_plant, resolve_ranges
-from .simulate import DEFAULT_SUBSTEP, PlantState, controller_rk4, grid_of, impact_events
+from .simulate import PlantState, checked_current, controller_rk4, grid_of
 from .tracking import TrackingReference
 
 __all__ = ["SliderCrankImpactEnv", "DEFAULT_RANDOMIZE_RANGES", "env_config", "make_spec", "EnvSpec"]
 
-#: the env's RK4 sub-step settings (tau; rad per sub-step): see the README's "Speed" section
-ENV_SUBSTEP = DEFAULT_SUBSTEP
-ENV_MAX_DTHETA = kern.MAX_DTHETA_PER_STEP
-ENV_MAX_DDTHETA = kern.MAX_DDTHETA_PER_STEP
+#: the env's RK4 sub-step settings: the largest sub-step (tau) and the crank rotation allowed per
+#: sub-step through its speed and through the motor's acceleration bound (rad); see the README's
+#: "Speed and vectorized training" section for the accuracy they give
+ENV_SUBSTEP = 0.005
+ENV_MAX_DTHETA = 0.01
+ENV_MAX_DDTHETA = 2.5e-4
 
 
 def env_config() -> dict:
@@ -169,20 +170,20 @@ class EnvSpec:
             substep=self.substep, max_dtheta=ENV_MAX_DTHETA, max_ddtheta=ENV_MAX_DDTHETA)
 
     def episode_start(self, rng):
-        """(plant model, y0, xr0) of one episode from the RNG (randomized plant or the nominal one)."""
+        """(plant model, y0, xr0, plant state) of one episode from the RNG (a randomized plant or
+        the nominal one); the tracker's states xr0 start at the plant's."""
         rig, theta0, x_P0 = draw_plant(rng, self.randomize_ranges, self.rig, self.scenario)
         plant = self.model if rig is self.rig else SliderCrankModel(rig, omega_ref=self.model.omega_ref)
-        k = plant.n_q
-        y = np.zeros(2 * k + 3)
-        y[0] = theta0
-        y[k] = self.scenario.dtheta0
-        y[2 * k] = x_P0 if x_P0 is not None else 0.0
+        q0 = np.zeros(plant.n_q)
+        q0[0] = theta0
+        dq0 = np.zeros(plant.n_q)
+        dq0[0] = self.scenario.dtheta0
+        start = PlantState(0.0, q0, dq0, float(x_P0) if x_P0 is not None else 0.0, 0.0)
         if self.impact != "none":
-            xi0 = self.side * (plant.x_B(y[:k]) - y[2 * k])
+            xi0 = self.side * (plant.x_B(q0) - start.x_P)
             if xi0 > 0:
-                raise ConfigError(f"reset: x_P0 = {y[2 * k]!r} m starts P inside B (penetration {xi0:.3g} m)")
-        plant_state = PlantState(0.0, y[:k].copy(), y[k:2 * k].copy(), float(y[2 * k]), float(y[2 * k + 1]))
-        return plant, y, self.tracker.initial_state(plant_state), plant_state
+                raise ConfigError(f"reset: x_P0 = {start.x_P!r} m starts P inside B (penetration {xi0:.3g} m)")
+        return plant, start.vector(), self.tracker.initial_state(start), start
 
 
 def make_spec(**kwargs) -> EnvSpec:
@@ -247,7 +248,7 @@ class SliderCrankImpactEnv(gym.Env):
         self._ub = np.zeros(1)
         self._renderer = None
         self._started = False
-        self._trace = []
+        self._residual = False
 
     # ----------------------------------------------------------------------------------
     def set_residual(self, base, scale: float) -> None:
@@ -269,6 +270,7 @@ class SliderCrankImpactEnv(gym.Env):
             self._base = base
         self._core.set_impact(0, MODEL_CODES[self.impact])
         self._base_obj = base
+        self._residual = True
         self._started = False
 
     def attach_controller(self, controller) -> None:
@@ -284,9 +286,7 @@ class SliderCrankImpactEnv(gym.Env):
     @property
     def plant_state(self) -> PlantState:
         """The exact plant state at the current instant (tau units)."""
-        y = self._core.y(0)
-        k = self.model.n_q
-        return PlantState(self.tau, y[:k].copy(), y[k:2 * k].copy(), float(y[2 * k]), float(y[2 * k + 1]))
+        return self._core.plant_state(0) if self._started else PlantState.from_vector(0.0, self._core.y(0))
 
     @property
     def controller_state(self) -> np.ndarray:
@@ -322,38 +322,27 @@ class SliderCrankImpactEnv(gym.Env):
         core.reset_state(0, y, xr0, xo0)
         core.observe(self._mask)
         self._started = True
-        self._trace = []
         info = self._info_reset()
         if self.render_mode == "human":
             self.render()
         return core.obs[0].copy(), info
 
     def step(self, action):
+        core = self._core
         if not self._started:
             raise RuntimeError("call reset() before step()")
-        core = self._core
         if core.done(0):
             raise RuntimeError("the episode has ended (terminated or truncated); call reset() before step()")
-        a = np.asarray(action, dtype=np.float64).reshape(-1)
-        if a.shape != (1,):
-            raise ValueError(f"action = {action!r}: must hold one number (shape (1,))")
-        if not np.isfinite(a[0]):
-            raise ValueError(f"action = {action!r}: must be finite (the state was not changed)")
-        self._act[0] = a[0]
-        if self._base is not None:
-            self._ub[0] = _checked_current(self._base, self.tau, self._base_xc, self.plant_state)
-            tau0 = self.tau
+        self._act[0] = _checked_action(action)
+        if self._base is not None:  # the slow path: a Python base controller
+            self._ub[0] = checked_current(self._base, self.tau, self._base_xc, self.plant_state)
         core.step(self._act, self._mask, self._ub)
-        if self._base is not None and not core.info[0, IN_E] != core.info[0, IN_E]:
-            self._base_xc = controller_rk4(self._base, core.rec[0], int(core.counts[0, kern.CT_REC]), self._base_xc,
-                                           float(core.info[0, IN_U]), self.model.n_q)
-        del_tau = tau0 if self._base is not None else None  # noqa: F841 - kept for clarity of the slow path
-        terms = core.terms[0]
-        term = bool(core.info[0, 10] != 0.0)
-        trunc = bool(core.info[0, 11] != 0.0)
-        info = self._info(terms, term)
-        if term or trunc:
-            info["success"] = bool(core.info[0, IN_SUCCESS] != 0.0)
+        if self._base is not None and core.ok(0):
+            self._base_xc = controller_rk4(self._base, core.recorded_stages(0), self._base_xc,
+                                           float(core.info[0, IN_U]))
+        term = bool(core.info[0, IN_TERM] != 0.0)
+        trunc = bool(core.info[0, IN_TRUNC] != 0.0)
+        info = self._info(term, trunc)
         if self.render_mode == "human":
             self.render()
         return core.obs[0].copy(), float(core.rew[0]), term, trunc, info
@@ -366,18 +355,17 @@ class SliderCrankImpactEnv(gym.Env):
     # ----------------------------------------------------------------------------------
     def _info_reset(self) -> dict:
         core = self._core
-        y = core.y(0)
-        k = self.model.n_q
-        e = self.spec_.tracker.error(core.xr(0), y[:k], y[k:2 * k])[0]
-        G = float(np.linalg.norm(y[1:k]))
-        ratio = kern.axial_ratio(y, 0.0, 0.0, float(self.side), *self.plant_model.kernel_args)
+        plant = self.plant_state
+        e = self.spec_.tracker.error(core.xr(0), plant.q, plant.dq)[0]
+        G = float(np.linalg.norm(plant.q[1:]))
         return {"tau": 0.0, "reference": float(core.xr(0)[0]), "tracking_error": float(e), "G_norm": G,
                 "current": 0.0, "current_demand": 0.0, "contact": False, "impacts": [], "reward_terms": {},
-                "validity": {"deflection_ratio": G / self.rig.rod_length, "axial_load_ratio": float(ratio)}}
+                "validity": {"deflection_ratio": G / self.rig.rod_length, "axial_load_ratio": core.axial_ratio_now(0)}}
 
-    def _info(self, terms, term) -> dict:
+    def _info(self, term: bool, trunc: bool) -> dict:
         core = self._core
         inf = core.info[0]
+        terms = core.terms[0]
         rt = {"tracking": float(terms[0]), "vibration": float(terms[1]), "current": float(terms[2])}
         if term:
             rt["divergence"] = float(terms[3])
@@ -389,29 +377,17 @@ class SliderCrankImpactEnv(gym.Env):
             "current": float(inf[IN_U]),
             "current_demand": float(inf[IN_UCMD]),
             "contact": bool(inf[IN_CONTACT] != 0.0),
-            "impacts": self._events(),
+            "impacts": core.finished_impacts(0),
             "reward_terms": rt,
             "validity": {"deflection_ratio": float(inf[IN_G]) / self.rig.rod_length,
                          "axial_load_ratio": float(inf[IN_RATIO])},
         }
-        if core.cfg[2] != 0.0:  # residual
+        if self._residual:
             info["base_current"] = float(inf[IN_UBASE])
             info["residual_current"] = float(inf[IN_URES])
+        if term or trunc:
+            info["success"] = bool(inf[IN_SUCCESS] != 0.0)
         return info
-
-    def _events(self) -> list:
-        core = self._core
-        c = core.counts[0]
-        if c[kern.CT_STATUS] != kern.OK:
-            return []
-        nt = int(c[kern.CT_TRACE])
-        if nt:
-            self._trace.append(core.trace[0, :nt].copy())
-        ne = int(c[kern.CT_EVENTS])
-        if not ne:
-            return []
-        events, self._trace = impact_events(core.events[0, :ne], self._trace)
-        return events
 
     # ----------------------------------------------------------------------------------
     def render(self):
@@ -423,9 +399,8 @@ class SliderCrankImpactEnv(gym.Env):
         if self._renderer is None:
             self._renderer = Renderer(self.plant_model, mode=self.render_mode, fps=self.metadata["render_fps"])
         self._renderer.model = self.plant_model
-        k = self.model.n_q
-        y = self._core.y(0)
-        frame = self._renderer.draw(y[:k], float(y[2 * k]), self.tau, bool(self._core.cs(0)[kern.CS_ACTIVE] != 0.0))
+        plant = self.plant_state
+        frame = self._renderer.draw(plant.q, plant.x_P, self.tau, self._core.contact(0))
         return frame if self.render_mode == "rgb_array" else None
 
     def close(self):
@@ -434,7 +409,11 @@ class SliderCrankImpactEnv(gym.Env):
             self._renderer = None
 
 
-def _checked_current(ctrl, tau, xc, plant) -> float:
-    from .simulate import checked_current
-
-    return checked_current(ctrl, tau, xc, plant)
+def _checked_action(action) -> float:
+    """The action's one number as a float, or a clear ValueError (the state is not touched)."""
+    a = np.asarray(action, dtype=np.float64).reshape(-1)
+    if a.shape != (1,):
+        raise ValueError(f"action = {action!r}: must hold one number (shape (1,))")
+    if not np.isfinite(a[0]):
+        raise ValueError(f"action = {action!r}: must be finite (the state was not changed)")
+    return float(a[0])

@@ -75,6 +75,16 @@ class PlantState(NamedTuple):
     x_P: float
     v_P: float
 
+    @classmethod
+    def from_vector(cls, tau: float, y: np.ndarray) -> "PlantState":
+        """From the integrators' state vector ``y = [q (k), q' (k), x_P, v_P, I]`` (``sc_gym._kernels``)."""
+        k = (len(y) - 3) // 2
+        return cls(float(tau), y[:k].copy(), y[k : 2 * k].copy(), float(y[2 * k]), float(y[2 * k + 1]))
+
+    def vector(self) -> np.ndarray:
+        """The integrators' state vector of this plant state (contact impulse I = 0)."""
+        return np.concatenate([self.q, self.dq, [self.x_P, self.v_P, 0.0]]).astype(float)
+
 
 # ----------------------------------------------------------------------------------------
 # controllers
@@ -349,20 +359,16 @@ class _RK4Run(_Run):
             evs, self._tr_tau = impact_events(self.evbuf[: int(c[2])], self._tr_tau)
             self.events.extend(evs)
         if self.nc:
-            xc = controller_rk4(self.ctrl, self.rec, int(c[0]), xc, u, self.k)
+            xc = controller_rk4(self.ctrl, self.rec[: int(c[0])], xc, u)
         return y, xc
 
 
 
-def _plant_of(tau: float, y: np.ndarray, k: int) -> PlantState:
-    return PlantState(float(tau), y[:k].copy(), y[k : 2 * k].copy(), float(y[2 * k]), float(y[2 * k + 1]))
-
-
-def controller_rk4(ctrl, rec: np.ndarray, nrec: int, xc: np.ndarray, u: float, k: int) -> np.ndarray:
+def controller_rk4(ctrl, rec: np.ndarray, xc: np.ndarray, u: float) -> np.ndarray:
     """A controller's states after one zero-order-hold interval: RK4 along the plant's recorded
     stage states ``rec`` (rows [tau, h, y], four per accepted sub-step; the plant does not depend
     on xc inside the interval, so this is the coupled RK4 step).  ``u``: the applied current (A)."""
-    for s0 in range(0, nrec, 4):
+    for s0 in range(0, rec.shape[0], 4):
         h = rec[s0, 1]
         ks = []
         xs = xc
@@ -372,7 +378,7 @@ def controller_rk4(ctrl, rec: np.ndarray, nrec: int, xc: np.ndarray, u: float, k
                 xs = xc + 0.5 * h * ks[-1]
             elif st == 3:
                 xs = xc + h * ks[-1]
-            ks.append(np.asarray(ctrl.derivative(row[0], xs, _plant_of(row[0], row[2:], k), u), float))
+            ks.append(np.asarray(ctrl.derivative(row[0], xs, PlantState.from_vector(row[0], row[2:]), u), float))
         xc = xc + h / 6.0 * (ks[0] + 2 * ks[1] + 2 * ks[2] + ks[3])
     return xc
 

@@ -33,13 +33,11 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
-from . import _kernels as kern
 from . import core as cm
 from .env import EnvSpec
 from .impact import MODEL_CODES
 from .params import ConfigError
 from .reward import TERM_NAMES
-from .simulate import impact_events
 
 __all__ = ["SliderCrankImpactVectorEnv"]
 
@@ -76,7 +74,6 @@ class SliderCrankImpactVectorEnv(gym.vector.VectorEnv):
         self._seeds = [None] * self.num_envs
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
         self._started = np.zeros(self.num_envs, dtype=bool)
-        self._traces = [[] for _ in range(self.num_envs)]
         self._renderer = None
 
     def _build_core(self, law, scale):
@@ -106,12 +103,7 @@ class SliderCrankImpactVectorEnv(gym.vector.VectorEnv):
 
     def plant_state(self, i: int):
         """The exact plant state of env i (tau units)."""
-        from .simulate import PlantState
-
-        y = self._core.y(i)
-        k = self.model.n_q
-        tau = float(self.spec_.grid[self._core.step_index(i)])
-        return PlantState(tau, y[:k].copy(), y[k:2 * k].copy(), float(y[2 * k]), float(y[2 * k + 1]))
+        return self._core.plant_state(i)
 
     # ----------------------------------------------------------------------------------
     def _reset_env(self, i: int) -> None:
@@ -126,7 +118,6 @@ class SliderCrankImpactVectorEnv(gym.vector.VectorEnv):
         if core.n_shared:
             xo0 = np.asarray(self._base.initial_state(plant_state), float).reshape(-1)[core.n_shared:].copy()
         core.reset_state(i, y, xr0, xo0)
-        self._traces[i] = []
         self._started[i] = True
 
     def _seed_list(self, seed):
@@ -188,8 +179,7 @@ class SliderCrankImpactVectorEnv(gym.vector.VectorEnv):
     def _reset_info(self, mask) -> dict:
         N = self.num_envs
         core = self._core
-        k = self.model.n_q
-        G = np.array([np.linalg.norm(core.y(i)[1:k]) for i in range(N)])
+        G = np.array([np.linalg.norm(core.plant_state(i).q[1:]) for i in range(N)])
         ref = core.state[:, core.slices["xr"].start].copy()
         out = {"tau": np.zeros(N), "reference": ref, "G_norm": G}
         return _masked(out, mask)
@@ -233,17 +223,13 @@ class SliderCrankImpactVectorEnv(gym.vector.VectorEnv):
 
     def _gather_impacts(self, stepping):
         core = self._core
-        N = self.num_envs
-        n_imp = np.zeros(N, dtype=np.int64)
-        impacts = np.empty(N, dtype=object)
-        cnt = core.counts
-        with_trace = np.flatnonzero(stepping & (cnt[:, kern.CT_TRACE] > 0) & (cnt[:, kern.CT_STATUS] == kern.OK))
-        for i in with_trace:
-            self._traces[i].append(core.trace[i, :cnt[i, kern.CT_TRACE]].copy())
-        for i in np.flatnonzero(stepping & (cnt[:, kern.CT_EVENTS] > 0) & (cnt[:, kern.CT_STATUS] == kern.OK)):
-            evs, self._traces[i] = impact_events(core.events[i, :cnt[i, kern.CT_EVENTS]], self._traces[i])
-            impacts[i] = evs
-            n_imp[i] = len(evs)
+        n_imp = np.zeros(self.num_envs, dtype=np.int64)
+        impacts = np.empty(self.num_envs, dtype=object)
+        for i in np.flatnonzero(stepping):
+            evs = core.finished_impacts(int(i))
+            if evs:
+                impacts[i] = evs
+                n_imp[i] = len(evs)
         return n_imp, impacts
 
     # ----------------------------------------------------------------------------------
@@ -257,10 +243,8 @@ class SliderCrankImpactVectorEnv(gym.vector.VectorEnv):
         if self._renderer is None:
             self._renderer = Renderer(plant, mode="rgb_array", fps=self.metadata["render_fps"])
         self._renderer.model = plant
-        k = self.model.n_q
-        y = self._core.y(0)
-        tau = float(self.spec_.grid[self._core.step_index(0)])
-        return self._renderer.draw(y[:k], float(y[2 * k]), tau, bool(self._core.cs(0)[kern.CS_ACTIVE] != 0.0))
+        state = self._core.plant_state(0)
+        return self._renderer.draw(state.q, state.x_P, state.tau, self._core.contact(0))
 
     def close_extras(self, **kwargs):
         if self._renderer is not None:
