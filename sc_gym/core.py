@@ -187,11 +187,14 @@ def _interval(y, xr, xo, cs, t0, t1, u, position, cfg, prm, a, b, kmod, cmod, pl
     k = a.shape[0] + 1
     model = int(pl[PL_CODE])
     side = cfg[CF_SIDE]
+    span = t1 - t0
     h_free = cfg[CF_HFREE]
+    ratio = span / h_free
+    if abs(ratio - round(ratio)) > 1e-9:  # not a whole number of sub-steps: equal sub-steps of < substep
+        h_free = span / math.ceil(ratio)
     h_U = kern.motor_substep(u, h_free, prm, cfg[CF_MAXDDTH])
     record = cfg[CF_RECORD] != 0.0
     tau = t0
-    span = t1 - t0
     while t1 - tau > 1e-12 * span:
         hs = kern.advance_step(y, tau, t1, u, h_free, h_U, cfg[CF_MAXDTH], model, side, pl[PL_RE], pl[PL_CRATIO],
                                cfg[CF_XIM], pl[PL_MB], cs, prm, a, b, kmod, cmod, trace, events, counts, y1, ytmp,

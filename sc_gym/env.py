@@ -99,9 +99,9 @@ __all__ = ["SliderCrankImpactEnv", "DEFAULT_RANDOMIZE_RANGES", "env_config", "ma
 #: the env's RK4 sub-step settings: the largest sub-step (tau) and the crank rotation allowed per
 #: sub-step through its speed and through the motor's acceleration bound (rad); see the README's
 #: "Speed and vectorized training" section for the accuracy they give
-ENV_SUBSTEP = 0.005
+ENV_SUBSTEP = 1.0 / 60.0
 ENV_MAX_DTHETA = 0.01
-ENV_MAX_DDTHETA = 2.5e-4
+ENV_MAX_DDTHETA = 2.5e-3
 
 
 def env_config() -> dict:
@@ -294,6 +294,11 @@ class SliderCrankImpactEnv(gym.Env):
         if self._base is not None:
             return self._base_xc.copy()
         return self._core.base_state(0) if self._core.n_shared else np.zeros(0)
+
+    @property
+    def state_vector(self) -> np.ndarray:
+        """The plant's state vector ``[q, q', x_P, v_P, I]`` (tau units; I the contact impulse, N s)."""
+        return self._core.y(0).copy()
 
     @property
     def reference_state(self) -> np.ndarray:

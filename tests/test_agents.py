@@ -11,6 +11,7 @@ from scipy import stats
 
 import baselines
 import sc_gym
+from sc_gym.simulate import DEFAULT_SUBSTEP
 from agents import evaluate as ev
 from agents import load_agent
 from agents.agent import load_config, make_env, shipped_agents
@@ -84,7 +85,7 @@ def test_load_agent_bad_folder(tmp_path):
 
 def test_episode_metrics_match_an_independent_simulate_run():
     """The harness's metrics of vsc_stabilizer equal those recomputed from simulate()."""
-    env = ResidualWrapper(gym.make(sc_gym.ENV_ID, impact="cfm"), base="vsc_stabilizer")
+    env = ResidualWrapper(gym.make(sc_gym.ENV_ID, impact="cfm", substep=DEFAULT_SUBSTEP), base="vsc_stabilizer")  # simulate's sub-step
     m = ev.run_episode(env, ev._zero, seed=ev.EVAL_SEED0)
     core = env.unwrapped
     ctrl = baselines.make("vsc_stabilizer", core.model, scenario=core.scenario)

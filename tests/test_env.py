@@ -13,6 +13,7 @@ import pytest
 
 import baselines
 import sc_gym
+from sc_gym.simulate import DEFAULT_SUBSTEP
 from sc_gym import ConfigError
 from sc_gym.wrappers import ResidualWrapper
 
@@ -47,7 +48,7 @@ def _rollout(env, policy=lambda obs: np.zeros(1), seed=0):
 def test_residual_zero_equals_base_controller_in_simulate(task):
     """ResidualWrapper with a = 0 is exactly the default controller run by simulate (rk4, zoh),
     and every reward is the formula of SPEC §7 recomputed from that independent run."""
-    env = ResidualWrapper(gym.make(sc_gym.ENV_ID, task=task))
+    env = ResidualWrapper(gym.make(sc_gym.ENV_ID, task=task, substep=DEFAULT_SUBSTEP))  # simulate's sub-step
     core = env.unwrapped
     run = _rollout(env)
     sc = core.scenario

@@ -1,7 +1,11 @@
-"""The compiled env core reproduces the v0 env recorded before it existed (tests/data, made by
-tests/data/make_env_regression.py from the pure-Python stepping of commit e0467c1): 40 episodes,
-both tasks x 4 impact models x nominal/randomized x raw/residual over vsc_stabilizer, lqr, vsc_speed.
-The recording used RK4 sub-steps of 0.005 tau; so does the replay."""
+"""Regression episodes of SliderCrankImpact-v0 (tests/data, made by tests/data/make_env_regression.py):
+40 episodes, both tasks x 4 impact models x nominal/randomized x raw/residual over vsc_stabilizer,
+lqr, vsc_speed.
+
+* ``env_regression_v0.npz``: recorded from the pure-Python stepping of commit e0467c1, before the
+  compiled core, at its RK4 sub-step of 0.005 tau; the core replays it at that sub-step.
+* ``env_regression_v0_default.npz``: recorded by the compiled core at the env's default sub-step
+  (1/60 tau, see bench/env_substep_accuracy.py), guarding it from here on."""
 
 import json
 from pathlib import Path
@@ -13,15 +17,16 @@ import pytest
 import sc_gym
 from sc_gym.wrappers import ResidualWrapper
 
-DATA = Path(__file__).parent / "data" / "env_regression_v0.npz"
-_data = np.load(DATA)
-CASES = json.loads(str(_data["meta"]))["cases"]
+HERE = Path(__file__).parent / "data"
+FILES = {"pre_core": (HERE / "env_regression_v0.npz", 0.005), "default": (HERE / "env_regression_v0_default.npz", None)}
+_DATA = {k: np.load(p) for k, (p, _) in FILES.items()}
+CASES = [(k, c) for k in FILES for c in json.loads(str(_DATA[k]["meta"]))["cases"]]
 TERMS = ("tracking", "vibration", "current", "divergence")
 
 
-def replay(case, substep=0.005):
-    env = gym.make(sc_gym.ENV_ID, task=case["task"], impact=case["impact"], randomize=case["randomize"],
-                   substep=substep)
+def replay(case, acts, substep):
+    kw = {} if substep is None else {"substep": substep}
+    env = gym.make(sc_gym.ENV_ID, task=case["task"], impact=case["impact"], randomize=case["randomize"], **kw)
     if case["base"]:
         env = ResidualWrapper(env, base=case["base"])
     core = env.unwrapped
@@ -29,15 +34,14 @@ def replay(case, substep=0.005):
     out = {k: [] for k in ("obs", "y", "xr", "xb", "rewards", "terms", "current", "ratio", "impacts", "term",
                            "trunc", "tau")}
     out["obs"].append(obs)
-    out["y"].append(core._core.y(0).copy())
+    out["y"].append(core.state_vector)
     out["xr"].append(core.reference_state)
     out["xb"].append(core.controller_state)
     out["tau"].append(info["tau"])
-    acts = _data[case["name"] + "/actions"]
     for k, a in enumerate(acts):
         obs, r, term, trunc, info = env.step(a)
         out["obs"].append(obs)
-        out["y"].append(core._core.y(0).copy())
+        out["y"].append(core.state_vector)
         out["xr"].append(core.reference_state)
         out["xb"].append(core.controller_state)
         out["rewards"].append(r)
@@ -53,12 +57,13 @@ def replay(case, substep=0.005):
     return out
 
 
-@pytest.mark.parametrize("case", CASES, ids=[c["name"] for c in CASES])
-def test_core_reproduces_the_recorded_v0_episode(case):
+@pytest.mark.parametrize("which, case", CASES, ids=[f"{k}-{c['name']}" for k, c in CASES])
+def test_core_reproduces_the_recorded_v0_episode(which, case):
     name = case["name"]
-    d = {f: _data[f"{name}/{f}"] for f in ("obs", "y", "xc", "rewards", "terms", "current", "axial_load_ratio",
+    data = _DATA[which]
+    d = {f: data[f"{name}/{f}"] for f in ("obs", "y", "xc", "rewards", "terms", "current", "axial_load_ratio",
                                              "impacts", "terminated", "truncated", "tau", "success")}
-    out = replay(case)
+    out = replay(case, data[f"{name}/actions"], FILES[which][1])
     np.testing.assert_allclose(np.array(out["y"]), d["y"], rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(np.array(out["xr"]), d["xc"][:, :4], rtol=1e-9, atol=1e-12)
     if case["base"]:

@@ -30,7 +30,10 @@ From the checkout whose code is to be recorded (``sc_gym`` and ``baselines`` are
 
     cd <checkout> && PYTHONPATH=<checkout> python <path>/make_env_regression.py [--out PATH]
 
-``--out`` defaults to ``env_regression_v0.npz`` next to this script.  The file is reloaded and
+``--out`` defaults to ``env_regression_v0.npz`` next to this script; ``--substep`` sets the env's RK4
+sub-step (default: the env's own).  ``env_regression_v0.npz`` was recorded from the pure-Python env
+before the compiled core (sub-step 0.005); ``env_regression_v0_default.npz`` by the compiled core at
+its default sub-step (``--out tests/data/env_regression_v0_default.npz``).  The file is reloaded and
 checked at the end and a table of the cases is printed.
 """
 
@@ -67,9 +70,22 @@ def cases():
     return out
 
 
-def run_episode(index, task, impact, randomize, base, seed=7):
+def _y(core):
+    """The plant's state vector [q, q', x_P, v_P, I] (tau units)."""
+    return core.state_vector.copy() if hasattr(core, "state_vector") else core._y.copy()  # _y: before the core
+
+
+def _xc(core):
+    """The tracker's states, then the base controller's."""
+    if hasattr(core, "state_vector"):
+        return np.concatenate([core.reference_state, core.controller_state])
+    return core._xc.copy()
+
+
+def run_episode(index, task, impact, randomize, base, seed=7, substep=None):
     """Run one episode; return its arrays (keys without the case prefix)."""
-    env = gym.make(sc_gym.ENV_ID, task=task, impact=impact, randomize=randomize)
+    kw = {} if substep is None else {"substep": substep}
+    env = gym.make(sc_gym.ENV_ID, task=task, impact=impact, randomize=randomize, **kw)
     if base is not None:
         env = ResidualWrapper(env, base=base)
     core = env.unwrapped
@@ -78,7 +94,7 @@ def run_episode(index, task, impact, randomize, base, seed=7):
     obs, info = env.reset(seed=seed)
     rec = {k: [] for k in ("actions", "rewards", "terminated", "truncated", "terms", "current", "current_demand",
                            "axial_load_ratio", "G_norm", "tracking_error", "contact", "impacts")}
-    rec.update(obs=[obs], tau=[info["tau"]], y=[core._y.copy()], xc=[core._xc.copy()])
+    rec.update(obs=[obs], tau=[info["tau"]], y=[_y(core)], xc=[_xc(core)])
     a, k, done = 0.0, 0, False
     while not done:
         a = float(np.clip(0.6 * a + 0.4 * rng.uniform(-amp, amp), -1.0, 1.0))
@@ -91,7 +107,7 @@ def run_episode(index, task, impact, randomize, base, seed=7):
                        ("current_demand", info["current_demand"]), ("G_norm", info["G_norm"]),
                        ("axial_load_ratio", info["validity"]["axial_load_ratio"]),
                        ("tracking_error", info["tracking_error"]), ("contact", info["contact"]),
-                       ("obs", obs), ("tau", info["tau"]), ("y", core._y.copy()), ("xc", core._xc.copy())):
+                       ("obs", obs), ("tau", info["tau"]), ("y", _y(core)), ("xc", _xc(core))):
             rec[key].append(v)
         rec["impacts"] += [[k, ev.tau_start, ev.tau_end, ev.impulse, ev.peak_force, ev.xi_dot_in]
                            for ev in info["impacts"]]
@@ -130,6 +146,8 @@ def check(path, names, n_steps=1000):
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "env_regression_v0.npz")
+    p.add_argument("--substep", type=float, default=None,
+                   help="the env's RK4 sub-step (tau); default: the env's own (before the compiled core: 0.005)")
     args = p.parse_args(argv)
     root = Path(sc_gym.__file__).resolve().parent.parent
     commit, dirty = git_info(root)
@@ -137,7 +155,7 @@ def main(argv=None):
     todo = cases()
     data, t0 = {}, time.perf_counter()
     for i, (name, task, impact, rand, base) in enumerate(todo):
-        for key, v in run_episode(i, task, impact, rand, base).items():
+        for key, v in run_episode(i, task, impact, rand, base, substep=args.substep).items():
             data[f"{name}/{key}"] = v
     elapsed = time.perf_counter() - t0
     meta = dict(
@@ -147,7 +165,7 @@ def main(argv=None):
         command=f"cd {root} && PYTHONPATH={root} python {shlex.join([str(Path(__file__).resolve())] + sys.argv[1:])}",
         versions=dict(python=sys.version.split()[0], numpy=np.__version__, gymnasium=gym.__version__,
                       sc_gym=sc_gym.__version__),
-        terms=list(TERMS), impacts_columns=["step", "tau_start", "tau_end", "impulse", "peak_force", "xi_dot_in"],
+        substep=args.substep, terms=list(TERMS), impacts_columns=["step", "tau_start", "tau_end", "impulse", "peak_force", "xi_dot_in"],
     )
     data["meta"] = np.asarray(json.dumps(meta))
     args.out.parent.mkdir(parents=True, exist_ok=True)
