@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-__all__ = ["Renderer", "rod_shape"]
+__all__ = ["Renderer", "rod_shape", "save_gif"]
 
 
 def rod_shape(model, q, magnification: float = 10.0, n_points: int = 41):
@@ -104,3 +104,27 @@ def _box(x_center, width, height, color):
     from matplotlib.patches import Rectangle
 
     return Rectangle((x_center - width / 2, -height / 2), width, height, color=color)
+
+
+def save_gif(frames, path, fps: float = 10.0, loop: int = 0) -> None:
+    """Write ``frames`` (a sequence of H x W x 3 uint8 RGB arrays, e.g. ``env.render()`` outputs) to an
+    animated GIF at ``path``, ``fps`` frames per second (Pillow).
+
+    Raises ValueError for no frames, frames of different shapes or a non-image frame."""
+    from PIL import Image
+
+    frames = [np.asarray(f) for f in frames]
+    if not frames:
+        raise ValueError("save_gif: frames is empty; give at least one H x W x 3 uint8 image")
+    shape = frames[0].shape
+    for i, f in enumerate(frames):
+        if f.ndim != 3 or f.shape[2] != 3 or f.dtype != np.uint8:
+            raise ValueError(f"save_gif: frame {i} has shape {f.shape} and dtype {f.dtype}; each frame must be an "
+                             "H x W x 3 uint8 RGB image")
+        if f.shape != shape:
+            raise ValueError(f"save_gif: frame {i} has shape {f.shape}, frame 0 {shape}; all frames must be equal")
+    if not (np.isfinite(fps) and fps > 0):
+        raise ValueError(f"save_gif: fps = {fps!r}: must be a finite number > 0")
+    images = [Image.fromarray(f) for f in frames]
+    images[0].save(path, save_all=True, append_images=images[1:], duration=int(round(1000.0 / fps)), loop=loop,
+                   optimize=True)
