@@ -13,11 +13,13 @@ the same compiled core as the single env (``sc_gym.core``), envs spread over num
 * Seeding: ``reset(seed=s)`` seeds env i with s + i, ``reset(seed=[s0, s1, ...])`` each with its
   own; every env keeps its own RNG (plant randomization) across its episodes.
 * Info: a dict of arrays (first axis N) with a boolean ``_key`` mask each, nested for
-  ``reward_terms`` and ``validity``: ``tau``, ``reference``, ``tracking_error``, ``G_norm``,
-  ``current``, ``current_demand``, ``contact``, ``n_impacts``, ``impacts`` (an object array of the
-  ImpactEvent lists, masked where an impact finished), ``reward_terms`` (``divergence`` masked
-  where an env diverged), ``validity``, ``success`` (masked where an episode ended) and, under
-  :class:`sc_gym.wrappers.ResidualVectorWrapper`, ``base_current`` and ``residual_current``.
+  ``reward_terms`` and ``validity``, the single env's keys: ``tau``, ``reference``,
+  ``tracking_error``, ``G_norm``, ``current``, ``current_demand``, ``contact``, ``validity``, and
+  ``n_impacts`` and ``impacts`` (an object array of the ImpactEvent lists, masked where an impact
+  finished); ``reward_terms`` masked where an env stepped (``divergence`` where it diverged),
+  ``success`` where an episode ended and, under :class:`sc_gym.wrappers.ResidualVectorWrapper`,
+  ``base_current`` and ``residual_current`` where an env stepped.  An env reset by the autoreset
+  carries its reset info (tau 0), as Gymnasium's sync vector env does.
 * A wrong-shaped or non-finite action raises ``ValueError`` and changes no env's state.
 * ``render_mode="rgb_array"`` draws env 0.
 """
@@ -176,47 +178,67 @@ class SliderCrankImpactVectorEnv(gym.vector.VectorEnv):
         return core.obs.copy(), rew, term, trunc, self._step_info(stepping, resetting, term, trunc)
 
     # ----------------------------------------------------------------------------------
-    def _reset_info(self, mask) -> dict:
-        N = self.num_envs
+    def _reset_values(self, i: int) -> tuple:
+        """(reference, tracking error, ||G||, axial load ratio) of env i at its reset state."""
         core = self._core
-        G = np.array([np.linalg.norm(core.plant_state(i).q[1:]) for i in range(N)])
-        ref = core.state[:, core.slices["xr"].start].copy()
-        out = {"tau": np.zeros(N), "reference": ref, "G_norm": G}
-        return _masked(out, mask)
+        plant = core.plant_state(i)
+        xr = core.xr(i)
+        e = self.spec_.tracker.error(xr, plant.q, plant.dq)[0]
+        return float(xr[0]), float(e), float(np.linalg.norm(plant.q[1:])), core.axial_ratio_now(i)
+
+    def _reset_info(self, mask) -> dict:
+        """Info of a reset: the single env's reset info of each env of ``mask``, as arrays."""
+        N = self.num_envs
+        vals = np.zeros((N, 4))
+        for i in np.flatnonzero(mask):
+            vals[i] = self._reset_values(int(i))
+        empty = np.empty(N, dtype=object)
+        for i in range(N):
+            empty[i] = []
+        out = {"tau": np.zeros(N), "reference": vals[:, 0], "tracking_error": vals[:, 1], "G_norm": vals[:, 2],
+               "current": np.zeros(N), "current_demand": np.zeros(N), "contact": np.zeros(N, dtype=bool),
+               "impacts": empty}
+        out = _masked(out, mask)
+        out["reward_terms"], out["_reward_terms"] = {}, np.asarray(mask, dtype=bool).copy()
+        out["validity"] = _masked({"deflection_ratio": vals[:, 2] / self.rig.rod_length,
+                                   "axial_load_ratio": vals[:, 3]}, mask)
+        out["_validity"] = np.asarray(mask, dtype=bool).copy()
+        return out
 
     def _step_info(self, stepping, resetting, term, trunc) -> dict:
+        """Info of a step: stepped envs' step info, autoreset envs' reset info (single env's keys)."""
         core = self._core
         inf = core.info
         N = self.num_envs
         ones = np.ones(N, dtype=bool)
         cols = {"tau": cm.IN_TAU, "reference": cm.IN_REF, "tracking_error": cm.IN_E, "G_norm": cm.IN_G,
                 "current": cm.IN_U, "current_demand": cm.IN_UCMD}
-        out = {}
-        for name, c in cols.items():
-            out[name] = inf[:, c].copy()
-            out["_" + name] = stepping.copy()
+        out = {name: inf[:, c].copy() for name, c in cols.items()}
         out["contact"] = inf[:, cm.IN_CONTACT] != 0.0
-        out["_contact"] = stepping.copy()
+        ratio = inf[:, cm.IN_RATIO].copy()
+        for i in np.flatnonzero(resetting):
+            out["reference"][i], out["tracking_error"][i], out["G_norm"][i], ratio[i] = self._reset_values(int(i))
+            out["tau"][i] = out["current"][i] = out["current_demand"][i] = 0.0
+            out["contact"][i] = False
+        out = _masked(out, ones)
         if self._scale > 0:
             for name, c in (("base_current", cm.IN_UBASE), ("residual_current", cm.IN_URES)):
                 out[name] = inf[:, c].copy()
                 out["_" + name] = stepping.copy()
-        terms = {TERM_NAMES[j]: core.terms[:, j].copy() for j in range(3)}
-        terms.update({"_" + TERM_NAMES[j]: ones.copy() for j in range(3)})
+        terms = _masked({TERM_NAMES[j]: core.terms[:, j].copy() for j in range(3)}, stepping)
         terms["divergence"] = core.terms[:, 3].copy()
         terms["_divergence"] = term.copy()
         out["reward_terms"] = terms
         out["_reward_terms"] = stepping.copy()
-        out["validity"] = {"deflection_ratio": inf[:, cm.IN_G] / self.rig.rod_length,
-                           "axial_load_ratio": inf[:, cm.IN_RATIO].copy(),
-                           "_deflection_ratio": ones.copy(), "_axial_load_ratio": ones.copy()}
-        out["_validity"] = stepping.copy()
+        out["validity"] = _masked({"deflection_ratio": out["G_norm"] / self.rig.rod_length, "axial_load_ratio": ratio},
+                                  ones)
+        out["_validity"] = ones.copy()
         ended = term | trunc
         out["success"] = inf[:, cm.IN_SUCCESS] != 0.0
         out["_success"] = ended
         n_imp, impacts = self._gather_impacts(stepping)
         out["n_impacts"] = n_imp
-        out["_n_impacts"] = stepping.copy()
+        out["_n_impacts"] = ones.copy()
         out["impacts"] = impacts
         out["_impacts"] = n_imp > 0
         return out

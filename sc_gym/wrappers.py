@@ -13,7 +13,7 @@ from .params import ConfigError
 __all__ = ["ResidualWrapper", "ResidualVectorWrapper"]
 
 
-class ResidualWrapper(gym.Wrapper):
+class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Residual control on top of a classical base controller.
 
     The applied current is ``clip(base.current(tau, xc, plant) + scale * a, -limit, limit)`` for the
@@ -39,7 +39,8 @@ class ResidualWrapper(gym.Wrapper):
     """
 
     def __init__(self, env: gym.Env, base="default", scale: Optional[float] = None):
-        super().__init__(env)
+        gym.utils.RecordConstructorArgs.__init__(self, base=base, scale=scale)
+        gym.Wrapper.__init__(self, env)
         from .env import residual_base, residual_scale
 
         core = env.unwrapped
