@@ -114,7 +114,7 @@ def vsc_current(tau, xc, q, dq, cp, L, gstar, prm, a, b, kmod, cmod):
     return u
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _freeze(u, push, limit):
     """Conditional integration: True when the current sits at the limit and integrating would push
     it further into saturation (``push`` = sign of the integral's effect on the current)."""
@@ -134,7 +134,7 @@ def vsc_derivative(tau, xc, q, dq, u, cp, shA, sht):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def vsc_derivative_into(tau, xc, q, dq, u, cp, shA, sht, out):
     """:func:`vsc_derivative` written into ``out`` (zeros where the VSC has no rate), no allocation."""
     for j in range(out.shape[0]):

@@ -166,7 +166,7 @@ _UNSHAPED_A = np.ones(1)
 _UNSHAPED_T = np.zeros(1)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def saturated(u, limit):
     """True when the applied current ``u`` (A) sits at ``limit`` (A; inf = none), as
     ``reference.saturated``."""
@@ -175,7 +175,7 @@ def saturated(u, limit):
     return abs(u) >= limit * (1.0 - 1e-9)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def reference3_derivative(xc, target, a0, a1, a2, out):
     """Position reference model (47): writes d/dtau of ``xc[0:3] = [th, th', th'']`` into
     ``out[0:3]`` (rad/tau^k), driven by ``target`` (rad)."""
@@ -184,7 +184,7 @@ def reference3_derivative(xc, target, a0, a1, a2, out):
     out[2] = -a2 * xc[2] - a1 * xc[1] - a0 * (xc[0] - target)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def reference2_derivative(xc, target, a0, a1, out):
     """Speed reference model (46): writes d/dtau of ``xc[0:2] = [w, w']`` into ``out[0:2]``,
     driven by ``target`` (rad/tau)."""
@@ -203,7 +203,7 @@ def pid_current(xc, q, dq, cp):
     return cp[PID_KP] * e + cp[PID_KI] * xc[3] + cp[PID_KD] * de
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def pid_derivative(xc, q, u_applied, cp, out):
     """PID states' d/dtau into ``out`` (4): reference (47), z' = e unless frozen (anti-windup:
     saturated and ki e u_applied > 0)."""
@@ -221,7 +221,7 @@ def pi_current(xc, dq, cp):
     return cp[PI_KP] * (xc[0] - dq[0]) + cp[PI_KI] * xc[2]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def pi_derivative(xc, dq, u_applied, cp, out):
     """PI states' d/dtau into ``out`` (3): reference (46), z' = e_w unless frozen (anti-windup:
     saturated and ki e_w u_applied > 0)."""
@@ -336,7 +336,7 @@ def law_current(code, tau, xc, q, dq, cp, vec, table, mprm, ma, mb, mkmod, mcmod
     return 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def law_derivative(code, tau, xc, q, dq, u_applied, cp, vec, table, out):
     """Write d xc / d tau (``n_states`` entries) of a compiled law into ``out``.
 

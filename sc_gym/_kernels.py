@@ -103,7 +103,7 @@ def gap(y, side, prm, k):
     return side * (xB - y[2 * k])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _cfm_force(xB, xdB, xP, vP, side, K, mu):
     """CFM force max(0, K xi + mu xi xi_dot) for xi = side (x_B - x_P) > 0, else 0 (SI: m, m/s, N)."""
     xi = side * (xB - xP)
@@ -651,14 +651,19 @@ def _axial_figures(q, qd, U, FBx, thdd_given, prescribed, prm, a, b, kmod, cmod,
 def axial_ratio(y, U, F, side, prm, a, b, kmod, cmod):
     """Largest compressive axial force over P_cr at the tau-unit state y with current U (A) and
     contact force F (N) (the validity figure of SPEC §11)."""
-    n = a.shape[0]
-    k = n + 1
-    w = prm[OMEGA_]
-    qd = np.empty(k)
+    return axial_ratio_w(y, U, F, side, prm, a, b, kmod, cmod, workspace(a.shape[0]))
+
+
+@njit(cache=True)
+def axial_ratio_w(y, U, F, side, prm, a, b, kmod, cmod, w):
+    """:func:`axial_ratio` with the work arrays ``w`` given: no allocation."""
+    k = a.shape[0] + 1
+    om = prm[OMEGA_]
+    qd = w.qd
     for i in range(k):
-        qd[i] = w * y[k + i]
-    ratio, _ = _axial_figures(y[:k], qd, U, -side * F, 0.0, False, prm, a, b, kmod, cmod, np.empty((n + 2, n + 2)),
-                              np.empty(n + 2), np.empty((k, k)), np.empty(k), np.empty(k), np.empty(k))
+        qd[i] = om * y[k + i]
+    ratio, _ = _axial_figures(y[:k], qd, U, -side * F, 0.0, False, prm, a, b, kmod, cmod, w.Mf, w.Nf, w.Mh, w.Nh, w.JB,
+                              w.qdd)
     return ratio
 
 

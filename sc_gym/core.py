@@ -121,7 +121,7 @@ class CoreSpec:
 # ------------------------------------------------------------------------------------------
 # compiled parts
 # ------------------------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _tracker_derivative(position, x, y, k, cfg, out):
     """d/dtau of the tracker's states (``sc_gym.tracking``) at plant state y."""
     target = cfg[CF_TARGET]
@@ -137,7 +137,7 @@ def _tracker_derivative(position, x, y, k, cfg, out):
         out[3] = x[2]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _tracking_error(position, x, y, k):
     """(e, e') of the task (rad, rad/tau)."""
     if position:
@@ -145,7 +145,7 @@ def _tracking_error(position, x, y, k):
     return x[2], y[k] - x[0]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _compose(xr, xo, n_shared, xcv):
     """The base controller's state vector: the shared reference states, then its own."""
     for j in range(n_shared):
@@ -182,7 +182,7 @@ def _companion_rk4(stg, h, u, xr, xo, position, k, cfg, law, n_shared, cp, vec, 
 
 @njit(cache=True)
 def _interval(y, xr, xo, cs, t0, t1, u, position, cfg, prm, a, b, kmod, cmod, pl, law, n_shared, cp, vec, table,
-              trace, events, counts, rec, y1, ytmp, stg, kx, xs, xcv, dxc):
+              trace, events, counts, rec, y1, ytmp, stg, kx, xs, xcv, dxc, w):
     """Integrate one control interval [t0, t1] of one env with constant current u (A)."""
     k = a.shape[0] + 1
     model = int(pl[PL_CODE])
@@ -198,7 +198,7 @@ def _interval(y, xr, xo, cs, t0, t1, u, position, cfg, prm, a, b, kmod, cmod, pl
     while t1 - tau > 1e-12 * span:
         hs = kern.advance_step(y, tau, t1, u, h_free, h_U, cfg[CF_MAXDTH], model, side, pl[PL_RE], pl[PL_CRATIO],
                                cfg[CF_XIM], pl[PL_MB], cs, prm, a, b, kmod, cmod, trace, events, counts, y1, ytmp,
-                               stg, kern.workspace(a.shape[0]))
+                               stg, w)
         if counts[kern.CT_STATUS] != kern.OK:
             return
         _companion_rk4(stg, hs, u, xr, xo, position, k, cfg, law, n_shared, cp, vec, table, kx, xs, xcv, dxc)
@@ -280,8 +280,9 @@ def _step_env(i, act, ub, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n
     cnt = CNT[i]
     for j in range(cnt.shape[0]):
         cnt[j] = 0
+    ws = kern.workspace(n)
     _interval(y, xr, xo, cs, t0, t1, u, position, cfg, prm, a, b, kmod, cmod, pl, law, n_shared, cp, vec, table,
-              TR[i], EV[i], cnt, REC[i], y1, ytmp, STG[i], KX[i], xs, xcv, dxc)
+              TR[i], EV[i], cnt, REC[i], y1, ytmp, STG[i], KX[i], xs, xcv, dxc, ws)
     bad = cnt[kern.CT_STATUS] != kern.OK
     if not bad:
         for j in range(lay[LY_CS]):
@@ -334,7 +335,7 @@ def _step_env(i, act, ub, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n
     inf[IN_UBASE] = u_base
     inf[IN_URES] = u_res
     inf[IN_CONTACT] = 1.0 if active else 0.0
-    inf[IN_RATIO] = kern.axial_ratio(y, u, F, cfg[CF_SIDE], prm, a, b, kmod, cmod)
+    inf[IN_RATIO] = kern.axial_ratio_w(y, u, F, cfg[CF_SIDE], prm, a, b, kmod, cmod, ws)
     inf[IN_TERM] = 1.0 if div else 0.0
     inf[IN_TRUNC] = 1.0 if trunc else 0.0
     inf[IN_SUCCESS] = 1.0 if success else 0.0
@@ -462,6 +463,17 @@ class EnvCore:
         self.state = np.zeros((self.num_envs, W))
         self.work = np.zeros((self.num_envs, 2 * self.ny + W + 12 + 3 * n_own))
         self.kx = np.zeros((self.num_envs, 4, 4 + n_own))
+        self._bind()
+
+    def _bind(self) -> None:
+        """The compiled step's arguments after (mask, actions, base currents), bound once."""
+        sp = self.spec
+        cp, vec, table = self.law_arrays
+        self._zeros = np.zeros(self.num_envs)
+        self._args = (self.state, self.plant, self.lay, self.npr, self.n, self.cfg, self._a, self._b, sp.grid, sp.reward,
+                      sp.termination, sp.observation, self.law, self.n_shared, cp, vec, table, *self.law_models,
+                      self.obs, self.rew, self.terms, self.info, self.events, self.trace, self.rec, self.counts,
+                      self.work, self.stg, self.kx)
 
     # -- reset ---------------------------------------------------------------------------
     def load_plant(self, i: int, plant_model: SliderCrankModel) -> None:
@@ -502,14 +514,8 @@ class EnvCore:
     def step(self, actions: np.ndarray, mask: np.ndarray, base_currents: Optional[np.ndarray] = None) -> None:
         """Advance every env with mask[i] by one control interval; results in ``obs``, ``rew``,
         ``terms``, ``info`` (columns ``INFO_NAMES``); :meth:`finished_impacts` gives the impacts."""
-        ub = base_currents if base_currents is not None else np.zeros(self.num_envs)
-        fn = step_parallel if self.parallel else step_serial
-        cp, vec, table = self.law_arrays
-        sp = self.spec
-        fn(mask, actions, ub, self.state, self.plant, self.lay, self.npr, self.n, self.cfg, self._a, self._b, sp.grid,
-           sp.reward, sp.termination, sp.observation, self.law, self.n_shared, cp, vec, table, *self.law_models,
-           self.obs, self.rew, self.terms, self.info, self.events, self.trace, self.rec, self.counts, self.work,
-           self.stg, self.kx)
+        ub = self._zeros if base_currents is None else base_currents
+        (step_parallel if self.parallel else step_serial)(mask, actions, ub, *self._args)
 
     # -- views ---------------------------------------------------------------------------
     def y(self, i: int) -> np.ndarray:

@@ -345,12 +345,12 @@ class SliderCrankImpactEnv(gym.Env):
         if self._base is not None and core.ok(0):
             self._base_xc = controller_rk4(self._base, core.recorded_stages(0), self._base_xc,
                                            float(core.info[0, IN_U]))
-        term = bool(core.info[0, IN_TERM] != 0.0)
-        trunc = bool(core.info[0, IN_TRUNC] != 0.0)
+        term = core.info[0, IN_TERM] != 0.0
+        trunc = core.info[0, IN_TRUNC] != 0.0
         info = self._info(term, trunc)
         if self.render_mode == "human":
             self.render()
-        return core.obs[0].copy(), float(core.rew[0]), term, trunc, info
+        return core.obs[0].copy(), float(core.rew[0]), bool(term), bool(trunc), info
 
     def c_max(self, dtau: Optional[float] = None) -> float:
         """The largest per-step cost of a non-diverged step."""
@@ -369,29 +369,28 @@ class SliderCrankImpactEnv(gym.Env):
 
     def _info(self, term: bool, trunc: bool) -> dict:
         core = self._core
-        inf = core.info[0]
-        terms = core.terms[0]
-        rt = {"tracking": float(terms[0]), "vibration": float(terms[1]), "current": float(terms[2])}
+        inf = core.info[0].tolist()
+        terms = core.terms[0].tolist()
+        rt = {"tracking": terms[0], "vibration": terms[1], "current": terms[2]}
         if term:
-            rt["divergence"] = float(terms[3])
+            rt["divergence"] = terms[3]
         info = {
-            "tau": float(inf[IN_TAU]),
-            "reference": float(inf[IN_REF]),
-            "tracking_error": float(inf[IN_E]),
-            "G_norm": float(inf[IN_G]),
-            "current": float(inf[IN_U]),
-            "current_demand": float(inf[IN_UCMD]),
-            "contact": bool(inf[IN_CONTACT] != 0.0),
+            "tau": inf[IN_TAU],
+            "reference": inf[IN_REF],
+            "tracking_error": inf[IN_E],
+            "G_norm": inf[IN_G],
+            "current": inf[IN_U],
+            "current_demand": inf[IN_UCMD],
+            "contact": inf[IN_CONTACT] != 0.0,
             "impacts": core.finished_impacts(0),
             "reward_terms": rt,
-            "validity": {"deflection_ratio": float(inf[IN_G]) / self.rig.rod_length,
-                         "axial_load_ratio": float(inf[IN_RATIO])},
+            "validity": {"deflection_ratio": inf[IN_G] / self.rig.rod_length, "axial_load_ratio": inf[IN_RATIO]},
         }
         if self._residual:
-            info["base_current"] = float(inf[IN_UBASE])
-            info["residual_current"] = float(inf[IN_URES])
+            info["base_current"] = inf[IN_UBASE]
+            info["residual_current"] = inf[IN_URES]
         if term or trunc:
-            info["success"] = bool(inf[IN_SUCCESS] != 0.0)
+            info["success"] = inf[IN_SUCCESS] != 0.0
         return info
 
     # ----------------------------------------------------------------------------------
@@ -416,6 +415,10 @@ class SliderCrankImpactEnv(gym.Env):
 
 def _checked_action(action) -> float:
     """The action's one number as a float, or a clear ValueError (the state is not touched)."""
+    if type(action) is np.ndarray and action.shape == (1,):  # the common case, fast
+        a = float(action[0])
+        if math.isfinite(a):
+            return a
     a = np.asarray(action, dtype=np.float64).reshape(-1)
     if a.shape != (1,):
         raise ValueError(f"action = {action!r}: must hold one number (shape (1,))")

@@ -50,12 +50,6 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.scale = residual_scale(scale, core.current_limit)
         core.set_residual(self.base, self.scale)
 
-    def step(self, action):
-        a = np.asarray(action, dtype=np.float64).reshape(-1)
-        if a.shape != (1,) or not np.isfinite(a[0]):
-            raise ValueError(f"action = {action!r}: must be one finite number")
-        return self.env.step(action)
-
 
 class ResidualVectorWrapper(gym.vector.VectorWrapper):
     """:class:`ResidualWrapper`'s contract for the native vector env
