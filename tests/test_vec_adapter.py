@@ -139,12 +139,13 @@ def test_rejects_other_autoreset_modes():
         venv.close()
 
 
+@pytest.mark.parametrize("mode", ["vector_entry_point", "sync"])
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
-def test_sb3_learns_on_the_adapter(algo, tmp_path):
+def test_sb3_learns_on_the_adapter(algo, mode, tmp_path):
     from stable_baselines3 import PPO, SAC
 
     cfg = load_config(f"configs/agents/{algo}_position.yaml")
-    venv = Sb3VecEnv(make_vec_env(cfg, 2, "sync", tau_end=2.0))
+    venv = Sb3VecEnv(make_vec_env(cfg, 2, mode, tau_end=2.0))
     if algo == "ppo":
         model = PPO("MlpPolicy", venv, n_steps=16, batch_size=16, n_epochs=2, seed=0, device="cpu")
     else:
@@ -174,6 +175,31 @@ def test_make_vec_env_residual_sub_envs_are_make_env():
         make_vec_env(cfg, 2, "threads")
 
 
+def test_native_face_through_the_adapter_equals_the_sync_one():
+    """The adapter over the native vector face (ResidualVectorWrapper) gives what it gives over
+    SyncVectorEnv of the config's single env: obs, rewards, dones, terminal observations."""
+    cfg = load_config("configs/agents/sac_position.yaml")
+    native = Sb3VecEnv(make_vec_env(cfg, 3, "vector_entry_point", tau_end=1.5))
+    sync = Sb3VecEnv(make_vec_env(cfg, 3, "sync", tau_end=1.5))
+    native.seed(7)
+    sync.seed(7)
+    assert np.array_equal(native.reset(), sync.reset())
+    n_done = 0
+    for k in range(40):
+        a = _actions(k, 3)
+        o1, r1, d1, i1 = native.step(a)
+        o2, r2, d2, i2 = sync.step(a)
+        np.testing.assert_allclose(o1, o2, rtol=0, atol=2e-7)
+        np.testing.assert_allclose(r1, r2, rtol=1e-6)
+        assert np.array_equal(d1, d2)
+        for i in np.flatnonzero(d1):
+            np.testing.assert_allclose(i1[i]["terminal_observation"], i2[i]["terminal_observation"], atol=2e-7)
+            n_done += 1
+    assert n_done == 3 * 2  # 15-step episodes: two ends per env in 40 steps
+    native.close()
+    sync.close()
+
+
 def _tiny_cfg(tmp_path, algo: str, **extra) -> str:
     cfg = load_config(f"configs/agents/{algo}_position.yaml")
     cfg["name"] = f"tiny_vec_{algo}"
@@ -190,14 +216,14 @@ def _tiny_cfg(tmp_path, algo: str, **extra) -> str:
 
 
 @pytest.mark.filterwarnings("ignore:Training and eval env are not of the same type")
-@pytest.mark.parametrize("algo", ["sac", "ppo"])
-def test_train_with_n_envs(algo, tmp_path):
-    p = _tiny_cfg(tmp_path, algo)
+@pytest.mark.parametrize("algo, mode", [("sac", "sync"), ("ppo", "sync"), ("ppo", "vector_entry_point")])
+def test_train_with_n_envs(algo, mode, tmp_path):
+    p = _tiny_cfg(tmp_path, algo, vectorization_mode=mode)
     assert train_main(["--algo", algo, "--config", p, "--seed", "2", "--out", str(tmp_path), "--no-progress"]) == 0
     run = tmp_path / f"tiny_vec_{algo}_seed2"
     assert (run / "model.zip").is_file()
     cfg = yaml.safe_load((run / "config.yaml").read_text())
-    assert cfg["n_envs"] == 2 and cfg["vectorization_mode"] == "sync" and cfg["seed"] == 2
+    assert cfg["n_envs"] == 2 and cfg["vectorization_mode"] == mode and cfg["seed"] == 2
     # checkpoint_freq / eval.freq are env steps: 64 steps of 2 envs -> 2 of each
     assert sorted(x.name for x in (run / "checkpoints").glob("model_*_steps.zip")) == ["model_32_steps.zip",
                                                                                       "model_64_steps.zip"]
