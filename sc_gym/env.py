@@ -66,10 +66,19 @@ control_dt=None, tau_end=None, randomize=False, render_mode=None)``
 * ``control_dt``, ``tau_end``: override the scenario's (tau).
 * ``randomize``: False, True, or a dict of ranges.
 * ``render_mode``: ``"rgb_array"`` or ``"human"``.
+* ``substep``: the largest RK4 sub-step, tau (default 1/60: six per 0.1 tau step; ``simulate`` uses
+  0.005).  An interval that is not a whole number of sub-steps is split into equal ones.
+
+The env is the compiled core of ``sc_gym.core`` with one env; ``gymnasium.make_vec(...,
+vectorization_mode="vector_entry_point")`` gives N of them in one compiled call
+(``sc_gym.vector``).  ``sc_gym.wrappers.ResidualWrapper`` runs a classical base controller under
+the agent's residual (its compiled law inside the core).
 
 ## Version History
 
-* v0: initial version.
+* v0: initial version.  Stepped by the compiled core since issue 7: the recorded episodes of the
+  pure-Python stepping are reproduced to 1e-9 at ``substep=0.005``; the default sub-step is 1/60 tau
+  (within 8.1e-7 rad, 5.6e-6 rad/tau of the reference integrator on the regression episodes).
 """
 
 from __future__ import annotations
