@@ -114,6 +114,13 @@ def _cfm_force(xB, xdB, xP, vP, side, K, mu):
 
 
 @njit(cache=True)
+def closing_speed(y, side, prm, k):
+    """Rate of the penetration xi' = side (x_B' - v_P), m/tau, from a tau-unit state."""
+    _, _, _, _, dxB = _kinematics(y[0], 0.0, prm)
+    return side * (dxB * y[k] - y[2 * k + 1])
+
+
+@njit(cache=True)
 def contact_force(y, side, K, mu, prm, k):
     """CFM force max(0, K xi + mu xi xi_dot) for xi > 0 (N), from a tau-unit state."""
     w = prm[OMEGA_]
@@ -360,7 +367,8 @@ def _locate(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, k, upward,
 
 
 @njit(cache=True)
-def _record_stages(stages, h, rec, nrec, cap):
+def record_stages(stages, h, rec, nrec, cap):
+    """Append the 4 stage rows [tau, h, y] of an accepted step to ``rec``; -1 when it is full."""
     if nrec + 4 > cap:
         return -1
     for s in range(4):
@@ -611,7 +619,7 @@ def advance(
         hs = advance_step(y, tau, tau1, U, h_free, h_U, MAX_DTHETA_PER_STEP, model, side, r_e, c_ratio, xi_m,
                           m_B, cs, prm, a, b, kmod, cmod, trace, events, counts, y1, ytmp, stg, w, prof)
         if record:
-            r = _record_stages(stg, hs, rec, counts[CT_REC], rec.shape[0])
+            r = record_stages(stg, hs, rec, counts[CT_REC], rec.shape[0])
             if r < 0:
                 counts[CT_STATUS] = ERR_STAGE_BUFFER
                 return

@@ -203,7 +203,7 @@ def _interval(y, xr, xo, cs, t0, t1, u, position, cfg, prm, a, b, kmod, cmod, pl
             return
         _companion_rk4(stg, hs, u, xr, xo, position, k, cfg, law, n_shared, cp, vec, table, kx, xs, xcv, dxc)
         if record:
-            r = kern._record_stages(stg, hs, rec, counts[kern.CT_REC], rec.shape[0])
+            r = kern.record_stages(stg, hs, rec, counts[kern.CT_REC], rec.shape[0])
             if r < 0:
                 counts[kern.CT_STATUS] = kern.ERR_STAGE_BUFFER
                 return
@@ -221,10 +221,8 @@ def _observe_env(i, S, P, lay, npr, n, cfg, a, b, sp, grid, OBS):
     position = cfg[CF_POSITION] != 0.0
     side = cfg[CF_SIDE]
     e, de = _tracking_error(position, xr, y, k)
-    w = prm[kern.OMEGA_]
-    _, _, _, xB, dxB = kern._kinematics(y[0], w * y[k], prm)
-    gap = -side * (xB - y[2 * k])
-    closing = side * (dxB * y[k] - y[2 * k + 1])
+    gap = -kern.gap(y, side, prm, k)  # m, positive while B and P are apart
+    closing = kern.closing_speed(y, side, prm, k)
     step = int(S[i, lay[LY_K]])
     obsm.observe(position, grid[step] / cfg[CF_TAU_END], e, de, xr, cfg[CF_TARGET], y, k, gap, closing, sp, OBS[i])
 
