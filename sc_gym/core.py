@@ -558,6 +558,11 @@ class EnvCore:
         """Rows [tau, h, y] of the last step's RK4 stages (record mode)."""
         return self.rec[i, : int(self.counts[i, kern.CT_REC])]
 
+    def touched(self) -> np.ndarray:
+        """Per env: its last step sampled a contact or finished an impact (bool array)."""
+        c = self.counts
+        return (c[:, kern.CT_TRACE] > 0) | (c[:, kern.CT_EVENTS] > 0)
+
     def finished_impacts(self, i: int) -> list:
         """The ImpactEvents that finished in env i's last step (contact samples of a contact that
         runs over several steps are gathered until it ends).  Call once after each step of env i."""

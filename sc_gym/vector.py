@@ -247,7 +247,7 @@ class SliderCrankImpactVectorEnv(gym.vector.VectorEnv):
         core = self._core
         n_imp = np.zeros(self.num_envs, dtype=np.int64)
         impacts = np.empty(self.num_envs, dtype=object)
-        for i in np.flatnonzero(stepping):
+        for i in np.flatnonzero(stepping & core.touched()):  # only envs whose step saw a contact
             evs = core.finished_impacts(int(i))
             if evs:
                 impacts[i] = evs

@@ -14,7 +14,7 @@ policy: MlpPolicy
 hyperparameters:
   learning_rate: 3.0e-4
   n_steps: 128
-  batch_size: 256
+  batch_size: 128
   n_epochs: 10
   gamma: 0.99
   gae_lambda: 0.95
