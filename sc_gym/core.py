@@ -430,7 +430,13 @@ class EnvCore:
         self.set_base(None)
 
     # -- base controller ---------------------------------------------------------------
-    def set_base(self, law: Optional[CompiledLaw], scale: float = 0.0, external_states: int = 0) -> None:
+    def integrates_reference_of(self, law: CompiledLaw) -> bool:
+        """True when the law's reference model and target are the env's own (its shared states are
+        then the env's tracker states)."""
+        return bool(np.array_equal(np.asarray(law.reference_a, float), np.asarray(self.spec.reference_a, float))
+                    and float(law.target) == float(self.spec.target) and law.n_shared > 0)
+
+    def set_base(self, law: Optional[CompiledLaw], scale: float = 0.0) -> None:
         """Run residual on a compiled law (``law``), on an external (Python) base current given at
         each step (``law=None`` with ``scale > 0``), or raw (``law=None``, ``scale=0``)."""
         spec = self.spec
@@ -442,9 +448,8 @@ class EnvCore:
             self.law_models = model.kernel_args + model.kernel_args
             n_own = 0
         else:
-            if not np.array_equal(np.asarray(law.reference_a, float), np.asarray(spec.reference_a, float)) or \
-                    float(law.target) != float(spec.target):
-                raise ValueError("the base controller's reference model or target differs from the env's; the env "
+            if not self.integrates_reference_of(law):
+                raise ValueError("the base controller's reference model or target differs from the env's; the core "
                                  "integrates one reference for the reward and the controller")
             self.law = int(law.code)
             self.n_shared = int(law.n_shared)

@@ -265,11 +265,12 @@ class SliderCrankImpactEnv(gym.Env):
         ``clip(base.current(tau, xc, plant) + scale a)``.  A controller with a compiled law
         (``baselines.compiled``) runs inside the core; any other controller object (the SPEC §5
         protocol) is evaluated in Python at each step and its states integrated along the
-        recorded RK4 stages (the slow path)."""
+        recorded RK4 stages (the slow path); so is a compiled one whose reference model differs
+        from the env's (e.g. made for another scenario or with other reference gains)."""
         from baselines.compiled import compiled_law
 
         law = compiled_law(base)
-        if law is not None and law.n_states >= law.n_shared and law.n_shared > 0:
+        if law is not None and self._core.integrates_reference_of(law):
             self._core = EnvCore(self._core.spec, 1)
             self._core.set_base(law, scale)
             self._base = None

@@ -95,6 +95,10 @@ class SliderCrankImpactVectorEnv(gym.vector.VectorEnv):
         if law is None:
             raise ConfigError(f"base controller '{getattr(base, 'name', base)}' has no compiled law; it runs on the "
                               "single env (ResidualWrapper) only")
+        if not self._core.integrates_reference_of(law):
+            raise ConfigError(f"base controller '{getattr(base, 'name', base)}' tracks another reference model or "
+                              f"target than the env's scenario '{self.scenario.name}'; the vector face integrates one "
+                              "reference for the reward and the controller (the single env runs it on its slow path)")
         self._build_core(law, scale)
         self._base, self._scale = base, float(scale)
         self._started[:] = False

@@ -591,3 +591,28 @@ def test_sync_mode_equals_native_face():
         np.testing.assert_allclose(i_s["current"][stepped], i_n["current"][stepped], rtol=RTOL, atol=ATOL)
         np.testing.assert_allclose(i_s["tau"][stepped], i_n["tau"][stepped], rtol=0, atol=0)
     sync.close()
+
+
+def test_a_base_with_another_reference_runs_on_the_single_envs_slow_path_only():
+    """A compiled base made with other reference gains than the env's: the single env integrates its
+    own reference on the slow path (the episode equals simulate with that controller); the vector
+    face refuses it with a clear error."""
+    env = gym.make(ENV_ID, tau_end=3.0, substep=0.005)
+    core = env.unwrapped
+    base = baselines.make("vsc_stabilizer", core.model, scenario=core.scenario, omega_nr=3.5)
+    env = ResidualWrapper(env, base=base)
+    assert core._base is base  # the slow path
+    env.reset(seed=0)
+    qs = [core.plant_state.q.copy()]
+    while True:
+        _, _, term, trunc, _ = env.step(np.zeros(1, np.float32))
+        qs.append(core.plant_state.q.copy())
+        if term or trunc:
+            break
+    ctrl = baselines.make("vsc_stabilizer", core.model, scenario=core.scenario, omega_nr=3.5)
+    traj = sc_gym.simulate(core.model, scenario=core.scenario, controller=ctrl, tau_end=3.0)
+    np.testing.assert_allclose(np.array(qs), traj.q, rtol=0, atol=1e-12)
+    venv = make_vec(2, tau_end=3.0)
+    with pytest.raises(ConfigError, match="another reference"):
+        ResidualVectorWrapper(venv, base=baselines.make("vsc_stabilizer", venv.unwrapped.model,
+                                                        scenario=venv.unwrapped.scenario, omega_nr=3.5))
