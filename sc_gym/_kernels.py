@@ -87,7 +87,7 @@ class Work(NamedTuple):
     yt: np.ndarray
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def workspace(n):
     """A :class:`Work` for a model with n modes."""
     k = n + 1
@@ -96,14 +96,14 @@ def workspace(n):
                 np.empty(k), np.empty(n + 2), np.empty(ny), np.empty(ny), np.empty(ny), np.empty(ny), np.empty(ny))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def gap(y, side, prm, k):
     """Penetration xi = side (x_B - x_P), m."""
     _, _, _, xB, _ = _kinematics(y[0], 0.0, prm)
     return side * (xB - y[2 * k])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _cfm_force(xB, xdB, xP, vP, side, K, mu):
     """CFM force max(0, K xi + mu xi xi_dot) for xi = side (x_B - x_P) > 0, else 0 (SI: m, m/s, N)."""
     xi = side * (xB - xP)
@@ -113,14 +113,14 @@ def _cfm_force(xB, xdB, xP, vP, side, K, mu):
     return F if F > 0.0 else 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def closing_speed(y, side, prm, k):
     """Rate of the penetration xi' = side (x_B' - v_P), m/tau, from a tau-unit state."""
     _, _, _, _, dxB = _kinematics(y[0], 0.0, prm)
     return side * (dxB * y[k] - y[2 * k + 1])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def contact_force(y, side, K, mu, prm, k):
     """CFM force max(0, K xi + mu xi xi_dot) for xi > 0 (N), from a tau-unit state."""
     w = prm[OMEGA_]
@@ -128,13 +128,13 @@ def contact_force(y, side, K, mu, prm, k):
     return _cfm_force(xB, dxB * w * y[k], y[2 * k], w * y[2 * k + 1], side, K, mu)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rhs(y, U, side, active, K, mu, prm, a, b, kmod, cmod, dy):
     """dy/dtau for current U (A); a CFM contact force acts when ``active``. Returns F (N)."""
     return rhs_w(y, U, side, active, K, mu, prm, a, b, kmod, cmod, dy, workspace(a.shape[0]))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rhs_w(y, U, side, active, K, mu, prm, a, b, kmod, cmod, dy, w):
     """:func:`rhs` with the work arrays ``w`` (:func:`workspace`) given: no allocation."""
     n = a.shape[0]
@@ -161,7 +161,7 @@ def rhs_w(y, U, side, active, K, mu, prm, a, b, kmod, cmod, dy, w):
     return F
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def profile_eval(prof, tau):
     """(theta, theta', theta'') at tau from the profile table ``prof`` (rows [tau_j, theta,
     theta', theta''] on a uniform grid): quintic Hermite interpolation, exact at the nodes."""
@@ -199,7 +199,7 @@ def profile_eval(prof, tau):
     return v, dv / h, ddv / (h * h)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rhs_given(y, th, thp, thpp, side, active, K, mu, prm, a, b, kmod, cmod, dy):
     """dy/dtau with the crank prescribed: theta = th, theta' = thp, theta'' = thpp (tau units)
     replace the state's; g'' from the g-rows, dy[0] = thp, dy[k] = thpp.  Returns (F (N), U (A)),
@@ -235,14 +235,14 @@ def rhs_given(y, th, thp, thpp, side, active, K, mu, prm, a, b, kmod, cmod, dy):
     return F, U
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rk4_step(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, yout, stages):
     """One classical RK4 step of length h (tau); the 4 stage states go to ``stages`` rows
     (column 0 the stage time)."""
     rk4_step_w(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, yout, stages, workspace(a.shape[0]))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rk4_step_w(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, yout, stages, w):
     """:func:`rk4_step` with the work arrays ``w`` given: no allocation."""
     ny = y.shape[0]
@@ -273,7 +273,7 @@ def rk4_step_w(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, yout, s
         yout[i] = y[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _rk4_stage_profile(y, t, side, active, K, mu, prm, a, b, kmod, cmod, dy, prof):
     """Right-hand side with the crank on the profile at t; y's theta, theta' are set to it."""
     k = a.shape[0] + 1
@@ -283,7 +283,7 @@ def _rk4_stage_profile(y, t, side, active, K, mu, prm, a, b, kmod, cmod, dy, pro
     rhs_given(y, th, thp, thpp, side, active, K, mu, prm, a, b, kmod, cmod, dy)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rk4_step_profile(y, tau, h, side, active, K, mu, prm, a, b, kmod, cmod, yout, stages, prof):
     """:func:`rk4_step` with the crank on the profile table: each stage's theta, theta' are the
     profile's at the stage time (so the g-rows see the prescribed motion), and so are yout's."""
@@ -320,7 +320,7 @@ def rk4_step_profile(y, tau, h, side, active, K, mu, prm, a, b, kmod, cmod, yout
     yout[k] = thp
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _step(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, yout, stages, prof, w):
     """rk4_step, or rk4_step_profile when a profile table is given (chosen at compile time)."""
     if prof is None:
@@ -329,7 +329,7 @@ def _step(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, yout, stages
         rk4_step_profile(y, tau, h, side, active, K, mu, prm, a, b, kmod, cmod, yout, stages, prof)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _locate(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, k, upward, ytmp, stg, prof, w):
     """Step length h* in (0, h] at which the gap crosses 0 (Illinois regula falsi on the RK4
     step length).  Returns the bracket end on the non-penetrating side (xi <= 0)."""
@@ -366,7 +366,7 @@ def _locate(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, k, upward,
     return lo if upward else hi
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def record_stages(stages, h, rec, nrec, cap):
     """Append the 4 stage rows [tau, h, y] of an accepted step to ``rec``; -1 when it is full."""
     if nrec + 4 > cap:
@@ -378,7 +378,7 @@ def record_stages(stages, h, rec, nrec, cap):
     return nrec + 4
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def motor_substep(U, h_free, prm, max_ddtheta):
     """Largest sub-step (tau) for which the motor's acceleration bound K_t |U| / J turns the crank by
     at most ``max_ddtheta`` rad in one sub-step (``h_free`` when that bound allows it)."""
@@ -389,7 +389,7 @@ def motor_substep(U, h_free, prm, max_ddtheta):
     return math.sqrt(2.0 * max_ddtheta / acc_U)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _push_trace(trace, counts, tau, F):
     """Append a (tau, F) contact sample; False (and the status set) when the buffer is full."""
     nt = counts[CT_TRACE]
@@ -402,7 +402,7 @@ def _push_trace(trace, counts, tau, F):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _gmb_jump(y, tau, xid, side, r_e, prm, Mh, JB, k, prescribed, events, ne):
     """Apply the GMB impulse H = (1 + r_e) xid / (1/m_eff + 1/m_P) to y (tau units) and record it."""
     w = prm[OMEGA_]
@@ -434,7 +434,7 @@ def _gmb_jump(y, tau, xid, side, r_e, prm, Mh, JB, k, prescribed, events, ne):
     events[ne, EV_MI] = 1.0 / jmj if jmj != 0.0 else np.inf
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _cfm_start(y, tau, xid, xdB, qd, model, c_ratio, xi_m, m_B, prm, Mh, JB, k, prescribed, cs):
     """Open a CFM contact in ``cs``: K from m* (m_i = m_B, or the EMC mass of eq. 19), mu from the
     damping law, and the refined sub-step (64 per contact half-period)."""
@@ -473,7 +473,7 @@ def _cfm_start(y, tau, xid, xdB, qd, model, c_ratio, xi_m, m_B, prm, Mh, JB, k, 
     cs[CS_H] = half / STEPS_PER_HALF_PERIOD
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _contact_onset(y, tau, h, U, model, side, r_e, c_ratio, xi_m, m_B, cs, prm, a, b, kmod, cmod,
                    trace, events, counts, y1, ytmp, stg, prof, w):
     """The gap opens into penetration inside the trial step of length h: locate the onset, step
@@ -518,7 +518,7 @@ def _contact_onset(y, tau, h, U, model, side, r_e, c_ratio, xi_m, m_B, cs, prm, 
     return hs
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _contact_end(y, tau, h, U, model, side, cs, prm, a, b, kmod, cmod, trace, events, counts, y1, ytmp, stg,
                  prof, w):
     """The CFM contact ends inside the trial step of length h: locate the end, step there (``stg``
@@ -551,7 +551,7 @@ def _contact_end(y, tau, h, U, model, side, cs, prm, a, b, kmod, cmod, trace, ev
     return hs
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def advance_step(y, tau, tau1, U, h_free, h_U, max_dtheta, model, side, r_e, c_ratio, xi_m, m_B, cs,
                  prm, a, b, kmod, cmod, trace, events, counts, y1, ytmp, stg, w, prof=None):
     """One accepted RK4 sub-step from tau toward tau1 with constant current U (zero-order hold).
@@ -593,7 +593,7 @@ def advance_step(y, tau, tau1, U, h_free, h_U, max_dtheta, model, side, r_e, c_r
     return h
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def advance(
     y, tau0, tau1, U, h_free, model, side, r_e, c_ratio, xi_m, m_B, cs,
     prm, a, b, kmod, cmod, record, rec, trace, events, counts, prof=None,
@@ -629,7 +629,7 @@ def advance(
         tau = tau + hs
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _axial_figures(q, qd, U, FBx, thdd_given, prescribed, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB, qdd):
     """(largest compressive axial force / P_cr, current the motor supplies) at one state (SI qd).
 
@@ -655,14 +655,14 @@ def _axial_figures(q, qd, U, FBx, thdd_given, prescribed, prm, a, b, kmod, cmod,
     return (-Nmin / Pcr if Nmin < 0.0 else 0.0), u
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def axial_ratio(y, U, F, side, prm, a, b, kmod, cmod):
     """Largest compressive axial force over P_cr at the tau-unit state y with current U (A) and
     contact force F (N) (the validity figure of SPEC §11)."""
     return axial_ratio_w(y, U, F, side, prm, a, b, kmod, cmod, workspace(a.shape[0]))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def axial_ratio_w(y, U, F, side, prm, a, b, kmod, cmod, w):
     """:func:`axial_ratio` with the work arrays ``w`` given: no allocation."""
     k = a.shape[0] + 1
@@ -675,7 +675,7 @@ def axial_ratio_w(y, U, F, side, prm, a, b, kmod, cmod, w):
     return ratio
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def sample_figures(Y, U, F, thpp, prescribed, side, prm, a, b, kmod, cmod, u_req, ratio):
     """Per grid sample: the largest compressive axial force over P_cr (into ``ratio``) and, for a
     prescribed crank (``prescribed``; theta'' per sample in ``thpp``, tau units), the current the

@@ -27,11 +27,12 @@ reference and error integrals, ``sc_gym.tracking``), ``xo`` (the base controller
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
-from numba import njit, prange
+from numba import get_num_threads, njit
 
 from baselines.compiled import LAW_NONE, CompiledLaw, law_current, law_derivative
 
@@ -66,6 +67,8 @@ LY_Y, LY_XR, LY_XO, LY_NO, LY_CS, LY_K, LY_TN, LY_TOK, LY_DONE, LY_W = range(10)
 
 EVENT_ROWS = 16
 TRACE_ROWS = 2048
+#: a parallel step gives each thread at least this many envs (fewer: one thread)
+MIN_ENVS_PER_THREAD = 32
 
 
 @dataclass(frozen=True)
@@ -121,7 +124,7 @@ class CoreSpec:
 # ------------------------------------------------------------------------------------------
 # compiled parts
 # ------------------------------------------------------------------------------------------
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _tracker_derivative(position, x, y, k, cfg, out):
     """d/dtau of the tracker's states (``sc_gym.tracking``) at plant state y."""
     target = cfg[CF_TARGET]
@@ -137,7 +140,7 @@ def _tracker_derivative(position, x, y, k, cfg, out):
         out[3] = x[2]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _tracking_error(position, x, y, k):
     """(e, e') of the task (rad, rad/tau)."""
     if position:
@@ -145,7 +148,7 @@ def _tracking_error(position, x, y, k):
     return x[2], y[k] - x[0]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _compose(xr, xo, n_shared, xcv):
     """The base controller's state vector: the shared reference states, then its own."""
     for j in range(n_shared):
@@ -154,7 +157,7 @@ def _compose(xr, xo, n_shared, xcv):
         xcv[n_shared + j] = xo[j]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _companion_rk4(stg, h, u, xr, xo, position, k, cfg, law, n_shared, cp, vec, table, kx, xs, xcv, dxc):
     """RK4 of the tracker's and the base controller's states along the plant's four stage states
     of one accepted sub-step (``stg`` rows [tau, y]); the plant does not depend on them inside a
@@ -180,7 +183,7 @@ def _companion_rk4(stg, h, u, xr, xo, position, k, cfg, law, n_shared, cp, vec, 
         xo[j] = xo[j] + h / 6.0 * (kx[0, 4 + j] + 2.0 * kx[1, 4 + j] + 2.0 * kx[2, 4 + j] + kx[3, 4 + j])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _interval(y, xr, xo, cs, t0, t1, u, position, cfg, prm, a, b, kmod, cmod, pl, law, n_shared, cp, vec, table,
               trace, events, counts, rec, y1, ytmp, stg, kx, xs, xcv, dxc, w):
     """Integrate one control interval [t0, t1] of one env with constant current u (A)."""
@@ -211,7 +214,7 @@ def _interval(y, xr, xo, cs, t0, t1, u, position, cfg, prm, a, b, kmod, cmod, pl
         tau = tau + hs
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _observe_env(i, S, P, lay, npr, n, cfg, a, b, sp, grid, OBS):
     """The observation of env i at its current state into OBS[i]."""
     k = n + 1
@@ -227,7 +230,7 @@ def _observe_env(i, S, P, lay, npr, n, cfg, a, b, sp, grid, OBS):
     obsm.observe(position, grid[step] / cfg[CF_TAU_END], e, de, xr, cfg[CF_TARGET], y, k, gap, closing, sp, OBS[i])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _step_env(i, act, ub, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp, vec, table,
               mprm, ma, mb, mkmod, mcmod, aprm, aa, ab, akmod, acmod,
               OBS, REW, TERMS, INFO, EV, TR, REC, CNT, WK, STG, KX):
@@ -340,31 +343,21 @@ def _step_env(i, act, ub, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n
     inf[IN_STATUS] = cnt[kern.CT_STATUS]
 
 
-@njit(cache=True)
-def step_serial(mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp, vec, table,
-                mprm, ma, mb, mkmod, mcmod, aprm, aa, ab, akmod, acmod, OBS, REW, TERMS, INFO, EV, TR, REC, CNT,
-                WK, STG, KX):
-    """Step every env i with mask[i] (one thread)."""
-    for i in range(mask.shape[0]):
+@njit(cache=True, nogil=True, error_model="numpy")
+def step_envs(lo, hi, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp, vec, table,
+              mprm, ma, mb, mkmod, mcmod, aprm, aa, ab, akmod, acmod, OBS, REW, TERMS, INFO, EV, TR, REC, CNT, WK,
+              STG, KX):
+    """Step every env i in [lo, hi) with mask[i].  Releases the GIL: Python threads step disjoint
+    ranges of the same arrays at once (each env writes only its own rows).  Not ``parallel=True``:
+    numba's OpenMP layer spins under load and does not survive a fork (``AsyncVectorEnv``)."""
+    for i in range(lo, hi):
         if mask[i]:
             _step_env(i, ACT[i], UB[i], S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp, vec,
                       table, mprm, ma, mb, mkmod, mcmod, aprm, aa, ab, akmod, acmod, OBS, REW, TERMS, INFO, EV, TR,
                       REC, CNT, WK, STG, KX)
 
 
-@njit(cache=True, parallel=True)
-def step_parallel(mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp, vec, table,
-                  mprm, ma, mb, mkmod, mcmod, aprm, aa, ab, akmod, acmod, OBS, REW, TERMS, INFO, EV, TR, REC, CNT,
-                  WK, STG, KX):
-    """Step every env i with mask[i], envs spread over numba's threads."""
-    for i in prange(mask.shape[0]):
-        if mask[i]:
-            _step_env(i, ACT[i], UB[i], S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp, vec,
-                      table, mprm, ma, mb, mkmod, mcmod, aprm, aa, ab, akmod, acmod, OBS, REW, TERMS, INFO, EV, TR,
-                      REC, CNT, WK, STG, KX)
-
-
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def observe_envs(mask, S, P, lay, npr, n, cfg, a, b, sp, grid, OBS):
     """Observations of the envs with mask[i] (after a reset)."""
     for i in range(mask.shape[0]):
@@ -383,7 +376,10 @@ class EnvCore:
     spec : CoreSpec
     num_envs : int
     parallel : bool
-        Spread envs over numba's threads (``NUMBA_NUM_THREADS``); the single env steps serially.
+        Spread envs over threads: ``numba.get_num_threads()`` of them (``NUMBA_NUM_THREADS``,
+        default all cores), each stepping a contiguous range of envs in the compiled call with the
+        GIL released; the single env steps in the calling thread.  Waiting threads block (no
+        spinning), so other processes on the same cores slow it down only by their share.
     record : bool
         Keep the stage states of each interval (the slow path of a Python base controller, N = 1).
     """
@@ -427,6 +423,8 @@ class EnvCore:
         self.counts = np.zeros((N, kern.N_CT), dtype=np.int64)
         self.stg = np.zeros((N, 4, self.ny + 1))
         self._traces = [[] for _ in range(N)]  # contact samples of each env's running contact
+        self._pool = None  # worker threads of the parallel step, made on first use
+        self._pool_size = 0
         self.set_base(None)
 
     # -- base controller ---------------------------------------------------------------
@@ -518,7 +516,28 @@ class EnvCore:
         """Advance every env with mask[i] by one control interval; results in ``obs``, ``rew``,
         ``terms``, ``info`` (columns ``INFO_NAMES``); :meth:`finished_impacts` gives the impacts."""
         ub = self._zeros if base_currents is None else base_currents
-        (step_parallel if self.parallel else step_serial)(mask, actions, ub, *self._args)
+        N = self.num_envs
+        threads = min(get_num_threads(), N // MIN_ENVS_PER_THREAD) if self.parallel else 1
+        if threads <= 1:
+            step_envs(0, N, mask, actions, ub, *self._args)
+            return
+        if self._pool is None or self._pool_size != threads:
+            if self._pool is not None:
+                self._pool.shutdown()
+            self._pool = ThreadPoolExecutor(max_workers=threads - 1, thread_name_prefix="sc_gym-core")
+            self._pool_size = threads
+        bounds = np.linspace(0, N, threads + 1).astype(int)
+        futures = [self._pool.submit(step_envs, int(bounds[t]), int(bounds[t + 1]), mask, actions, ub, *self._args)
+                   for t in range(1, threads)]
+        step_envs(int(bounds[0]), int(bounds[1]), mask, actions, ub, *self._args)  # this thread: the first range
+        for f in futures:
+            f.result()
+
+    def close(self) -> None:
+        """Stop the worker threads of the parallel step (made again on the next step)."""
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool, self._pool_size = None, 0
 
     # -- views ---------------------------------------------------------------------------
     def y(self, i: int) -> np.ndarray:

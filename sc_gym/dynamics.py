@@ -51,7 +51,7 @@ KG_ = N_PRM
 # ----------------------------------------------------------------------------------------
 # compiled kernels (SI units)
 # ----------------------------------------------------------------------------------------
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _solve_small(A, b, n):
     """Solve A x = b in place (Gaussian elimination, partial pivoting); x returned in b."""
     for k in range(n):
@@ -83,13 +83,13 @@ def _solve_small(A, b, n):
         b[k] = s / A[k, k]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _kinematics(theta, thetad, prm):
     """phi, phi_theta = dphi/dtheta, phidot, x_B, dx_B/dtheta (SI)."""
     return _kinematics_t(math.sin(theta), math.cos(theta), thetad, prm)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _kinematics_t(st, ct, thetad, prm):
     """:func:`_kinematics` from st = sin(theta), ct = cos(theta)."""
     r = prm[R_]
@@ -104,7 +104,7 @@ def _kinematics_t(st, ct, thetad, prm):
     return phi, phi_th, phid, xB, dxB
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _full_terms(phi, q, Qd, prm, a, b, kmod, cmod, M, N):
     """Mass matrix M(Q) and vector N(Q, Qdot) of eq. (3), Q = [phi, theta, g].
 
@@ -116,7 +116,7 @@ def _full_terms(phi, q, Qd, prm, a, b, kmod, cmod, M, N):
                   math.cos(phi))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _full_terms_t(phi, q, Qd, prm, a, b, kmod, cmod, M, N, st, ct, sphi, cphi):
     """:func:`_full_terms` from the sines and cosines of theta and phi (computed once by the caller)."""
     n = a.shape[0]
@@ -179,7 +179,7 @@ def _full_terms_t(phi, q, Qd, prm, a, b, kmod, cmod, M, N, st, ct, sphi, cphi):
             N[2 + i] += gr * rA * cphi * a[i]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _reduced_terms(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB):
     """Mhat(q), Nhat(q, qdot) and J_B(q) of eq. (5) by co-ordinate partitioning (SI).
 
@@ -189,7 +189,7 @@ def _reduced_terms(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB):
     return _reduced_terms_w(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB, np.empty(a.shape[0] + 2))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _reduced_terms_w(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB, Qd):
     """:func:`_reduced_terms` with the work array ``Qd`` (n+2) given (no allocation)."""
     n = a.shape[0]
@@ -227,7 +227,7 @@ def _reduced_terms_w(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB, Qd):
     return phi, phid, xB, dxB * thd
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _axial_coeffs(theta, thd, FBx, prm):
     """Axial force of the rod from the rigid-body (g = 0) kinematics (SI; ``sc_gym.fidelity``).
 
@@ -278,7 +278,7 @@ def _axial_coeffs(theta, thd, FBx, prm):
     return c0, c1, c2, d0, d1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _geometric_forces(q, thd, FBx, prm, f0, f1):
     """K_G[N_0] g into ``f0`` and K_G[N_1] g into ``f1`` (n each; SI), K_G[N]_ij = int N psi_i' psi_j'."""
     n = q.shape[0] - 1
@@ -299,7 +299,7 @@ def _geometric_forces(q, thd, FBx, prm, f0, f1):
         f1[i] = s1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _solve_accel(q, qd, U, FBx, prm, Mh, Nh, JB, out):
     """Accelerations qdd (SI) from the reduced terms: Mhat qdd = Qhat U + J_B^T F_Bx - Nhat.
 
@@ -323,7 +323,7 @@ def _solve_accel(q, qd, U, FBx, prm, Mh, Nh, JB, out):
     _solve_small(Mh, out, k)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _solve_accel_prescribed(q, qd, thdd, FBx, prm, Mh, Nh, JB, out):
     """Prescribed crank: qdd (SI) with qdd[0] = ``thdd`` given, and the current U (A) it takes.
 
@@ -356,7 +356,7 @@ def _solve_accel_prescribed(q, qd, thdd, FBx, prm, Mh, Nh, JB, out):
     return torque / prm[KT_]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _reduced(q, qd, prm, a, b, kmod, cmod):
     """Allocating form of :func:`_reduced_terms`: ``(Mh, Nh, JB, x_B, xdot_B)`` at (q, qd), SI.
 
@@ -373,7 +373,7 @@ def _reduced(q, qd, prm, a, b, kmod, cmod):
     return Mh, Nh, JB, xB, xdB
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _accel(q, qd, U, FBx, prm, a, b, kmod, cmod, out):
     """Accelerations qdd (SI) of eq. (17) at (q, qd) for current U (A) and x-force FBx (N)."""
     Mh, Nh, JB, _, _ = _reduced(q, qd, prm, a, b, kmod, cmod)

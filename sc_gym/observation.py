@@ -39,7 +39,7 @@ def observation_params(scales: dict) -> np.ndarray:
     return np.array([float(scales[k]) for k in _KEYS])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def observe(position, tau_frac, e, de, xr, target, y, k, gap, closing, sp, out):
     """Write the observation into ``out`` (float32).
 

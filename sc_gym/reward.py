@@ -41,7 +41,7 @@ def reward_params(reward_cfg: dict, e_max: float, g_max: float, current_limit: f
     return rp
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def step_terms(e, G, u, dtau, rp, out):
     """The three running terms of one step into ``out[0:3]`` (tracking, vibration, current);
     e (rad) and G (m) capped at e_max, g_max.  Returns their sum."""
@@ -55,7 +55,7 @@ def step_terms(e, G, u, dtau, rp, out):
     return out[TERM_TRACKING] + out[TERM_VIBRATION] + out[TERM_CURRENT]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def c_max(dtau, rp):
     """The largest per-step cost of a non-diverged step of length dtau (tau)."""
     return dtau * (rp[RW_W_E] * (rp[RW_E_MAX] / rp[RW_E_SCALE]) ** 2

@@ -2,8 +2,8 @@
 
 ``gymnasium.make_vec("SliderCrankImpact-v0", num_envs=N, vectorization_mode="vector_entry_point",
 **env_kwargs)`` returns a :class:`SliderCrankImpactVectorEnv`, a Gymnasium 1.x ``VectorEnv`` over
-the same compiled core as the single env (``sc_gym.core``), envs spread over numba's threads
-(``NUMBA_NUM_THREADS``).  Sub-env i behaves exactly as the single env reset with the same seed.
+the same compiled core as the single env (``sc_gym.core``), ranges of envs stepped in threads
+(``numba.get_num_threads()``, i.e. ``NUMBA_NUM_THREADS``; the compiled step releases the GIL).  Sub-env i behaves exactly as the single env reset with the same seed.
 
 * Spaces: ``single_observation_space`` / ``single_action_space`` as the single env's; the batched
   ``observation_space`` (N, n_obs) float32 and ``action_space`` (N, 1) float32.
@@ -79,6 +79,8 @@ class SliderCrankImpactVectorEnv(gym.vector.VectorEnv):
         self._renderer = None
 
     def _build_core(self, law, scale):
+        if getattr(self, "_core", None) is not None:
+            self._core.close()
         self._core = cm.EnvCore(self.spec_.core_spec(), self.num_envs, parallel=True)
         self._core.set_base(law, scale)
         code = MODEL_CODES[self.impact]
@@ -273,6 +275,7 @@ class SliderCrankImpactVectorEnv(gym.vector.VectorEnv):
         return self._renderer.draw(state.q, state.x_P, state.tau, self._core.contact(0))
 
     def close_extras(self, **kwargs):
+        self._core.close()
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None

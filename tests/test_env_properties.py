@@ -14,7 +14,6 @@ for the single env and a 2-env native vector face (SPEC §7, §10):
 import warnings
 
 import gymnasium as gym
-import numba
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, event, given, settings
@@ -25,15 +24,6 @@ from sc_gym.wrappers import ResidualWrapper
 
 ENV_ID = sc_gym.ENV_ID
 LIMIT = 20.0  # A, the lab rig's current limit
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_numba_thread():
-    """The vector face's parallel kernel on one thread (tests/test_vector_env.py explains why)."""
-    before = numba.get_num_threads()
-    numba.set_num_threads(1)
-    yield
-    numba.set_num_threads(before)
 
 
 EXTREMES = [1.0, -1.0, 0.0, -0.0, 1e-12, -1e-12, 5e-324, -5e-324, 1e-300, 1.0 + 1e-9, -1.0 - 1e-9,

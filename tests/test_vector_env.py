@@ -4,10 +4,9 @@ Ground truth: N single envs (``gymnasium.make``, the core with N = 1) stepped in
 same seeds and actions, with Gymnasium's next-step autoreset mimicked on them (the step after an
 episode ended resets the env: reward 0, not terminated, not truncated, the reset observation).
 
-The vector face steps its envs with numba's ``prange``.  On a busy 2-core machine (pytest -n 2)
-the OpenMP threads of every parallel region spin against each other and a 3-env step takes
-~10 ms instead of ~0.3 ms, so these tests run the parallel kernel on one thread, except
-``test_parallel_threads_match_single_envs``, which runs it on every thread numba has.
+The vector face steps ranges of its envs in threads (the compiled step releases the GIL) once it
+has at least ``sc_gym.core.MIN_ENVS_PER_THREAD`` envs per thread; the small envs of most tests
+step in one thread, ``test_parallel_threads_match_single_envs`` on every thread numba allows.
 """
 
 import os
@@ -29,17 +28,6 @@ from sc_gym.wrappers import ResidualVectorWrapper, ResidualWrapper
 ENV_ID = sc_gym.ENV_ID
 OBS_ATOL = 2e-7
 RTOL, ATOL = 1e-9, 1e-12
-
-
-@pytest.fixture(autouse=True)
-def _one_numba_thread():
-    """Run numba's parallel regions on one thread (see the module docstring)."""
-    before = numba.get_num_threads()
-    numba.set_num_threads(1)
-    try:
-        yield
-    finally:
-        numba.set_num_threads(before)
 
 
 # ------------------------------------------------------------------------------------------
@@ -221,14 +209,21 @@ def test_sub_envs_equal_single_envs(task, base, impact, randomize):
 
 
 def test_parallel_threads_match_single_envs():
-    """The same on all of numba's threads (envs stepped concurrently by prange)."""
+    """The same with the envs stepped in threads (two ranges at least, whatever the machine)."""
+    from sc_gym import core as cm
+
+    before = numba.get_num_threads()
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
-    n = 4
+    n = 2 * cm.MIN_ENVS_PER_THREAD
     kw = dict(task="position", impact="cfm", randomize=True, tau_end=13.5)
     venv = make_vec(n, "vsc_stabilizer", **kw)
     mirror = Mirror(n, "vsc_stabilizer", **kw)
-    log = run_against_mirror(venv, mirror, random_actions(n, [1.0] * n, seed=9), 140, seed=3)
+    try:
+        log = run_against_mirror(venv, mirror, random_actions(n, [1.0] * n, seed=9), 140, seed=3)
+    finally:
+        numba.set_num_threads(before)
     assert sum(int(ni.sum()) for _, _, ni in log) >= n
+    assert numba.config.NUMBA_NUM_THREADS < 2 or venv.unwrapped._core._pool_size >= 2
 
 
 # ------------------------------------------------------------------------------------------
