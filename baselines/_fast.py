@@ -36,7 +36,7 @@ from sc_gym.dynamics import KT_, _reduced, _solve_small
 N_CP = 15
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def theta_terms(q, dq, nq, omega, prm, a, b, kmod, cmod):
     """``(bq, cn)`` with ``theta'' = bq U - cn`` for the nominal model without contact (tau units):
     ``bq = A1 Qhat / omega^2`` (rad/tau^2 per A) and ``cn = A1 Nhat / omega^2`` (rad/tau^2), with
@@ -57,7 +57,7 @@ def theta_terms(q, dq, nq, omega, prm, a, b, kmod, cmod):
     return x[0] * prm[KT_] / w2, a1n / w2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def shaped_target(tau, start, target, shA, sht):
     out = start
     for i in range(shA.shape[0]):
@@ -66,7 +66,7 @@ def shaped_target(tau, start, target, shA, sht):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def vsc_signals(tau, xc, q, dq, cp):
     """Tracking error e, its derivative e', the reference acceleration and the sliding variable s
     (eq. 22-24 position, eq. 44 speed), tau units."""
@@ -85,7 +85,7 @@ def vsc_signals(tau, xc, q, dq, cp):
     return e, de, ref_acc, s
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def vsc_current(tau, xc, q, dq, cp, L, gstar, prm, a, b, kmod, cmod):
     """The VSC law (25)/(45) with sat(s/eps) (27), plus the stabilizer (28), (41), (43) for
     tau >= tau_t.  Returns the demanded current (A)."""
@@ -114,7 +114,7 @@ def vsc_current(tau, xc, q, dq, cp, L, gstar, prm, a, b, kmod, cmod):
     return u
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _freeze(u, push, limit):
     """Conditional integration: True when the current sits at the limit and integrating would push
     it further into saturation (``push`` = sign of the integral's effect on the current)."""
@@ -125,7 +125,7 @@ def _freeze(u, push, limit):
     return push * u > 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def vsc_derivative(tau, xc, q, dq, u, cp, shA, sht):
     """d xc / d tau of the VSC states: reference model (46)/(47), the speed task's e (44) and
     z_s = int e dtau (24), with z_s frozen while the current is saturated and e would wind it up."""
@@ -134,7 +134,7 @@ def vsc_derivative(tau, xc, q, dq, u, cp, shA, sht):
     return out
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def vsc_derivative_into(tau, xc, q, dq, u, cp, shA, sht, out):
     """:func:`vsc_derivative` written into ``out`` (zeros where the VSC has no rate), no allocation."""
     for j in range(out.shape[0]):
@@ -159,7 +159,7 @@ def vsc_derivative_into(tau, xc, q, dq, u, cp, shA, sht, out):
         out[3] = e
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rigid_inverse_dynamics(theta, dtheta, ddtheta, omega, prm, a, b, kmod, cmod):
     """Current (A) that drives a rigid-rod model (n_modes = 0 arrays) along theta(tau):
     ``K_t U = Mhat theta_dd + Nhat`` in SI."""

@@ -166,7 +166,7 @@ _UNSHAPED_A = np.ones(1)
 _UNSHAPED_T = np.zeros(1)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def saturated(u, limit):
     """True when the applied current ``u`` (A) sits at ``limit`` (A; inf = none), as
     ``reference.saturated``."""
@@ -175,7 +175,7 @@ def saturated(u, limit):
     return abs(u) >= limit * (1.0 - 1e-9)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def reference3_derivative(xc, target, a0, a1, a2, out):
     """Position reference model (47): writes d/dtau of ``xc[0:3] = [th, th', th'']`` into
     ``out[0:3]`` (rad/tau^k), driven by ``target`` (rad)."""
@@ -184,7 +184,7 @@ def reference3_derivative(xc, target, a0, a1, a2, out):
     out[2] = -a2 * xc[2] - a1 * xc[1] - a0 * (xc[0] - target)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def reference2_derivative(xc, target, a0, a1, out):
     """Speed reference model (46): writes d/dtau of ``xc[0:2] = [w, w']`` into ``out[0:2]``,
     driven by ``target`` (rad/tau)."""
@@ -195,7 +195,7 @@ def reference2_derivative(xc, target, a0, a1, out):
 # ----------------------------------------------------------------------------------------
 # PID (position) and PI (speed)
 # ----------------------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def pid_current(xc, q, dq, cp):
     """PID current ``kp e + ki z + kd e'`` (A), ``e = theta_rm - theta`` (rad)."""
     e = xc[0] - q[0]
@@ -203,7 +203,7 @@ def pid_current(xc, q, dq, cp):
     return cp[PID_KP] * e + cp[PID_KI] * xc[3] + cp[PID_KD] * de
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def pid_derivative(xc, q, u_applied, cp, out):
     """PID states' d/dtau into ``out`` (4): reference (47), z' = e unless frozen (anti-windup:
     saturated and ki e u_applied > 0)."""
@@ -215,13 +215,13 @@ def pid_derivative(xc, q, u_applied, cp, out):
         out[3] = e
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def pi_current(xc, dq, cp):
     """PI speed current ``kp e_w + ki z`` (A), ``e_w = omega_rm - theta'`` (rad/tau)."""
     return cp[PI_KP] * (xc[0] - dq[0]) + cp[PI_KI] * xc[2]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def pi_derivative(xc, dq, u_applied, cp, out):
     """PI states' d/dtau into ``out`` (3): reference (46), z' = e_w unless frozen (anti-windup:
     saturated and ki e_w u_applied > 0)."""
@@ -236,7 +236,7 @@ def pi_derivative(xc, dq, u_applied, cp, out):
 # ----------------------------------------------------------------------------------------
 # LQR
 # ----------------------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def lqr_cell(theta, cp):
     """Row ``i`` and fraction ``f`` of the gain table at crank angle ``theta`` (rad), as
     ``LQR.gain``: ``x = (theta mod 2 pi) / dth`` (Python's mod: result in [0, 2 pi]),
@@ -255,7 +255,7 @@ def lqr_cell(theta, cp):
     return i, f
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def lqr_gain_entry(table, i, f, j, scheduled):
     """Entry j of K(theta) from the table cell (i, f) of :func:`lqr_cell` (A per state unit)."""
     if not scheduled:
@@ -263,7 +263,7 @@ def lqr_gain_entry(table, i, f, j, scheduled):
     return (1.0 - f) * table[i, j] + f * table[i + 1, j]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def lqr_current(xc, q, dq, cp, gstar, table, rprm, ra, rb, rkmod, rcmod):
     """LQR current ``U_ff(theta_rm, theta_rm', theta_rm'') - K(theta) x`` (A) with
     ``x = [theta - theta_rm, g - g*, theta' - theta_rm', g', z]``; U_ff the rigid model's inverse
@@ -286,7 +286,7 @@ def lqr_current(xc, q, dq, cp, gstar, table, rprm, ra, rb, rkmod, rcmod):
     return u_ff - kx
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def lqr_derivative(xc, q, u_applied, cp, table, out):
     """LQR states' d/dtau into ``out`` (4): reference (47), z' = theta - theta_rm unless frozen
     (anti-windup: saturated and -K_z(theta) e u_applied > 0)."""
@@ -303,7 +303,7 @@ def lqr_derivative(xc, q, u_applied, cp, table, out):
 # ----------------------------------------------------------------------------------------
 # dispatch
 # ----------------------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def law_current(code, tau, xc, q, dq, cp, vec, table, mprm, ma, mb, mkmod, mcmod, aprm, aa, ab, akmod, acmod):
     """Demanded current (A, before the limit) of a compiled law.
 
@@ -336,7 +336,7 @@ def law_current(code, tau, xc, q, dq, cp, vec, table, mprm, ma, mb, mkmod, mcmod
     return 0.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def law_derivative(code, tau, xc, q, dq, u_applied, cp, vec, table, out):
     """Write d xc / d tau (``n_states`` entries) of a compiled law into ``out``.
 
