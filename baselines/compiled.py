@@ -176,6 +176,15 @@ def saturated(u, limit):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def conditional_rate(e, u_applied, ki, limit):
+    """An integral's rate ``e``, or 0 while the applied current (A) sits at ``limit`` and ``ki e``
+    would push it further into saturation (conditional integration, the anti-windup)."""
+    if saturated(u_applied, limit) and ki * e * u_applied > 0:
+        return 0.0
+    return e
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def reference3_derivative(xc, target, a0, a1, a2, out):
     """Position reference model (47): writes d/dtau of ``xc[0:3] = [th, th', th'']`` into
     ``out[0:3]`` (rad/tau^k), driven by ``target`` (rad)."""
@@ -208,11 +217,7 @@ def pid_derivative(xc, q, u_applied, cp, out):
     """PID states' d/dtau into ``out`` (4): reference (47), z' = e unless frozen (anti-windup:
     saturated and ki e u_applied > 0)."""
     reference3_derivative(xc, cp[PID_TARGET], cp[PID_A0], cp[PID_A1], cp[PID_A2], out)
-    e = xc[0] - q[0]
-    if saturated(u_applied, cp[PID_LIMIT]) and cp[PID_KI] * e * u_applied > 0:
-        out[3] = 0.0
-    else:
-        out[3] = e
+    out[3] = conditional_rate(xc[0] - q[0], u_applied, cp[PID_KI], cp[PID_LIMIT])
 
 
 @njit(cache=True, error_model="numpy")
@@ -226,11 +231,7 @@ def pi_derivative(xc, dq, u_applied, cp, out):
     """PI states' d/dtau into ``out`` (3): reference (46), z' = e_w unless frozen (anti-windup:
     saturated and ki e_w u_applied > 0)."""
     reference2_derivative(xc, cp[PI_TARGET], cp[PI_A0], cp[PI_A1], out)
-    e = xc[0] - dq[0]
-    if saturated(u_applied, cp[PI_LIMIT]) and cp[PI_KI] * e * u_applied > 0:
-        out[2] = 0.0
-    else:
-        out[2] = e
+    out[2] = conditional_rate(xc[0] - dq[0], u_applied, cp[PI_KI], cp[PI_LIMIT])
 
 
 # ----------------------------------------------------------------------------------------

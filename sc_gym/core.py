@@ -34,7 +34,8 @@ from typing import Optional
 import numpy as np
 from numba import get_num_threads, njit
 
-from baselines.compiled import LAW_NONE, CompiledLaw, law_current, law_derivative
+from baselines.compiled import (LAW_NONE, CompiledLaw, law_current, law_derivative, reference2_derivative,
+                                reference3_derivative)
 
 from . import _kernels as kern
 from . import observation as obsm
@@ -126,16 +127,13 @@ class CoreSpec:
 # ------------------------------------------------------------------------------------------
 @njit(cache=True, inline="always", error_model="numpy")
 def _tracker_derivative(position, x, y, k, cfg, out):
-    """d/dtau of the tracker's states (``sc_gym.tracking``) at plant state y."""
-    target = cfg[CF_TARGET]
+    """d/dtau of the tracker's states (``sc_gym.tracking``) at plant state y: the reference model
+    (47)/(46) of ``baselines.compiled`` and the error integrals."""
     if position:
-        out[0] = x[1]
-        out[1] = x[2]
-        out[2] = -cfg[CF_RA2] * x[2] - cfg[CF_RA1] * x[1] - cfg[CF_RA0] * (x[0] - target)
+        reference3_derivative(x, cfg[CF_TARGET], cfg[CF_RA0], cfg[CF_RA1], cfg[CF_RA2], out)
         out[3] = y[0] - x[0]
     else:
-        out[0] = x[1]
-        out[1] = -cfg[CF_RA1] * x[1] - cfg[CF_RA0] * (x[0] - target)
+        reference2_derivative(x, cfg[CF_TARGET], cfg[CF_RA0], cfg[CF_RA1], out)
         out[2] = y[k] - x[0]
         out[3] = x[2]
 
