@@ -486,15 +486,12 @@ def _contact_onset(y, tau, h, U, model, side, r_e, c_ratio, xi_m, m_B, cs, prm, 
     _step(y, tau, hs, U, side, False, 0.0, 0.0, prm, a, b, kmod, cmod, y1, stg, prof, w)
     y[:] = y1
     t = tau + hs
-    qd = np.empty(k)
+    qd = w.qd  # the step is done: its work arrays are free
     for i in range(k):
         qd[i] = om * y[k + i]
-    Mf = np.empty((n + 2, n + 2))
-    Nf = np.empty(n + 2)
-    Mh = np.empty((k, k))
-    Nh = np.empty(k)
-    JB = np.empty(k)
-    _reduced_terms(y[:k], qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB)
+    Mh = w.Mh
+    JB = w.JB
+    _reduced_terms_w(y[:k], qd, prm, a, b, kmod, cmod, w.Mf, w.Nf, Mh, w.Nh, JB, w.Qd)
     xdB = 0.0
     for i in range(k):
         xdB += JB[i] * qd[i]
