@@ -31,14 +31,12 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from ._profile import profile_eval
 from .dynamics import (
-    EI_,
     J_,
     KT_,
-    L_,
     MP_,
     OMEGA_,
-    _axial_coeffs,
     _kinematics,
     _reduced_terms,
     _reduced_terms_w,
@@ -159,44 +157,6 @@ def rhs_w(y, U, side, active, K, mu, prm, a, b, kmod, cmod, dy, w):
     dy[2 * k + 1] = side * F / (prm[MP_] * w2)
     dy[2 * k + 2] = F / om
     return F
-
-
-@njit(cache=True, error_model="numpy")
-def profile_eval(prof, tau):
-    """(theta, theta', theta'') at tau from the profile table ``prof`` (rows [tau_j, theta,
-    theta', theta''] on a uniform grid): quintic Hermite interpolation, exact at the nodes."""
-    m = prof.shape[0]
-    t0 = prof[0, 0]
-    j = int(math.floor((tau - t0) / (prof[1, 0] - t0)))
-    if j < 0:
-        j = 0
-    if j > m - 2:
-        j = m - 2
-    ta = prof[j, 0]
-    h = prof[j + 1, 0] - ta
-    s = (tau - ta) / h
-    if s == 0.0:
-        return prof[j, 1], prof[j, 2], prof[j, 3]
-    s2 = s * s
-    s3 = s2 * s
-    s4 = s3 * s
-    s5 = s4 * s
-    f0 = prof[j, 1]
-    d0 = prof[j, 2] * h
-    e0 = prof[j, 3] * h * h
-    f1 = prof[j + 1, 1]
-    d1 = prof[j + 1, 2] * h
-    e1 = prof[j + 1, 3] * h * h
-    v = (f0 * (1.0 - 10.0 * s3 + 15.0 * s4 - 6.0 * s5) + d0 * (s - 6.0 * s3 + 8.0 * s4 - 3.0 * s5)
-         + e0 * (0.5 * s2 - 1.5 * s3 + 1.5 * s4 - 0.5 * s5) + f1 * (10.0 * s3 - 15.0 * s4 + 6.0 * s5)
-         + d1 * (-4.0 * s3 + 7.0 * s4 - 3.0 * s5) + e1 * (0.5 * s3 - s4 + 0.5 * s5))
-    dv = (f0 * (-30.0 * s2 + 60.0 * s3 - 30.0 * s4) + d0 * (1.0 - 18.0 * s2 + 32.0 * s3 - 15.0 * s4)
-          + e0 * (s - 4.5 * s2 + 6.0 * s3 - 2.5 * s4) + f1 * (30.0 * s2 - 60.0 * s3 + 30.0 * s4)
-          + d1 * (-12.0 * s2 + 28.0 * s3 - 15.0 * s4) + e1 * (1.5 * s2 - 4.0 * s3 + 2.5 * s4))
-    ddv = (f0 * (-60.0 * s + 180.0 * s2 - 120.0 * s3) + d0 * (-36.0 * s + 96.0 * s2 - 60.0 * s3)
-           + e0 * (1.0 - 9.0 * s + 18.0 * s2 - 10.0 * s3) + f1 * (60.0 * s - 180.0 * s2 + 120.0 * s3)
-           + d1 * (-24.0 * s + 84.0 * s2 - 60.0 * s3) + e1 * (3.0 * s - 12.0 * s2 + 10.0 * s3))
-    return v, dv / h, ddv / (h * h)
 
 
 @njit(cache=True, error_model="numpy")
@@ -624,74 +584,3 @@ def advance(
         if counts[CT_STATUS] != OK:
             return
         tau = tau + hs
-
-
-@njit(cache=True, error_model="numpy")
-def _axial_figures(q, qd, U, FBx, thdd_given, prescribed, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB, qdd):
-    """(largest compressive axial force / P_cr, current the motor supplies) at one state (SI qd).
-
-    The axial force is N(x) = N_0 + N_1 theta_tt of the rigid-body kinematics (SI,
-    ``dynamics._axial_coeffs``) with theta_tt from the acceleration solve (current ``U``, x-force
-    ``FBx`` on B) or, for a prescribed crank, ``thdd_given`` (then the current is the one it takes;
-    else U); N is concave in x, so its minimum over the rod is at an end.
-    """
-    l = prm[L_]
-    Pcr = math.pi * math.pi * prm[EI_] / (l * l)
-    _reduced_terms(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB)
-    u = U
-    if prescribed:
-        thdd = thdd_given
-        u = _solve_accel_prescribed(q, qd, thdd, FBx, prm, Mh, Nh, JB, qdd)
-    else:
-        _solve_accel(q, qd, U, FBx, prm, Mh, Nh, JB, qdd)
-        thdd = qdd[0]
-    c0, c1, c2, d0, d1 = _axial_coeffs(q[0], qd[0], FBx, prm)
-    N0 = c0 + d0 * thdd
-    Nl = c0 + c1 * l + c2 * l * l + (d0 + d1 * l) * thdd
-    Nmin = N0 if N0 < Nl else Nl
-    return (-Nmin / Pcr if Nmin < 0.0 else 0.0), u
-
-
-@njit(cache=True, error_model="numpy")
-def axial_ratio(y, U, F, side, prm, a, b, kmod, cmod):
-    """Largest compressive axial force over P_cr at the tau-unit state y with current U (A) and
-    contact force F (N) (the validity figure of SPEC §11)."""
-    return axial_ratio_w(y, U, F, side, prm, a, b, kmod, cmod, workspace(a.shape[0]))
-
-
-@njit(cache=True, error_model="numpy")
-def axial_ratio_w(y, U, F, side, prm, a, b, kmod, cmod, w):
-    """:func:`axial_ratio` with the work arrays ``w`` given: no allocation."""
-    k = a.shape[0] + 1
-    om = prm[OMEGA_]
-    qd = w.qd
-    for i in range(k):
-        qd[i] = om * y[k + i]
-    ratio, _ = _axial_figures(y[:k], qd, U, -side * F, 0.0, False, prm, a, b, kmod, cmod, w.Mf, w.Nf, w.Mh, w.Nh, w.JB,
-                              w.qdd)
-    return ratio
-
-
-@njit(cache=True, error_model="numpy")
-def sample_figures(Y, U, F, thpp, prescribed, side, prm, a, b, kmod, cmod, u_req, ratio):
-    """Per grid sample: the largest compressive axial force over P_cr (into ``ratio``) and, for a
-    prescribed crank (``prescribed``; theta'' per sample in ``thpp``, tau units), the current the
-    motor must supply (into ``u_req``); see :func:`_axial_figures`."""
-    n = a.shape[0]
-    k = n + 1
-    w = prm[OMEGA_]
-    Mf = np.empty((n + 2, n + 2))
-    Nf = np.empty(n + 2)
-    Mh = np.empty((k, k))
-    Nh = np.empty(k)
-    JB = np.empty(k)
-    qd = np.empty(k)
-    qdd = np.empty(k)
-    for s in range(Y.shape[0]):
-        q = Y[s, :k]
-        for i in range(k):
-            qd[i] = w * Y[s, k + i]
-        ratio[s], u = _axial_figures(q, qd, U[s], -side * F[s], thpp[s] * w * w, prescribed, prm, a, b, kmod, cmod,
-                                     Mf, Nf, Mh, Nh, JB, qdd)
-        if prescribed:
-            u_req[s] = u

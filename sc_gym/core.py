@@ -26,45 +26,33 @@ reference and error integrals, ``sc_gym.tracking``), ``xo`` (the base controller
 
 from __future__ import annotations
 
-import math
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
-from numba import get_num_threads, njit
+from numba import get_num_threads
 
-from baselines.compiled import (LAW_NONE, CompiledLaw, law_current, law_derivative, reference2_derivative,
-                                reference3_derivative)
+from baselines.compiled import LAW_NONE, CompiledLaw
 
 from . import _kernels as kern
+from ._figures import axial_ratio
 from . import observation as obsm
 from . import reward as rwm
-from . import termination as tmm
+from ._core_step import (CF_HFREE, CF_LIMIT, CF_MAXDDTH, CF_MAXDTH, CF_NSTEPS, CF_POSITION, CF_RA0, CF_RA1, CF_RA2,
+                         CF_RECORD, CF_RESIDUAL, CF_SCALE, CF_SIDE, CF_TARGET, CF_TAU_END, CF_XIM, IN_CONTACT, IN_E,
+                         IN_G, IN_RATIO, IN_REF, IN_STATUS, IN_SUCCESS, IN_TAU, IN_TERM, IN_TRUNC, IN_U, IN_UBASE,
+                         IN_UCMD, IN_URES, INFO_NAMES, LAW_EXTERNAL, LY_CS, LY_DONE, LY_K, LY_TN, LY_TOK, LY_W,
+                         LY_XO, LY_XR, LY_Y, N_CF, N_INFO, N_PL, PL_CODE, PL_CRATIO, PL_MB, PL_RE, observe_envs,
+                         step_envs)
 from .dynamics import SliderCrankModel
 from .impact import cfm_damping_ratio
 from .simulate import PlantState, impact_events
 
-__all__ = ["StateLayout", "CoreSpec", "EnvCore", "LAW_EXTERNAL", "N_INFO", "INFO_NAMES"]
-
-#: law code of a base controller evaluated in Python (the slow path of a user's controller)
-LAW_EXTERNAL = -1
-
-# slots of the config vector ``cfg``
-(CF_LIMIT, CF_SCALE, CF_RESIDUAL, CF_HFREE, CF_MAXDTH, CF_MAXDDTH, CF_XIM, CF_SIDE, CF_TARGET,
- CF_POSITION, CF_TAU_END, CF_NSTEPS, CF_RA0, CF_RA1, CF_RA2, CF_RECORD) = range(16)
-N_CF = 16
-# columns of the per-env info table
-(IN_TAU, IN_REF, IN_E, IN_G, IN_U, IN_UCMD, IN_UBASE, IN_URES, IN_CONTACT, IN_RATIO, IN_TERM, IN_TRUNC,
- IN_SUCCESS, IN_STATUS) = range(14)
-N_INFO = 14
-INFO_NAMES = ("tau", "reference", "tracking_error", "G_norm", "current", "current_demand", "base_current",
-              "residual_current", "contact", "axial_load_ratio", "terminated", "truncated", "success", "status")
-# columns of the plant table after prm, kmod, cmod
-PL_RE, PL_CRATIO, PL_MB, PL_CODE = range(4)
-N_PL = 4
-# slots of the layout vector (column offsets into a state row)
-LY_Y, LY_XR, LY_XO, LY_NO, LY_CS, LY_K, LY_TN, LY_TOK, LY_DONE, LY_W = range(10)
+__all__ = ["StateLayout", "CoreSpec", "EnvCore", "LAW_EXTERNAL", "N_INFO", "INFO_NAMES", "MIN_ENVS_PER_THREAD",
+           # the info table's columns (sc_gym._core_step), for the faces
+           "IN_TAU", "IN_REF", "IN_E", "IN_G", "IN_U", "IN_UCMD", "IN_UBASE", "IN_URES", "IN_CONTACT", "IN_RATIO",
+           "IN_TERM", "IN_TRUNC", "IN_SUCCESS", "IN_STATUS"]
 
 EVENT_ROWS = 16
 TRACE_ROWS = 2048
@@ -120,247 +108,6 @@ class CoreSpec:
     substep: float  # largest RK4 sub-step, tau
     max_dtheta: float  # rad per sub-step through the crank's speed
     max_ddtheta: float  # rad per sub-step through the motor's acceleration bound
-
-
-# ------------------------------------------------------------------------------------------
-# compiled parts
-# ------------------------------------------------------------------------------------------
-@njit(cache=True, inline="always", error_model="numpy")
-def _tracker_derivative(position, x, y, k, cfg, out):
-    """d/dtau of the tracker's states (``sc_gym.tracking``) at plant state y: the reference model
-    (47)/(46) of ``baselines.compiled`` and the error integrals."""
-    if position:
-        reference3_derivative(x, cfg[CF_TARGET], cfg[CF_RA0], cfg[CF_RA1], cfg[CF_RA2], out)
-        out[3] = y[0] - x[0]
-    else:
-        reference2_derivative(x, cfg[CF_TARGET], cfg[CF_RA0], cfg[CF_RA1], out)
-        out[2] = y[k] - x[0]
-        out[3] = x[2]
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _tracking_error(position, x, y, k):
-    """(e, e') of the task (rad, rad/tau)."""
-    if position:
-        return y[0] - x[0], y[k] - x[1]
-    return x[2], y[k] - x[0]
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _compose(xr, xo, n_shared, xcv):
-    """The base controller's state vector: the shared reference states, then its own."""
-    for j in range(n_shared):
-        xcv[j] = xr[j]
-    for j in range(xo.shape[0]):
-        xcv[n_shared + j] = xo[j]
-
-
-@njit(cache=True, error_model="numpy")
-def _companion_rk4(stg, h, u, xr, xo, position, k, cfg, law, n_shared, cp, vec, table, kx, xs, xcv, dxc):
-    """RK4 of the tracker's and the base controller's states along the plant's four stage states
-    of one accepted sub-step (``stg`` rows [tau, y]); the plant does not depend on them inside a
-    zero-order-hold interval, so this is the coupled RK4 step."""
-    no = xo.shape[0]
-    nx = 4 + no
-    for st in range(4):
-        c = 0.0 if st == 0 else (0.5 * h if st < 3 else h)
-        for j in range(4):
-            xs[j] = xr[j] + c * kx[st - 1, j] if st > 0 else xr[j]
-        for j in range(no):
-            xs[4 + j] = xo[j] + c * kx[st - 1, 4 + j] if st > 0 else xo[j]
-        ys = stg[st, 1:]
-        _tracker_derivative(position, xs[:4], ys, k, cfg, kx[st, :4])
-        if no > 0:
-            _compose(xs[:4], xs[4:nx], n_shared, xcv)
-            law_derivative(law, stg[st, 0], xcv, ys[:k], ys[k:2 * k], u, cp, vec, table, dxc)
-            for j in range(no):
-                kx[st, 4 + j] = dxc[n_shared + j]
-    for j in range(4):
-        xr[j] = xr[j] + h / 6.0 * (kx[0, j] + 2.0 * kx[1, j] + 2.0 * kx[2, j] + kx[3, j])
-    for j in range(no):
-        xo[j] = xo[j] + h / 6.0 * (kx[0, 4 + j] + 2.0 * kx[1, 4 + j] + 2.0 * kx[2, 4 + j] + kx[3, 4 + j])
-
-
-@njit(cache=True, error_model="numpy")
-def _interval(y, xr, xo, cs, t0, t1, u, position, cfg, prm, a, b, kmod, cmod, pl, law, n_shared, cp, vec, table,
-              trace, events, counts, rec, y1, ytmp, stg, kx, xs, xcv, dxc, w):
-    """Integrate one control interval [t0, t1] of one env with constant current u (A)."""
-    k = a.shape[0] + 1
-    model = int(pl[PL_CODE])
-    side = cfg[CF_SIDE]
-    span = t1 - t0
-    h_free = cfg[CF_HFREE]
-    ratio = span / h_free
-    if abs(ratio - round(ratio)) > 1e-9:  # not a whole number of sub-steps: equal sub-steps of < substep
-        h_free = span / math.ceil(ratio)
-    h_U = kern.motor_substep(u, h_free, prm, cfg[CF_MAXDDTH])
-    record = cfg[CF_RECORD] != 0.0
-    tau = t0
-    while t1 - tau > 1e-12 * span:
-        hs = kern.advance_step(y, tau, t1, u, h_free, h_U, cfg[CF_MAXDTH], model, side, pl[PL_RE], pl[PL_CRATIO],
-                               cfg[CF_XIM], pl[PL_MB], cs, prm, a, b, kmod, cmod, trace, events, counts, y1, ytmp,
-                               stg, w)
-        if counts[kern.CT_STATUS] != kern.OK:
-            return
-        _companion_rk4(stg, hs, u, xr, xo, position, k, cfg, law, n_shared, cp, vec, table, kx, xs, xcv, dxc)
-        if record:
-            r = kern.record_stages(stg, hs, rec, counts[kern.CT_REC], rec.shape[0])
-            if r < 0:
-                counts[kern.CT_STATUS] = kern.ERR_STAGE_BUFFER
-                return
-            counts[kern.CT_REC] = r
-        tau = tau + hs
-
-
-@njit(cache=True, error_model="numpy")
-def _observe_env(i, S, P, lay, npr, n, cfg, a, b, sp, grid, OBS):
-    """The observation of env i at its current state into OBS[i]."""
-    k = n + 1
-    y = S[i, lay[LY_Y]:lay[LY_Y] + 2 * k + 3]
-    xr = S[i, lay[LY_XR]:lay[LY_XR] + 4]
-    prm = P[i, :npr]
-    position = cfg[CF_POSITION] != 0.0
-    side = cfg[CF_SIDE]
-    e, de = _tracking_error(position, xr, y, k)
-    gap = -kern.gap(y, side, prm, k)  # m, positive while B and P are apart
-    closing = kern.closing_speed(y, side, prm, k)
-    step = int(S[i, lay[LY_K]])
-    obsm.observe(position, grid[step] / cfg[CF_TAU_END], e, de, xr, cfg[CF_TARGET], y, k, gap, closing, sp, OBS[i])
-
-
-@njit(cache=True, error_model="numpy")
-def _step_env(i, act, ub, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp, vec, table,
-              mprm, ma, mb, mkmod, mcmod, aprm, aa, ab, akmod, acmod,
-              OBS, REW, TERMS, INFO, EV, TR, REC, CNT, WK, STG, KX):
-    """Advance env i by one control interval (see the module docstring)."""
-    k = n + 1
-    ny = 2 * k + 3
-    no = lay[LY_NO]
-    y = S[i, lay[LY_Y]:lay[LY_Y] + ny]
-    xr = S[i, lay[LY_XR]:lay[LY_XR] + 4]
-    xo = S[i, lay[LY_XO]:lay[LY_XO] + no]
-    cs = S[i, lay[LY_CS]:lay[LY_CS] + kern.N_CS]
-    prm = P[i, :npr]
-    kmod = P[i, npr:npr + n]
-    cmod = P[i, npr + n:npr + 2 * n]
-    pl = P[i, npr + 2 * n:npr + 2 * n + N_PL]
-    position = cfg[CF_POSITION] != 0.0
-    limit = cfg[CF_LIMIT]
-    w = WK[i]
-    y1 = w[:ny]
-    ytmp = w[ny:2 * ny]
-    save = w[2 * ny:2 * ny + lay[LY_W]]
-    o = 2 * ny + lay[LY_W]
-    xs = w[o:o + 4 + no]
-    xcv = w[o + 4 + no:o + 8 + 2 * no]
-    dxc = w[o + 8 + 2 * no:o + 12 + 3 * no]
-    row = S[i]
-    for j in range(lay[LY_W]):
-        save[j] = row[j]
-    step = int(row[lay[LY_K]])
-    t0 = grid[step]
-    t1 = grid[step + 1]
-    dtau = t1 - t0
-    # the current held over the interval
-    if cfg[CF_RESIDUAL] != 0.0:
-        if law == LAW_EXTERNAL:
-            u_base = ub
-        else:
-            _compose(xr, xo, n_shared, xcv)
-            u_base = law_current(law, t0, xcv, y[:k], y[k:2 * k], cp, vec, table, mprm, ma, mb, mkmod, mcmod,
-                                 aprm, aa, ab, akmod, acmod)
-        u_res = cfg[CF_SCALE] * act
-        u_cmd = u_base + u_res
-    else:
-        u_base = 0.0
-        u_res = 0.0
-        u_cmd = act * limit
-    u = min(max(u_cmd, -limit), limit)
-    cnt = CNT[i]
-    for j in range(cnt.shape[0]):
-        cnt[j] = 0
-    ws = kern.workspace(n)
-    _interval(y, xr, xo, cs, t0, t1, u, position, cfg, prm, a, b, kmod, cmod, pl, law, n_shared, cp, vec, table,
-              TR[i], EV[i], cnt, REC[i], y1, ytmp, STG[i], KX[i], xs, xcv, dxc, ws)
-    bad = cnt[kern.CT_STATUS] != kern.OK
-    if not bad:
-        for j in range(lay[LY_CS]):
-            if not math.isfinite(row[j]):
-                bad = True
-                break
-    if bad:  # the step failed: the state stays as it was
-        for j in range(lay[LY_W]):
-            row[j] = save[j]
-    step += 1
-    row[lay[LY_K]] = step
-    e, _ = _tracking_error(position, xr, y, k)
-    G2 = 0.0
-    for j in range(1, k):
-        G2 += y[j] * y[j]
-    G = math.sqrt(G2)
-    div = bad or tmm.diverged(e, G, tp)
-    terms = TERMS[i]
-    r = rwm.step_terms(e, G, u, dtau, rp, terms)
-    n_steps = grid.shape[0] - 1
-    terms[rwm.TERM_DIVERGENCE] = 0.0
-    if div:
-        terms[rwm.TERM_DIVERGENCE] = -(n_steps - step) * rwm.c_max(dtau, rp)
-        r += terms[rwm.TERM_DIVERGENCE]
-    REW[i] = r
-    trunc = (not div) and step >= n_steps
-    if not position and step >= tmm.TAIL_FRACTION * n_steps:
-        row[lay[LY_TN]] += 1.0
-        if not tmm.speed_in_band(y[k], cfg[CF_TARGET], tp):
-            row[lay[LY_TOK]] = 0.0
-    success = False
-    if div or trunc:
-        row[lay[LY_DONE]] = 1.0
-        if not div:
-            if position:
-                success = tmm.position_success(y[0], cfg[CF_TARGET], tp)
-            else:
-                success = row[lay[LY_TN]] > 0.0 and row[lay[LY_TOK]] != 0.0
-    _observe_env(i, S, P, lay, npr, n, cfg, a, b, sp, grid, OBS)
-    # info figures
-    inf = INFO[i]
-    active = cs[kern.CS_ACTIVE] != 0.0
-    F = kern.contact_force(y, cfg[CF_SIDE], cs[kern.CS_K], cs[kern.CS_MU], prm, k) if active else 0.0
-    inf[IN_TAU] = t1
-    inf[IN_REF] = xr[0]
-    inf[IN_E] = e
-    inf[IN_G] = G
-    inf[IN_U] = u
-    inf[IN_UCMD] = u_cmd
-    inf[IN_UBASE] = u_base
-    inf[IN_URES] = u_res
-    inf[IN_CONTACT] = 1.0 if active else 0.0
-    inf[IN_RATIO] = kern.axial_ratio_w(y, u, F, cfg[CF_SIDE], prm, a, b, kmod, cmod, ws)
-    inf[IN_TERM] = 1.0 if div else 0.0
-    inf[IN_TRUNC] = 1.0 if trunc else 0.0
-    inf[IN_SUCCESS] = 1.0 if success else 0.0
-    inf[IN_STATUS] = cnt[kern.CT_STATUS]
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def step_envs(lo, hi, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp, vec, table,
-              mprm, ma, mb, mkmod, mcmod, aprm, aa, ab, akmod, acmod, OBS, REW, TERMS, INFO, EV, TR, REC, CNT, WK,
-              STG, KX):
-    """Step every env i in [lo, hi) with mask[i].  Releases the GIL: Python threads step disjoint
-    ranges of the same arrays at once (each env writes only its own rows).  Not ``parallel=True``:
-    numba's OpenMP layer spins under load and does not survive a fork (``AsyncVectorEnv``)."""
-    for i in range(lo, hi):
-        if mask[i]:
-            _step_env(i, ACT[i], UB[i], S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp, vec,
-                      table, mprm, ma, mb, mkmod, mcmod, aprm, aa, ab, akmod, acmod, OBS, REW, TERMS, INFO, EV, TR,
-                      REC, CNT, WK, STG, KX)
-
-
-@njit(cache=True, error_model="numpy")
-def observe_envs(mask, S, P, lay, npr, n, cfg, a, b, sp, grid, OBS):
-    """Observations of the envs with mask[i] (after a reset)."""
-    for i in range(mask.shape[0]):
-        if mask[i]:
-            _observe_env(i, S, P, lay, npr, n, cfg, a, b, sp, grid, OBS)
 
 
 # ------------------------------------------------------------------------------------------
@@ -570,7 +317,7 @@ class EnvCore:
         y = self.y(i)
         prm, a, b, kmod, cmod = self.plant_models[i].kernel_args
         F = kern.contact_force(y, self.cfg[CF_SIDE], cs[kern.CS_K], cs[kern.CS_MU], prm, self.k) if self.contact(i) else 0.0
-        return float(kern.axial_ratio(y, current, F, self.cfg[CF_SIDE], prm, a, b, kmod, cmod))
+        return float(axial_ratio(y, current, F, self.cfg[CF_SIDE], prm, a, b, kmod, cmod))
 
     def ok(self, i: int) -> bool:
         """Env i's last step ran without an integrator error."""

@@ -45,6 +45,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import minimize_scalar
 
 from . import _kernels as kern
+from ._figures import sample_figures
 from .dynamics import SliderCrankModel
 from .impact import (
     MODEL_CODES,
@@ -890,7 +891,7 @@ def _drive(run, model, grid, q0, dq0, x_P0, ctrl, limit, impact, integrator, hol
     # validity figures and, for a prescribed crank, the current it takes (inverse dynamics)
     u_req = np.zeros(N)
     ratio = np.empty(N)
-    kern.sample_figures(Y, U, F, THPP, profile is not None, float(side) if side is not None else 1.0,
+    sample_figures(Y, U, F, THPP, profile is not None, float(side) if side is not None else 1.0,
                         *model.kernel_args, u_req, ratio)
     if profile is not None:
         U = u_req

@@ -6,7 +6,6 @@ from __future__ import annotations
 from typing import Optional
 
 import gymnasium as gym
-import numpy as np
 
 from .params import ConfigError
 

@@ -1,0 +1,86 @@
+"""The validity figures of SPEC §11 in compiled form: the largest compressive axial force of the
+rod over P_cr at a state (and, for a prescribed crank, the current the motor must supply), per
+sample of a run (``simulate``) or per env step (the env core)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ._kernels import workspace
+from .dynamics import EI_, L_, OMEGA_, _axial_coeffs, _reduced_terms, _solve_accel, _solve_accel_prescribed
+
+__all__ = ["axial_ratio", "axial_ratio_w", "sample_figures"]
+
+
+@njit(cache=True, error_model="numpy")
+def _axial_figures(q, qd, U, FBx, thdd_given, prescribed, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB, qdd):
+    """(largest compressive axial force / P_cr, current the motor supplies) at one state (SI qd).
+
+    The axial force is N(x) = N_0 + N_1 theta_tt of the rigid-body kinematics (SI,
+    ``dynamics._axial_coeffs``) with theta_tt from the acceleration solve (current ``U``, x-force
+    ``FBx`` on B) or, for a prescribed crank, ``thdd_given`` (then the current is the one it takes;
+    else U); N is concave in x, so its minimum over the rod is at an end.
+    """
+    l = prm[L_]
+    Pcr = math.pi * math.pi * prm[EI_] / (l * l)
+    _reduced_terms(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB)
+    u = U
+    if prescribed:
+        thdd = thdd_given
+        u = _solve_accel_prescribed(q, qd, thdd, FBx, prm, Mh, Nh, JB, qdd)
+    else:
+        _solve_accel(q, qd, U, FBx, prm, Mh, Nh, JB, qdd)
+        thdd = qdd[0]
+    c0, c1, c2, d0, d1 = _axial_coeffs(q[0], qd[0], FBx, prm)
+    N0 = c0 + d0 * thdd
+    Nl = c0 + c1 * l + c2 * l * l + (d0 + d1 * l) * thdd
+    Nmin = N0 if N0 < Nl else Nl
+    return (-Nmin / Pcr if Nmin < 0.0 else 0.0), u
+
+
+@njit(cache=True, error_model="numpy")
+def axial_ratio(y, U, F, side, prm, a, b, kmod, cmod):
+    """Largest compressive axial force over P_cr at the tau-unit state y with current U (A) and
+    contact force F (N) (the validity figure of SPEC §11)."""
+    return axial_ratio_w(y, U, F, side, prm, a, b, kmod, cmod, workspace(a.shape[0]))
+
+
+@njit(cache=True, error_model="numpy")
+def axial_ratio_w(y, U, F, side, prm, a, b, kmod, cmod, w):
+    """:func:`axial_ratio` with the work arrays ``w`` given: no allocation."""
+    k = a.shape[0] + 1
+    om = prm[OMEGA_]
+    qd = w.qd
+    for i in range(k):
+        qd[i] = om * y[k + i]
+    ratio, _ = _axial_figures(y[:k], qd, U, -side * F, 0.0, False, prm, a, b, kmod, cmod, w.Mf, w.Nf, w.Mh, w.Nh, w.JB,
+                              w.qdd)
+    return ratio
+
+
+@njit(cache=True, error_model="numpy")
+def sample_figures(Y, U, F, thpp, prescribed, side, prm, a, b, kmod, cmod, u_req, ratio):
+    """Per grid sample: the largest compressive axial force over P_cr (into ``ratio``) and, for a
+    prescribed crank (``prescribed``; theta'' per sample in ``thpp``, tau units), the current the
+    motor must supply (into ``u_req``); see :func:`_axial_figures`."""
+    n = a.shape[0]
+    k = n + 1
+    w = prm[OMEGA_]
+    Mf = np.empty((n + 2, n + 2))
+    Nf = np.empty(n + 2)
+    Mh = np.empty((k, k))
+    Nh = np.empty(k)
+    JB = np.empty(k)
+    qd = np.empty(k)
+    qdd = np.empty(k)
+    for s in range(Y.shape[0]):
+        q = Y[s, :k]
+        for i in range(k):
+            qd[i] = w * Y[s, k + i]
+        ratio[s], u = _axial_figures(q, qd, U[s], -side * F[s], thpp[s] * w * w, prescribed, prm, a, b, kmod, cmod,
+                                     Mf, Nf, Mh, Nh, JB, qdd)
+        if prescribed:
+            u_req[s] = u
