@@ -29,14 +29,14 @@ LAW_EXTERNAL = -1
 
 # slots of the config vector ``cfg``
 (CF_LIMIT, CF_SCALE, CF_RESIDUAL, CF_HFREE, CF_MAXDTH, CF_MAXDDTH, CF_XIM, CF_SIDE, CF_TARGET,
- CF_POSITION, CF_TAU_END, CF_NSTEPS, CF_RA0, CF_RA1, CF_RA2, CF_RECORD) = range(16)
-N_CF = 16
+ CF_POSITION, CF_TAU_END, CF_RA0, CF_RA1, CF_RA2, CF_RECORD) = range(15)
+N_CF = 15
 # columns of the per-env info table
 (IN_TAU, IN_REF, IN_E, IN_G, IN_U, IN_UCMD, IN_UBASE, IN_URES, IN_CONTACT, IN_RATIO, IN_TERM, IN_TRUNC,
- IN_SUCCESS, IN_STATUS) = range(14)
-N_INFO = 14
+ IN_SUCCESS) = range(13)
+N_INFO = 13
 INFO_NAMES = ("tau", "reference", "tracking_error", "G_norm", "current", "current_demand", "base_current",
-              "residual_current", "contact", "axial_load_ratio", "terminated", "truncated", "success", "status")
+              "residual_current", "contact", "axial_load_ratio", "terminated", "truncated", "success")
 # columns of the plant table after prm, kmod, cmod
 PL_RE, PL_CRATIO, PL_MB, PL_CODE = range(4)
 N_PL = 4
@@ -132,7 +132,7 @@ def _interval(y, xr, xo, cs, t0, t1, u, position, cfg, prm, a, b, kmod, cmod, pl
 
 
 @njit(cache=True, error_model="numpy")
-def _observe_env(i, S, P, lay, npr, n, cfg, a, b, sp, grid, OBS):
+def _observe_env(i, S, P, lay, npr, n, cfg, sp, grid, OBS):
     """The observation of env i at its current state into OBS[i]."""
     k = n + 1
     y = S[i, lay[LY_Y]:lay[LY_Y] + 2 * k + 3]
@@ -239,7 +239,7 @@ def _step_env(i, act, ub, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n
                 success = tmm.position_success(y[0], cfg[CF_TARGET], tp)
             else:
                 success = row[lay[LY_TN]] > 0.0 and row[lay[LY_TOK]] != 0.0
-    _observe_env(i, S, P, lay, npr, n, cfg, a, b, sp, grid, OBS)
+    _observe_env(i, S, P, lay, npr, n, cfg, sp, grid, OBS)
     # info figures
     inf = INFO[i]
     active = cs[kern.CS_ACTIVE] != 0.0
@@ -257,7 +257,6 @@ def _step_env(i, act, ub, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n
     inf[IN_TERM] = 1.0 if div else 0.0
     inf[IN_TRUNC] = 1.0 if trunc else 0.0
     inf[IN_SUCCESS] = 1.0 if success else 0.0
-    inf[IN_STATUS] = cnt[kern.CT_STATUS]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -275,8 +274,8 @@ def step_envs(lo, hi, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp,
 
 
 @njit(cache=True, error_model="numpy")
-def observe_envs(mask, S, P, lay, npr, n, cfg, a, b, sp, grid, OBS):
+def observe_envs(mask, S, P, lay, npr, n, cfg, sp, grid, OBS):
     """Observations of the envs with mask[i] (after a reset)."""
     for i in range(mask.shape[0]):
         if mask[i]:
-            _observe_env(i, S, P, lay, npr, n, cfg, a, b, sp, grid, OBS)
+            _observe_env(i, S, P, lay, npr, n, cfg, sp, grid, OBS)

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
 
 from ._kernels import workspace
@@ -66,21 +65,15 @@ def sample_figures(Y, U, F, thpp, prescribed, side, prm, a, b, kmod, cmod, u_req
     """Per grid sample: the largest compressive axial force over P_cr (into ``ratio``) and, for a
     prescribed crank (``prescribed``; theta'' per sample in ``thpp``, tau units), the current the
     motor must supply (into ``u_req``); see :func:`_axial_figures`."""
-    n = a.shape[0]
-    k = n + 1
-    w = prm[OMEGA_]
-    Mf = np.empty((n + 2, n + 2))
-    Nf = np.empty(n + 2)
-    Mh = np.empty((k, k))
-    Nh = np.empty(k)
-    JB = np.empty(k)
-    qd = np.empty(k)
-    qdd = np.empty(k)
+    k = a.shape[0] + 1
+    om = prm[OMEGA_]
+    w = workspace(a.shape[0])
+    qd = w.qd
     for s in range(Y.shape[0]):
         q = Y[s, :k]
         for i in range(k):
-            qd[i] = w * Y[s, k + i]
-        ratio[s], u = _axial_figures(q, qd, U[s], -side * F[s], thpp[s] * w * w, prescribed, prm, a, b, kmod, cmod,
-                                     Mf, Nf, Mh, Nh, JB, qdd)
+            qd[i] = om * Y[s, k + i]
+        ratio[s], u = _axial_figures(q, qd, U[s], -side * F[s], thpp[s] * om * om, prescribed, prm, a, b, kmod, cmod,
+                                     w.Mf, w.Nf, w.Mh, w.Nh, w.JB, w.qdd)
         if prescribed:
             u_req[s] = u

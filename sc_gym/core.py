@@ -39,9 +39,9 @@ from . import _kernels as kern
 from ._figures import axial_ratio
 from . import observation as obsm
 from . import reward as rwm
-from ._core_step import (CF_HFREE, CF_LIMIT, CF_MAXDDTH, CF_MAXDTH, CF_NSTEPS, CF_POSITION, CF_RA0, CF_RA1, CF_RA2,
+from ._core_step import (CF_HFREE, CF_LIMIT, CF_MAXDDTH, CF_MAXDTH, CF_POSITION, CF_RA0, CF_RA1, CF_RA2,
                          CF_RECORD, CF_RESIDUAL, CF_SCALE, CF_SIDE, CF_TARGET, CF_TAU_END, CF_XIM, IN_CONTACT, IN_E,
-                         IN_G, IN_RATIO, IN_REF, IN_STATUS, IN_SUCCESS, IN_TAU, IN_TERM, IN_TRUNC, IN_U, IN_UBASE,
+                         IN_G, IN_RATIO, IN_REF, IN_SUCCESS, IN_TAU, IN_TERM, IN_TRUNC, IN_U, IN_UBASE,
                          IN_UCMD, IN_URES, INFO_NAMES, LAW_EXTERNAL, LY_CS, LY_DONE, LY_K, LY_TN, LY_TOK, LY_W,
                          LY_XO, LY_XR, LY_Y, N_CF, N_INFO, N_PL, PL_CODE, PL_CRATIO, PL_MB, PL_RE, observe_envs,
                          step_envs)
@@ -52,7 +52,7 @@ from .simulate import PlantState, impact_events
 __all__ = ["StateLayout", "CoreSpec", "EnvCore", "LAW_EXTERNAL", "N_INFO", "INFO_NAMES", "MIN_ENVS_PER_THREAD",
            # the info table's columns (sc_gym._core_step), for the faces
            "IN_TAU", "IN_REF", "IN_E", "IN_G", "IN_U", "IN_UCMD", "IN_UBASE", "IN_URES", "IN_CONTACT", "IN_RATIO",
-           "IN_TERM", "IN_TRUNC", "IN_SUCCESS", "IN_STATUS"]
+           "IN_TERM", "IN_TRUNC", "IN_SUCCESS"]
 
 EVENT_ROWS = 16
 TRACE_ROWS = 2048
@@ -93,7 +93,7 @@ class StateLayout:
 @dataclass
 class CoreSpec:
     """Everything an env core needs that does not change between episodes (built by
-    ``sc_gym.env.make_spec`` from the env's arguments)."""
+    ``sc_gym.env.EnvSpec`` from the env's arguments)."""
 
     task: str
     model: SliderCrankModel  # the nominal model (controllers, observation, tau base)
@@ -151,7 +151,6 @@ class EnvCore:
         cfg[CF_TARGET] = spec.target
         cfg[CF_POSITION] = 1.0 if spec.task == "position" else 0.0
         cfg[CF_TAU_END] = float(spec.grid[-1])
-        cfg[CF_NSTEPS] = len(spec.grid) - 1
         ra = np.asarray(spec.reference_a, float)
         cfg[CF_RA0], cfg[CF_RA1] = ra[0], ra[1]
         cfg[CF_RA2] = ra[2] if ra.shape[0] > 2 else 0.0
@@ -252,7 +251,7 @@ class EnvCore:
         self._traces[i] = []
 
     def observe(self, mask: np.ndarray) -> np.ndarray:
-        observe_envs(mask, self.state, self.plant, self.lay, self.npr, self.n, self.cfg, self._a, self._b,
+        observe_envs(mask, self.state, self.plant, self.lay, self.npr, self.n, self.cfg,
                      self.spec.observation, self.spec.grid, self.obs)
         return self.obs
 

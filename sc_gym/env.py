@@ -103,7 +103,7 @@ from .randomization import DEFAULT_RANDOMIZE_RANGES, draw_plant, resolve_ranges
 from .simulate import PlantState, checked_current, controller_rk4, grid_of
 from .tracking import TrackingReference
 
-__all__ = ["SliderCrankImpactEnv", "DEFAULT_RANDOMIZE_RANGES", "env_config", "make_spec", "EnvSpec"]
+__all__ = ["SliderCrankImpactEnv", "DEFAULT_RANDOMIZE_RANGES", "env_config", "EnvSpec"]
 
 #: the env's RK4 sub-step settings: the largest sub-step (tau) and the crank rotation allowed per
 #: sub-step through its speed and through the motor's acceleration bound (rad); see the README's
@@ -194,10 +194,13 @@ class EnvSpec:
                 raise ConfigError(f"reset: x_P0 = {start.x_P!r} m starts P inside B (penetration {xi0:.3g} m)")
         return plant, start.vector(), self.tracker.initial_state(start), start
 
-
-def make_spec(**kwargs) -> EnvSpec:
-    """An :class:`EnvSpec` from the env's keyword arguments."""
-    return EnvSpec(**kwargs)
+    def start_figures(self, core: EnvCore, i: int) -> tuple:
+        """(reference, tracking error, ||G|| (m), axial load ratio) of env i of ``core`` at its
+        reset state: the figures of the reset info of both faces."""
+        plant = core.plant_state(i)
+        xr = core.xr(i)
+        e = self.tracker.error(xr, plant.q, plant.dq)[0]
+        return float(xr[0]), float(e), float(np.linalg.norm(plant.q[1:])), core.axial_ratio_now(i)
 
 
 def residual_base(core_env, base):
@@ -283,11 +286,6 @@ class SliderCrankImpactEnv(gym.Env):
         self._residual = True
         self._started = False
 
-    def attach_controller(self, controller) -> None:
-        """Integrate a controller's states with the plant (kept for callers of the v0 protocol):
-        the same as a residual over ``controller`` with the action's own scale."""
-        self.set_residual(controller, self.current_limit)
-
     # ----------------------------------------------------------------------------------
     @property
     def tau(self) -> float:
@@ -369,13 +367,10 @@ class SliderCrankImpactEnv(gym.Env):
 
     # ----------------------------------------------------------------------------------
     def _info_reset(self) -> dict:
-        core = self._core
-        plant = self.plant_state
-        e = self.spec_.tracker.error(core.xr(0), plant.q, plant.dq)[0]
-        G = float(np.linalg.norm(plant.q[1:]))
-        return {"tau": 0.0, "reference": float(core.xr(0)[0]), "tracking_error": float(e), "G_norm": G,
-                "current": 0.0, "current_demand": 0.0, "contact": False, "impacts": [], "reward_terms": {},
-                "validity": {"deflection_ratio": G / self.rig.rod_length, "axial_load_ratio": core.axial_ratio_now(0)}}
+        ref, e, G, ratio = self.spec_.start_figures(self._core, 0)
+        return {"tau": 0.0, "reference": ref, "tracking_error": e, "G_norm": G, "current": 0.0, "current_demand": 0.0,
+                "contact": False, "impacts": [], "reward_terms": {},
+                "validity": {"deflection_ratio": G / self.rig.rod_length, "axial_load_ratio": ratio}}
 
     def _info(self, term: bool, trunc: bool) -> dict:
         core = self._core

@@ -266,23 +266,17 @@ class _Run:
         return kern.contact_force(y, self.side, self.cs[kern.CS_K], self.cs[kern.CS_MU], self.prm, self.k)
 
     def _event(self, code, tau0, tau1, imp, xid_in, xid_out, K, mu, m_i, tr_tau, tr_F, peak):
-        name = {1: "gmb", 2: "cfm", 3: "cfm_emc"}[int(code)]
-        self.events.append(
-            ImpactEvent(
-                model=name,
-                tau_start=float(tau0),
-                tau_end=float(tau1),
-                impulse=float(imp),
-                peak_force=float(peak),
-                xi_dot_in=float(xid_in),
-                xi_dot_out=float(xid_out),
-                trace_tau=np.asarray(tr_tau, float),
-                trace_F=np.asarray(tr_F, float),
-                stiffness=float(K),
-                hysteresis=float(mu),
-                mass_i=float(m_i),
-            )
-        )
+        self.events.append(_impact_event(code, tau0, tau1, imp, xid_in, xid_out, K, mu, m_i, tr_tau, tr_F, peak))
+
+
+_MODEL_NAMES = {1: "gmb", 2: "cfm", 3: "cfm_emc"}
+
+
+def _impact_event(code, tau0, tau1, imp, xid_in, xid_out, K, mu, m_i, tr_tau, tr_F, peak) -> ImpactEvent:
+    return ImpactEvent(model=_MODEL_NAMES[int(code)], tau_start=float(tau0), tau_end=float(tau1), impulse=float(imp),
+                       peak_force=float(peak), xi_dot_in=float(xid_in), xi_dot_out=float(xid_out),
+                       trace_tau=np.asarray(tr_tau, float), trace_F=np.asarray(tr_F, float), stiffness=float(K),
+                       hysteresis=float(mu), mass_i=float(m_i))
 
 
 def _parabolic_peak(t: np.ndarray, F: np.ndarray) -> float:
@@ -364,7 +358,6 @@ class _RK4Run(_Run):
         return y, xc
 
 
-
 def controller_rk4(ctrl, rec: np.ndarray, xc: np.ndarray, u: float) -> np.ndarray:
     """A controller's states after one zero-order-hold interval: RK4 along the plant's recorded
     stage states ``rec`` (rows [tau, h, y], four per accepted sub-step; the plant does not depend
@@ -382,9 +375,6 @@ def controller_rk4(ctrl, rec: np.ndarray, xc: np.ndarray, u: float) -> np.ndarra
             ks.append(np.asarray(ctrl.derivative(row[0], xs, PlantState.from_vector(row[0], row[2:]), u), float))
         xc = xc + h / 6.0 * (ks[0] + 2 * ks[1] + 2 * ks[2] + ks[3])
     return xc
-
-
-_MODEL_NAMES = {1: "gmb", 2: "cfm", 3: "cfm_emc"}
 
 
 def impact_events(rows: np.ndarray, traces: list):
@@ -405,13 +395,8 @@ def impact_events(rows: np.ndarray, traces: list):
             # samples after this contact's end belong to the next one (a second contact in the same interval)
             rest = tr[tr[:, 0] > e[kern.EV_TAU1]]
             traces = [rest] if rest.shape[0] else []
-        out.append(ImpactEvent(model=_MODEL_NAMES[code], tau_start=float(e[kern.EV_TAU0]),
-                               tau_end=float(e[kern.EV_TAU1]), impulse=float(e[kern.EV_IMP]), peak_force=float(peak),
-                               xi_dot_in=float(e[kern.EV_XID_IN]), xi_dot_out=float(e[kern.EV_XID_OUT]),
-                               trace_tau=np.asarray(tt, float), trace_F=np.asarray(FF, float),
-                               stiffness=float(e[kern.EV_K]) if code != 1 else float("nan"),
-                               hysteresis=float(e[kern.EV_MU]) if code != 1 else float("nan"),
-                               mass_i=float(e[kern.EV_MI])))
+        out.append(_impact_event(code, e[kern.EV_TAU0], e[kern.EV_TAU1], e[kern.EV_IMP], e[kern.EV_XID_IN],
+                                 e[kern.EV_XID_OUT], e[kern.EV_K], e[kern.EV_MU], e[kern.EV_MI], tt, FF, peak))
     return out, traces
 
 

@@ -184,20 +184,12 @@ class SliderCrankImpactVectorEnv(gym.vector.VectorEnv):
         return core.obs.copy(), rew, term, trunc, self._step_info(stepping, resetting, term, trunc)
 
     # ----------------------------------------------------------------------------------
-    def _reset_values(self, i: int) -> tuple:
-        """(reference, tracking error, ||G||, axial load ratio) of env i at its reset state."""
-        core = self._core
-        plant = core.plant_state(i)
-        xr = core.xr(i)
-        e = self.spec_.tracker.error(xr, plant.q, plant.dq)[0]
-        return float(xr[0]), float(e), float(np.linalg.norm(plant.q[1:])), core.axial_ratio_now(i)
-
     def _reset_info(self, mask) -> dict:
         """Info of a reset: the single env's reset info of each env of ``mask``, as arrays."""
         N = self.num_envs
         vals = np.zeros((N, 4))
         for i in np.flatnonzero(mask):
-            vals[i] = self._reset_values(int(i))
+            vals[i] = self.spec_.start_figures(self._core, int(i))
         empty = np.empty(N, dtype=object)
         for i in range(N):
             empty[i] = []
@@ -223,7 +215,7 @@ class SliderCrankImpactVectorEnv(gym.vector.VectorEnv):
         out["contact"] = inf[:, cm.IN_CONTACT] != 0.0
         ratio = inf[:, cm.IN_RATIO].copy()
         for i in np.flatnonzero(resetting):
-            out["reference"][i], out["tracking_error"][i], out["G_norm"][i], ratio[i] = self._reset_values(int(i))
+            out["reference"][i], out["tracking_error"][i], out["G_norm"][i], ratio[i] = self.spec_.start_figures(self._core, int(i))
             out["tau"][i] = out["current"][i] = out["current_demand"][i] = 0.0
             out["contact"][i] = False
         out = _masked(out, ones)
