@@ -18,18 +18,20 @@ limit).  Default gains live in ``configs/controllers.yaml``; every gain is overr
 from __future__ import annotations
 
 import copy
+from dataclasses import dataclass
 from functools import lru_cache
 from typing import Optional
 
 import yaml
 
 from sc_gym.dynamics import SliderCrankModel
+from sc_gym.controller import register_controller_resolver
 from sc_gym.params import ConfigError, Scenario, config_dir, load_scenario, positive_number
+from sc_gym.reference import REFERENCE_PARAMETERS, reference_coefficients, reference_parameters
 
 from .compiled import CompiledLaw, compiled_law
 from .lqr import LQR
 from .pid import PID, PISpeed
-from .reference import reference_coefficients
 from .shaping import shaper, zv, zvd
 from .stabilizer import linearized_model, paper_poles, stabilizer_gain
 from .vsc import VSC, rigid_model
@@ -43,6 +45,8 @@ __all__ = [
     "stabilizer_gain",
     "paper_poles",
     "reference_coefficients",
+    "REGISTRY",
+    "Entry",
     "default_gains",
     "VSC",
     "PID",
@@ -56,29 +60,42 @@ __all__ = [
     "compiled_law",
 ]
 
-#: name -> (task, sections of controllers.yaml it reads, one-line description)
-_REGISTRY = {
-    "vsc": ("position", ("reference", "vsc"),
-            "paper's VSC (eq. 24-27) tracking the position reference (47); A1, Nhat of the nominal flexible model"),
-    "vsc_stabilizer": ("position", ("reference", "vsc", "stabilizer"),
-                       "VSC plus the paper's pole-placement stabilizer (eq. 28-43) from tau >= tau_t"),
-    "stabilizer_from_start": ("position", ("reference", "vsc", "stabilizer"),
-                              "VSC plus the stabilizer from tau = 0 (tau_t = 0; far from theta* the linearization "
-                              "is poor, expect a large transient)"),
-    "vsc_shaped": ("position", ("reference", "vsc", "shaper"),
-                   "VSC on a ZV/ZVD input-shaped command for modes 1-2 at the rig's pinned-pinned frequencies"),
-    "vsc_rigid": ("position", ("reference", "vsc"),
-                  "VSC designed on the rigid-rod (n_modes = 0) model, applied to the flexible plant"),
-    "pid": ("position", ("reference", "pid"),
-            "PID on theta tracking the reference (47), designed on the rigid-crank approximation, anti-windup"),
-    "lqr": ("position", ("reference", "lqr"),
-            "LQR (control.lqr) on the plant linearized at theta*, rigid-model reference feed-forward"),
-    "vsc_speed": ("speed", ("reference", "vsc"),
-                  "paper's speed VSC (eq. 44-45) tracking the speed reference (46)"),
-    "vsc_speed_rigid": ("speed", ("reference", "vsc"),
-                        "speed VSC designed on the rigid-rod (n_modes = 0) model, applied to the flexible plant"),
-    "pid_speed": ("speed", ("reference", "pid_speed"),
-                  "PI on theta' tracking the speed reference (46), anti-windup"),
+@dataclass(frozen=True)
+class Entry:
+    """A registered controller: its class, task, the sections of ``configs/controllers.yaml`` it
+    reads (besides the reference model's ``configs/reference.yaml``), a one-line description and
+    the fixed design choice of the name (``variant``: rigid design, stabilizer, shaping)."""
+
+    cls: type
+    task: str
+    sections: tuple
+    description: str
+    variant: str = ""
+
+
+#: name -> Entry; default gains live only in configs/controllers.yaml (and reference.yaml)
+REGISTRY = {
+    "vsc": Entry(VSC, "position", ("vsc",),
+                 "paper's VSC (eq. 24-27) tracking the position reference (47); A1, Nhat of the nominal flexible model"),
+    "vsc_stabilizer": Entry(VSC, "position", ("vsc", "stabilizer"),
+                            "VSC plus the paper's pole-placement stabilizer (eq. 28-43) from tau >= tau_t", "stabilizer"),
+    "stabilizer_from_start": Entry(VSC, "position", ("vsc", "stabilizer"),
+                                   "VSC plus the stabilizer from tau = 0 (tau_t = 0; far from theta* the linearization "
+                                   "is poor, expect a large transient)", "from_start"),
+    "vsc_shaped": Entry(VSC, "position", ("vsc", "shaper"),
+                        "VSC on a ZV/ZVD input-shaped command for modes 1-2 at the rig's pinned-pinned frequencies",
+                        "shaped"),
+    "vsc_rigid": Entry(VSC, "position", ("vsc",),
+                       "VSC designed on the rigid-rod (n_modes = 0) model, applied to the flexible plant", "rigid"),
+    "pid": Entry(PID, "position", ("pid",),
+                 "PID on theta tracking the reference (47), designed on the rigid-crank approximation, anti-windup"),
+    "lqr": Entry(LQR, "position", ("lqr",),
+                 "LQR (control.lqr) on the plant linearized at theta*, rigid-model reference feed-forward"),
+    "vsc_speed": Entry(VSC, "speed", ("vsc",), "paper's speed VSC (eq. 44-45) tracking the speed reference (46)"),
+    "vsc_speed_rigid": Entry(VSC, "speed", ("vsc",),
+                             "speed VSC designed on the rigid-rod (n_modes = 0) model, applied to the flexible plant",
+                             "rigid"),
+    "pid_speed": Entry(PISpeed, "speed", ("pid_speed",), "PI on theta' tracking the speed reference (46), anti-windup"),
 }
 
 _DEFAULTS = {"position": "vsc_stabilizer", "speed": "vsc_speed"}
@@ -97,7 +114,7 @@ def _load_yaml() -> dict:
         raise ConfigError(f"controller defaults file not found: {path}") from None
     if not isinstance(data, dict):
         raise ConfigError(f"{path} must hold a mapping of sections")
-    needed = {s for _, secs, _ in _REGISTRY.values() for s in secs}
+    needed = {s for e in REGISTRY.values() for s in e.sections}
     missing = sorted(needed - set(data))
     if missing:
         raise ConfigError(f"{path}: missing section(s) {missing}")
@@ -111,13 +128,13 @@ def names(task: Optional[str] = None) -> list:
     """Registered controller names (of one task, or all)."""
     if task is not None and task not in ("position", "speed"):
         raise ConfigError(f"task = {task!r}: must be 'position' or 'speed'")
-    return [n for n, (t, _, _) in _REGISTRY.items() if task is None or t == task]
+    return [n for n, e in REGISTRY.items() if task is None or e.task == task]
 
 
 def describe(name: str) -> str:
     """One-line description of a controller."""
     _check_name(name)
-    return _REGISTRY[name][2]
+    return REGISTRY[name].description
 
 
 def default_for(task: str) -> str:
@@ -129,17 +146,18 @@ def default_for(task: str) -> str:
 
 
 def default_gains(name: str) -> dict:
-    """The default gains of a controller (a copy of its sections of controllers.yaml)."""
+    """The default gains of a controller: the reference model's (``configs/reference.yaml``) and a
+    copy of its sections of ``configs/controllers.yaml``."""
     _check_name(name)
     data = _load_yaml()
-    out = {}
-    for sec in _REGISTRY[name][1]:
+    out = reference_parameters()
+    for sec in REGISTRY[name].sections:
         out.update(copy.deepcopy(data[sec]))
     return out
 
 
 def _check_name(name):
-    if name not in _REGISTRY:
+    if name not in REGISTRY:
         raise ConfigError(f"controller = {name!r}: unknown; known controllers are "
                           f"position {names('position')}, speed {names('speed')}")
 
@@ -165,7 +183,8 @@ def make(name: str, model: SliderCrankModel, scenario=None, current_limit: Optio
     _check_name(name)
     if not isinstance(model, SliderCrankModel):
         raise ConfigError(f"model = {model!r}: must be a SliderCrankModel (sc_gym.SliderCrankModel(rig))")
-    task, sections, desc = _REGISTRY[name]
+    entry = REGISTRY[name]
+    task = entry.task
     if scenario is None:
         scenario = load_scenario("lab", task=task)
     elif isinstance(scenario, str):
@@ -185,34 +204,40 @@ def make(name: str, model: SliderCrankModel, scenario=None, current_limit: Optio
         raise ConfigError(f"controller '{name}': unknown gain(s) {unknown}; allowed: {sorted(p)}")
     p.update(gains)
     target = scenario.theta_star if task == "position" else scenario.dtheta_star
-    ref = dict(kappa=scenario.reference_time_scale, form=scenario.reference_form,
-               zeta_r=p.pop("zeta_r"), omega_nr=p.pop("omega_nr"), lambda_r=p.pop("lambda_r"))
-    common = dict(current_limit=current_limit, description=desc, **ref)
-    if name in ("pid",):
-        return PID(name, model, target, **p, **common)
-    if name == "pid_speed":
-        return PISpeed(name, model, target, **p, **common)
-    if name == "lqr":
-        return LQR(name, model, target, **p, **common)
-    # the VSC family
-    vsc_gains = {g: p.pop(g) for g in ("zeta", "omega_n", "k", "eps")}
-    nominal = rigid_model(model) if name in ("vsc_rigid", "vsc_speed_rigid") else model
-    extra = {}
-    if name in ("vsc_stabilizer", "stabilizer_from_start"):
+    reference = dict(kappa=scenario.reference_time_scale, form=scenario.reference_form,
+                     **{k: p.pop(k) for k in REFERENCE_PARAMETERS})
+    common = dict(reference=reference, current_limit=current_limit, description=entry.description)
+    if entry.cls is not VSC:
+        return entry.cls(name, model, target, **p, **common)
+    return _vsc(name, entry.variant, model, target, scenario, p, common)
+
+
+def _vsc(name, variant, model, target, scenario, p, common) -> VSC:
+    """A member of the VSC family: its variant fixes the design model (rigid), the stabilizer
+    (its switch time) or the shaped command."""
+    gains = {g: p.pop(g) for g in ("zeta", "omega_n", "k", "eps")}
+    nominal = rigid_model(model) if variant == "rigid" else model
+    options = {}
+    if variant in ("stabilizer", "from_start"):
         ts = p.pop("tau_switch")
-        if name == "stabilizer_from_start":
+        if variant == "from_start":
             if ts not in (None, 0, 0.0):
                 raise ConfigError(f"controller 'stabilizer_from_start' has tau_switch = 0 by definition (got "
                                   f"{ts!r}); use 'vsc_stabilizer' with tau_switch=...")
             ts = 0.0
         elif ts is None:
             ts = scenario.tau_switch if scenario.tau_switch is not None else PAPER_TAU_SWITCH
-        extra = dict(tau_switch=float(ts), poles=p.pop("poles"), mode_pole_real=float(p.pop("mode_pole_real")))
-    elif name == "vsc_shaped":
-        extra = dict(shaper_kind=p.pop("shaper"), shaper_modes=int(p.pop("shaper_modes")),
-                     shaper_zeta=float(p.pop("shaper_zeta")))
-        if extra["shaper_kind"] not in ("zv", "zvd"):
-            raise ConfigError(f"controller 'vsc_shaped' shaper = {extra['shaper_kind']!r}: must be 'zv' or 'zvd'")
+        options["stabilizer"] = dict(tau_switch=float(ts), poles=p.pop("poles"),
+                                     mode_pole_real=float(p.pop("mode_pole_real")))
+    elif variant == "shaped":
+        kind = p.pop("shaper")
+        if kind not in ("zv", "zvd"):
+            raise ConfigError(f"controller 'vsc_shaped' shaper = {kind!r}: must be 'zv' or 'zvd'")
+        options["shaping"] = dict(kind=kind, modes=int(p.pop("shaper_modes")), zeta=float(p.pop("shaper_zeta")))
     if p:  # pragma: no cover - every section key is consumed above
         raise ConfigError(f"controller '{name}': gains {sorted(p)} are not used")
-    return VSC(name, nominal, task, target, **vsc_gains, **extra, **common)
+    return VSC(name, nominal, scenario.task, target, **gains, **options, **common)
+
+
+# the physics layer resolves a scenario's named controller through this library (it never imports it)
+register_controller_resolver(make)

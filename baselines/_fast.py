@@ -8,12 +8,13 @@ model's SI terms are converted with ``omega_ref`` inside.
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 from numba import njit
 
-from sc_gym.dynamics import KT_, _reduced, _solve_small
+from .antiwindup import conditional_rate
+
+from sc_gym.terms import KT_, reduced, solve_small
 
 # slots of the VSC parameter vector ``cp``
 (
@@ -46,10 +47,10 @@ def theta_terms(q, dq, nq, omega, prm, a, b, kmod, cmod):
     for i in range(nq):
         qn[i] = q[i]
         qdn[i] = omega * dq[i]
-    Mh, Nh, JB, _, _ = _reduced(qn, qdn, prm, a, b, kmod, cmod)
+    Mh, Nh, JB, _, _ = reduced(qn, qdn, prm, a, b, kmod, cmod)
     x = np.zeros(nq)
     x[0] = 1.0
-    _solve_small(Mh, x, nq)  # Mhat symmetric: x = A1^T
+    solve_small(Mh, x, nq)  # Mhat symmetric: x = A1^T
     a1n = 0.0
     for i in range(nq):
         a1n += x[i] * Nh[i]
@@ -114,17 +115,6 @@ def vsc_current(tau, xc, q, dq, cp, L, gstar, prm, a, b, kmod, cmod):
     return u
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def _freeze(u, push, limit):
-    """Conditional integration: True when the current sits at the limit and integrating would push
-    it further into saturation (``push`` = sign of the integral's effect on the current)."""
-    if not math.isfinite(limit):
-        return False
-    if abs(u) < limit * (1.0 - 1e-9):
-        return False
-    return push * u > 0.0
-
-
 @njit(cache=True, error_model="numpy")
 def vsc_derivative(tau, xc, q, dq, u, cp, shA, sht):
     """d xc / d tau of the VSC states: reference model (46)/(47), the speed task's e (44) and
@@ -155,8 +145,7 @@ def vsc_derivative_into(tau, xc, q, dq, u, cp, shA, sht, out):
         out[2] = dq[0] - xc[0]
         e = xc[2]
     # z_s enters U with a negative sign (U ~ -k s / (eps bq), bq > 0): its increment e pushes U by -e
-    if not _freeze(u, -e, cp[CP_LIMIT]):
-        out[3] = e
+    out[3] = conditional_rate(e, u, -1.0, cp[CP_LIMIT])
 
 
 @njit(cache=True, error_model="numpy")
@@ -167,5 +156,5 @@ def rigid_inverse_dynamics(theta, dtheta, ddtheta, omega, prm, a, b, kmod, cmod)
     qd = np.empty(1)
     q[0] = theta
     qd[0] = omega * dtheta
-    Mh, Nh, _, _, _ = _reduced(q, qd, prm, a, b, kmod, cmod)
+    Mh, Nh, _, _, _ = reduced(q, qd, prm, a, b, kmod, cmod)
     return (Mh[0, 0] * omega * omega * ddtheta + Nh[0]) / prm[KT_]

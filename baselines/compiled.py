@@ -29,6 +29,7 @@ import numpy as np
 from numba import njit
 
 from . import _fast as F
+from .antiwindup import conditional_rate, limit_value, saturated
 
 __all__ = [
     "LAW_NONE",
@@ -125,11 +126,6 @@ def _f64(v) -> np.ndarray:
     return np.ascontiguousarray(v, dtype=np.float64)
 
 
-def limit_value(current_limit: Optional[float]) -> float:
-    """The limit as a float for ``cp`` (A; ``inf`` for None)."""
-    return math.inf if current_limit is None else float(current_limit)
-
-
 def make_law(code, cp, vec, table, model_args, aux_args, n_states, n_shared, reference_a, target) -> CompiledLaw:
     """A :class:`CompiledLaw` with private float64 C-contiguous copies of the arrays."""
     vec = np.array(vec, dtype=np.float64).reshape(-1)
@@ -164,24 +160,6 @@ def compiled_law(controller) -> Optional[CompiledLaw]:
 #: the unshaped command's "shaper" (one impulse of 1 at tau = 0): compile-time constants
 _UNSHAPED_A = np.ones(1)
 _UNSHAPED_T = np.zeros(1)
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def saturated(u, limit):
-    """True when the applied current ``u`` (A) sits at ``limit`` (A; inf = none), as
-    ``reference.saturated``."""
-    if not math.isfinite(limit):
-        return False
-    return abs(u) >= limit * (1.0 - 1e-9)
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def conditional_rate(e, u_applied, ki, limit):
-    """An integral's rate ``e``, or 0 while the applied current (A) sits at ``limit`` and ``ki e``
-    would push it further into saturation (conditional integration, the anti-windup)."""
-    if saturated(u_applied, limit) and ki * e * u_applied > 0:
-        return 0.0
-    return e
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -294,11 +272,10 @@ def lqr_derivative(xc, q, u_applied, cp, table, out):
     reference3_derivative(xc, cp[LQR_TARGET], cp[LQR_A0], cp[LQR_A1], cp[LQR_A2], out)
     e = q[0] - xc[0]
     out[3] = e
-    if saturated(u_applied, cp[LQR_LIMIT]):
+    if saturated(u_applied, cp[LQR_LIMIT]):  # K_z(theta) is looked up only when it can matter
         i, f = lqr_cell(q[0], cp)
         kz = lqr_gain_entry(table, i, f, table.shape[1] - 1, cp[LQR_SCHEDULE] != 0.0)
-        if -kz * e * u_applied > 0:
-            out[3] = 0.0
+        out[3] = conditional_rate(e, u_applied, -kz, cp[LQR_LIMIT])
 
 
 # ----------------------------------------------------------------------------------------

@@ -37,8 +37,9 @@ from sc_gym.params import ConfigError
 
 from . import _fast as F
 from . import compiled as C
-from .reference import ReferenceTracker, check_positive, saturated
-from .stabilizer import _jacobians, equilibrium
+from .antiwindup import conditional_rate, limit_value
+from .base import TrackingController, check_positive
+from .stabilizer import equilibrium, jacobians
 from .vsc import rigid_model
 
 __all__ = ["LQR", "plant_linearization"]
@@ -51,7 +52,7 @@ def plant_linearization(model, theta_star):
     w = model.omega_ref
     qs = equilibrium(model, theta_star)
     Mh = model.M_hat(qs)
-    Nq, Nd = _jacobians(model, qs)
+    Nq, Nd = jacobians(model, qs)
     Mi = np.linalg.inv(Mh)
     A = np.zeros((2 * k + 1, 2 * k + 1))
     A[:k, k : 2 * k] = np.eye(k)
@@ -86,7 +87,7 @@ def _lqr_gain(name, A, B, Q, R, where):
     return np.asarray(K, float).reshape(-1), E
 
 
-class LQR(ReferenceTracker):
+class LQR(TrackingController):
     """LQR tracking of the reference model (47); states ``[theta_rm, theta_rm', theta_rm'', z]``.
     Anti-windup: ``derivative`` freezes z while ``u_applied`` is at ``current_limit`` with the same
     sign as the integral's push -K_z e."""
@@ -95,16 +96,13 @@ class LQR(ReferenceTracker):
     n_states = 4
     state_names = ["theta_rm", "dtheta_rm", "ddtheta_rm", "z"]
 
-    def __init__(self, name, model, target, *, kappa=1.0, form="printed", theta_max=0.02, g_max=1e-3,
-                 dtheta_max=0.2, dg_max=1e-2, z_max=0.2, u_max=1.0, schedule=True, grid_deg=2.0,
-                 design_damping=0.01, zeta_r=0.707, omega_nr=2.828, lambda_r=2.0, current_limit=None,
-                 description=""):
+    def __init__(self, name, model, target, *, reference, theta_max, g_max, dtheta_max, dg_max, z_max, u_max,
+                 schedule, grid_deg, design_damping, current_limit, description=""):
         check_positive(f"controller '{name}'", theta_max=theta_max, g_max=g_max, dtheta_max=dtheta_max,
                        dg_max=dg_max, z_max=z_max, u_max=u_max, grid_deg=grid_deg)
         if not (isinstance(design_damping, (int, float)) and 0 <= design_damping < 1):
             raise ConfigError(f"controller '{name}' design_damping = {design_damping!r}: must be in [0, 1)")
-        super().__init__(name, model, target, "position", kappa, form, zeta_r, omega_nr, lambda_r, current_limit,
-                         description)
+        super().__init__(name, model, "position", target, reference, current_limit, description)
         n = model.n_modes
         k = model.n_q
         self._k = k
@@ -158,11 +156,9 @@ class LQR(ReferenceTracker):
         return np.array([plant.q[0], 0.0, 0.0, 0.0])
 
     def derivative(self, tau, xc, plant, u_applied):
-        e = plant.q[0] - xc[0]
-        dz = e
         # U depends on z through -K_z z: the increment e pushes U by -K_z e
-        if saturated(u_applied, self.current_limit) and -self.gain(plant.q[0])[-1] * e * u_applied > 0:
-            dz = 0.0
+        dz = conditional_rate(plant.q[0] - xc[0], u_applied, -self.gain(plant.q[0])[-1],
+                              limit_value(self.current_limit))
         return np.array(self.reference.derivative(xc, self.target) + [dz])
 
     def current(self, tau, xc, plant):
@@ -190,7 +186,7 @@ class LQR(ReferenceTracker):
             cp[C.LQR_DTH], cp[C.LQR_M] = 2.0 * math.pi, 1.0
             table = self.K[None, :]
         cp[C.LQR_OMEGA] = self._w
-        cp[C.LQR_LIMIT] = C.limit_value(self.current_limit)
+        cp[C.LQR_LIMIT] = limit_value(self.current_limit)
         cp[C.LQR_TARGET] = self.target
         cp[C.LQR_A0], cp[C.LQR_A1], cp[C.LQR_A2] = self.reference.a
         return C.make_law(C.LAW_LQR, cp, self.g_star, table, self.model.kernel_args, self._rargs, self.n_states, 3,

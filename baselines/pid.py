@@ -29,7 +29,8 @@ from sc_gym.params import ConfigError
 
 from . import _fast as F
 from . import compiled as C
-from .reference import ReferenceTracker, check_positive, saturated
+from .antiwindup import conditional_rate, limit_value
+from .base import TrackingController, check_positive
 
 __all__ = ["PID", "PISpeed", "mean_input_gain"]
 
@@ -63,7 +64,7 @@ def _design(name, bandwidth, zeta_c):
     check_positive(f"controller '{name}'", bandwidth=bandwidth, zeta=zeta_c)
 
 
-class PID(ReferenceTracker):
+class PID(TrackingController):
     """PID position tracking of the reference model (47); states ``[theta_rm, theta_rm',
     theta_rm'', z]``.  Anti-windup: ``derivative`` freezes z while ``u_applied`` is at
     ``current_limit`` with the same sign as ki e (integrating would push further into the limit)."""
@@ -72,12 +73,10 @@ class PID(ReferenceTracker):
     n_states = 4
     state_names = ["theta_rm", "dtheta_rm", "ddtheta_rm", "z"]
 
-    def __init__(self, name, model, target, *, kappa=1.0, form="printed", bandwidth=0.5, zeta=0.707,
-                 kp=None, ki=None, kd=None, zeta_r=0.707, omega_nr=2.828, lambda_r=2.0,
-                 current_limit=None, description=""):
+    def __init__(self, name, model, target, *, reference, bandwidth, zeta, kp, ki, kd, current_limit,
+                 description=""):
         _design(name, bandwidth, zeta)
-        super().__init__(name, model, target, "position", kappa, form, zeta_r, omega_nr, lambda_r, current_limit,
-                         description)
+        super().__init__(name, model, "position", target, reference, current_limit, description)
         self.b = mean_input_gain(model)
         w = float(bandwidth)
         kp, ki, kd = _gain("kp", name, kp), _gain("ki", name, ki), _gain("kd", name, kd)
@@ -90,8 +89,7 @@ class PID(ReferenceTracker):
         return np.array([plant.q[0], 0.0, 0.0, 0.0])
 
     def derivative(self, tau, xc, plant, u_applied):
-        e = xc[0] - plant.q[0]
-        dz = 0.0 if saturated(u_applied, self.current_limit) and self.ki * e * u_applied > 0 else e
+        dz = conditional_rate(xc[0] - plant.q[0], u_applied, self.ki, limit_value(self.current_limit))
         return np.array(self.reference.derivative(xc, self.target) + [dz])
 
     def current(self, tau, xc, plant):
@@ -103,7 +101,7 @@ class PID(ReferenceTracker):
         """The compiled law (:mod:`baselines.compiled`, ``LAW_PID``)."""
         cp = np.zeros(C.N_PID)
         cp[C.PID_KP], cp[C.PID_KI], cp[C.PID_KD] = self.kp, self.ki, self.kd
-        cp[C.PID_LIMIT] = C.limit_value(self.current_limit)
+        cp[C.PID_LIMIT] = limit_value(self.current_limit)
         cp[C.PID_TARGET] = self.target
         cp[C.PID_A0], cp[C.PID_A1], cp[C.PID_A2] = self.reference.a
         args = self.model.kernel_args
@@ -114,7 +112,7 @@ class PID(ReferenceTracker):
         return f"<{self.name}: PID kp={self.kp:.4g} ki={self.ki:.4g} kd={self.kd:.4g}>"
 
 
-class PISpeed(ReferenceTracker):
+class PISpeed(TrackingController):
     """PI speed tracking of the reference model (46); states ``[omega_rm, omega_rm', z]``.
     Anti-windup: ``derivative`` freezes z while ``u_applied`` is at ``current_limit`` with the same
     sign as ki e_w."""
@@ -123,12 +121,9 @@ class PISpeed(ReferenceTracker):
     n_states = 3
     state_names = ["omega_rm", "domega_rm", "z"]
 
-    def __init__(self, name, model, target, *, kappa=1.0, form="printed", bandwidth=3.0, zeta=0.707,
-                 kp=None, ki=None, zeta_r=0.707, omega_nr=2.828, lambda_r=2.0, current_limit=None,
-                 description=""):
+    def __init__(self, name, model, target, *, reference, bandwidth, zeta, kp, ki, current_limit, description=""):
         _design(name, bandwidth, zeta)
-        super().__init__(name, model, target, "speed", kappa, form, zeta_r, omega_nr, lambda_r, current_limit,
-                         description)
+        super().__init__(name, model, "speed", target, reference, current_limit, description)
         self.b = mean_input_gain(model)
         w = float(bandwidth)
         kp, ki = _gain("kp", name, kp), _gain("ki", name, ki)
@@ -140,8 +135,7 @@ class PISpeed(ReferenceTracker):
         return np.array([plant.dq[0], 0.0, 0.0])
 
     def derivative(self, tau, xc, plant, u_applied):
-        e = xc[0] - plant.dq[0]
-        dz = 0.0 if saturated(u_applied, self.current_limit) and self.ki * e * u_applied > 0 else e
+        dz = conditional_rate(xc[0] - plant.dq[0], u_applied, self.ki, limit_value(self.current_limit))
         return np.array(self.reference.derivative(xc, self.target) + [dz])
 
     def current(self, tau, xc, plant):
@@ -151,7 +145,7 @@ class PISpeed(ReferenceTracker):
         """The compiled law (:mod:`baselines.compiled`, ``LAW_PI_SPEED``)."""
         cp = np.zeros(C.N_PI)
         cp[C.PI_KP], cp[C.PI_KI] = self.kp, self.ki
-        cp[C.PI_LIMIT] = C.limit_value(self.current_limit)
+        cp[C.PI_LIMIT] = limit_value(self.current_limit)
         cp[C.PI_TARGET] = self.target
         cp[C.PI_A0], cp[C.PI_A1] = self.reference.a
         args = self.model.kernel_args

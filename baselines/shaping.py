@@ -20,7 +20,7 @@ from typing import Sequence, Tuple
 
 import numpy as np
 
-from sc_gym.params import ConfigError
+from sc_gym.params import ConfigError, positive_number
 
 __all__ = ["zv", "zvd", "convolve", "shaper", "shaped_step", "SHAPERS"]
 
@@ -30,10 +30,8 @@ Shaper = Tuple[np.ndarray, np.ndarray]
 
 
 def _check(omega: float, zeta: float) -> Tuple[float, float]:
-    omega = float(omega)
+    omega = positive_number("shaper frequency omega", omega, "rad/tau")
     zeta = float(zeta)
-    if not (math.isfinite(omega) and omega > 0):
-        raise ConfigError(f"shaper frequency omega = {omega!r}: must be a finite number > 0 (rad/tau)")
     if not (math.isfinite(zeta) and 0.0 <= zeta < 1.0):
         raise ConfigError(f"shaper damping ratio zeta = {zeta!r}: must be in [0, 1)")
     return omega, zeta

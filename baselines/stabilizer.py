@@ -65,7 +65,7 @@ def equilibrium(model: SliderCrankModel, theta_star: float) -> np.ndarray:
     return q
 
 
-def _jacobians(model: SliderCrankModel, qs: np.ndarray):
+def jacobians(model: SliderCrankModel, qs: np.ndarray):
     """Position and velocity Jacobians of Nhat (SI) at (qs, 0) by central differences."""
     k = model.n_q
     z = np.zeros(k)
@@ -125,7 +125,7 @@ def linearized_model(
     w = model.omega_ref
     qs = equilibrium(model, theta_star)
     Mh = model.M_hat(qs)
-    Nq, Nd = _jacobians(model, qs)
+    Nq, Nd = jacobians(model, qs)
     if not (np.all(np.isfinite(Mh)) and np.all(np.isfinite(Nq)) and np.all(np.isfinite(Nd))):
         raise ConfigError(f"theta_star = {theta_star!r}: the model cannot be linearized there (non-finite terms)")
     iE, iS, iZ = 0, 1, N - 1

@@ -37,7 +37,8 @@ from sc_gym.params import ConfigError
 
 from . import _fast as F
 from .compiled import LAW_VSC, CompiledLaw, make_law
-from .reference import check_positive, reference_coefficients
+from .antiwindup import limit_value
+from .base import TrackingController, check_positive
 from .shaping import shaper
 from .stabilizer import equilibrium, linearized_model, paper_poles, parse_poles, stabilizer_gain
 
@@ -49,7 +50,7 @@ def rigid_model(model: SliderCrankModel) -> SliderCrankModel:
     return SliderCrankModel(model.rig.replace(n_modes=0), omega_ref=model.omega_ref)
 
 
-class VSC:
+class VSC(TrackingController):
     """VSC position or speed tracking, optionally with the stabilizer or a shaped command.
 
     Anti-windup: ``derivative`` freezes z_s while ``u_applied`` is at ``current_limit`` and
@@ -65,116 +66,93 @@ class VSC:
     task : {"position", "speed"}
     target : float
         theta* (rad) or theta'* (rad/tau).
-    kappa, form : reference-model time scale and form (scenario fields).
+    reference : dict
+        ``kappa``, ``form``, ``zeta_r``, ``omega_nr``, ``lambda_r`` of the reference model.
     zeta, omega_n, k, eps : VSC gains (tau units).
-    zeta_r, omega_nr, lambda_r : reference-model parameters.
-    tau_switch : float or None
-        Stabilizer switch time tau_t (None: no stabilizer).
-    poles : "paper" or a list of 2n+3 poles, mode_pole_real : float
-        The stabilizer's pole choice.
-    shaper_kind : {"none", "zv", "zvd"}, shaper_modes : int, shaper_zeta : float
-        Input shaping of the position command for the first ``shaper_modes`` modes.
     current_limit : float or None
-        The limit designed for (anti-windup).
+        The limit designed for (anti-windup), A.
+    stabilizer : dict, optional
+        ``tau_switch`` (tau_t), ``poles`` ("paper" or a list of 2n+3 poles), ``mode_pole_real``;
+        None: no stabilizer.
+    shaping : dict, optional
+        ``kind`` ("zv" | "zvd"), ``modes``, ``zeta`` (and optionally ``frequencies``, rad/tau):
+        input shaping of the position command; None: none.
     """
 
-    def __init__(
-        self,
-        name: str,
-        model: SliderCrankModel,
-        task: str,
-        target: float,
-        *,
-        kappa: float = 1.0,
-        form: str = "printed",
-        zeta: float = 0.707,
-        omega_n: float = 3.0,
-        k: float = 3.0,
-        eps: float = 0.5,
-        zeta_r: float = 0.707,
-        omega_nr: float = 2.828,
-        lambda_r: float = 2.0,
-        tau_switch: Optional[float] = None,
-        poles="paper",
-        mode_pole_real: float = -1.0,
-        shaper_kind: str = "none",
-        shaper_modes: int = 2,
-        shaper_zeta: float = 0.0,
-        shaper_frequencies=None,
-        current_limit: Optional[float] = None,
-        description: str = "",
-    ):
+    def __init__(self, name: str, model: SliderCrankModel, task: str, target: float, *, reference: dict,
+                 zeta: float, omega_n: float, k: float, eps: float, current_limit: Optional[float],
+                 stabilizer: Optional[dict] = None, shaping: Optional[dict] = None, description: str = ""):
         check_positive(f"controller '{name}' gain", zeta=zeta, omega_n=omega_n, k=k, eps=eps)
-        self.name = name
-        self.task = task
-        self.model = model
-        self.description = description
+        super().__init__(name, model, task, target, reference, current_limit, description)
         self.gains = dict(zeta=zeta, omega_n=omega_n, k=k, eps=eps)
-        self.current_limit = current_limit
-        self.reference = reference_coefficients(task, kappa, form, zeta_r, omega_nr, lambda_r)
-        self.target = float(target)
         self._args = model.kernel_args
         self._nq = model.n_q
+        self._cp = self._law_vector()
         n = model.n_modes
-        cp = np.zeros(F.N_CP)
-        cp[F.CP_TASK] = 0.0 if task == "position" else 1.0
-        cp[F.CP_ZETA] = zeta
-        cp[F.CP_OMEGA_N] = omega_n
-        cp[F.CP_K] = k
-        cp[F.CP_EPS] = eps
-        cp[F.CP_TARGET] = self.target
-        cp[F.CP_TAU_SWITCH] = math.inf
-        cp[F.CP_OMEGA_REF] = model.omega_ref
-        cp[F.CP_NQ] = model.n_q
-        cp[F.CP_LIMIT] = math.inf if current_limit is None else float(current_limit)
-        a = self.reference.a
-        cp[F.CP_A0] = a[0]
-        cp[F.CP_A1] = a[1]
-        cp[F.CP_A2] = a[2] if a.shape[0] > 2 else 0.0
-        cp[F.CP_THETA_EQ] = self.target
-        # stabilizer ---------------------------------------------------------------------
-        self.L = np.zeros(2 * n + 3)
-        self.g_star = np.zeros(n)
-        self.M_bar = self.Q_bar = self.poles = None
-        self.tau_switch = None
-        if tau_switch is not None:
-            if task != "position":
-                raise ConfigError(f"controller '{name}': the stabilizer is designed for the position task")
-            if not (math.isfinite(tau_switch) and tau_switch >= 0):
-                raise ConfigError(f"controller '{name}' tau_switch = {tau_switch!r}: must be a finite time >= 0 (tau)")
-            self.tau_switch = float(tau_switch)
-            Mb, Qb = linearized_model(model, self.target, zeta, omega_n, k, eps)
-            if isinstance(poles, str):
-                if poles != "paper":
-                    raise ConfigError(f"controller '{name}' poles = {poles!r}: must be 'paper' or a list of "
-                                      f"{2 * n + 3} poles")
-                P = paper_poles(model, self.target, zeta, omega_n, k, eps, mode_pole_real)
-            else:
-                P = parse_poles(poles)
-            self.L = stabilizer_gain(Mb, Qb, P)
-            self.M_bar, self.Q_bar, self.poles = Mb, Qb, P
-            self.g_star = equilibrium(model, self.target)[1:].copy()
-            cp[F.CP_TAU_SWITCH] = self.tau_switch
-        # shaped command -------------------------------------------------------------------
+        self.L, self.g_star = np.zeros(2 * n + 3), np.zeros(n)
+        self.M_bar = self.Q_bar = self.poles = self.tau_switch = None
+        if stabilizer is not None:
+            self._design_stabilizer(**stabilizer)
         self.shaper = (np.array([1.0]), np.array([0.0]))
-        if shaper_kind != "none":
-            if task != "position":
-                raise ConfigError(f"controller '{name}': input shaping is implemented for the position task")
-            if shaper_frequencies is None:
-                i = np.arange(1, int(shaper_modes) + 1, dtype=float)
-                freqs = i**2 * model.rig.omega_1 / model.omega_ref  # pinned-pinned modes
-            else:
-                freqs = np.asarray(shaper_frequencies, float)
-            self.shaper = shaper(shaper_kind, list(freqs), shaper_zeta)
-            cp[F.CP_SHAPED] = 1.0
+        if shaping is not None:
+            self._design_shaper(**shaping)
         self._shA = np.ascontiguousarray(self.shaper[0], dtype=float)
         self._sht = np.ascontiguousarray(self.shaper[1], dtype=float)
-        self._cp = cp
-        self.n_states = 5 if cp[F.CP_SHAPED] else 4
+        self.n_states = 5 if self._cp[F.CP_SHAPED] else 4
         if task == "position":
             self.state_names = ["theta_rm", "dtheta_rm", "ddtheta_rm", "z_s"] + (["theta_start"] if self.n_states == 5 else [])
         else:
             self.state_names = ["omega_rm", "domega_rm", "e", "z_s"]
+
+    # design ----------------------------------------------------------------------------
+    def _law_vector(self) -> np.ndarray:
+        """The ``_fast.CP_*`` parameter vector of the law (no stabilizer, no shaping yet)."""
+        cp = np.zeros(F.N_CP)
+        cp[F.CP_TASK] = 0.0 if self.task == "position" else 1.0
+        cp[F.CP_ZETA], cp[F.CP_OMEGA_N], cp[F.CP_K], cp[F.CP_EPS] = (self.gains[g] for g in ("zeta", "omega_n", "k", "eps"))
+        cp[F.CP_TARGET] = self.target
+        cp[F.CP_TAU_SWITCH] = math.inf
+        cp[F.CP_OMEGA_REF] = self.model.omega_ref
+        cp[F.CP_NQ] = self.model.n_q
+        cp[F.CP_LIMIT] = limit_value(self.current_limit)
+        a = self.reference.a
+        cp[F.CP_A0], cp[F.CP_A1] = a[0], a[1]
+        cp[F.CP_A2] = a[2] if a.shape[0] > 2 else 0.0
+        cp[F.CP_THETA_EQ] = self.target
+        return cp
+
+    def _design_stabilizer(self, tau_switch: float, poles, mode_pole_real: float) -> None:
+        """The pole-placement stabilizer (28)-(43) from ``tau_switch`` (tau) on, at theta*."""
+        name, model = self.name, self.model
+        if self.task != "position":
+            raise ConfigError(f"controller '{name}': the stabilizer is designed for the position task")
+        if not (math.isfinite(tau_switch) and tau_switch >= 0):
+            raise ConfigError(f"controller '{name}' tau_switch = {tau_switch!r}: must be a finite time >= 0 (tau)")
+        g = self.gains
+        Mb, Qb = linearized_model(model, self.target, g["zeta"], g["omega_n"], g["k"], g["eps"])
+        if isinstance(poles, str):
+            if poles != "paper":
+                raise ConfigError(f"controller '{name}' poles = {poles!r}: must be 'paper' or a list of "
+                                  f"{2 * model.n_modes + 3} poles")
+            P = paper_poles(model, self.target, g["zeta"], g["omega_n"], g["k"], g["eps"], mode_pole_real)
+        else:
+            P = parse_poles(poles)
+        self.L = stabilizer_gain(Mb, Qb, P)
+        self.M_bar, self.Q_bar, self.poles = Mb, Qb, P
+        self.g_star = equilibrium(model, self.target)[1:].copy()
+        self.tau_switch = float(tau_switch)
+        self._cp[F.CP_TAU_SWITCH] = self.tau_switch
+
+    def _design_shaper(self, kind: str, modes: int, zeta: float, frequencies=None) -> None:
+        """A ZV/ZVD shaper of the step theta* for the first ``modes`` pinned-pinned modes
+        (or the given ``frequencies``, rad/tau)."""
+        if self.task != "position":
+            raise ConfigError(f"controller '{self.name}': input shaping is implemented for the position task")
+        if frequencies is None:
+            i = np.arange(1, int(modes) + 1, dtype=float)
+            frequencies = i**2 * self.model.rig.omega_1 / self.model.omega_ref
+        self.shaper = shaper(kind, list(np.asarray(frequencies, float)), zeta)
+        self._cp[F.CP_SHAPED] = 1.0
 
     # protocol ------------------------------------------------------------------------
     def initial_state(self, plant) -> np.ndarray:

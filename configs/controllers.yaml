@@ -1,13 +1,8 @@
 # Default gains of the classical baselines (baselines.make, SPEC §6).
 # Times and frequencies in the paper's tau = omega_1 t (rad/tau), angles rad, currents A, g in m.
 # Any field is overridable by keyword: baselines.make("vsc", model, scenario=sc, k=5.0).
-# Each controller reads the sections listed for it in baselines/__init__.py (_REGISTRY); a keyword
-# that is in none of its sections is an error.
-
-reference:          # reference models (46)/(47); kappa and the form come from the scenario
-  zeta_r: 0.707
-  omega_nr: 2.828     # rad/tau (times kappa)
-  lambda_r: 2.0       # rad/tau (times kappa)
+# Each controller reads the sections listed for it in baselines/__init__.py (REGISTRY) and the
+# reference model's parameters in configs/reference.yaml; a keyword in none of them is an error.
 
 vsc:                # paper eq. (24)-(27), (44)-(45): the paper's gains
   zeta: 0.707

@@ -9,7 +9,7 @@ import math
 from numba import njit
 
 from ._kernels import workspace
-from .dynamics import EI_, L_, OMEGA_, _axial_coeffs, _reduced_terms, _solve_accel, _solve_accel_prescribed
+from .terms import EI_, L_, OMEGA_, axial_coeffs, reduced_terms, solve_accel, solve_accel_prescribed
 
 __all__ = ["axial_ratio", "axial_ratio_w", "sample_figures"]
 
@@ -25,15 +25,15 @@ def _axial_figures(q, qd, U, FBx, thdd_given, prescribed, prm, a, b, kmod, cmod,
     """
     l = prm[L_]
     Pcr = math.pi * math.pi * prm[EI_] / (l * l)
-    _reduced_terms(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB)
+    reduced_terms(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB)
     u = U
     if prescribed:
         thdd = thdd_given
-        u = _solve_accel_prescribed(q, qd, thdd, FBx, prm, Mh, Nh, JB, qdd)
+        u = solve_accel_prescribed(q, qd, thdd, FBx, prm, Mh, Nh, JB, qdd)
     else:
-        _solve_accel(q, qd, U, FBx, prm, Mh, Nh, JB, qdd)
+        solve_accel(q, qd, U, FBx, prm, Mh, Nh, JB, qdd)
         thdd = qdd[0]
-    c0, c1, c2, d0, d1 = _axial_coeffs(q[0], qd[0], FBx, prm)
+    c0, c1, c2, d0, d1 = axial_coeffs(q[0], qd[0], FBx, prm)
     N0 = c0 + d0 * thdd
     Nl = c0 + c1 * l + c2 * l * l + (d0 + d1 * l) * thdd
     Nmin = N0 if N0 < Nl else Nl

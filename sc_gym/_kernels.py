@@ -18,7 +18,7 @@ Python once per run).  Between nodes theta is the quintic Hermite interpolant of
 and derivatives (exact at the nodes; the nodes are the RK4 stage times of the regular sub-steps),
 so every stage, the contact root-finding and the refined contact sub-steps see theta, theta',
 theta'' consistently without a Python call.  ``theta`` and ``theta'`` in the state are set from the
-profile at every stage and step end; the g-rows give g'' (``_solve_accel_prescribed``).  Without
+profile at every stage and step end; the g-rows give g'' (``solve_accel_prescribed``).  Without
 ``prof`` (``None``, the default) numba prunes the branch at compile time: the free path is
 unchanged.
 """
@@ -32,17 +32,17 @@ import numpy as np
 from numba import njit
 
 from ._profile import profile_eval
-from .dynamics import (
+from .terms import (
     J_,
     KT_,
     MP_,
     OMEGA_,
-    _kinematics,
-    _reduced_terms,
-    _reduced_terms_w,
-    _solve_accel,
-    _solve_accel_prescribed,
-    _solve_small,
+    kinematics,
+    reduced_terms,
+    reduced_terms_w,
+    solve_accel,
+    solve_accel_prescribed,
+    solve_small,
 )
 
 # contact-state slots
@@ -97,7 +97,7 @@ def workspace(n):
 @njit(cache=True, error_model="numpy")
 def gap(y, side, prm, k):
     """Penetration xi = side (x_B - x_P), m."""
-    _, _, _, xB, _ = _kinematics(y[0], 0.0, prm)
+    _, _, _, xB, _ = kinematics(y[0], 0.0, prm)
     return side * (xB - y[2 * k])
 
 
@@ -114,7 +114,7 @@ def _cfm_force(xB, xdB, xP, vP, side, K, mu):
 @njit(cache=True, error_model="numpy")
 def closing_speed(y, side, prm, k):
     """Rate of the penetration xi' = side (x_B' - v_P), m/tau, from a tau-unit state."""
-    _, _, _, _, dxB = _kinematics(y[0], 0.0, prm)
+    _, _, _, _, dxB = kinematics(y[0], 0.0, prm)
     return side * (dxB * y[k] - y[2 * k + 1])
 
 
@@ -122,7 +122,7 @@ def closing_speed(y, side, prm, k):
 def contact_force(y, side, K, mu, prm, k):
     """CFM force max(0, K xi + mu xi xi_dot) for xi > 0 (N), from a tau-unit state."""
     w = prm[OMEGA_]
-    _, _, _, xB, dxB = _kinematics(y[0], w * y[k], prm)
+    _, _, _, xB, dxB = kinematics(y[0], w * y[k], prm)
     return _cfm_force(xB, dxB * w * y[k], y[2 * k], w * y[2 * k + 1], side, K, mu)
 
 
@@ -146,9 +146,9 @@ def rhs_w(y, U, side, active, K, mu, prm, a, b, kmod, cmod, dy, w):
     Nh = w.Nh
     JB = w.JB
     qdd = w.qdd
-    phi, phid, xB, xdB = _reduced_terms_w(q, qd, prm, a, b, kmod, cmod, w.Mf, w.Nf, Mh, Nh, JB, w.Qd)
+    phi, phid, xB, xdB = reduced_terms_w(q, qd, prm, a, b, kmod, cmod, w.Mf, w.Nf, Mh, Nh, JB, w.Qd)
     F = _cfm_force(xB, xdB, y[2 * k], om * y[2 * k + 1], side, K, mu) if active else 0.0
-    _solve_accel(q, qd, U, -side * F, prm, Mh, Nh, JB, qdd)
+    solve_accel(q, qd, U, -side * F, prm, Mh, Nh, JB, qdd)
     w2 = om * om
     for i in range(k):
         dy[i] = y[k + i]
@@ -180,10 +180,10 @@ def rhs_given(y, th, thp, thpp, side, active, K, mu, prm, a, b, kmod, cmod, dy):
     Nh = np.empty(k)
     JB = np.empty(k)
     qdd = np.empty(k)
-    phi, phid, xB, xdB = _reduced_terms(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB)
+    phi, phid, xB, xdB = reduced_terms(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB)
     F = _cfm_force(xB, xdB, y[2 * k], w * y[2 * k + 1], side, K, mu) if active else 0.0
     w2 = w * w
-    U = _solve_accel_prescribed(q, qd, thpp * w2, -side * F, prm, Mh, Nh, JB, qdd)
+    U = solve_accel_prescribed(q, qd, thpp * w2, -side * F, prm, Mh, Nh, JB, qdd)
     dy[0] = thp
     dy[k] = thpp
     for i in range(1, k):
@@ -369,7 +369,7 @@ def _gmb_jump(y, tau, xid, side, r_e, prm, Mh, JB, k, prescribed, events, ne):
     m_P = prm[MP_]
     from_solve = JB.copy()
     if not prescribed:
-        _solve_small(Mh.copy(), from_solve, k)  # Mhat^-1 J_B^T
+        solve_small(Mh.copy(), from_solve, k)  # Mhat^-1 J_B^T
     else:
         from_solve[:] = 0.0  # prescribed crank: no velocity jump, 1/m_eff = 0
     jmj = 0.0
@@ -413,7 +413,7 @@ def _cfm_start(y, tau, xid, xdB, qd, model, c_ratio, xi_m, m_B, prm, Mh, JB, k, 
     # the mechanism's own effective mass at B bounds the contact period too
     if not prescribed:
         sol = JB.copy()
-        _solve_small(Mh.copy(), sol, k)
+        solve_small(Mh.copy(), sol, k)
         jmj = 0.0
         for i in range(k):
             jmj += JB[i] * sol[i]
@@ -451,7 +451,7 @@ def _contact_onset(y, tau, h, U, model, side, r_e, c_ratio, xi_m, m_B, cs, prm, 
         qd[i] = om * y[k + i]
     Mh = w.Mh
     JB = w.JB
-    _reduced_terms_w(y[:k], qd, prm, a, b, kmod, cmod, w.Mf, w.Nf, Mh, w.Nh, JB, w.Qd)
+    reduced_terms_w(y[:k], qd, prm, a, b, kmod, cmod, w.Mf, w.Nf, Mh, w.Nh, JB, w.Qd)
     xdB = 0.0
     for i in range(k):
         xdB += JB[i] * qd[i]
@@ -492,7 +492,7 @@ def _contact_end(y, tau, h, U, model, side, cs, prm, a, b, kmod, cmod, trace, ev
     if ne >= events.shape[0]:
         counts[CT_STATUS] = ERR_EVENT_BUFFER
         return hs
-    _, _, _, xB, dxB = _kinematics(y[0], om * y[k], prm)
+    _, _, _, xB, dxB = kinematics(y[0], om * y[k], prm)
     events[ne, EV_CODE] = float(model)
     events[ne, EV_TAU0] = cs[CS_TAU0]
     events[ne, EV_TAU1] = t

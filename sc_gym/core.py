@@ -47,7 +47,8 @@ from ._core_step import (CF_HFREE, CF_LIMIT, CF_MAXDDTH, CF_MAXDTH, CF_POSITION,
                          step_envs)
 from .dynamics import SliderCrankModel
 from .impact import cfm_damping_ratio
-from .simulate import PlantState, impact_events
+from .controller import PlantState
+from .integrate_rk4 import impact_events
 
 __all__ = ["StateLayout", "CoreSpec", "EnvCore", "LAW_EXTERNAL", "N_INFO", "INFO_NAMES", "MIN_ENVS_PER_THREAD",
            # the info table's columns (sc_gym._core_step), for the faces

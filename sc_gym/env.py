@@ -100,7 +100,9 @@ from .dynamics import SliderCrankModel
 from .impact import MODEL_CODES
 from .params import IMPACT_MODELS, ConfigError, Rig, Scenario, config_dir, load_rig, load_scenario, positive_number
 from .randomization import DEFAULT_RANDOMIZE_RANGES, draw_plant, resolve_ranges
-from .simulate import PlantState, checked_current, controller_rk4, grid_of
+from .controller import PlantState, checked_current
+from .integrate_rk4 import controller_rk4
+from .trajectory import grid_of
 from .tracking import TrackingReference
 
 __all__ = ["SliderCrankImpactEnv", "DEFAULT_RANDOMIZE_RANGES", "env_config", "EnvSpec"]

@@ -80,8 +80,10 @@ from typing import Optional, Union
 import numpy as np
 import yaml
 
-from .dynamics import SliderCrankModel, _axial_coeffs, _geometric_integrals
+from .dynamics import SliderCrankModel
+from .dynamics import geometric_integrals as closed_form_integrals
 from .params import ConfigError, config_dir, positive_number
+from .terms import axial_coeffs
 
 __all__ = [
     "DEFAULT_THRESHOLDS",
@@ -140,7 +142,7 @@ def euler_load(model: SliderCrankModel) -> float:
 def geometric_integrals(model: SliderCrankModel) -> np.ndarray:
     """D_p[i, j] = int_0^l x^p psi_i' psi_j' dx for p = 0, 1, 2 (shape (3, n, n); 1/m, 1, m)."""
     m = _check_model(model)
-    return _geometric_integrals(m.n_modes, m.rig.rod_length)
+    return closed_form_integrals(m.n_modes, m.rig.rod_length)
 
 
 def axial_force_coefficients(model: SliderCrankModel, theta: float, dtheta: float, F_Bx: float = 0.0):
@@ -151,7 +153,7 @@ def axial_force_coefficients(model: SliderCrankModel, theta: float, dtheta: floa
     ``N_1 = d[0] + d[1] x`` (x in m from the crank pin A along the chord; thetadd in rad/s^2).
     """
     m = _check_model(model)
-    c0, c1, c2, d0, d1 = _axial_coeffs(float(theta), float(dtheta), float(F_Bx), m.kernel_args[0])
+    c0, c1, c2, d0, d1 = axial_coeffs(float(theta), float(dtheta), float(F_Bx), m.kernel_args[0])
     return np.array([c0, c1, c2]), np.array([d0, d1])
 
 

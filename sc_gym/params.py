@@ -92,11 +92,16 @@ def _nonneg(where: str, name: str, value: Any, unit: str) -> float:
     return v
 
 
-def positive_number(name: str, value: Any, unit: str = "") -> float:
-    """``value`` as a float, or ConfigError "<name> = <value>: must be a finite number > 0 (<unit>)"."""
+def positive_number(name: str, value: Any, unit: str = "", numbers_only: bool = False) -> float:
+    """``value`` as a float, or ConfigError "<name> = <value>: must be a finite number > 0 (<unit>)".
+
+    The one positive-number check of the project.  ``numbers_only`` also refuses numeric strings
+    (gains given in code); config files may give "1e-3"."""
     try:
         x = float(value)
     except (TypeError, ValueError):
+        x = float("nan")
+    if numbers_only and isinstance(value, (str, bytes)):
         x = float("nan")
     if isinstance(value, bool) or not (math.isfinite(x) and x > 0):
         raise ConfigError(f"{name} = {value!r}: must be a finite number > 0" + (f" ({unit})" if unit else ""))

@@ -1,7 +1,7 @@
 """The env's reference generator and tracking error (gym-electric-motor style: a separate part).
 
 The reference is the paper's reference model (46) for speed or (47) for position, with the
-scenario's time scale kappa and form (coefficients from ``baselines.reference``).  The env core
+scenario's time scale kappa and form (coefficients from ``sc_gym.reference``).  The env core
 integrates its states and the error integrals with the plant (``sc_gym._core_step``); this class
 gives their coefficients, initial values and the tracking error.  Tau units throughout.
 
@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from baselines.reference import reference_coefficients
+from .reference import reference_coefficients
 
 __all__ = ["TrackingReference"]
 

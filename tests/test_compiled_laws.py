@@ -130,7 +130,9 @@ def test_lqr_unscheduled(model):
 
 def test_no_limit_is_inf(model):
     """A controller made without a limit stores +inf and never freezes its integrator."""
-    ctrl = baselines.PID("pid", model, 2.0 * math.pi)
+    gains = baselines.default_gains("pid")
+    reference = dict(kappa=1.0, form="printed", **{k: gains.pop(k) for k in ("zeta_r", "omega_nr", "lambda_r")})
+    ctrl = baselines.PID("pid", model, 2.0 * math.pi, reference=reference, current_limit=None, **gains)
     assert ctrl.current_limit is None
     law = compiled_law(ctrl)
     assert math.isinf(law.cp[PID_LIMIT])

@@ -22,23 +22,46 @@ timing; the ``lab`` scenarios use kappa = 0.1).  Initial values: position ``th(0
 ``th'(0) = th''(0) = 0``; speed ``w(0) = theta'(0)``, ``w'(0) = 0`` (read from the plant at
 tau = 0 by the controller's ``initial_state``).
 
-The reference models are states of the controllers (integrated with the plant by
-``sc_gym.simulate``); this module only fixes their coefficients.
+The reference models are states of the controllers and of the env's tracking reference (integrated
+with the plant); this module fixes their coefficients.  The parameters (zeta_r, omega_nr, lambda_r)
+are defined once, in ``configs/reference.yaml``; a controller may override them for its own reference
+model (``baselines.make(..., zeta_r=...)``), the task's reference (the reward's) always uses the file's.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
+import yaml
 
-from sc_gym.params import REFERENCE_FORMS, ConfigError, positive_number
+from .params import REFERENCE_FORMS, ConfigError, config_dir, positive_number
 
-__all__ = ["ReferenceCoefficients", "reference_coefficients", "PAPER_REFERENCE", "check_positive", "saturated",
-           "ReferenceTracker"]
+__all__ = ["ReferenceCoefficients", "reference_coefficients", "reference_parameters", "REFERENCE_PARAMETERS"]
 
-#: the paper's reference-model parameters (zeta_r, omega_nr, lambda_r)
-PAPER_REFERENCE = {"zeta_r": 0.707, "omega_nr": 2.828, "lambda_r": 2.0}
+#: names of the reference model's parameters, in configs/reference.yaml
+REFERENCE_PARAMETERS = ("zeta_r", "omega_nr", "lambda_r")
+
+
+@lru_cache(maxsize=1)
+def _load_parameters() -> tuple:
+    path = config_dir() / "reference.yaml"
+    try:
+        with open(path, "r", encoding="utf-8") as fh:
+            data = yaml.safe_load(fh) or {}
+    except FileNotFoundError:
+        raise ConfigError(f"reference-model file not found: {path}") from None
+    if not isinstance(data, dict) or set(data) != set(REFERENCE_PARAMETERS):
+        raise ConfigError(f"{path} must hold exactly the fields {list(REFERENCE_PARAMETERS)}; "
+                          f"got {sorted(data) if isinstance(data, dict) else data!r}")
+    return tuple((k, positive_number(f"{path.name} {k}", data[k])) for k in REFERENCE_PARAMETERS)
+
+
+def reference_parameters() -> dict:
+    """The reference model's parameters ``{zeta_r, omega_nr (rad/tau), lambda_r (rad/tau)}`` of
+    ``configs/reference.yaml`` (the paper's 0.707, 2.828, 2), a fresh dict."""
+    return dict(_load_parameters())
 
 
 @dataclass(frozen=True)
@@ -71,26 +94,13 @@ class ReferenceCoefficients:
         return [x[1], x[2], -a[2] * x[2] - a[1] * x[1] - a[0] * (x[0] - target)]
 
 
-def check_positive(where: str, **values) -> None:
-    """Raise ConfigError unless every value is a finite number > 0 (``where`` names the owner)."""
-    for name, v in values.items():
-        if not isinstance(v, (int, float, np.floating, np.integer)):  # no numeric strings for gains
-            raise ConfigError(f"{where} {name} = {v!r}: must be a finite number > 0")
-        positive_number(f"{where} {name}", v)
-
-
-def saturated(u: float, limit) -> bool:
-    """True when the applied current ``u`` sits at the limit (A; None = no limit)."""
-    return limit is not None and abs(u) >= limit * (1.0 - 1e-9)
-
-
 def reference_coefficients(
     task: str,
     kappa: float = 1.0,
     form: str = "printed",
-    zeta_r: float = PAPER_REFERENCE["zeta_r"],
-    omega_nr: float = PAPER_REFERENCE["omega_nr"],
-    lambda_r: float = PAPER_REFERENCE["lambda_r"],
+    zeta_r: float | None = None,
+    omega_nr: float | None = None,
+    lambda_r: float | None = None,
 ) -> ReferenceCoefficients:
     """Coefficients of the speed (46) or position (47) reference model.
 
@@ -101,14 +111,20 @@ def reference_coefficients(
         ``reference_time_scale``; multiplies ``omega_nr`` and ``lambda_r``.
     form : {"printed", "factored"}
     zeta_r, omega_nr, lambda_r : float
-        The model's parameters (the paper's by default; omega_nr, lambda_r in rad/tau).
+        The model's parameters (omega_nr, lambda_r in rad/tau); None takes
+        ``configs/reference.yaml``'s (the paper's).
     """
+    par = reference_parameters()
+    zeta_r = par["zeta_r"] if zeta_r is None else zeta_r
+    omega_nr = par["omega_nr"] if omega_nr is None else omega_nr
+    lambda_r = par["lambda_r"] if lambda_r is None else lambda_r
     if task not in ("position", "speed"):
         raise ConfigError(f"reference model task = {task!r}: must be 'position' or 'speed'")
     if form not in REFERENCE_FORMS:
         raise ConfigError(f"reference_form = {form!r}: must be one of {list(REFERENCE_FORMS)}")
-    check_positive("reference model", reference_time_scale=kappa, omega_nr=omega_nr, lambda_r=lambda_r,
-                   zeta_r=zeta_r)
+    for name, v in (("reference_time_scale", kappa), ("omega_nr", omega_nr), ("lambda_r", lambda_r),
+                    ("zeta_r", zeta_r)):
+        positive_number(f"reference model {name}", v, numbers_only=True)
     wr = kappa * omega_nr
     lr = kappa * lambda_r
     zr = zeta_r
@@ -118,18 +134,3 @@ def reference_coefficients(
         return ReferenceCoefficients(2, np.array([c1, c2]), form, float(kappa))
     c0 = wr * wr * lr
     return ReferenceCoefficients(3, np.array([c0, c1, c2]), form, float(kappa))
-
-
-class ReferenceTracker:
-    """What every reference-tracking controller holds: its registry name and description, the
-    nominal model, the target (theta* rad or theta'* rad/tau), the current limit it designs for (A)
-    and the coefficients of its reference model (46)/(47)."""
-
-    def __init__(self, name, model, target, task, kappa, form, zeta_r, omega_nr, lambda_r, current_limit,
-                 description):
-        self.name = name
-        self.description = description
-        self.model = model
-        self.target = float(target)
-        self.current_limit = current_limit
-        self.reference = reference_coefficients(task, kappa, form, zeta_r, omega_nr, lambda_r)
