@@ -14,7 +14,7 @@ from numba import njit
 
 from .antiwindup import conditional_rate
 
-from sc_gym.terms import KT_, reduced, solve_small
+from sc_gym.terms import AXIAL_, KT_, effective_reduced, reduced, solve_small
 
 # slots of the VSC parameter vector ``cp``
 (
@@ -47,10 +47,14 @@ def theta_terms(q, dq, nq, omega, prm, a, b, kmod, cmod):
     for i in range(nq):
         qn[i] = q[i]
         qdn[i] = omega * dq[i]
-    Mh, Nh, JB, _, _ = reduced(qn, qdn, prm, a, b, kmod, cmod)
     x = np.zeros(nq)
     x[0] = 1.0
-    solve_small(Mh, x, nq)  # Mhat symmetric: x = A1^T
+    if prm[AXIAL_] != 0.0 and nq > 1:  # the stiffened model: M is not symmetric, A1^T solves M^T x = e1
+        Mh, Nh = effective_reduced(qn, qdn, prm, a, b, kmod, cmod)
+        solve_small(Mh.T.copy(), x, nq)
+    else:
+        Mh, Nh, JB, _, _ = reduced(qn, qdn, prm, a, b, kmod, cmod)
+        solve_small(Mh, x, nq)  # Mhat symmetric: x = A1^T
     a1n = 0.0
     for i in range(nq):
         a1n += x[i] * Nh[i]

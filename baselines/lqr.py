@@ -51,7 +51,7 @@ def plant_linearization(model, theta_star):
     k = model.n_q
     w = model.omega_ref
     qs = equilibrium(model, theta_star)
-    Mh = model.M_hat(qs)
+    Mh = model.effective_terms(qs, np.zeros(k))[0]
     Nq, Nd = jacobians(model, qs)
     Mi = np.linalg.inv(Mh)
     A = np.zeros((2 * k + 1, 2 * k + 1))

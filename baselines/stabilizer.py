@@ -41,6 +41,12 @@ def _check_gains(zeta, omega_n, k, eps):
         positive_number(f"VSC gain {name}", v)
 
 
+def _nhat(model: SliderCrankModel, q, qd) -> np.ndarray:
+    """N of the model a controller designs on (Nhat, with the geometric stiffness when the model has
+    ``axial_stiffening``; SI)."""
+    return model.effective_terms(q, qd)[1]
+
+
 def equilibrium(model: SliderCrankModel, theta_star: float) -> np.ndarray:
     """q* = [theta*, g*]: the rod's static deflection g* at rest at theta* (Nhat_g = 0; g* = 0
     without gravity)."""
@@ -50,7 +56,7 @@ def equilibrium(model: SliderCrankModel, theta_star: float) -> np.ndarray:
     if n == 0:
         return q
     z = np.zeros(model.n_q)
-    r = model.N_hat(q, z)[1:]
+    r = _nhat(model, q, z)[1:]
     if not np.any(r):
         return q
     h = 1e-6 * model.rig.rod_length
@@ -59,9 +65,9 @@ def equilibrium(model: SliderCrankModel, theta_star: float) -> np.ndarray:
         qp, qm = q.copy(), q.copy()
         qp[1 + j] += h
         qm[1 + j] -= h
-        Jg[:, j] = (model.N_hat(qp, z)[1:] - model.N_hat(qm, z)[1:]) / (2 * h)
+        Jg[:, j] = (_nhat(model, qp, z)[1:] - _nhat(model, qm, z)[1:]) / (2 * h)
     for _ in range(3):  # Nhat_g is affine in g at rest: one step is exact, the rest polish
-        q[1:] -= np.linalg.solve(Jg, model.N_hat(q, z)[1:])
+        q[1:] -= np.linalg.solve(Jg, _nhat(model, q, z)[1:])
     return q
 
 
@@ -77,12 +83,12 @@ def jacobians(model: SliderCrankModel, qs: np.ndarray):
         qp, qm = qs.copy(), qs.copy()
         qp[j] += h
         qm[j] -= h
-        Nq[:, j] = (model.N_hat(qp, z) - model.N_hat(qm, z)) / (2 * h)
+        Nq[:, j] = (_nhat(model, qp, z) - _nhat(model, qm, z)) / (2 * h)
         hv = 1e-3 * model.omega_ref * (1.0 if j == 0 else l)
         vp, vm = z.copy(), z.copy()
         vp[j] += hv
         vm[j] -= hv
-        Nd[:, j] = (model.N_hat(qs, vp) - model.N_hat(qs, vm)) / (2 * hv)
+        Nd[:, j] = (_nhat(model, qs, vp) - _nhat(model, qs, vm)) / (2 * hv)
     return Nq, Nd
 
 
@@ -124,7 +130,7 @@ def linearized_model(
     N = 2 * n + 3
     w = model.omega_ref
     qs = equilibrium(model, theta_star)
-    Mh = model.M_hat(qs)
+    Mh = model.effective_terms(qs, np.zeros(model.n_q))[0]
     Nq, Nd = jacobians(model, qs)
     if not (np.all(np.isfinite(Mh)) and np.all(np.isfinite(Nq)) and np.all(np.isfinite(Nd))):
         raise ConfigError(f"theta_star = {theta_star!r}: the model cannot be linearized there (non-finite terms)")

@@ -1,4 +1,4 @@
-# SliderCrankImpact-v0 (SPEC §7): observation scales, reward and divergence settings.
+# SliderCrankImpact-v0 (SPEC §7): observation scales, reward, divergence and plant-randomization settings.
 # Every unbounded observation feature x enters as tanh(x / scale); units as stated.
 observation_scales:
   e: 0.05             # rad, tracking error (speed task: the angle error of eq. 44)
@@ -24,3 +24,11 @@ divergence:
 success:
   position_tol: 0.01  # rad, |theta(tau_end) - theta*|
   speed_rel_tol: 0.01 # relative, |theta' - theta'*| <= tol * theta'* over the last 10 % of the episode
+randomize:           # plant ranges drawn at reset with randomize=True (a scenario's randomize_ranges overrides)
+  slider_mass: 0.20          # +-20 % of m_B (relative spread)
+  free_slider_mass: 0.20     # +-20 % of m_P
+  crank_inertia: 0.20        # +-20 % of J
+  EI: 0.10                   # +-10 % of EI (via the Young modulus)
+  restitution: [0.4, 0.8]    # absolute range of r_e
+  x_P0: 0.01                 # +-0.01 m (absolute)
+  theta0: 0.05               # +-0.05 rad (absolute)

@@ -36,7 +36,8 @@ from typing import Optional
 import numpy as np
 from .params import Rig, positive_number
 from .terms import (AXIAL_, BM_, EI_, GRAV_, J_, KG_, KT_, L_, MB_, MP_, N_PRM, OMEGA_, R_, RHOA_, accel, full_terms,
-                    kinematics, reduced_terms, solve_accel_prescribed)
+                    effective_reduced, kinematics, reduced_terms,
+                    solve_accel_prescribed)
 
 __all__ = ["SliderCrankModel"]
 
@@ -186,6 +187,14 @@ class SliderCrankModel:
         out = np.zeros(self.n_q)
         out[0] = self.rig.torque_constant
         return out
+
+    def effective_terms(self, q, qd):
+        """``(M, N)`` of ``M qdd + N = Qhat U`` without contact, SI: Mhat and Nhat, plus the rod's
+        geometric stiffness when ``axial_stiffening`` is set (then M is not symmetric).  The
+        controllers design on these (:func:`sc_gym.terms.effective_reduced`)."""
+        q = self._vec(q, "q")
+        qd = self._vec(qd, "qd")
+        return effective_reduced(q, qd, self._prm, self._a, self._b, self._k, self._c)
 
     def A1(self, q) -> np.ndarray:
         """First row of Mhat^-1 (the controllers' A_1, eq. 23)."""

@@ -86,7 +86,7 @@ from .params import ConfigError, config_dir, positive_number
 from .terms import axial_coeffs
 
 __all__ = [
-    "DEFAULT_THRESHOLDS",
+    "VALIDITY_FIELDS",
     "load_validity_thresholds",
     "euler_load",
     "geometric_integrals",
@@ -99,29 +99,38 @@ __all__ = [
     "ramp_profile",
 ]
 
-#: thresholds used when ``configs/validity.yaml`` leaves a field out
-DEFAULT_THRESHOLDS = {"axial_load_ratio": 0.5, "deflection_ratio": 0.05}
+#: the validity monitor's thresholds, each defined once in ``configs/validity.yaml``
+VALIDITY_FIELDS = ("axial_load_ratio", "deflection_ratio")
 
 
 def load_validity_thresholds(path: Union[str, Path, None] = None) -> dict:
     """Thresholds of the validity monitor: ``{"axial_load_ratio": .., "deflection_ratio": ..}``.
 
-    Read from ``configs/validity.yaml`` (or ``path``); each must be a number > 0.
+    Read from ``configs/validity.yaml``, which holds every field; a ``path`` given overrides the
+    fields it holds.  Each must be a number > 0.
     """
-    p = Path(path) if path is not None else config_dir() / "validity.yaml"
+    default = config_dir() / "validity.yaml"
+    out = _read_thresholds(default)
+    missing = sorted(set(VALIDITY_FIELDS) - set(out))
+    if missing:
+        raise ConfigError(f"validity thresholds {default}: missing field(s) {missing}")
+    if path is not None:
+        out.update(_read_thresholds(Path(path)))
+    return out
+
+
+def _read_thresholds(p: Path) -> dict:
     try:
         with open(p, "r", encoding="utf-8") as fh:
             data = yaml.safe_load(fh) or {}
     except FileNotFoundError:
-        if path is not None:
-            raise ConfigError(f"validity thresholds file not found: {p}") from None
-        data = {}
+        raise ConfigError(f"validity thresholds file not found: {p}") from None
     if not isinstance(data, dict):
         raise ConfigError(f"validity thresholds file {p} must hold a mapping of fields")
-    unknown = sorted(set(data) - set(DEFAULT_THRESHOLDS))
+    unknown = sorted(set(data) - set(VALIDITY_FIELDS))
     if unknown:
-        raise ConfigError(f"validity thresholds {p}: unknown field(s) {unknown}; allowed {sorted(DEFAULT_THRESHOLDS)}")
-    out = dict(DEFAULT_THRESHOLDS)
+        raise ConfigError(f"validity thresholds {p}: unknown field(s) {unknown}; allowed {sorted(VALIDITY_FIELDS)}")
+    out = {}
     for k, v in data.items():
         out[k] = positive_number(f"validity thresholds field '{k}'", v)
     return out
@@ -227,7 +236,7 @@ def validity_summary(traj, thresholds: Optional[dict] = None) -> dict:
     (compression past P_cr: mode 1 of the model loses its stiffness); ``ok`` (no threshold
     exceeded) and ``warnings`` (list of str, see :func:`validity_warnings`).
     """
-    th = dict(load_validity_thresholds()) if thresholds is None else {**DEFAULT_THRESHOLDS, **thresholds}
+    th = dict(load_validity_thresholds()) if thresholds is None else {**load_validity_thresholds(), **thresholds}
     tau = _series(traj, "tau")
     ax, ia = _argmax(_series(traj, "axial_load_ratio"))
     de, idf = _argmax(_series(traj, "deflection_ratio"))

@@ -2,7 +2,7 @@
 
 At every reset with ``randomize`` on, the env's RNG draws (in this order) the rod's EI factor, m_B,
 m_P, J, r_e, theta(0) and x_P0 within the scenario's ``randomize_ranges`` or
-:data:`DEFAULT_RANDOMIZE_RANGES`: a number is a spread around the nominal value (relative +-
+the defaults of ``configs/env.yaml`` (:data:`DEFAULT_RANDOMIZE_RANGES`): a number is a spread around the nominal value (relative +-
 fraction for the rig's fields, absolute +- amount for theta0 (rad) and x_P0 (m)); a pair is an
 absolute range [lo, hi].  Controllers and observation scales keep the nominal model.
 """
@@ -11,20 +11,23 @@ from __future__ import annotations
 
 from typing import Any, Optional
 
-from .params import ConfigError, Rig, Scenario
+import yaml
+
+from .params import ConfigError, Rig, Scenario, config_dir
 
 __all__ = ["DEFAULT_RANDOMIZE_RANGES", "resolve_ranges", "draw_plant"]
 
-#: SPEC §7 defaults: relative (+-) spreads, or absolute [lo, hi] ranges
-DEFAULT_RANDOMIZE_RANGES = {
-    "slider_mass": 0.20,
-    "free_slider_mass": 0.20,
-    "crank_inertia": 0.20,
-    "EI": 0.10,
-    "restitution": [0.4, 0.8],
-    "x_P0": 0.01,
-    "theta0": 0.05,
-}
+def _default_ranges() -> dict:
+    with open(config_dir() / "env.yaml", "r", encoding="utf-8") as fh:
+        ranges = (yaml.safe_load(fh) or {}).get("randomize")
+    if not isinstance(ranges, dict):
+        raise ConfigError(f"{config_dir() / 'env.yaml'}: section 'randomize' (the plant ranges) is missing")
+    return ranges
+
+
+#: SPEC §7 defaults, from ``configs/env.yaml`` (section ``randomize``): relative (+-) spreads, or
+#: absolute [lo, hi] ranges
+DEFAULT_RANDOMIZE_RANGES = _default_ranges()
 
 
 def resolve_ranges(randomize: Any, scenario: Scenario) -> Optional[dict]:

@@ -349,6 +349,24 @@ def reduced(q, qd, prm, a, b, kmod, cmod):
 
 
 @njit(cache=True, error_model="numpy")
+def effective_reduced(q, qd, prm, a, b, kmod, cmod):
+    """``(M, N)`` with ``M qdd + N = Qhat U`` the model's equations without contact (SI): Mhat,
+    Nhat and, with ``prm[AXIAL_]`` set, the geometric stiffness of the rod's axial force as
+    :func:`solve_accel` applies it (K_G[N_0] g in N, K_G[N_1] g in M's theta column; M is then
+    not symmetric).  What a controller designs on.  Without the stiffening: Mhat, Nhat."""
+    Mh, Nh, _, _, _ = reduced(q, qd, prm, a, b, kmod, cmod)
+    k = q.shape[0]
+    if prm[AXIAL_] != 0.0 and k > 1:
+        f0 = np.empty(k - 1)
+        f1 = np.empty(k - 1)
+        geometric_forces(q, qd[0], 0.0, prm, f0, f1)
+        for i in range(k - 1):
+            Nh[1 + i] += f0[i]
+            Mh[1 + i, 0] += f1[i]
+    return Mh, Nh
+
+
+@njit(cache=True, error_model="numpy")
 def accel(q, qd, U, FBx, prm, a, b, kmod, cmod, out):
     """Accelerations qdd (SI) of eq. (17) at (q, qd) for current U (A) and x-force FBx (N)."""
     Mh, Nh, JB, _, _ = reduced(q, qd, prm, a, b, kmod, cmod)

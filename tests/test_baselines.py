@@ -419,3 +419,34 @@ def test_bad_input(model):
     ctrl = baselines.make("vsc_stabilizer", model)
     with pytest.raises(ConfigError, match="modes"):
         sc_gym.simulate(rigid, scenario=sc_gym.load_scenario("lab"), controller=ctrl, tau_end=1.0)
+
+
+@pytest.mark.parametrize("stiffened", [False, True])
+def test_vsc_designs_on_the_model_it_is_handed(stiffened):
+    """On the model it was designed on, the VSC's current makes the sliding variable obey
+    s' = -k sat(s / eps) exactly (eq. 25-27), axial stiffening included: theta'' is taken from the
+    model's own accelerations (``model.accel``), not from the law's terms.  A VSC designed on the
+    unstiffened model misses it on the stiffened plant, so the check can fail."""
+    rig = sc_gym.load_rig(overrides=dict(axial_stiffening=stiffened))
+    model = sc_gym.SliderCrankModel(rig)
+    plain = sc_gym.SliderCrankModel(rig.replace(axial_stiffening=False))
+    w = model.omega_ref
+    rng = np.random.default_rng(3)
+    for trial in range(5):
+        q = np.array([rng.uniform(0, 2 * np.pi), *rng.uniform(-3e-3, 3e-3, model.n_modes)])
+        dq = np.array([rng.uniform(-1, 1), *rng.uniform(-0.05, 0.05, model.n_modes)])  # rad/tau, m/tau
+        plant = sc_gym.PlantState(0.0, q, dq, 0.0, 0.0)
+        errors = {}
+        for name, design in (("own", model), ("unstiffened", plain)):
+            ctrl = baselines.make("vsc", design)
+            xc = np.array([q[0] - 0.02, 0.1, -0.05, 0.01])
+            g = ctrl.gains
+            U = ctrl.current(0.0, xc, plant)
+            thdd = model.accel(q, dq * w, U)[0] / w**2  # rad/tau^2
+            e, de = q[0] - xc[0], dq[0] - xc[1]
+            s = de + 2 * g["zeta"] * g["omega_n"] * e + g["omega_n"] ** 2 * xc[3]
+            ds = thdd - xc[2] + 2 * g["zeta"] * g["omega_n"] * de + g["omega_n"] ** 2 * e
+            errors[name] = abs(ds + g["k"] * np.clip(s / g["eps"], -1, 1))
+        assert errors["own"] <= 1e-9 * g["k"]
+        if stiffened:
+            assert errors["unstiffened"] > 1e-6 * g["k"]

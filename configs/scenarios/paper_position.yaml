@@ -16,11 +16,3 @@ side: 1
 integrator: rk4
 hold: zoh
 controller: vsc_stabilizer
-randomize_ranges:          # env only: relative (+-) or absolute ranges drawn at reset when randomize=True
-  slider_mass: 0.20          # +-20 % of m_B
-  free_slider_mass: 0.20     # +-20 % of m_P
-  crank_inertia: 0.20        # +-20 % of J
-  EI: 0.10                   # +-10 % of EI (via the Young modulus)
-  restitution: [0.4, 0.8]    # absolute range of r_e
-  x_P0: 0.01                 # +-0.01 m
-  theta0: 0.05               # +-0.05 rad
