@@ -38,10 +38,11 @@ N_CP = 15
 
 
 @njit(cache=True, error_model="numpy")
-def theta_terms(q, dq, nq, omega, prm, a, b, kmod, cmod):
+def theta_terms(q, dq, nq, omega, km):
     """``(bq, cn)`` with ``theta'' = bq U - cn`` for the nominal model without contact (tau units):
     ``bq = A1 Qhat / omega^2`` (rad/tau^2 per A) and ``cn = A1 Nhat / omega^2`` (rad/tau^2), with
     ``A1`` the first row of ``Mhat^-1`` and Nhat at ``qdot = omega dq``."""
+    prm, a, b, kmod, cmod = km
     qn = np.empty(nq)
     qdn = np.empty(nq)
     for i in range(nq):
@@ -50,10 +51,10 @@ def theta_terms(q, dq, nq, omega, prm, a, b, kmod, cmod):
     x = np.zeros(nq)
     x[0] = 1.0
     if prm[AXIAL_] != 0.0 and nq > 1:  # the stiffened model: M is not symmetric, A1^T solves M^T x = e1
-        Mh, Nh = effective_reduced(qn, qdn, prm, a, b, kmod, cmod)
+        Mh, Nh = effective_reduced(qn, qdn, km)
         solve_small(Mh.T.copy(), x, nq)
     else:
-        Mh, Nh, JB, _, _ = reduced(qn, qdn, prm, a, b, kmod, cmod)
+        Mh, Nh, JB, _, _ = reduced(qn, qdn, km)
         solve_small(Mh, x, nq)  # Mhat symmetric: x = A1^T
     a1n = 0.0
     for i in range(nq):
@@ -91,15 +92,16 @@ def vsc_signals(tau, xc, q, dq, cp):
 
 
 @njit(cache=True, error_model="numpy")
-def vsc_current(tau, xc, q, dq, cp, L, gstar, prm, a, b, kmod, cmod):
+def vsc_current(tau, xc, q, dq, cp, L, gstar, km):
     """The VSC law (25)/(45) with sat(s/eps) (27), plus the stabilizer (28), (41), (43) for
     tau >= tau_t.  Returns the demanded current (A)."""
+    prm, a, b, kmod, cmod = km
     zeta = cp[CP_ZETA]
     wn = cp[CP_OMEGA_N]
     k = cp[CP_K]
     eps = cp[CP_EPS]
     nq = int(cp[CP_NQ])
-    bq, cn = theta_terms(q, dq, nq, cp[CP_OMEGA_REF], prm, a, b, kmod, cmod)
+    bq, cn = theta_terms(q, dq, nq, cp[CP_OMEGA_REF], km)
     e, de, ref_acc, s = vsc_signals(tau, xc, q, dq, cp)
     W = 2.0 * zeta * wn * de + wn * wn * e - ref_acc - cn
     x = s / eps
@@ -153,12 +155,13 @@ def vsc_derivative_into(tau, xc, q, dq, u, cp, shA, sht, out):
 
 
 @njit(cache=True, error_model="numpy")
-def rigid_inverse_dynamics(theta, dtheta, ddtheta, omega, prm, a, b, kmod, cmod):
+def rigid_inverse_dynamics(theta, dtheta, ddtheta, omega, km):
     """Current (A) that drives a rigid-rod model (n_modes = 0 arrays) along theta(tau):
     ``K_t U = Mhat theta_dd + Nhat`` in SI."""
+    prm, a, b, kmod, cmod = km
     q = np.empty(1)
     qd = np.empty(1)
     q[0] = theta
     qd[0] = omega * dtheta
-    Mh, Nh, _, _, _ = reduced(q, qd, prm, a, b, kmod, cmod)
+    Mh, Nh, _, _, _ = reduced(q, qd, km)
     return (Mh[0, 0] * omega * omega * ddtheta + Nh[0]) / prm[KT_]

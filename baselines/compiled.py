@@ -83,9 +83,9 @@ class CompiledLaw:
         float64 1-D: VSC L (2n+3) then g* (n) (m); LQR g* (n) (m); PID/PI ``np.zeros(1)``.
     table : ndarray
         float64 2-D C-contiguous: LQR gain table K(theta); others ``np.zeros((1, 1))``.
-    model_args : tuple
+    model_args : KernelModel
         The design model's ``kernel_args`` (rigid model for ``*_rigid``).
-    aux_args : tuple
+    aux_args : KernelModel
         LQR: the rigid model's ``kernel_args`` (feed-forward); others ``model_args``.
     n_states : int
         The controller's ``n_states`` (same layout as the Python object's states).
@@ -102,8 +102,8 @@ class CompiledLaw:
     cp: np.ndarray
     vec: np.ndarray
     table: np.ndarray
-    model_args: tuple
-    aux_args: tuple
+    model_args: tuple  # a KernelModel
+    aux_args: tuple  # a KernelModel
     n_states: int
     n_shared: int
     reference_a: np.ndarray
@@ -112,7 +112,7 @@ class CompiledLaw:
     def current(self, tau: float, xc, q, dq) -> float:
         """:func:`law_current` of this law from Python (A, before the limit)."""
         return law_current(self.code, float(tau), _f64(xc), _f64(q), _f64(dq), self.cp, self.vec, self.table,
-                           *self.model_args, *self.aux_args)
+                           self.model_args, self.aux_args)
 
     def derivative(self, tau: float, xc, q, dq, u_applied: float) -> np.ndarray:
         """:func:`law_derivative` of this law from Python (d xc / d tau, a new array)."""
@@ -136,8 +136,8 @@ def make_law(code, cp, vec, table, model_args, aux_args, n_states, n_shared, ref
         cp=np.array(cp, dtype=np.float64).reshape(-1),
         vec=vec,
         table=np.ascontiguousarray(np.array(table, dtype=np.float64, ndmin=2)),
-        model_args=tuple(model_args),
-        aux_args=tuple(aux_args),
+        model_args=model_args,
+        aux_args=aux_args,
         n_states=int(n_states),
         n_shared=int(n_shared),
         reference_a=np.array(reference_a, dtype=np.float64),
@@ -243,7 +243,7 @@ def lqr_gain_entry(table, i, f, j, scheduled):
 
 
 @njit(cache=True, error_model="numpy")
-def lqr_current(xc, q, dq, cp, gstar, table, rprm, ra, rb, rkmod, rcmod):
+def lqr_current(xc, q, dq, cp, gstar, table, rkm):
     """LQR current ``U_ff(theta_rm, theta_rm', theta_rm'') - K(theta) x`` (A) with
     ``x = [theta - theta_rm, g - g*, theta' - theta_rm', g', z]``; U_ff the rigid model's inverse
     dynamics."""
@@ -261,7 +261,7 @@ def lqr_current(xc, q, dq, cp, gstar, table, rprm, ra, rb, rkmod, rcmod):
     kx = 0.0
     for j in range(2 * k + 1):
         kx += lqr_gain_entry(table, i, f, j, scheduled) * x[j]
-    u_ff = F.rigid_inverse_dynamics(xc[0], xc[1], xc[2], cp[LQR_OMEGA], rprm, ra, rb, rkmod, rcmod)
+    u_ff = F.rigid_inverse_dynamics(xc[0], xc[1], xc[2], cp[LQR_OMEGA], rkm)
     return u_ff - kx
 
 
@@ -282,7 +282,7 @@ def lqr_derivative(xc, q, u_applied, cp, table, out):
 # dispatch
 # ----------------------------------------------------------------------------------------
 @njit(cache=True, error_model="numpy")
-def law_current(code, tau, xc, q, dq, cp, vec, table, mprm, ma, mb, mkmod, mcmod, aprm, aa, ab, akmod, acmod):
+def law_current(code, tau, xc, q, dq, cp, vec, table, mkm, akm):
     """Demanded current (A, before the limit) of a compiled law.
 
     Parameters
@@ -297,20 +297,20 @@ def law_current(code, tau, xc, q, dq, cp, vec, table, mprm, ma, mb, mkmod, mcmod
         ``[theta, g]`` (rad, m) and ``d/dtau`` of it.
     cp, vec, table : ndarray
         The law's packed parameters (:class:`CompiledLaw`).
-    mprm, ma, mb, mkmod, mcmod : ndarray
+    mkm : KernelModel
         The design model's ``kernel_args`` (VSC).
-    aprm, aa, ab, akmod, acmod : ndarray
+    akm : KernelModel
         The auxiliary (rigid) model's ``kernel_args`` (LQR feed-forward).
     """
     if code == LAW_VSC:
         n = (vec.shape[0] - 3) // 3
-        return F.vsc_current(tau, xc, q, dq, cp, vec[: 2 * n + 3], vec[2 * n + 3 :], mprm, ma, mb, mkmod, mcmod)
+        return F.vsc_current(tau, xc, q, dq, cp, vec[: 2 * n + 3], vec[2 * n + 3 :], mkm)
     if code == LAW_PID:
         return pid_current(xc, q, dq, cp)
     if code == LAW_PI_SPEED:
         return pi_current(xc, dq, cp)
     if code == LAW_LQR:
-        return lqr_current(xc, q, dq, cp, vec, table, aprm, aa, ab, akmod, acmod)
+        return lqr_current(xc, q, dq, cp, vec, table, akm)
     return 0.0
 
 

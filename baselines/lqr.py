@@ -170,7 +170,7 @@ class LQR(TrackingController):
         x[k] = dq[0] - xc[1]
         x[k + 1 : 2 * k] = dq[1:k]
         x[2 * k] = xc[3]
-        u_ff = F.rigid_inverse_dynamics(xc[0], xc[1], xc[2], self._w, *self._rargs)
+        u_ff = F.rigid_inverse_dynamics(xc[0], xc[1], xc[2], self._w, self._rargs)
         return u_ff - float(self.gain(q[0]) @ x)
 
     def compiled(self) -> C.CompiledLaw:

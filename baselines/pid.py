@@ -43,7 +43,7 @@ def mean_input_gain(model: SliderCrankModel, n: int = 72) -> float:
     for th in np.linspace(0.0, 2.0 * math.pi, n, endpoint=False):
         q = z.copy()
         q[0] = th
-        bq, _ = F.theta_terms(q, z, model.n_q, model.omega_ref, *model.kernel_args)
+        bq, _ = F.theta_terms(q, z, model.n_q, model.omega_ref, model.kernel_args)
         bs.append(bq)
     return float(np.exp(np.mean(np.log(bs))))
 

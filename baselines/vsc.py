@@ -174,8 +174,7 @@ class VSC(TrackingController):
         return F.vsc_derivative(float(tau), xc, plant.q, plant.dq, float(u_applied), self._cp, self._shA, self._sht)
 
     def current(self, tau, xc, plant) -> float:
-        p, a, b, km, cm = self._args
-        return F.vsc_current(float(tau), xc, plant.q, plant.dq, self._cp, self.L, self.g_star, p, a, b, km, cm)
+        return F.vsc_current(float(tau), xc, plant.q, plant.dq, self._cp, self.L, self.g_star, self._args)
 
     def compiled(self) -> Optional[CompiledLaw]:
         """The compiled law (:mod:`baselines.compiled`): ``cp`` the ``_fast.CP_*`` vector,

@@ -17,6 +17,7 @@ from numba import njit
 from baselines.compiled import law_current, law_derivative, reference2_derivative, reference3_derivative
 
 from . import _kernels as kern
+from .terms import KernelModel
 from ._figures import axial_ratio_w
 from . import observation as obsm
 from . import reward as rwm
@@ -101,9 +102,10 @@ def _companion_rk4(stg, h, u, xr, xo, position, k, cfg, law, n_shared, cp, vec, 
 
 
 @njit(cache=True, error_model="numpy")
-def _interval(y, xr, xo, cs, t0, t1, u, position, cfg, prm, a, b, kmod, cmod, pl, law, n_shared, cp, vec, table,
+def _interval(y, xr, xo, cs, t0, t1, u, position, cfg, km, pl, law, n_shared, cp, vec, table,
               trace, events, counts, rec, y1, ytmp, stg, kx, xs, xcv, dxc, w):
     """Integrate one control interval [t0, t1] of one env with constant current u (A)."""
+    prm, a, b, kmod, cmod = km
     k = a.shape[0] + 1
     model = int(pl[PL_CODE])
     side = cfg[CF_SIDE]
@@ -117,7 +119,7 @@ def _interval(y, xr, xo, cs, t0, t1, u, position, cfg, prm, a, b, kmod, cmod, pl
     tau = t0
     while t1 - tau > 1e-12 * span:
         hs = kern.advance_step(y, tau, t1, u, h_free, h_U, cfg[CF_MAXDTH], model, side, pl[PL_RE], pl[PL_CRATIO],
-                               cfg[CF_XIM], pl[PL_MB], cs, prm, a, b, kmod, cmod, trace, events, counts, y1, ytmp,
+                               cfg[CF_XIM], pl[PL_MB], cs, km, trace, events, counts, y1, ytmp,
                                stg, w)
         if counts[kern.CT_STATUS] != kern.OK:
             return
@@ -149,7 +151,7 @@ def _observe_env(i, S, P, lay, npr, n, cfg, sp, grid, OBS):
 
 @njit(cache=True, error_model="numpy")
 def _step_env(i, act, ub, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp, vec, table,
-              mprm, ma, mb, mkmod, mcmod, aprm, aa, ab, akmod, acmod,
+              mkm, akm,
               OBS, REW, TERMS, INFO, EV, TR, REC, CNT, WK, STG, KX):
     """Advance env i by one control interval (see the module docstring)."""
     k = n + 1
@@ -162,6 +164,7 @@ def _step_env(i, act, ub, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n
     prm = P[i, :npr]
     kmod = P[i, npr:npr + n]
     cmod = P[i, npr + n:npr + 2 * n]
+    km = KernelModel(prm, a, b, kmod, cmod)
     pl = P[i, npr + 2 * n:npr + 2 * n + N_PL]
     position = cfg[CF_POSITION] != 0.0
     limit = cfg[CF_LIMIT]
@@ -186,8 +189,7 @@ def _step_env(i, act, ub, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n
             u_base = ub
         else:
             _compose(xr, xo, n_shared, xcv)
-            u_base = law_current(law, t0, xcv, y[:k], y[k:2 * k], cp, vec, table, mprm, ma, mb, mkmod, mcmod,
-                                 aprm, aa, ab, akmod, acmod)
+            u_base = law_current(law, t0, xcv, y[:k], y[k:2 * k], cp, vec, table, mkm, akm)
         u_res = cfg[CF_SCALE] * act
         u_cmd = u_base + u_res
     else:
@@ -199,7 +201,7 @@ def _step_env(i, act, ub, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n
     for j in range(cnt.shape[0]):
         cnt[j] = 0
     ws = kern.workspace(n)
-    _interval(y, xr, xo, cs, t0, t1, u, position, cfg, prm, a, b, kmod, cmod, pl, law, n_shared, cp, vec, table,
+    _interval(y, xr, xo, cs, t0, t1, u, position, cfg, km, pl, law, n_shared, cp, vec, table,
               TR[i], EV[i], cnt, REC[i], y1, ytmp, STG[i], KX[i], xs, xcv, dxc, ws)
     bad = cnt[kern.CT_STATUS] != kern.OK
     if not bad:
@@ -253,7 +255,7 @@ def _step_env(i, act, ub, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n
     inf[IN_UBASE] = u_base
     inf[IN_URES] = u_res
     inf[IN_CONTACT] = 1.0 if active else 0.0
-    inf[IN_RATIO] = axial_ratio_w(y, u, F, cfg[CF_SIDE], prm, a, b, kmod, cmod, ws)
+    inf[IN_RATIO] = axial_ratio_w(y, u, F, cfg[CF_SIDE], km, ws)
     inf[IN_TERM] = 1.0 if div else 0.0
     inf[IN_TRUNC] = 1.0 if trunc else 0.0
     inf[IN_SUCCESS] = 1.0 if success else 0.0
@@ -261,7 +263,7 @@ def _step_env(i, act, ub, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def step_envs(lo, hi, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp, vec, table,
-              mprm, ma, mb, mkmod, mcmod, aprm, aa, ab, akmod, acmod, OBS, REW, TERMS, INFO, EV, TR, REC, CNT, WK,
+              mkm, akm, OBS, REW, TERMS, INFO, EV, TR, REC, CNT, WK,
               STG, KX):
     """Step every env i in [lo, hi) with mask[i].  Releases the GIL: Python threads step disjoint
     ranges of the same arrays at once (each env writes only its own rows).  Not ``parallel=True``:
@@ -269,7 +271,7 @@ def step_envs(lo, hi, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp,
     for i in range(lo, hi):
         if mask[i]:
             _step_env(i, ACT[i], UB[i], S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp, vec,
-                      table, mprm, ma, mb, mkmod, mcmod, aprm, aa, ab, akmod, acmod, OBS, REW, TERMS, INFO, EV, TR,
+                      table, mkm, akm, OBS, REW, TERMS, INFO, EV, TR,
                       REC, CNT, WK, STG, KX)
 
 

@@ -15,7 +15,7 @@ __all__ = ["axial_ratio", "axial_ratio_w", "sample_figures"]
 
 
 @njit(cache=True, error_model="numpy")
-def _axial_figures(q, qd, U, FBx, thdd_given, prescribed, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB, qdd):
+def _axial_figures(q, qd, U, FBx, thdd_given, prescribed, km, Mf, Nf, Mh, Nh, JB, qdd):
     """(largest compressive axial force / P_cr, current the motor supplies) at one state (SI qd).
 
     The axial force is N(x) = N_0 + N_1 theta_tt of the rigid-body kinematics (SI,
@@ -23,9 +23,10 @@ def _axial_figures(q, qd, U, FBx, thdd_given, prescribed, prm, a, b, kmod, cmod,
     ``FBx`` on B) or, for a prescribed crank, ``thdd_given`` (then the current is the one it takes;
     else U); N is concave in x, so its minimum over the rod is at an end.
     """
+    prm, a, b, kmod, cmod = km
     l = prm[L_]
     Pcr = math.pi * math.pi * prm[EI_] / (l * l)
-    reduced_terms(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB)
+    reduced_terms(q, qd, km, Mf, Nf, Mh, Nh, JB)
     u = U
     if prescribed:
         thdd = thdd_given
@@ -41,30 +42,33 @@ def _axial_figures(q, qd, U, FBx, thdd_given, prescribed, prm, a, b, kmod, cmod,
 
 
 @njit(cache=True, error_model="numpy")
-def axial_ratio(y, U, F, side, prm, a, b, kmod, cmod):
+def axial_ratio(y, U, F, side, km):
     """Largest compressive axial force over P_cr at the tau-unit state y with current U (A) and
     contact force F (N) (the validity figure of SPEC §11)."""
-    return axial_ratio_w(y, U, F, side, prm, a, b, kmod, cmod, workspace(a.shape[0]))
+    prm, a, b, kmod, cmod = km
+    return axial_ratio_w(y, U, F, side, km, workspace(a.shape[0]))
 
 
 @njit(cache=True, error_model="numpy")
-def axial_ratio_w(y, U, F, side, prm, a, b, kmod, cmod, w):
+def axial_ratio_w(y, U, F, side, km, w):
     """:func:`axial_ratio` with the work arrays ``w`` given: no allocation."""
+    prm, a, b, kmod, cmod = km
     k = a.shape[0] + 1
     om = prm[OMEGA_]
     qd = w.qd
     for i in range(k):
         qd[i] = om * y[k + i]
-    ratio, _ = _axial_figures(y[:k], qd, U, -side * F, 0.0, False, prm, a, b, kmod, cmod, w.Mf, w.Nf, w.Mh, w.Nh, w.JB,
+    ratio, _ = _axial_figures(y[:k], qd, U, -side * F, 0.0, False, km, w.Mf, w.Nf, w.Mh, w.Nh, w.JB,
                               w.qdd)
     return ratio
 
 
 @njit(cache=True, error_model="numpy")
-def sample_figures(Y, U, F, thpp, prescribed, side, prm, a, b, kmod, cmod, u_req, ratio):
+def sample_figures(Y, U, F, thpp, prescribed, side, km, u_req, ratio):
     """Per grid sample: the largest compressive axial force over P_cr (into ``ratio``) and, for a
     prescribed crank (``prescribed``; theta'' per sample in ``thpp``, tau units), the current the
     motor must supply (into ``u_req``); see :func:`_axial_figures`."""
+    prm, a, b, kmod, cmod = km
     k = a.shape[0] + 1
     om = prm[OMEGA_]
     w = workspace(a.shape[0])
@@ -73,7 +77,7 @@ def sample_figures(Y, U, F, thpp, prescribed, side, prm, a, b, kmod, cmod, u_req
         q = Y[s, :k]
         for i in range(k):
             qd[i] = om * Y[s, k + i]
-        ratio[s], u = _axial_figures(q, qd, U[s], -side * F[s], thpp[s] * om * om, prescribed, prm, a, b, kmod, cmod,
+        ratio[s], u = _axial_figures(q, qd, U[s], -side * F[s], thpp[s] * om * om, prescribed, km,
                                      w.Mf, w.Nf, w.Mh, w.Nh, w.JB, w.qdd)
         if prescribed:
             u_req[s] = u

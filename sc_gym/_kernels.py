@@ -127,14 +127,16 @@ def contact_force(y, side, K, mu, prm, k):
 
 
 @njit(cache=True, error_model="numpy")
-def rhs(y, U, side, active, K, mu, prm, a, b, kmod, cmod, dy):
+def rhs(y, U, side, active, K, mu, km, dy):
     """dy/dtau for current U (A); a CFM contact force acts when ``active``. Returns F (N)."""
-    return rhs_w(y, U, side, active, K, mu, prm, a, b, kmod, cmod, dy, workspace(a.shape[0]))
+    prm, a, b, kmod, cmod = km
+    return rhs_w(y, U, side, active, K, mu, km, dy, workspace(a.shape[0]))
 
 
 @njit(cache=True, error_model="numpy")
-def rhs_w(y, U, side, active, K, mu, prm, a, b, kmod, cmod, dy, w):
+def rhs_w(y, U, side, active, K, mu, km, dy, w):
     """:func:`rhs` with the work arrays ``w`` (:func:`workspace`) given: no allocation."""
+    prm, a, b, kmod, cmod = km
     n = a.shape[0]
     k = n + 1
     om = prm[OMEGA_]
@@ -146,7 +148,7 @@ def rhs_w(y, U, side, active, K, mu, prm, a, b, kmod, cmod, dy, w):
     Nh = w.Nh
     JB = w.JB
     qdd = w.qdd
-    phi, phid, xB, xdB = reduced_terms_w(q, qd, prm, a, b, kmod, cmod, w.Mf, w.Nf, Mh, Nh, JB, w.Qd)
+    phi, phid, xB, xdB = reduced_terms_w(q, qd, km, w.Mf, w.Nf, Mh, Nh, JB, w.Qd)
     F = _cfm_force(xB, xdB, y[2 * k], om * y[2 * k + 1], side, K, mu) if active else 0.0
     solve_accel(q, qd, U, -side * F, prm, Mh, Nh, JB, qdd)
     w2 = om * om
@@ -160,10 +162,11 @@ def rhs_w(y, U, side, active, K, mu, prm, a, b, kmod, cmod, dy, w):
 
 
 @njit(cache=True, error_model="numpy")
-def rhs_given(y, th, thp, thpp, side, active, K, mu, prm, a, b, kmod, cmod, dy):
+def rhs_given(y, th, thp, thpp, side, active, K, mu, km, dy):
     """dy/dtau with the crank prescribed: theta = th, theta' = thp, theta'' = thpp (tau units)
     replace the state's; g'' from the g-rows, dy[0] = thp, dy[k] = thpp.  Returns (F (N), U (A)),
     U the current the motor must supply."""
+    prm, a, b, kmod, cmod = km
     n = a.shape[0]
     k = n + 1
     w = prm[OMEGA_]
@@ -180,7 +183,7 @@ def rhs_given(y, th, thp, thpp, side, active, K, mu, prm, a, b, kmod, cmod, dy):
     Nh = np.empty(k)
     JB = np.empty(k)
     qdd = np.empty(k)
-    phi, phid, xB, xdB = reduced_terms(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB)
+    phi, phid, xB, xdB = reduced_terms(q, qd, km, Mf, Nf, Mh, Nh, JB)
     F = _cfm_force(xB, xdB, y[2 * k], w * y[2 * k + 1], side, K, mu) if active else 0.0
     w2 = w * w
     U = solve_accel_prescribed(q, qd, thpp * w2, -side * F, prm, Mh, Nh, JB, qdd)
@@ -196,15 +199,17 @@ def rhs_given(y, th, thp, thpp, side, active, K, mu, prm, a, b, kmod, cmod, dy):
 
 
 @njit(cache=True, error_model="numpy")
-def rk4_step(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, yout, stages):
+def rk4_step(y, tau, h, U, side, active, K, mu, km, yout, stages):
     """One classical RK4 step of length h (tau); the 4 stage states go to ``stages`` rows
     (column 0 the stage time)."""
-    rk4_step_w(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, yout, stages, workspace(a.shape[0]))
+    prm, a, b, kmod, cmod = km
+    rk4_step_w(y, tau, h, U, side, active, K, mu, km, yout, stages, workspace(a.shape[0]))
 
 
 @njit(cache=True, error_model="numpy")
-def rk4_step_w(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, yout, stages, w):
+def rk4_step_w(y, tau, h, U, side, active, K, mu, km, yout, stages, w):
     """:func:`rk4_step` with the work arrays ``w`` given: no allocation."""
+    prm, a, b, kmod, cmod = km
     ny = y.shape[0]
     k1 = w.k1
     k2 = w.k2
@@ -213,40 +218,42 @@ def rk4_step_w(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, yout, s
     yt = w.yt
     stages[0, 0] = tau
     stages[0, 1:] = y
-    rhs_w(y, U, side, active, K, mu, prm, a, b, kmod, cmod, k1, w)
+    rhs_w(y, U, side, active, K, mu, km, k1, w)
     for i in range(ny):
         yt[i] = y[i] + 0.5 * h * k1[i]
     stages[1, 0] = tau + 0.5 * h
     stages[1, 1:] = yt
-    rhs_w(yt, U, side, active, K, mu, prm, a, b, kmod, cmod, k2, w)
+    rhs_w(yt, U, side, active, K, mu, km, k2, w)
     for i in range(ny):
         yt[i] = y[i] + 0.5 * h * k2[i]
     stages[2, 0] = tau + 0.5 * h
     stages[2, 1:] = yt
-    rhs_w(yt, U, side, active, K, mu, prm, a, b, kmod, cmod, k3, w)
+    rhs_w(yt, U, side, active, K, mu, km, k3, w)
     for i in range(ny):
         yt[i] = y[i] + h * k3[i]
     stages[3, 0] = tau + h
     stages[3, 1:] = yt
-    rhs_w(yt, U, side, active, K, mu, prm, a, b, kmod, cmod, k4, w)
+    rhs_w(yt, U, side, active, K, mu, km, k4, w)
     for i in range(ny):
         yout[i] = y[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
 @njit(cache=True, error_model="numpy")
-def _rk4_stage_profile(y, t, side, active, K, mu, prm, a, b, kmod, cmod, dy, prof):
+def _rk4_stage_profile(y, t, side, active, K, mu, km, dy, prof):
     """Right-hand side with the crank on the profile at t; y's theta, theta' are set to it."""
+    prm, a, b, kmod, cmod = km
     k = a.shape[0] + 1
     th, thp, thpp = profile_eval(prof, t)
     y[0] = th
     y[k] = thp
-    rhs_given(y, th, thp, thpp, side, active, K, mu, prm, a, b, kmod, cmod, dy)
+    rhs_given(y, th, thp, thpp, side, active, K, mu, km, dy)
 
 
 @njit(cache=True, error_model="numpy")
-def rk4_step_profile(y, tau, h, side, active, K, mu, prm, a, b, kmod, cmod, yout, stages, prof):
+def rk4_step_profile(y, tau, h, side, active, K, mu, km, yout, stages, prof):
     """:func:`rk4_step` with the crank on the profile table: each stage's theta, theta' are the
     profile's at the stage time (so the g-rows see the prescribed motion), and so are yout's."""
+    prm, a, b, kmod, cmod = km
     ny = y.shape[0]
     k = a.shape[0] + 1
     k1 = np.empty(ny)
@@ -255,22 +262,22 @@ def rk4_step_profile(y, tau, h, side, active, K, mu, prm, a, b, kmod, cmod, yout
     k4 = np.empty(ny)
     yt = np.empty(ny)
     y0 = y.copy()
-    _rk4_stage_profile(y0, tau, side, active, K, mu, prm, a, b, kmod, cmod, k1, prof)
+    _rk4_stage_profile(y0, tau, side, active, K, mu, km, k1, prof)
     stages[0, 0] = tau
     stages[0, 1:] = y0
     for i in range(ny):
         yt[i] = y0[i] + 0.5 * h * k1[i]
-    _rk4_stage_profile(yt, tau + 0.5 * h, side, active, K, mu, prm, a, b, kmod, cmod, k2, prof)
+    _rk4_stage_profile(yt, tau + 0.5 * h, side, active, K, mu, km, k2, prof)
     stages[1, 0] = tau + 0.5 * h
     stages[1, 1:] = yt
     for i in range(ny):
         yt[i] = y0[i] + 0.5 * h * k2[i]
-    _rk4_stage_profile(yt, tau + 0.5 * h, side, active, K, mu, prm, a, b, kmod, cmod, k3, prof)
+    _rk4_stage_profile(yt, tau + 0.5 * h, side, active, K, mu, km, k3, prof)
     stages[2, 0] = tau + 0.5 * h
     stages[2, 1:] = yt
     for i in range(ny):
         yt[i] = y0[i] + h * k3[i]
-    _rk4_stage_profile(yt, tau + h, side, active, K, mu, prm, a, b, kmod, cmod, k4, prof)
+    _rk4_stage_profile(yt, tau + h, side, active, K, mu, km, k4, prof)
     stages[3, 0] = tau + h
     stages[3, 1:] = yt
     for i in range(ny):
@@ -281,22 +288,24 @@ def rk4_step_profile(y, tau, h, side, active, K, mu, prm, a, b, kmod, cmod, yout
 
 
 @njit(cache=True, error_model="numpy")
-def _step(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, yout, stages, prof, w):
+def _step(y, tau, h, U, side, active, K, mu, km, yout, stages, prof, w):
     """rk4_step, or rk4_step_profile when a profile table is given (chosen at compile time)."""
+    prm, a, b, kmod, cmod = km
     if prof is None:
-        rk4_step_w(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, yout, stages, w)
+        rk4_step_w(y, tau, h, U, side, active, K, mu, km, yout, stages, w)
     else:
-        rk4_step_profile(y, tau, h, side, active, K, mu, prm, a, b, kmod, cmod, yout, stages, prof)
+        rk4_step_profile(y, tau, h, side, active, K, mu, km, yout, stages, prof)
 
 
 @njit(cache=True, error_model="numpy")
-def _locate(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, k, upward, ytmp, stg, prof, w):
+def _locate(y, tau, h, U, side, active, K, mu, km, k, upward, ytmp, stg, prof, w):
     """Step length h* in (0, h] at which the gap crosses 0 (Illinois regula falsi on the RK4
     step length).  Returns the bracket end on the non-penetrating side (xi <= 0)."""
+    prm, a, b, kmod, cmod = km
     lo = 0.0
     hi = h
     g_lo = gap(y, side, prm, k)
-    _step(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, ytmp, stg, prof, w)
+    _step(y, tau, h, U, side, active, K, mu, km, ytmp, stg, prof, w)
     g_hi = gap(ytmp, side, prm, k)
     # orientation: f(lo) <= 0 side is "outside" for upward, f(hi) <= 0 for downward
     side_lo = 0
@@ -309,7 +318,7 @@ def _locate(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, k, upward,
             m = 0.5 * (lo + hi)
         if not (lo < m < hi):
             m = 0.5 * (lo + hi)
-        _step(y, tau, m, U, side, active, K, mu, prm, a, b, kmod, cmod, ytmp, stg, prof, w)
+        _step(y, tau, m, U, side, active, K, mu, km, ytmp, stg, prof, w)
         g_m = gap(ytmp, side, prm, k)
         if (g_m > 0.0) == (g_hi > 0.0):
             hi = m
@@ -434,16 +443,17 @@ def _cfm_start(y, tau, xid, xdB, qd, model, c_ratio, xi_m, m_B, prm, Mh, JB, k, 
 
 
 @njit(cache=True, error_model="numpy")
-def _contact_onset(y, tau, h, U, model, side, r_e, c_ratio, xi_m, m_B, cs, prm, a, b, kmod, cmod,
+def _contact_onset(y, tau, h, U, model, side, r_e, c_ratio, xi_m, m_B, cs, km,
                    trace, events, counts, y1, ytmp, stg, prof, w):
     """The gap opens into penetration inside the trial step of length h: locate the onset, step
     there (``stg`` holds that step's stages), then apply the GMB jump or open the CFM contact.
     Returns the accepted step length."""
+    prm, a, b, kmod, cmod = km
     n = a.shape[0]
     k = n + 1
     om = prm[OMEGA_]
-    hs = _locate(y, tau, h, U, side, False, 0.0, 0.0, prm, a, b, kmod, cmod, k, True, ytmp, stg, prof, w)
-    _step(y, tau, hs, U, side, False, 0.0, 0.0, prm, a, b, kmod, cmod, y1, stg, prof, w)
+    hs = _locate(y, tau, h, U, side, False, 0.0, 0.0, km, k, True, ytmp, stg, prof, w)
+    _step(y, tau, hs, U, side, False, 0.0, 0.0, km, y1, stg, prof, w)
     y[:] = y1
     t = tau + hs
     qd = w.qd  # the step is done: its work arrays are free
@@ -451,7 +461,7 @@ def _contact_onset(y, tau, h, U, model, side, r_e, c_ratio, xi_m, m_B, cs, prm, 
         qd[i] = om * y[k + i]
     Mh = w.Mh
     JB = w.JB
-    reduced_terms_w(y[:k], qd, prm, a, b, kmod, cmod, w.Mf, w.Nf, Mh, w.Nh, JB, w.Qd)
+    reduced_terms_w(y[:k], qd, km, w.Mf, w.Nf, Mh, w.Nh, JB, w.Qd)
     xdB = 0.0
     for i in range(k):
         xdB += JB[i] * qd[i]
@@ -476,16 +486,17 @@ def _contact_onset(y, tau, h, U, model, side, r_e, c_ratio, xi_m, m_B, cs, prm, 
 
 
 @njit(cache=True, error_model="numpy")
-def _contact_end(y, tau, h, U, model, side, cs, prm, a, b, kmod, cmod, trace, events, counts, y1, ytmp, stg,
+def _contact_end(y, tau, h, U, model, side, cs, km, trace, events, counts, y1, ytmp, stg,
                  prof, w):
     """The CFM contact ends inside the trial step of length h: locate the end, step there (``stg``
     holds its stages), record the finished event.  Returns the accepted step length."""
+    prm, a, b, kmod, cmod = km
     k = a.shape[0] + 1
     om = prm[OMEGA_]
     K = cs[CS_K]
     mu = cs[CS_MU]
-    hs = _locate(y, tau, h, U, side, True, K, mu, prm, a, b, kmod, cmod, k, False, ytmp, stg, prof, w)
-    _step(y, tau, hs, U, side, True, K, mu, prm, a, b, kmod, cmod, y1, stg, prof, w)
+    hs = _locate(y, tau, h, U, side, True, K, mu, km, k, False, ytmp, stg, prof, w)
+    _step(y, tau, hs, U, side, True, K, mu, km, y1, stg, prof, w)
     y[:] = y1
     t = tau + hs
     ne = counts[CT_EVENTS]
@@ -510,7 +521,7 @@ def _contact_end(y, tau, h, U, model, side, cs, prm, a, b, kmod, cmod, trace, ev
 
 @njit(cache=True, error_model="numpy")
 def advance_step(y, tau, tau1, U, h_free, h_U, max_dtheta, model, side, r_e, c_ratio, xi_m, m_B, cs,
-                 prm, a, b, kmod, cmod, trace, events, counts, y1, ytmp, stg, w, prof=None):
+                 km, trace, events, counts, y1, ytmp, stg, w, prof=None):
     """One accepted RK4 sub-step from tau toward tau1 with constant current U (zero-order hold).
 
     The trial step is ``min(h_free, h_U, tau1 - tau)``, shortened for a fast crank (at most
@@ -522,6 +533,7 @@ def advance_step(y, tau, tau1, U, h_free, h_U, max_dtheta, model, side, r_e, c_r
     them), ``trace``/``events`` receive contact samples and finished impacts, and
     ``counts[CT_STATUS]`` an error code (``OK`` = 0).  Returns the accepted step length (tau).
     """
+    prm, a, b, kmod, cmod = km
     k = a.shape[0] + 1
     h = min(h_free, h_U, tau1 - tau)
     spin = abs(y[k])
@@ -532,12 +544,12 @@ def advance_step(y, tau, tau1, U, h_free, h_U, max_dtheta, model, side, r_e, c_r
         h = min(h, cs[CS_H])
     K = cs[CS_K]
     mu = cs[CS_MU]
-    _step(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, y1, stg, prof, w)
+    _step(y, tau, h, U, side, active, K, mu, km, y1, stg, prof, w)
     if model != 0 and not active and gap(y1, side, prm, k) > 0.0:
-        return _contact_onset(y, tau, h, U, model, side, r_e, c_ratio, xi_m, m_B, cs, prm, a, b, kmod, cmod,
+        return _contact_onset(y, tau, h, U, model, side, r_e, c_ratio, xi_m, m_B, cs, km,
                               trace, events, counts, y1, ytmp, stg, prof, w)
     if active and gap(y1, side, prm, k) <= 0.0:
-        return _contact_end(y, tau, h, U, model, side, cs, prm, a, b, kmod, cmod, trace, events, counts, y1,
+        return _contact_end(y, tau, h, U, model, side, cs, km, trace, events, counts, y1,
                             ytmp, stg, prof, w)
     y[:] = y1
     if active:
@@ -553,7 +565,7 @@ def advance_step(y, tau, tau1, U, h_free, h_U, max_dtheta, model, side, r_e, c_r
 @njit(cache=True, error_model="numpy")
 def advance(
     y, tau0, tau1, U, h_free, model, side, r_e, c_ratio, xi_m, m_B, cs,
-    prm, a, b, kmod, cmod, record, rec, trace, events, counts, prof=None,
+    km, record, rec, trace, events, counts, prof=None,
 ):
     """Integrate the plant from tau0 to tau1 with constant current U (zero-order hold).
 
@@ -564,6 +576,7 @@ def advance(
     leaves the crank's speed alone (the drive takes the impulse: m_B,eff = infinity) and
     g' (the g-rows carry no impulse), and gives P H = (1 + r_e) m_P xi_dot^-.
     """
+    prm, a, b, kmod, cmod = km
     ny = y.shape[0]
     y1 = np.empty(ny)
     ytmp = np.empty(ny)
@@ -574,7 +587,7 @@ def advance(
     span = tau1 - tau0
     while tau1 - tau > 1e-12 * span:
         hs = advance_step(y, tau, tau1, U, h_free, h_U, MAX_DTHETA_PER_STEP, model, side, r_e, c_ratio, xi_m,
-                          m_B, cs, prm, a, b, kmod, cmod, trace, events, counts, y1, ytmp, stg, w, prof)
+                          m_B, cs, km, trace, events, counts, y1, ytmp, stg, w, prof)
         if record:
             r = record_stages(stg, hs, rec, counts[CT_REC], rec.shape[0])
             if r < 0:

@@ -188,7 +188,7 @@ class EnvCore:
             self.law = LAW_EXTERNAL if scale > 0 else LAW_NONE
             self.n_shared = 0
             self.law_arrays = (np.zeros(1), np.zeros(1), np.zeros((1, 1)))
-            self.law_models = model.kernel_args + model.kernel_args
+            self.law_models = (model.kernel_args, model.kernel_args)
             n_own = 0
         else:
             if not self.integrates_reference_of(law):
@@ -198,7 +198,7 @@ class EnvCore:
             self.n_shared = int(law.n_shared)
             self.law_arrays = (np.ascontiguousarray(law.cp, float), np.ascontiguousarray(law.vec, float),
                                np.ascontiguousarray(law.table, float))
-            self.law_models = tuple(law.model_args) + tuple(law.aux_args)
+            self.law_models = (law.model_args, law.aux_args)
             n_own = int(law.n_states) - int(law.n_shared)
         self.cfg[CF_RESIDUAL] = 1.0 if scale > 0 else 0.0
         self.cfg[CF_SCALE] = float(scale)
@@ -315,9 +315,9 @@ class EnvCore:
         """Env i's validity figure (largest compressive N / P_cr) at its state, current given (A)."""
         cs = self.cs(i)
         y = self.y(i)
-        prm, a, b, kmod, cmod = self.plant_models[i].kernel_args
-        F = kern.contact_force(y, self.cfg[CF_SIDE], cs[kern.CS_K], cs[kern.CS_MU], prm, self.k) if self.contact(i) else 0.0
-        return float(axial_ratio(y, current, F, self.cfg[CF_SIDE], prm, a, b, kmod, cmod))
+        km = self.plant_models[i].kernel_args
+        F = kern.contact_force(y, self.cfg[CF_SIDE], cs[kern.CS_K], cs[kern.CS_MU], km.prm, self.k) if self.contact(i) else 0.0
+        return float(axial_ratio(y, current, F, self.cfg[CF_SIDE], km))
 
     def ok(self, i: int) -> bool:
         """Env i's last step ran without an integrator error."""

@@ -35,7 +35,7 @@ from typing import Optional
 
 import numpy as np
 from .params import Rig, positive_number
-from .terms import (AXIAL_, BM_, EI_, GRAV_, J_, KG_, KT_, L_, MB_, MP_, N_PRM, OMEGA_, R_, RHOA_, accel, full_terms,
+from .terms import (AXIAL_, KernelModel, BM_, EI_, GRAV_, J_, KG_, KT_, L_, MB_, MP_, N_PRM, OMEGA_, R_, RHOA_, accel, full_terms,
                     effective_reduced, kinematics, reduced_terms,
                     solve_accel_prescribed)
 
@@ -126,14 +126,15 @@ class SliderCrankModel:
         prm[AXIAL_] = 1.0 if rig.axial_stiffening else 0.0
         prm[KG_:] = geometric_integrals(n, rig.rod_length).reshape(-1)
         self._prm = prm
+        self._km = KernelModel(self._prm, self._a, self._b, self._k, self._c)
         self._Mf = np.empty((n + 2, n + 2))
         self._Nf = np.empty(n + 2)
 
     # packed arrays for the compiled integrators --------------------------------------
     @property
     def kernel_args(self):
-        """(prm, a, b, kmod, cmod): the arrays the compiled kernels take."""
-        return self._prm, self._a, self._b, self._k, self._c
+        """The :class:`~sc_gym.terms.KernelModel` ``(prm, a, b, kmod, cmod)`` the compiled kernels take."""
+        return self._km
 
     # argument checks ------------------------------------------------------------------
     def _vec(self, v, name: str) -> np.ndarray:
@@ -170,7 +171,7 @@ class SliderCrankModel:
         Mh = np.empty((self.n_q, self.n_q))
         Nh = np.empty(self.n_q)
         JB = np.empty(self.n_q)
-        reduced_terms(q, qd, self._prm, self._a, self._b, self._k, self._c, self._Mf, self._Nf, Mh, Nh, JB)
+        reduced_terms(q, qd, self._km, self._Mf, self._Nf, Mh, Nh, JB)
         return Mh, Nh, JB
 
     def M_hat(self, q) -> np.ndarray:
@@ -194,7 +195,7 @@ class SliderCrankModel:
         controllers design on these (:func:`sc_gym.terms.effective_reduced`)."""
         q = self._vec(q, "q")
         qd = self._vec(qd, "qd")
-        return effective_reduced(q, qd, self._prm, self._a, self._b, self._k, self._c)
+        return effective_reduced(q, qd, self._km)
 
     def A1(self, q) -> np.ndarray:
         """First row of Mhat^-1 (the controllers' A_1, eq. 23)."""
@@ -209,7 +210,7 @@ class SliderCrankModel:
         if not math.isfinite(U):
             raise ValueError(f"current U = {U!r}: must be finite (A)")
         out = np.empty(self.n_q)
-        accel(q, qd, U, float(F_Bx), self._prm, self._a, self._b, self._k, self._c, out)
+        accel(q, qd, U, float(F_Bx), self._km, out)
         return out
 
     def accel_prescribed(self, q, qd, thetadd: float, F_Bx: float = 0.0):
@@ -239,7 +240,7 @@ class SliderCrankModel:
         Qd = np.concatenate([[phid], qd])
         M = np.empty((n + 2, n + 2))
         N = np.empty(n + 2)
-        full_terms(phi, q, Qd, self._prm, self._a, self._b, self._k, self._c, M, N)
+        full_terms(phi, q, Qd, self._km, M, N)
         PhiQ = np.zeros(n + 2)
         PhiQ[0] = -l * math.cos(phi)
         PhiQ[1] = r * math.cos(q[0])

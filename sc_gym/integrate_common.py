@@ -34,7 +34,8 @@ class Run:
         self.c_ratio = cfm_damping_ratio(rig.restitution, rig.cfm_damping)
         self.cs = np.zeros(kern.N_CS)
         self.events: List[ImpactEvent] = []
-        self.prm, self.a, self.b, self.kmod, self.cmod = model.kernel_args
+        self.km = model.kernel_args
+        self.prm = self.km.prm
 
     def plant(self, tau: float, y: np.ndarray) -> PlantState:
         k = self.k
@@ -177,7 +178,7 @@ def drive(run, model, grid, q0, dq0, x_P0, ctrl, limit, impact, integrator, hold
     u_req = np.zeros(N)
     ratio = np.empty(N)
     sample_figures(Y, U, F, THPP, profile is not None, float(side) if side is not None else 1.0,
-                        *model.kernel_args, u_req, ratio)
+                        model.kernel_args, u_req, ratio)
     if profile is not None:
         U = u_req
         UC = u_req.copy()

@@ -38,7 +38,7 @@ class ReferenceRun(Run):
         cs = self.cs
         active = cs[kern.CS_ACTIVE] != 0.0
         K, mu = cs[kern.CS_K], cs[kern.CS_MU]
-        args = (self.prm, self.a, self.b, self.kmod, self.cmod)
+        km = self.km
 
         profile = self.profile
 
@@ -54,9 +54,9 @@ class ReferenceRun(Run):
             dy = out[:ny]
             if profile is not None:
                 th, thp, thpp = profile(t)
-                kern.rhs_given(np.ascontiguousarray(y), th, thp, thpp, side, active, K, mu, *args, dy)
+                kern.rhs_given(np.ascontiguousarray(y), th, thp, thpp, side, active, K, mu, km, dy)
                 return out
-            kern.rhs(np.ascontiguousarray(y), u, side, active, K, mu, *args, dy)
+            kern.rhs(np.ascontiguousarray(y), u, side, active, K, mu, km, dy)
             if nc:
                 out[ny:] = ctrl.derivative(t, xc, plant, u)
             return out

@@ -3,7 +3,7 @@
 Pure functions of arrays (numba ``cache=True``): the kinematics of the crank-rod-slider, the full
 and reduced mass matrices and force vectors, the rod's axial force and geometric stiffness, and
 the solve for the accelerations.  :class:`sc_gym.dynamics.SliderCrankModel` packs a rig into the
-arrays these take (``model.kernel_args`` = ``(prm, a, b, kmod, cmod)``) and documents the
+arrays these take (``model.kernel_args``, a :class:`KernelModel`) and documents the
 equations; the integrators (``sc_gym._kernels``), the validity figures and the compiled control
 laws (``baselines``) call them.  Slots of ``prm`` are the constants ``R_ .. AXIAL_`` below.
 """
@@ -11,9 +11,25 @@ laws (``baselines``) call them.  Slots of ``prm`` are the constants ``R_ .. AXIA
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
+
+class KernelModel(NamedTuple):
+    """One plant model as the compiled kernels take it (``SliderCrankModel.kernel_args``).
+
+    ``prm``: the packed constants (slots ``R_ .. AXIAL_`` below, then the geometric-stiffness
+    integrals from ``KG_``); ``a``, ``b``: the modal integrals int psi_i dx and int x psi_i dx (m, m^2);
+    ``kmod``, ``cmod``: the modal stiffnesses (N/m) and damping coefficients (N s/m), SI.
+    """
+
+    prm: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    kmod: np.ndarray
+    cmod: np.ndarray
+
 
 # indices into the packed parameter vector ``prm``
 R_, L_, RHOA_, J_, MB_, KT_, BM_, GRAV_, OMEGA_, MP_, EI_, AXIAL_ = range(12)
@@ -80,20 +96,22 @@ def kinematics_t(st, ct, thetad, prm):
 
 
 @njit(cache=True, error_model="numpy")
-def full_terms(phi, q, Qd, prm, a, b, kmod, cmod, M, N):
+def full_terms(phi, q, Qd, km, M, N):
     """Mass matrix M(Q) and vector N(Q, Qdot) of eq. (3), Q = [phi, theta, g].
 
     ``N`` holds the velocity (Coriolis/centrifugal) terms, the modal stiffness and damping, the
     crank friction and gravity; the input ``K_t U`` and the impact force are not in it.
     """
+    prm, a, b, kmod, cmod = km
     theta = q[0]
-    full_terms_t(phi, q, Qd, prm, a, b, kmod, cmod, M, N, math.sin(theta), math.cos(theta), math.sin(phi),
+    full_terms_t(phi, q, Qd, km, M, N, math.sin(theta), math.cos(theta), math.sin(phi),
                   math.cos(phi))
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def full_terms_t(phi, q, Qd, prm, a, b, kmod, cmod, M, N, st, ct, sphi, cphi):
+def full_terms_t(phi, q, Qd, km, M, N, st, ct, sphi, cphi):
     """:func:`full_terms` from the sines and cosines of theta and phi (computed once by the caller)."""
+    prm, a, b, kmod, cmod = km
     n = a.shape[0]
     r = prm[R_]
     l = prm[L_]
@@ -155,18 +173,20 @@ def full_terms_t(phi, q, Qd, prm, a, b, kmod, cmod, M, N, st, ct, sphi, cphi):
 
 
 @njit(cache=True, error_model="numpy")
-def reduced_terms(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB):
+def reduced_terms(q, qd, km, Mf, Nf, Mh, Nh, JB):
     """Mhat(q), Nhat(q, qdot) and J_B(q) of eq. (5) by co-ordinate partitioning (SI).
 
     ``Mf``, ``Nf`` are work arrays of size n+2; the results go into ``Mh`` ((n+1)^2), ``Nh`` and
     ``JB`` (n+1).  Returns (phi, phidot, x_B, xdot_B).
     """
-    return reduced_terms_w(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB, np.empty(a.shape[0] + 2))
+    prm, a, b, kmod, cmod = km
+    return reduced_terms_w(q, qd, km, Mf, Nf, Mh, Nh, JB, np.empty(a.shape[0] + 2))
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def reduced_terms_w(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB, Qd):
+def reduced_terms_w(q, qd, km, Mf, Nf, Mh, Nh, JB, Qd):
     """:func:`reduced_terms` with the work array ``Qd`` (n+2) given (no allocation)."""
+    prm, a, b, kmod, cmod = km
     n = a.shape[0]
     theta = q[0]
     thd = qd[0]
@@ -181,7 +201,7 @@ def reduced_terms_w(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB, Qd):
     Qd[1] = thd
     for i in range(n):
         Qd[2 + i] = qd[1 + i]
-    full_terms_t(phi, q, Qd, prm, a, b, kmod, cmod, Mf, Nf, st, ct, sp, cp)
+    full_terms_t(phi, q, Qd, km, Mf, Nf, st, ct, sp, cp)
     gamma = r * st * thd * thd - l * sp * phid * phid
     phidd_c = -gamma / (l * cp)
     # Mhat = S^T M S with S = [[phi_th, 0], [1, 0], [0, I]]
@@ -332,11 +352,12 @@ def solve_accel_prescribed(q, qd, thdd, FBx, prm, Mh, Nh, JB, out):
 
 
 @njit(cache=True, error_model="numpy")
-def reduced(q, qd, prm, a, b, kmod, cmod):
+def reduced(q, qd, km):
     """Allocating form of :func:`reduced_terms`: ``(Mh, Nh, JB, x_B, xdot_B)`` at (q, qd), SI.
 
     ``q``, ``qd`` may be shorter than the model's n+1 only where the caller designs on fewer
     modes (the arrays a, b, kmod, cmod then have that many entries)."""
+    prm, a, b, kmod, cmod = km
     n = a.shape[0]
     k = n + 1
     Mf = np.empty((n + 2, n + 2))
@@ -344,17 +365,18 @@ def reduced(q, qd, prm, a, b, kmod, cmod):
     Mh = np.empty((k, k))
     Nh = np.empty(k)
     JB = np.empty(k)
-    _, _, xB, xdB = reduced_terms(q, qd, prm, a, b, kmod, cmod, Mf, Nf, Mh, Nh, JB)
+    _, _, xB, xdB = reduced_terms(q, qd, km, Mf, Nf, Mh, Nh, JB)
     return Mh, Nh, JB, xB, xdB
 
 
 @njit(cache=True, error_model="numpy")
-def effective_reduced(q, qd, prm, a, b, kmod, cmod):
+def effective_reduced(q, qd, km):
     """``(M, N)`` with ``M qdd + N = Qhat U`` the model's equations without contact (SI): Mhat,
     Nhat and, with ``prm[AXIAL_]`` set, the geometric stiffness of the rod's axial force as
     :func:`solve_accel` applies it (K_G[N_0] g in N, K_G[N_1] g in M's theta column; M is then
     not symmetric).  What a controller designs on.  Without the stiffening: Mhat, Nhat."""
-    Mh, Nh, _, _, _ = reduced(q, qd, prm, a, b, kmod, cmod)
+    prm, a, b, kmod, cmod = km
+    Mh, Nh, _, _, _ = reduced(q, qd, km)
     k = q.shape[0]
     if prm[AXIAL_] != 0.0 and k > 1:
         f0 = np.empty(k - 1)
@@ -367,7 +389,8 @@ def effective_reduced(q, qd, prm, a, b, kmod, cmod):
 
 
 @njit(cache=True, error_model="numpy")
-def accel(q, qd, U, FBx, prm, a, b, kmod, cmod, out):
+def accel(q, qd, U, FBx, km, out):
     """Accelerations qdd (SI) of eq. (17) at (q, qd) for current U (A) and x-force FBx (N)."""
-    Mh, Nh, JB, _, _ = reduced(q, qd, prm, a, b, kmod, cmod)
+    prm, a, b, kmod, cmod = km
+    Mh, Nh, JB, _, _ = reduced(q, qd, km)
     solve_accel(q, qd, U, FBx, prm, Mh, Nh, JB, out)

@@ -9,6 +9,7 @@ from numba import njit, prange
 
 import baselines
 import sc_gym
+from sc_gym.terms import KernelModel
 from baselines.compiled import (LAW_LQR, LAW_NONE, LAW_PI_SPEED, LAW_PID, LAW_VSC, PID_LIMIT, CompiledLaw,
                                 compiled_law, law_current, law_derivative, lqr_cell, lqr_gain_entry)
 
@@ -66,7 +67,7 @@ def _check_law(ctrl, n_q, seed):
     for tau, xc, q, dq, u in _random_states(rng, ctrl, n_q):
         plant = sc_gym.PlantState(tau, q, dq, 0.0, 0.0)
         want_u = ctrl.current(tau, xc, plant)
-        got_u = law_current(law.code, tau, xc, q, dq, law.cp, law.vec, law.table, *law.model_args, *law.aux_args)
+        got_u = law_current(law.code, tau, xc, q, dq, law.cp, law.vec, law.table, law.model_args, law.aux_args)
         np.testing.assert_allclose(got_u, want_u, **TOL)
         want_d = ctrl.derivative(tau, xc, plant, u)
         got_d = np.full(law.n_states, np.nan)
@@ -157,19 +158,19 @@ def test_no_compiled_form(model):
 def test_law_none():
     z = np.zeros(1)
     out = np.full(1, 7.0)
-    assert law_current(LAW_NONE, 0.0, z, z, z, z, z, np.zeros((1, 1)), z, z, z, z, z, z, z, z, z, z) == 0.0
+    km = KernelModel(z, z, z, z, z)
+    assert law_current(LAW_NONE, 0.0, z, z, z, z, z, np.zeros((1, 1)), km, km) == 0.0
     law_derivative(LAW_NONE, 0.0, z, z, z, 0.0, z, z, np.zeros((1, 1)), out)
     assert out[0] == 7.0
 
 
 @njit(parallel=True, cache=True)
-def _batch(codes, xcs, qs, dqs, us, cp, vec, table, mprm, ma, mb, mkmod, mcmod, aprm, aa, ab, akmod, acmod):
+def _batch(codes, xcs, qs, dqs, us, cp, vec, table, mkm, akm):
     n = codes.shape[0]
     cur = np.empty(n)
     der = np.zeros((n, xcs.shape[1]))
     for i in prange(n):
-        cur[i] = law_current(codes[i], 50.0, xcs[i], qs[i], dqs[i], cp, vec, table, mprm, ma, mb, mkmod, mcmod,
-                             aprm, aa, ab, akmod, acmod)
+        cur[i] = law_current(codes[i], 50.0, xcs[i], qs[i], dqs[i], cp, vec, table, mkm, akm)
         law_derivative(codes[i], 50.0, xcs[i], qs[i], dqs[i], us[i], cp, vec, table, der[i])
     return cur, der
 
@@ -185,8 +186,8 @@ def test_callable_in_prange(model, name):
     dqs = rng.normal(0, 0.2, (n, 3))
     xcs = rng.normal(0, 0.5, (n, 4)) + np.column_stack([qs[:, 0], np.zeros((n, 3))])
     us = rng.uniform(-25, 25, n)
-    cur, der = _batch(np.full(n, law.code), xcs, qs, dqs, us, law.cp, law.vec, law.table, *law.model_args,
-                      *law.aux_args)
+    cur, der = _batch(np.full(n, law.code), xcs, qs, dqs, us, law.cp, law.vec, law.table, law.model_args,
+                      law.aux_args)
     for i in range(n):
         p = sc_gym.PlantState(50.0, qs[i], dqs[i], 0.0, 0.0)
         np.testing.assert_allclose(cur[i], ctrl.current(50.0, xcs[i], p), **TOL)
