@@ -55,7 +55,7 @@ against the finest mesh.  Targets (issue 4): <= 5 % for the ramp and <= 6 % for 
 trajectory with axial_stiffening true.
 
 Validity (``--no-validity`` skips it): the validity figures (max N/P_cr, max ||G||/l) of every
-paper-figure run of ``sc_gym.paper.FIGURES`` (each scenario with its controller, the paper's
+paper-figure run of ``sc_gym.apps.paper.FIGURES`` (each scenario with its controller, the paper's
 reference integrator and continuous hold), of the ``lab`` and ``paper`` env scenarios with their
 default controllers, and of the two prescribed motions above.
 """
@@ -227,9 +227,9 @@ def validity_rows(extra):
     rows = []
     try:
         import baselines
-        from sc_gym import paper
+        from sc_gym.apps import paper
     except ImportError as exc:  # pragma: no cover
-        print(f"validity: baselines / sc_gym.paper not importable ({exc}); figure runs skipped")
+        print(f"validity: baselines / sc_gym.apps.paper not importable ({exc}); figure runs skipped")
         paper = None
     if paper is not None:
         ctx = paper.Context(fast=False)

@@ -2,7 +2,7 @@
 
 Prints theta at tau = 5, 10, 20 and, per impact model, the impulse, the peak force and the contact
 duration, for the reference integrator (DOP853) and the compiled rk4 path side by side.
-Run it as ``sc-gym demo`` or ``python -m sc_gym.demo``.
+Run it as ``sc-gym demo`` or ``python -m sc_gym.apps.demo``.
 """
 
 from __future__ import annotations
@@ -12,9 +12,9 @@ import time
 
 import numpy as np
 
-from .dynamics import SliderCrankModel
-from .params import load_rig, load_scenario
-from .simulate import simulate
+from ..dynamics import SliderCrankModel
+from ..params import load_rig, load_scenario
+from ..simulate import simulate
 
 SAMPLE_TAUS = (5.0, 10.0, 20.0)
 

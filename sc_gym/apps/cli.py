@@ -3,7 +3,7 @@
 Sub-commands import what they need lazily, so ``import sc_gym`` stays light:
 
 * ``sc-gym demo``: the physics demo (paper Fig. 3 and Fig. 6 on our rig, every impact model).
-* ``sc-gym paper --out DIR``: the paper's figures and REPORT.md (``sc_gym.paper``).
+* ``sc-gym paper --out DIR``: the paper's figures and REPORT.md (``sc_gym.apps.paper``).
 * ``sc-gym evaluate [--quick] [--out DIR] [--seeds N] [--agents PATH ...]``: the evaluation harness
   (``agents.evaluate``): every classical controller and every trained agent over the suite.
 """

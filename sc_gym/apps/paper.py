@@ -1,7 +1,7 @@
 """Reproduction of the paper's Figures 3-8, its §5.2 poles and gain, the GMB impulses and Table 1 on
 our rig (SPEC §9).
 
-Run ``sc-gym paper --out results/paper`` (or ``python -m sc_gym.paper --out DIR``).  Writes
+Run ``sc-gym paper --out results/paper`` (or ``python -m sc_gym.apps.paper --out DIR``).  Writes
 ``fig3.png`` ... ``fig8.png`` and ``REPORT.md``.  ``--fast`` runs everything with the compiled rk4
 path (zero-order hold, the scenario's dt) and shorter runs: the test suite's reduced size; the
 committed results use the full runs (reference integrator, continuous hold, as the paper).
@@ -23,9 +23,9 @@ from typing import Dict, List, Optional
 
 import numpy as np
 
-from .dynamics import SliderCrankModel
-from .params import load_rig, load_scenario
-from .simulate import simulate
+from ..dynamics import SliderCrankModel
+from ..params import load_rig, load_scenario
+from ..simulate import simulate
 
 # ----------------------------------------------------------------------------------------
 # the paper's printed numbers
@@ -50,7 +50,7 @@ DEFLECTION_WARN = 0.05
 def _thresholds():
     """(axial, deflection) warning thresholds: configs/validity.yaml via sc_gym.fidelity if present."""
     try:
-        from .fidelity import load_validity_thresholds
+        from ..fidelity import load_validity_thresholds
     except ImportError:
         return AXIAL_WARN, DEFLECTION_WARN
     t = load_validity_thresholds()
