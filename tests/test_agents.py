@@ -15,6 +15,8 @@ from sc_gym.simulate import DEFAULT_SUBSTEP
 from agents import evaluate as ev
 from agents import load_agent
 from agents.agent import load_config, make_env, shipped_agents
+from agents.metrics import mean_ci, run_episode
+from agents.rollout import EVAL_SEED0, zero_residual
 from agents.train import main as train_main
 from sc_gym import ConfigError
 from sc_gym.wrappers import ResidualWrapper
@@ -86,7 +88,7 @@ def test_load_agent_bad_folder(tmp_path):
 def test_episode_metrics_match_an_independent_simulate_run():
     """The harness's metrics of vsc_stabilizer equal those recomputed from simulate()."""
     env = ResidualWrapper(gym.make(sc_gym.ENV_ID, impact="cfm", substep=DEFAULT_SUBSTEP), base="vsc_stabilizer")  # simulate's sub-step
-    m = ev.run_episode(env, ev._zero, seed=ev.EVAL_SEED0)
+    m = run_episode(env, zero_residual, seed=EVAL_SEED0)
     core = env.unwrapped
     ctrl = baselines.make("vsc_stabilizer", core.model, scenario=core.scenario)
     traj = sc_gym.simulate(core.model, scenario=core.scenario, controller=ctrl, integrator="rk4")
@@ -107,7 +109,7 @@ def test_episode_metrics_match_an_independent_simulate_run():
 
 def test_mean_ci_is_student_t():
     x = np.array([1.0, 2.0, 4.0, 8.0, 9.0])
-    m, h = ev.mean_ci(x)
+    m, h = mean_ci(x)
     lo, hi = stats.t.interval(0.95, len(x) - 1, loc=x.mean(), scale=stats.sem(x))
     assert m == pytest.approx(x.mean()) and h == pytest.approx((hi - lo) / 2)
 
@@ -141,5 +143,5 @@ def test_shipped_agents_one_per_task():
         assert cfg["wrapper"]["residual"] and "seed" in cfg and cfg["seed"] < 1_000_000
         agent = load_agent(p)
         env = agent.make_env()
-        obs, _ = env.reset(seed=ev.EVAL_SEED0)
+        obs, _ = env.reset(seed=EVAL_SEED0)
         assert env.action_space.contains(np.asarray(agent.predict(obs), np.float32))
