@@ -20,13 +20,14 @@ import sc_gym
 from sc_gym.params import ConfigError
 from sc_gym.wrappers import ResidualWrapper
 
-__all__ = ["Agent", "load_agent", "make_env", "make_vec_env", "load_config", "ALGOS", "PRETRAINED_DIR",
-           "VECTORIZATION_MODES"]
+__all__ = ["Agent", "load_agent", "make_env", "make_vec_env", "load_config", "algorithm_classes", "ALGOS",
+           "PRETRAINED_DIR", "VECTORIZATION_MODES"]
 
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
 
 
-def _algos():
+def algorithm_classes() -> dict:
+    """The SB3 class of every algorithm of :data:`ALGOS` (imports Stable-Baselines3)."""
     from stable_baselines3 import PPO, SAC, TD3
 
     return {"sac": SAC, "td3": TD3, "ppo": PPO}
@@ -145,7 +146,7 @@ def load_agent(path) -> Agent:
         raise ConfigError(f"agent folder {p} must hold model.zip and config.yaml (a runs/<name>/ folder of "
                           "agents.train or a shipped agent in agents/pretrained/)")
     cfg = load_config(p / "config.yaml")
-    model = _algos()[cfg["algo"]].load(str(p / "model.zip"), device="cpu")
+    model = algorithm_classes()[cfg["algo"]].load(str(p / "model.zip"), device="cpu")
     return Agent(model, cfg, p)
 
 

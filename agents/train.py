@@ -25,8 +25,12 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from .agent import ALGOS, VECTORIZATION_MODES, _algos, load_config, make_env, make_vec_env
+from sc_gym.params import ConfigError
 
+from .agent import ALGOS, VECTORIZATION_MODES, algorithm_classes, load_config, make_env, make_vec_env
+
+#: one line for ``--help`` and the command tree
+DESCRIPTION = __doc__.splitlines()[0]
 VALIDATION_SEED_OFFSET = 500_000  # validation seeds: 500,000 + ..., below the evaluation range
 
 
@@ -39,7 +43,7 @@ def build_model(cfg: dict, env, seed: int, tb_dir: Path):
     if noise_std is not None:
         n = env.action_space.shape[0]
         hp["action_noise"] = NormalActionNoise(np.zeros(n), float(noise_std) * np.ones(n))
-    cls = _algos()[cfg["algo"]]
+    cls = algorithm_classes()[cfg["algo"]]
     return cls(cfg.get("policy", "MlpPolicy"), env, seed=seed, tensorboard_log=str(tb_dir), verbose=0, device="cpu",
                **hp)
 
@@ -75,7 +79,7 @@ def train(cfg: dict, seed: int, out_root: Path = Path("runs"), progress: bool = 
     torch.set_num_threads(1)
     n_envs = int(cfg.get("n_envs", 1))
     if not (0 <= seed and seed + n_envs <= VALIDATION_SEED_OFFSET):
-        raise ValueError(f"seed = {seed} with n_envs = {n_envs}: training seeds (seed .. seed + n_envs - 1) must be in "
+        raise ConfigError(f"seed = {seed} with n_envs = {n_envs}: training seeds (seed .. seed + n_envs - 1) must be in "
                          f"[0, {VALIDATION_SEED_OFFSET})")
     run = Path(out_root) / f"{cfg['name']}_seed{seed}"
     run.mkdir(parents=True, exist_ok=True)
@@ -100,31 +104,62 @@ def train(cfg: dict, seed: int, out_root: Path = Path("runs"), progress: bool = 
     return run
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m agents.train", description=__doc__.splitlines()[0])
-    ap.add_argument("--algo", choices=ALGOS, required=True)
-    ap.add_argument("--config", required=True, help="configs/agents/<file>.yaml")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", default="runs", help="parent folder of the run (default runs/)")
-    ap.add_argument("--total-steps", type=int, default=None, help="override total_timesteps")
-    ap.add_argument("--residual", dest="residual", action="store_true", default=None,
-                    help="residual policy on top of the task's default controller (the config's default)")
-    ap.add_argument("--no-residual", dest="residual", action="store_false", help="pure RL: the action is the current")
-    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
-    args = ap.parse_args(argv)
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``sc-gym train`` / ``python -m agents.train``."""
+    parser.add_argument("--algo", choices=ALGOS, required=True)
+    parser.add_argument("--config", required=True, help="configs/agents/<file>.yaml")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", default="runs", help="parent folder of the run (default runs/)")
+    parser.add_argument("--total-steps", type=int, default=None, help="override total_timesteps")
+    parser.add_argument("--residual", dest="residual", action="store_true", default=None,
+                        help="residual policy on top of the task's default controller (the config's default)")
+    parser.add_argument("--no-residual", dest="residual", action="store_false", help="pure RL: the action is the current")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def resolve_config(args: argparse.Namespace) -> dict:
+    """The config of ``args.config`` with the command line's overrides (steps, residual).
+
+    Raises
+    ------
+    ConfigError
+        A bad config, or ``--algo`` differs from the config's ``algo``.
+    """
     cfg = load_config(args.config)
     if cfg["algo"] != args.algo:
-        ap.error(f"--algo {args.algo} but {args.config} configures {cfg['algo']!r} (its hyperparameters are "
-                 f"{cfg['algo']}'s); pick the matching config, e.g. configs/agents/{args.algo}_{cfg['task']}.yaml")
+        raise ConfigError(f"--algo {args.algo} but {args.config} configures {cfg['algo']!r} (its hyperparameters are "
+                          f"{cfg['algo']}'s); pick the matching config, e.g. configs/agents/{args.algo}_{cfg['task']}.yaml")
     if args.total_steps is not None:
         cfg["total_timesteps"] = int(args.total_steps)
     if args.residual is not None:
         cfg["wrapper"] = {**(cfg.get("wrapper") or {}), "residual": bool(args.residual)}
         if not args.residual and not cfg["name"].endswith("_pure"):
             cfg["name"] = cfg["name"].replace("_residual", "") + "_pure"
-    run = train(cfg, args.seed, Path(args.out), progress=not args.no_progress)
-    print(f"saved {run / 'model.zip'}")
+    return cfg
+
+
+def run(args: argparse.Namespace) -> int:
+    """``sc-gym train``: train one agent; returns the exit code.
+
+    Raises
+    ------
+    ConfigError
+        A bad argument or config (:func:`resolve_config`, the seed range).
+    """
+    run_dir = train(resolve_config(args), args.seed, Path(args.out), progress=not args.no_progress)
+    print(f"saved {run_dir / 'model.zip'}")
     return 0
+
+
+def main(argv=None) -> int:
+    """``python -m agents.train ...``: a bad argument exits with the usage and one error line."""
+    parser = argparse.ArgumentParser(prog="python -m agents.train", description=DESCRIPTION)
+    add_arguments(parser)
+    args = parser.parse_args(argv)
+    try:
+        return run(args)
+    except ConfigError as exc:
+        parser.error(str(exc))
 
 
 if __name__ == "__main__":
