@@ -1,6 +1,6 @@
 """Train an SB3 agent on SliderCrankImpact-v0 from a YAML config (rl-baselines3-zoo style).
 
-    python -m agents.train --algo sac --config configs/agents/sac_position.yaml --seed 0
+    sc-gym train --algo sac --config configs/agents/sac_position.yaml --seed 0
     python -m agents.train --algo sac --config configs/agents/sac_position.yaml --no-residual
 
 A config with ``n_envs: N > 1`` trains on N envs stepped together: ``gymnasium.make_vec`` with the

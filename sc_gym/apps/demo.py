@@ -7,6 +7,7 @@ Run it as ``sc-gym demo`` or ``python -m sc_gym.apps.demo``.
 
 from __future__ import annotations
 
+import argparse
 import sys
 import time
 
@@ -17,6 +18,8 @@ from ..params import load_rig, load_scenario
 from ..simulate import simulate
 
 SAMPLE_TAUS = (5.0, 10.0, 20.0)
+#: one line for ``--help`` and the command tree
+DESCRIPTION = "Physics demo: fig3 / fig6 numbers for every impact model"
 
 
 def _theta_at(traj, taus=SAMPLE_TAUS):
@@ -37,7 +40,17 @@ def run_demo(integrators=("reference", "rk4")):
     return rows
 
 
-def main(fast: bool = False) -> int:
+def _event_cells(events) -> str:
+    """Impulse, peak force and duration of the first impact (dashes without one)."""
+    if not events:
+        return f"{'-':>12s} {'-':>10s} {'-':>10s}"
+    ev = events[0]
+    pk = f"{ev.peak_force:10.1f}" if np.isfinite(ev.peak_force) else f"{'-':>10s}"
+    return f"{ev.impulse:12.6f} {pk} {ev.delta_tau:10.3e}"
+
+
+def print_demo(fast: bool = False) -> int:
+    """Print the demo table (``fast``: rk4 only, no reference integrator); returns 0."""
     integrators = ("rk4",) if fast else ("reference", "rk4")
     print("sc-gym physics demo: free motion of the flexible slider-crank (U = 0), our rig, n_modes = 2")
     print("fig3: theta'(0) = 1; fig6: theta'(0) = 2 with P at half stroke on B's -x side (x_P0 = 0.30 m)\n")
@@ -46,18 +59,29 @@ def main(fast: bool = False) -> int:
     print(hdr)
     print("-" * len(hdr))
     for name, impact, integ, th, events, wall in run_demo(integrators):
-        if events:
-            ev = events[0]
-            imp = f"{ev.impulse:12.6f}"
-            pk = f"{ev.peak_force:10.1f}" if np.isfinite(ev.peak_force) else f"{'-':>10s}"
-            dtau = f"{ev.delta_tau:10.3e}"
-        else:
-            imp, pk, dtau = f"{'-':>12s}", f"{'-':>10s}", f"{'-':>10s}"
-        print(f"{name:5s} {impact:8s} {integ:10s} {th[0]:10.6f} {th[1]:10.6f} {th[2]:10.6f} {imp} {pk} {dtau} {wall:7.2f}")
+        print(f"{name:5s} {impact:8s} {integ:10s} {th[0]:10.6f} {th[1]:10.6f} {th[2]:10.6f} {_event_cells(events)} "
+              f"{wall:7.2f}")
     print("\ntheta in rad, tau = omega_1 t with omega_1 = %.3f rad/s; the first call includes numba compilation."
           % load_rig().omega_1)
     return 0
 
 
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``sc-gym demo``."""
+    parser.add_argument("--fast", action="store_true", help="rk4 only (skip the reference integrator)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """``sc-gym demo``; returns the exit code."""
+    return print_demo(fast=args.fast)
+
+
+def main(argv=None) -> int:
+    """``python -m sc_gym.apps.demo [--fast]``."""
+    parser = argparse.ArgumentParser(prog="sc-gym demo", description=DESCRIPTION)
+    add_arguments(parser)
+    return run(parser.parse_args(argv))
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main(fast="--fast" in sys.argv))
+    sys.exit(main())
