@@ -33,6 +33,7 @@ from numba import njit
 
 from ._profile import profile_eval
 from .terms import (
+    KernelModel,
     J_,
     KT_,
     MP_,
@@ -565,7 +566,7 @@ def advance_step(y, tau, tau1, U, h_free, h_U, max_dtheta, model, side, r_e, c_r
 @njit(cache=True, error_model="numpy")
 def advance(
     y, tau0, tau1, U, h_free, model, side, r_e, c_ratio, xi_m, m_B, cs,
-    km, record, rec, trace, events, counts, prof=None,
+    prm, a, b, kmod, cmod, record, rec, trace, events, counts, prof=None,
 ):
     """Integrate the plant from tau0 to tau1 with constant current U (zero-order hold).
 
@@ -575,8 +576,12 @@ def advance(
     With a profile table ``prof`` the crank follows it (U is then ignored); a GMB jump then
     leaves the crank's speed alone (the drive takes the impulse: m_B,eff = infinity) and
     g' (the g-rows carry no impulse), and gives P H = (1 + r_e) m_P xi_dot^-.
+
+    The Python-facing entry (``simulate``'s rk4 path, once per control interval) takes the model's
+    arrays, not a :class:`~sc_gym.terms.KernelModel`: numba's dispatcher types arrays in C but a
+    tuple in Python (about 0.7 us a call, 5 % of an interval).
     """
-    prm, a, b, kmod, cmod = km
+    km = KernelModel(prm, a, b, kmod, cmod)
     ny = y.shape[0]
     y1 = np.empty(ny)
     ytmp = np.empty(ny)

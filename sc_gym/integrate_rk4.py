@@ -41,13 +41,13 @@ class RK4Run(Run):
         if self.prof is None:
             kern.advance(
                 y, t0, t1, u, self.h, self.code, self.side, self.r_e, self.c_ratio, self.xi_m, self.m_B,
-                self.cs, self.km, self.record, self.rec,
+                self.cs, *self.km, self.record, self.rec,
                 self.trace, self.evbuf, c,
             )
         else:
             kern.advance(
                 y, t0, t1, u, self.h, self.code, self.side, self.r_e, self.c_ratio, self.xi_m, self.m_B,
-                self.cs, self.km, self.record, self.rec,
+                self.cs, *self.km, self.record, self.rec,
                 self.trace, self.evbuf, c, self.prof,
             )
         status = int(c[3])
