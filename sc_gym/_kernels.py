@@ -31,6 +31,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from ._contact import cfm_force, closing_speed, contact_force, gap  # noqa: F401 - re-exported (kern.closing_speed)
 from ._profile import profile_eval
 from .terms import (
     KernelModel,
@@ -96,38 +97,6 @@ def workspace(n):
 
 
 @njit(cache=True, error_model="numpy")
-def gap(y, side, prm, k):
-    """Penetration xi = side (x_B - x_P), m."""
-    _, _, _, xB, _ = kinematics(y[0], 0.0, prm)
-    return side * (xB - y[2 * k])
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _cfm_force(xB, xdB, xP, vP, side, K, mu):
-    """CFM force max(0, K xi + mu xi xi_dot) for xi = side (x_B - x_P) > 0, else 0 (SI: m, m/s, N)."""
-    xi = side * (xB - xP)
-    if xi <= 0.0:
-        return 0.0
-    F = xi * (K + mu * side * (xdB - vP))
-    return F if F > 0.0 else 0.0
-
-
-@njit(cache=True, error_model="numpy")
-def closing_speed(y, side, prm, k):
-    """Rate of the penetration xi' = side (x_B' - v_P), m/tau, from a tau-unit state."""
-    _, _, _, _, dxB = kinematics(y[0], 0.0, prm)
-    return side * (dxB * y[k] - y[2 * k + 1])
-
-
-@njit(cache=True, error_model="numpy")
-def contact_force(y, side, K, mu, prm, k):
-    """CFM force max(0, K xi + mu xi xi_dot) for xi > 0 (N), from a tau-unit state."""
-    w = prm[OMEGA_]
-    _, _, _, xB, dxB = kinematics(y[0], w * y[k], prm)
-    return _cfm_force(xB, dxB * w * y[k], y[2 * k], w * y[2 * k + 1], side, K, mu)
-
-
-@njit(cache=True, error_model="numpy")
 def rhs(y, U, side, active, K, mu, km, dy):
     """dy/dtau for current U (A); a CFM contact force acts when ``active``. Returns F (N)."""
     prm, a, b, kmod, cmod = km
@@ -150,7 +119,7 @@ def rhs_w(y, U, side, active, K, mu, km, dy, w):
     JB = w.JB
     qdd = w.qdd
     phi, phid, xB, xdB = reduced_terms_w(q, qd, km, w.Mf, w.Nf, Mh, Nh, JB, w.Qd)
-    F = _cfm_force(xB, xdB, y[2 * k], om * y[2 * k + 1], side, K, mu) if active else 0.0
+    F = cfm_force(xB, xdB, y[2 * k], om * y[2 * k + 1], side, K, mu) if active else 0.0
     solve_accel(q, qd, U, -side * F, prm, Mh, Nh, JB, qdd)
     w2 = om * om
     for i in range(k):
@@ -185,7 +154,7 @@ def rhs_given(y, th, thp, thpp, side, active, K, mu, km, dy):
     JB = np.empty(k)
     qdd = np.empty(k)
     phi, phid, xB, xdB = reduced_terms(q, qd, km, Mf, Nf, Mh, Nh, JB)
-    F = _cfm_force(xB, xdB, y[2 * k], w * y[2 * k + 1], side, K, mu) if active else 0.0
+    F = cfm_force(xB, xdB, y[2 * k], w * y[2 * k + 1], side, K, mu) if active else 0.0
     w2 = w * w
     U = solve_accel_prescribed(q, qd, thpp * w2, -side * F, prm, Mh, Nh, JB, qdd)
     dy[0] = thp
