@@ -174,85 +174,88 @@ class RunOptions:
         """Resolve and check :func:`simulate`'s keywords against the scenario ``sc`` (or None)."""
         if sc is not None and not isinstance(sc, Scenario):
             raise ConfigError(f"scenario = {sc!r}: must be a Scenario (sc_gym.load_scenario(name))")
-        n_q = model.n_q
-        if tau_end is None:
-            if sc is None:
-                raise ConfigError("tau_end is required (or pass scenario=)")
-            tau_end = sc.tau_end
-        tau_end = positive_number("tau_end", tau_end)
-        theta0_given = q0 is not None and np.size(q0) > 0
-        dtheta0_given = dq0 is not None and np.size(dq0) > 0
-        if q0 is None:
-            q0 = [sc.theta0] if sc is not None else []
-        if dq0 is None:
-            dq0 = [sc.dtheta0] if sc is not None else []
-        q0 = finite_vector(q0, "q0", n_q)
-        dq0 = finite_vector(dq0, "dq0", n_q)
-        if impact is None:
-            impact = sc.impact if sc is not None else "none"
-        if impact not in IMPACT_MODELS:
-            raise ConfigError(f"impact = {impact!r}: must be one of {list(IMPACT_MODELS)}")
-        if integrator is None:
-            integrator = sc.integrator if sc is not None else "rk4"
-        if integrator not in INTEGRATORS:
-            raise ConfigError(f"integrator = {integrator!r}: must be one of {list(INTEGRATORS)}")
-        if dt is None:
-            dt = sc.control_dt if sc is not None else 0.02
-        dt = positive_number("dt", dt)
+
+        def pick(value, field, fallback):  # explicit > scenario > fallback
+            if value is not None:
+                return value
+            return getattr(sc, field) if sc is not None else fallback
+
+        if tau_end is None and sc is None:
+            raise ConfigError("tau_end is required (or pass scenario=)")
+        tau_end = positive_number("tau_end", pick(tau_end, "tau_end", None))
+        given = (q0 is not None and np.size(q0) > 0, dq0 is not None and np.size(dq0) > 0)
+        q0 = finite_vector(q0 if q0 is not None else ([sc.theta0] if sc is not None else []), "q0", model.n_q)
+        dq0 = finite_vector(dq0 if dq0 is not None else ([sc.dtheta0] if sc is not None else []), "dq0", model.n_q)
+        impact = _one_of("impact", pick(impact, "impact", "none"), IMPACT_MODELS)
+        integrator = _one_of("integrator", pick(integrator, "integrator", "rk4"), INTEGRATORS)
+        dt = positive_number("dt", pick(dt, "control_dt", 0.02))
         if dt > tau_end:
             raise ConfigError(f"dt = {dt!r}: must be <= tau_end = {tau_end!r}")
-        if hold is None:
-            hold = sc.hold if sc is not None else None
-            if hold is None or (hold == "continuous" and integrator == "rk4" and integrator != sc.integrator):
-                # fallback by integrator; a scenario written for the reference integrator's
-                # continuous hold, run with integrator="rk4", gets rk4's only mode
-                hold = "zoh" if integrator == "rk4" else "continuous"
-        if hold not in HOLDS:
-            raise ConfigError(f"hold = {hold!r}: must be one of {list(HOLDS)}")
-        if hold == "continuous" and integrator == "rk4":
-            raise ConfigError("hold = 'continuous' needs integrator = 'reference'; the rk4 path holds the current "
-                              "over each dt (hold = 'zoh')")
-        if x_P0 is None and sc is not None:
-            x_P0 = sc.x_P0
-        if side is None and sc is not None:
-            side = sc.side
+        hold = _hold(hold, sc, integrator)
+        x_P0, side = pick(x_P0, "x_P0", None), pick(side, "side", None)
         if current_limit is None and sc is not None:
             current_limit = sc.resolved_current_limit(model.rig)
         if current_limit is not None:
             current_limit = positive_number("current_limit", current_limit)
-        profile = None
-        if theta_profile is not None:
-            if controller is not None:
-                raise ConfigError("theta_profile prescribes the crank's motion; controller must be None with it "
-                                  f"(got {controller!r})")
-            profile = CrankProfile(theta_profile)
-            th0, thp0, _ = profile(0.0)
-            for given, name, val, ref in ((theta0_given, "q0[0]", q0[0], th0), (dtheta0_given, "dq0[0]", dq0[0], thp0)):
-                if given and abs(val - ref) > 1e-9 * max(1.0, abs(ref)):
-                    raise ConfigError(f"{name} = {val!r} disagrees with theta_profile at tau = 0 ({ref!r}); "
-                                      "leave it out or make them equal")
-            q0[0] = th0
-            dq0[0] = thp0
+        profile = _profile(theta_profile, controller, q0, dq0, given) if theta_profile is not None else None
         if controller is None and sc is not None and sc.controller and profile is None:
             controller = resolve_controller(sc.controller, model, sc, current_limit)
-        ctrl = as_controller(controller)
-        if substep is None:
-            substep = DEFAULT_SUBSTEP
-        substep = positive_number("substep", substep)
-        # --- impact set-up
-        if impact != "none":
-            if x_P0 is None or side is None:
-                raise ConfigError(f"impact = {impact!r} needs x_P0 (m) and side (+1/-1), from the scenario or the call; "
-                                  f"got x_P0 = {x_P0!r}, side = {side!r}")
-            if side not in (1, -1):
-                raise ConfigError(f"side = {side!r}: must be +1 or -1")
-            x_P0 = float(x_P0)
-            if not math.isfinite(x_P0):
-                raise ConfigError(f"x_P0 = {x_P0!r}: must be finite (m)")
-            xi0 = side * (model.x_B(q0) - x_P0)
-            if xi0 > 0:
-                raise ConfigError(f"start in penetration: x_P0 = {x_P0!r} m puts P {xi0:.3g} m inside B "
-                                  f"(x_B(0) = {model.x_B(q0):.6g} m, side = {side}); P must start on its side of B")
-        else:
-            x_P0 = float(x_P0) if x_P0 is not None else 0.0
-        return cls(tau_end, q0, dq0, impact, integrator, dt, hold, x_P0, side, current_limit, ctrl, profile, substep)
+        substep = positive_number("substep", DEFAULT_SUBSTEP if substep is None else substep)
+        x_P0 = _impact_start(model, impact, q0, x_P0, side)
+        return cls(tau_end, q0, dq0, impact, integrator, dt, hold, x_P0, side, current_limit,
+                   as_controller(controller), profile, substep)
+
+
+def _one_of(name: str, value, allowed) -> str:
+    if value not in allowed:
+        raise ConfigError(f"{name} = {value!r}: must be one of {list(allowed)}")
+    return value
+
+
+def _hold(hold, sc, integrator: str) -> str:
+    """The hold: explicit, else the scenario's, else by integrator.  A scenario written for the
+    reference integrator's continuous hold, run with integrator="rk4", gets rk4's only mode."""
+    if hold is None:
+        hold = sc.hold if sc is not None else None
+        if hold is None or (hold == "continuous" and integrator == "rk4" and integrator != sc.integrator):
+            hold = "zoh" if integrator == "rk4" else "continuous"
+    _one_of("hold", hold, HOLDS)
+    if hold == "continuous" and integrator == "rk4":
+        raise ConfigError("hold = 'continuous' needs integrator = 'reference'; the rk4 path holds the current "
+                          "over each dt (hold = 'zoh')")
+    return hold
+
+
+def _profile(theta_profile, controller, q0, dq0, given) -> CrankProfile:
+    """The prescribed crank motion; sets q0[0], dq0[0] from it (a given start must agree)."""
+    if controller is not None:
+        raise ConfigError("theta_profile prescribes the crank's motion; controller must be None with it "
+                          f"(got {controller!r})")
+    profile = CrankProfile(theta_profile)
+    th0, thp0, _ = profile(0.0)
+    for g, name, val, ref in ((given[0], "q0[0]", q0[0], th0), (given[1], "dq0[0]", dq0[0], thp0)):
+        if g and abs(val - ref) > 1e-9 * max(1.0, abs(ref)):
+            raise ConfigError(f"{name} = {val!r} disagrees with theta_profile at tau = 0 ({ref!r}); "
+                              "leave it out or make them equal")
+    q0[0] = th0
+    dq0[0] = thp0
+    return profile
+
+
+def _impact_start(model, impact: str, q0, x_P0, side) -> float:
+    """P's start x_P0 (m), checked: an impact model needs x_P0 and side, and P on its side of B."""
+    if impact == "none":
+        return float(x_P0) if x_P0 is not None else 0.0
+    if x_P0 is None or side is None:
+        raise ConfigError(f"impact = {impact!r} needs x_P0 (m) and side (+1/-1), from the scenario or the call; "
+                          f"got x_P0 = {x_P0!r}, side = {side!r}")
+    if side not in (1, -1):
+        raise ConfigError(f"side = {side!r}: must be +1 or -1")
+    x_P0 = float(x_P0)
+    if not math.isfinite(x_P0):
+        raise ConfigError(f"x_P0 = {x_P0!r}: must be finite (m)")
+    xi0 = side * (model.x_B(q0) - x_P0)
+    if xi0 > 0:
+        raise ConfigError(f"start in penetration: x_P0 = {x_P0!r} m puts P {xi0:.3g} m inside B "
+                          f"(x_B(0) = {model.x_B(q0):.6g} m, side = {side}); P must start on its side of B")
+    return x_P0
