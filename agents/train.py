@@ -28,6 +28,7 @@ import yaml
 from sc_gym.params import ConfigError
 
 from .agent import ALGOS, VECTORIZATION_MODES, algorithm_classes, load_config, make_env, make_vec_env
+from .residual import zero_init_actor
 
 #: one line for ``--help`` and the command tree
 DESCRIPTION = __doc__.splitlines()[0]
@@ -35,7 +36,9 @@ VALIDATION_SEED_OFFSET = 500_000  # validation seeds: 500,000 + ..., below the e
 
 
 def build_model(cfg: dict, env, seed: int, tb_dir: Path):
-    """The SB3 model of a config (hyperparameters passed through; TD3's action noise built)."""
+    """The SB3 model of a config (hyperparameters passed through; TD3's action noise built).  A
+    residual agent's actor output layer is zero-initialised (``wrapper.zero_init``, default true),
+    so it starts as its base controller."""
     from stable_baselines3.common.noise import NormalActionNoise
 
     hp = copy.deepcopy(cfg.get("hyperparameters") or {})
@@ -44,8 +47,12 @@ def build_model(cfg: dict, env, seed: int, tb_dir: Path):
         n = env.action_space.shape[0]
         hp["action_noise"] = NormalActionNoise(np.zeros(n), float(noise_std) * np.ones(n))
     cls = algorithm_classes()[cfg["algo"]]
-    return cls(cfg.get("policy", "MlpPolicy"), env, seed=seed, tensorboard_log=str(tb_dir), verbose=0, device="cpu",
-               **hp)
+    model = cls(cfg.get("policy", "MlpPolicy"), env, seed=seed, tensorboard_log=str(tb_dir), verbose=0, device="cpu",
+                **hp)
+    wrapper = cfg.get("wrapper") or {}
+    if wrapper.get("residual") and wrapper.get("zero_init", True):
+        zero_init_actor(model)  # the untrained policy is the base controller (agents.residual)
+    return model
 
 
 def make_training_env(cfg: dict, seed: int):

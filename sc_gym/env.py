@@ -59,7 +59,9 @@ no divergence and (position) ``|theta(tau_end) - theta*| <= 0.01 rad`` or (speed
 control_dt=None, tau_end=None, randomize=False, render_mode=None)``
 
 * ``task``: ``"position"`` or ``"speed"``.
-* ``impact``: ``"none"``, ``"gmb"``, ``"cfm"``, ``"cfm_emc"``.
+* ``impact``: ``"none"``, ``"gmb"``, ``"cfm"``, ``"cfm_emc"``; ``"random"`` draws one of the four per
+  episode from the env's RNG (after the plant draw), a list of models draws from those (so an agent
+  can train on every model).  ``env.unwrapped.episode_impact`` is the model of the running episode.
 * ``scenario``: ``"lab"`` (default), ``"paper"`` (the paper's timing with the 20 A limit), another
   scenario name, or a ``Scenario``.
 * ``rig``: a ``Rig``, a dict of rig overrides, or None (``configs/rig.yaml``).
@@ -128,8 +130,7 @@ class EnvSpec:
                  randomize=False, substep=None):
         if task not in ("position", "speed"):
             raise ConfigError(f"task = {task!r}: must be 'position' or 'speed'")
-        if impact not in IMPACT_MODELS:
-            raise ConfigError(f"impact = {impact!r}: must be one of {list(IMPACT_MODELS)}")
+        self.impact_choices = impact_choices(impact)
         if isinstance(scenario, str):
             sc = load_scenario(scenario, task=task)
         elif isinstance(scenario, Scenario):
@@ -158,7 +159,7 @@ class EnvSpec:
             raise ConfigError(f"scenario '{sc.name}' has no current limit; the env scales its action by the limit "
                               "(use a scenario with current_limit set, e.g. 'lab' or 'paper')")
         self.current_limit = float(limit)
-        if impact != "none" and (sc.x_P0 is None or sc.side is None):
+        if self.impact_choices != ("none",) and (sc.x_P0 is None or sc.side is None):
             raise ConfigError(f"impact = {impact!r} needs x_P0 and side in scenario '{sc.name}'")
         self.side = int(sc.side) if sc.side is not None else 1
         self.target = float(sc.theta_star if task == "position" else sc.dtheta_star)
@@ -181,20 +182,23 @@ class EnvSpec:
             substep=self.substep, max_dtheta=ENV_MAX_DTHETA, max_ddtheta=ENV_MAX_DDTHETA)
 
     def episode_start(self, rng):
-        """(plant model, y0, xr0, plant state) of one episode from the RNG (a randomized plant or
-        the nominal one); the tracker's states xr0 start at the plant's."""
+        """(plant model, y0, xr0, plant state, impact model) of one episode from the RNG (a
+        randomized plant or the nominal one, then the impact model when it is drawn); the tracker's
+        states xr0 start at the plant's."""
         rig, theta0, x_P0 = draw_plant(rng, self.randomize_ranges, self.rig, self.scenario)
+        choices = self.impact_choices
+        impact = choices[0] if len(choices) == 1 else choices[int(rng.integers(len(choices)))]
         plant = self.model if rig is self.rig else SliderCrankModel(rig, omega_ref=self.model.omega_ref)
         q0 = np.zeros(plant.n_q)
         q0[0] = theta0
         dq0 = np.zeros(plant.n_q)
         dq0[0] = self.scenario.dtheta0
         start = PlantState(0.0, q0, dq0, float(x_P0) if x_P0 is not None else 0.0, 0.0)
-        if self.impact != "none":
+        if impact != "none":
             xi0 = self.side * (plant.x_B(q0) - start.x_P)
             if xi0 > 0:
                 raise ConfigError(f"reset: x_P0 = {start.x_P!r} m starts P inside B (penetration {xi0:.3g} m)")
-        return plant, start.vector(), self.tracker.initial_state(start), start
+        return plant, start.vector(), self.tracker.initial_state(start), start, impact
 
     def start_figures(self, core: EnvCore, i: int) -> tuple:
         """(reference, tracking error, ||G|| (m), axial load ratio) of env i of ``core`` at its
@@ -203,6 +207,21 @@ class EnvSpec:
         xr = core.xr(i)
         e = self.tracker.error(xr, plant.q, plant.dq)[0]
         return float(xr[0]), float(e), float(np.linalg.norm(plant.q[1:])), core.axial_ratio_now(i)
+
+
+def impact_choices(impact) -> tuple:
+    """The impact models an episode draws from: one model, ``"random"`` (all four) or a list."""
+    if isinstance(impact, str):
+        if impact == "random":
+            return tuple(IMPACT_MODELS)
+        if impact in IMPACT_MODELS:
+            return (impact,)
+    elif isinstance(impact, (list, tuple)) and impact and all(isinstance(m, str) for m in impact):
+        bad = [m for m in impact if m not in IMPACT_MODELS]
+        if not bad and len(set(impact)) == len(impact):
+            return tuple(impact)
+    raise ConfigError(f"impact = {impact!r}: must be one of {list(IMPACT_MODELS)}, 'random', or a list of distinct "
+                      "models from them")
 
 
 def residual_base(core_env, base):
@@ -254,7 +273,7 @@ class SliderCrankImpactEnv(gym.Env):
         self.observation_space = spaces.Box(-1.0, 1.0, shape=(len(spec.observation_names),), dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self._core = EnvCore(spec.core_spec(), 1)
-        self._core.set_impact(0, MODEL_CODES[impact])
+        self.episode_impact = None  # the impact model of the running episode (drawn at reset)
         self._base = None  # a Python base controller (slow path) or None
         self._base_xc = np.zeros(0)
         self._mask = np.ones(1, dtype=bool)
@@ -283,7 +302,6 @@ class SliderCrankImpactEnv(gym.Env):
             self._core = EnvCore(self._core.spec, 1, record=True)
             self._core.set_base(None, scale)
             self._base = base
-        self._core.set_impact(0, MODEL_CODES[self.impact])
         self._base_obj = base
         self._residual = True
         self._started = False
@@ -325,9 +343,11 @@ class SliderCrankImpactEnv(gym.Env):
 
     def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
         super().reset(seed=seed)
-        plant, y, xr0, plant_state = self.spec_.episode_start(self.np_random)
+        plant, y, xr0, plant_state, impact = self.spec_.episode_start(self.np_random)
         core = self._core
         core.load_plant(0, plant)
+        core.set_impact(0, MODEL_CODES[impact])
+        self.episode_impact = impact
         xo0 = np.zeros(core.layout.n_own)
         if self._base is not None:
             self._base_xc = np.asarray(self._base.initial_state(plant_state), float).reshape(-1).copy()

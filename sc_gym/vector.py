@@ -76,6 +76,7 @@ class SliderCrankImpactVectorEnv(gym.vector.VectorEnv):
         self._seeds = [None] * self.num_envs
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
         self._started = np.zeros(self.num_envs, dtype=bool)
+        self.episode_impacts = np.full(self.num_envs, None, dtype=object)  # per env, drawn at reset
         self._renderer = None
 
     def _build_core(self, law, scale):
@@ -83,9 +84,6 @@ class SliderCrankImpactVectorEnv(gym.vector.VectorEnv):
             self._core.close()
         self._core = cm.EnvCore(self.spec_.core_spec(), self.num_envs, parallel=True)
         self._core.set_base(law, scale)
-        code = MODEL_CODES[self.impact]
-        for i in range(self.num_envs):
-            self._core.set_impact(i, code)
 
     # ----------------------------------------------------------------------------------
     def set_residual(self, base, scale: float) -> None:
@@ -119,9 +117,11 @@ class SliderCrankImpactVectorEnv(gym.vector.VectorEnv):
         if rng is None:
             rng, self._seeds[i] = seeding.np_random(None)
             self._rngs[i] = rng
-        plant, y, xr0, plant_state = self.spec_.episode_start(rng)
+        plant, y, xr0, plant_state, impact = self.spec_.episode_start(rng)
         core = self._core
         core.load_plant(i, plant)
+        core.set_impact(i, MODEL_CODES[impact])
+        self.episode_impacts[i] = impact
         xo0 = np.zeros(core.layout.n_own)
         if core.n_shared:
             xo0 = np.asarray(self._base.initial_state(plant_state), float).reshape(-1)[core.n_shared:].copy()

@@ -145,3 +145,32 @@ def test_shipped_agents_one_per_task():
         env = agent.make_env()
         obs, _ = env.reset(seed=EVAL_SEED0)
         assert env.action_space.contains(np.asarray(agent.predict(obs), np.float32))
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3", "ppo"])
+def test_zero_initialised_residual_agent_reproduces_its_base(algo, tmp_path):
+    """A residual agent as built for training (actor output layer zeroed, agents.residual) acts
+    as its base controller: its deterministic episode equals the zero-residual episode bit for bit,
+    impact and all; without the zero-init the same seeds give another episode."""
+    from agents.train import build_model
+
+    cfg = load_config(f"configs/agents/{algo}_position.yaml")
+    cfg["env_kwargs"] = {**cfg["env_kwargs"], "tau_end": 14.0}  # past the impact (tau ~12-13)
+
+    def episode(policy):
+        env = make_env(cfg)
+        obs, _ = env.reset(seed=EVAL_SEED0)
+        rows, done = [], False
+        while not done:
+            obs, r, term, trunc, info = env.step(policy(obs))
+            rows.append(np.concatenate([obs, [r, info["current"]]]))
+            done = term or trunc
+        return np.array(rows), env
+
+    base, env = episode(zero_residual)
+    model = build_model(cfg, env, seed=0, tb_dir=tmp_path)
+    got, _ = episode(lambda o: model.predict(o, deterministic=True)[0])
+    np.testing.assert_array_equal(got, base)
+    plain = build_model({**cfg, "wrapper": {**cfg["wrapper"], "zero_init": False}}, env, seed=0, tb_dir=tmp_path)
+    other, _ = episode(lambda o: plain.predict(o, deterministic=True)[0])
+    assert not np.array_equal(other, base)

@@ -611,3 +611,54 @@ def test_a_base_with_another_reference_runs_on_the_single_envs_slow_path_only():
     with pytest.raises(ConfigError, match="another reference"):
         ResidualVectorWrapper(venv, base=baselines.make("vsc_stabilizer", venv.unwrapped.model,
                                                         scenario=venv.unwrapped.scenario, omega_nr=3.5))
+
+
+# ------------------------------------------------------------------------------------------
+# impact drawn per episode
+# ------------------------------------------------------------------------------------------
+def _episode(env, seed, n_steps, amp=0.6):
+    obs, _ = env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    out = [obs]
+    for _ in range(n_steps):
+        obs, r, term, trunc, info = env.step(amp * rng.uniform(-1, 1, 1))
+        out.append(np.concatenate([obs, [r, info["n_impacts"] if "n_impacts" in info else len(info["impacts"])]]))
+        if term or trunc:
+            break
+    return out, env.unwrapped.episode_impact
+
+
+def test_random_impact_draws_every_model_and_matches_the_fixed_env():
+    """impact="random" draws every model over seeds (after the plant draw, from the env's RNG), and
+    an episode equals the fixed-model env of the drawn model with the same seed; the vector face
+    draws the same per sub-env."""
+    kw = dict(randomize=True, tau_end=6.0)
+    env = make_single(impact="random", **kw)
+    fixed = {m: make_single(impact=m, **kw) for m in sc_gym.params.IMPACT_MODELS}
+    drawn = []
+    for seed in range(12):
+        got, model = _episode(env, seed, 60)
+        want, _ = _episode(fixed[model], seed, 60)
+        drawn.append(model)
+        assert len(got) == len(want)
+        for a, b in zip(got[1:], want[1:]):
+            np.testing.assert_allclose(a, b, rtol=RTOL, atol=OBS_ATOL)
+    assert set(drawn) == set(sc_gym.params.IMPACT_MODELS), drawn
+    venv = make_vec(12, impact="random", **kw)
+    venv.reset(seed=0)
+    assert list(venv.unwrapped.episode_impacts) == drawn
+
+
+def test_impact_list_draws_from_the_list_only():
+    env = make_single(impact=["none", "cfm"], tau_end=2.0)
+    models = set()
+    for seed in range(10):
+        env.reset(seed=seed)
+        models.add(env.unwrapped.episode_impact)
+    assert models == {"none", "cfm"}
+
+
+@pytest.mark.parametrize("bad", ["bogus", [], ["cfm", "cfm"], ["cfm", "hertz"], 3])
+def test_bad_impact_is_a_clear_error(bad):
+    with pytest.raises(ConfigError, match="impact"):
+        make_single(impact=bad)
