@@ -18,6 +18,11 @@ reward:
   w_e: 1.0
   w_G: 1.0
   w_u: 0.01
+reward_v1:          # SliderCrankImpact-v1 only (SPEC §7): added terms, see sc_gym/reward.py
+  w_du: 1.0           # weight of ((U_k - U_{k-1}) / current_limit)^2 per step
+  w_v: 1.0            # speed task: weight of int ((theta' - omega_rm) / v_scale)^2 dtau
+  v_scale_rel: 0.1    # v_scale = v_scale_rel * theta'* (rad/tau)
+  v_max_rel: 10.0     # the speed error is capped at v_max_rel * theta'* (rad/tau): c_max stays finite
 divergence:
   g_max_over_l: 0.5   # ||G|| > g_max = 0.5 l ends the episode
   e_max: 6.283185307179586  # rad, |e| > e_max ends the episode

@@ -12,22 +12,28 @@ from .simulate import PlantState, Trajectory, simulate
 __version__ = "0.1.0"
 
 ENV_ID = "SliderCrankImpact-v0"
+#: v1 (SPEC §7): current-rate and speed-error terms, running costs integrated over the interval,
+#: the previous current in the observation; v0 stays registered, frozen
+ENV_ID_V1 = "SliderCrankImpact-v1"
 
 
 def _register() -> None:
     """Register the env with Gymnasium (by entry point: nothing heavy is imported here)."""
     from gymnasium.envs.registration import register, registry
 
-    if ENV_ID not in registry:
-        # the env truncates itself at tau_end, so make-time overrides of tau_end/control_dt work
-        register(id=ENV_ID, entry_point="sc_gym.env:SliderCrankImpactEnv",
-                 vector_entry_point="sc_gym.vector:SliderCrankImpactVectorEnv", max_episode_steps=None)
+    # the env truncates itself at tau_end, so make-time overrides of tau_end/control_dt work
+    for env_id, version in ((ENV_ID, 0), (ENV_ID_V1, 1)):
+        if env_id not in registry:
+            register(id=env_id, entry_point="sc_gym.env:SliderCrankImpactEnv",
+                     vector_entry_point="sc_gym.vector:SliderCrankImpactVectorEnv", max_episode_steps=None,
+                     kwargs={"version": version})
 
 
 _register()
 
 __all__ = [
     "ENV_ID",
+    "ENV_ID_V1",
     "ConfigError",
     "ImpactEvent",
     "PlantState",

@@ -30,8 +30,8 @@ LAW_EXTERNAL = -1
 
 # slots of the config vector ``cfg``
 (CF_LIMIT, CF_SCALE, CF_RESIDUAL, CF_HFREE, CF_MAXDTH, CF_MAXDDTH, CF_XIM, CF_SIDE, CF_TARGET,
- CF_POSITION, CF_TAU_END, CF_RA0, CF_RA1, CF_RA2, CF_RECORD) = range(15)
-N_CF = 15
+ CF_POSITION, CF_TAU_END, CF_RA0, CF_RA1, CF_RA2, CF_RECORD, CF_VERSION) = range(16)
+N_CF = 16
 # columns of the per-env info table
 (IN_TAU, IN_REF, IN_E, IN_G, IN_U, IN_UCMD, IN_UBASE, IN_URES, IN_CONTACT, IN_RATIO, IN_TERM, IN_TRUNC,
  IN_SUCCESS) = range(13)
@@ -42,7 +42,9 @@ INFO_NAMES = ("tau", "reference", "tracking_error", "G_norm", "current", "curren
 PL_RE, PL_CRATIO, PL_MB, PL_CODE = range(4)
 N_PL = 4
 # slots of the layout vector (column offsets into a state row)
-LY_Y, LY_XR, LY_XO, LY_NO, LY_CS, LY_K, LY_TN, LY_TOK, LY_DONE, LY_W = range(10)
+LY_Y, LY_XR, LY_XO, LY_NO, LY_CS, LY_K, LY_TN, LY_TOK, LY_DONE, LY_UP, LY_W = range(11)
+#: work slots of v1's integrated running costs (after the step's other work arrays)
+N_RUN_WORK = 6
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -102,9 +104,21 @@ def _companion_rk4(stg, h, u, xr, xo, position, k, cfg, law, n_shared, cp, vec, 
 
 
 @njit(cache=True, error_model="numpy")
+def _running(position, xr, y, k, rp, out):
+    """v1's running costs at the state (y, xr) into ``out`` (``reward.running_cost``)."""
+    e, _ = _tracking_error(position, xr, y, k)
+    G2 = 0.0
+    for j in range(1, k):
+        G2 += y[j] * y[j]
+    rwm.running_cost(e, math.sqrt(G2), 0.0 if position else y[k] - xr[0], rp, out)
+
+
+@njit(cache=True, error_model="numpy")
 def _interval(y, xr, xo, cs, t0, t1, u, position, cfg, km, pl, law, n_shared, cp, vec, table,
-              trace, events, counts, rec, y1, ytmp, stg, kx, xs, xcv, dxc, w):
-    """Integrate one control interval [t0, t1] of one env with constant current u (A)."""
+              trace, events, counts, rec, y1, ytmp, stg, kx, xs, xcv, dxc, w, rp, acc, cnow):
+    """Integrate one control interval [t0, t1] of one env with constant current u (A).  With
+    ``cfg[CF_VERSION] >= 1`` also v1's running costs, by the trapezoid over the accepted sub-steps
+    into ``acc`` (``cnow``: work, 3)."""
     prm, a, b, kmod, cmod = km
     k = a.shape[0] + 1
     model = int(pl[PL_CODE])
@@ -116,6 +130,11 @@ def _interval(y, xr, xo, cs, t0, t1, u, position, cfg, km, pl, law, n_shared, cp
         h_free = span / math.ceil(ratio)
     h_U = kern.motor_substep(u, h_free, prm, cfg[CF_MAXDDTH])
     record = cfg[CF_RECORD] != 0.0
+    v1 = cfg[CF_VERSION] >= 1.0
+    if v1:
+        for j in range(3):
+            acc[j] = 0.0
+        _running(position, xr, y, k, rp, cnow)
     tau = t0
     while t1 - tau > 1e-12 * span:
         hs = kern.advance_step(y, tau, t1, u, h_free, h_U, cfg[CF_MAXDTH], model, side, pl[PL_RE], pl[PL_CRATIO],
@@ -124,6 +143,12 @@ def _interval(y, xr, xo, cs, t0, t1, u, position, cfg, km, pl, law, n_shared, cp
         if counts[kern.CT_STATUS] != kern.OK:
             return
         _companion_rk4(stg, hs, u, xr, xo, position, k, cfg, law, n_shared, cp, vec, table, kx, xs, xcv, dxc)
+        if v1:
+            for j in range(3):
+                acc[j] += 0.5 * hs * cnow[j]
+            _running(position, xr, y, k, rp, cnow)
+            for j in range(3):
+                acc[j] += 0.5 * hs * cnow[j]
         if record:
             r = kern.record_stages(stg, hs, rec, counts[kern.CT_REC], rec.shape[0])
             if r < 0:
@@ -146,7 +171,8 @@ def _observe_env(i, S, P, lay, npr, n, cfg, sp, grid, OBS):
     gap = -kern.gap(y, side, prm, k)  # m, positive while B and P are apart
     closing = kern.closing_speed(y, side, prm, k)
     step = int(S[i, lay[LY_K]])
-    obsm.observe(position, grid[step] / cfg[CF_TAU_END], e, de, xr, cfg[CF_TARGET], y, k, gap, closing, sp, OBS[i])
+    obsm.observe(position, grid[step] / cfg[CF_TAU_END], e, de, xr, cfg[CF_TARGET], y, k, gap, closing, sp, OBS[i],
+                 S[i, lay[LY_UP]] / cfg[CF_LIMIT], cfg[CF_VERSION] >= 1.0)
 
 
 @njit(cache=True, error_model="numpy")
@@ -176,6 +202,8 @@ def _step_env(i, act, ub, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n
     xs = w[o:o + 4 + no]
     xcv = w[o + 4 + no:o + 8 + 2 * no]
     dxc = w[o + 8 + 2 * no:o + 12 + 3 * no]
+    acc = w[o + 12 + 3 * no:o + 15 + 3 * no]
+    cnow = w[o + 15 + 3 * no:o + 18 + 3 * no]
     row = S[i]
     for j in range(lay[LY_W]):
         save[j] = row[j]
@@ -202,7 +230,7 @@ def _step_env(i, act, ub, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n
         cnt[j] = 0
     ws = kern.workspace(n)
     _interval(y, xr, xo, cs, t0, t1, u, position, cfg, km, pl, law, n_shared, cp, vec, table,
-              TR[i], EV[i], cnt, REC[i], y1, ytmp, STG[i], KX[i], xs, xcv, dxc, ws)
+              TR[i], EV[i], cnt, REC[i], y1, ytmp, STG[i], KX[i], xs, xcv, dxc, ws, rp, acc, cnow)
     bad = cnt[kern.CT_STATUS] != kern.OK
     if not bad:
         for j in range(lay[LY_CS]):
@@ -221,7 +249,11 @@ def _step_env(i, act, ub, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n
     G = math.sqrt(G2)
     div = bad or tmm.diverged(e, G, tp)
     terms = TERMS[i]
-    r = rwm.step_terms(e, G, u, dtau, rp, terms)
+    if cfg[CF_VERSION] >= 1.0:
+        r = rwm.step_terms_v1(acc, u, row[lay[LY_UP]], dtau, rp, terms)
+        row[lay[LY_UP]] = u
+    else:
+        r = rwm.step_terms(e, G, u, dtau, rp, terms)
     n_steps = grid.shape[0] - 1
     terms[rwm.TERM_DIVERGENCE] = 0.0
     if div:

@@ -40,10 +40,11 @@ from ._figures import axial_ratio
 from . import observation as obsm
 from . import reward as rwm
 from ._core_step import (CF_HFREE, CF_LIMIT, CF_MAXDDTH, CF_MAXDTH, CF_POSITION, CF_RA0, CF_RA1, CF_RA2,
-                         CF_RECORD, CF_RESIDUAL, CF_SCALE, CF_SIDE, CF_TARGET, CF_TAU_END, CF_XIM, IN_CONTACT, IN_E,
+                         CF_RECORD, CF_RESIDUAL, CF_SCALE, CF_SIDE, CF_TARGET, CF_TAU_END, CF_VERSION, CF_XIM,
+                         IN_CONTACT, IN_E,
                          IN_G, IN_RATIO, IN_REF, IN_SUCCESS, IN_TAU, IN_TERM, IN_TRUNC, IN_U, IN_UBASE,
                          IN_UCMD, IN_URES, INFO_NAMES, LAW_EXTERNAL, LY_CS, LY_DONE, LY_K, LY_TN, LY_TOK, LY_W,
-                         LY_XO, LY_XR, LY_Y, N_CF, N_INFO, N_PL, PL_CODE, PL_CRATIO, PL_MB, PL_RE, observe_envs,
+                         LY_UP, LY_XO, LY_XR, LY_Y, N_RUN_WORK, N_CF, N_INFO, N_PL, PL_CODE, PL_CRATIO, PL_MB, PL_RE, observe_envs,
                          step_envs)
 from .dynamics import SliderCrankModel
 from .impact import cfm_damping_ratio
@@ -78,7 +79,7 @@ class StateLayout:
         xo = xr + 4
         cs = xo + self.n_own
         k = cs + kern.N_CS
-        return np.array([y, xr, xo, self.n_own, cs, k, k + 1, k + 2, k + 3, k + 4], dtype=np.int64)
+        return np.array([y, xr, xo, self.n_own, cs, k, k + 1, k + 2, k + 3, k + 4, k + 5], dtype=np.int64)
 
     @property
     def width(self) -> int:
@@ -88,7 +89,7 @@ class StateLayout:
         o = self.offsets()
         return {"y": slice(o[LY_Y], o[LY_Y] + self.ny), "xr": slice(o[LY_XR], o[LY_XR] + 4),
                 "xo": slice(o[LY_XO], o[LY_XO] + self.n_own), "cs": slice(o[LY_CS], o[LY_CS] + kern.N_CS),
-                "step": o[LY_K], "tail_n": o[LY_TN], "tail_ok": o[LY_TOK], "done": o[LY_DONE]}
+                "step": o[LY_K], "tail_n": o[LY_TN], "tail_ok": o[LY_TOK], "done": o[LY_DONE], "u_prev": o[LY_UP]}
 
 
 @dataclass
@@ -109,6 +110,7 @@ class CoreSpec:
     substep: float  # largest RK4 sub-step, tau
     max_dtheta: float  # rad per sub-step through the crank's speed
     max_ddtheta: float  # rad per sub-step through the motor's acceleration bound
+    version: int = 0  # env version: 0 (v0's reward and observation) or 1 (SPEC §7's v1)
 
 
 # ------------------------------------------------------------------------------------------
@@ -156,11 +158,12 @@ class EnvCore:
         cfg[CF_RA0], cfg[CF_RA1] = ra[0], ra[1]
         cfg[CF_RA2] = ra[2] if ra.shape[0] > 2 else 0.0
         cfg[CF_RECORD] = 1.0 if record else 0.0
+        cfg[CF_VERSION] = float(spec.version)
         self.cfg = cfg
-        self.n_obs = len(obsm.observation_names(spec.task, n))
+        self.n_obs = len(obsm.observation_names(spec.task, n, spec.version))
         self.obs = np.zeros((N, self.n_obs), dtype=np.float32)
         self.rew = np.zeros(N)
-        self.terms = np.zeros((N, len(rwm.TERM_NAMES)))
+        self.terms = np.zeros((N, rwm.N_TERMS))
         self.info = np.zeros((N, N_INFO))
         self.events = np.zeros((N, EVENT_ROWS, kern.N_EV))
         self.trace = np.zeros((N, TRACE_ROWS, 2))
@@ -207,7 +210,7 @@ class EnvCore:
         self.slices = self.layout.slices()
         W = self.layout.width
         self.state = np.zeros((self.num_envs, W))
-        self.work = np.zeros((self.num_envs, 2 * self.ny + W + 12 + 3 * n_own))
+        self.work = np.zeros((self.num_envs, 2 * self.ny + W + 12 + 3 * n_own + N_RUN_WORK))
         self.kx = np.zeros((self.num_envs, 4, 4 + n_own))
         self._bind()
 

@@ -107,6 +107,9 @@ from .integrate_rk4 import controller_rk4
 from .trajectory import grid_of
 from .tracking import TrackingReference
 
+#: env versions: 0 = SliderCrankImpact-v0 (its reward and observation frozen), 1 = -v1 (SPEC §7)
+ENV_VERSIONS = (0, 1)
+
 __all__ = ["SliderCrankImpactEnv", "DEFAULT_RANDOMIZE_RANGES", "env_config", "EnvSpec"]
 
 #: the env's RK4 sub-step settings: the largest sub-step (tau) and the crank rotation allowed per
@@ -127,7 +130,10 @@ class EnvSpec:
     """The env's arguments, validated and resolved (shared by the single and the vector face)."""
 
     def __init__(self, task="position", impact="cfm", scenario="lab", rig=None, control_dt=None, tau_end=None,
-                 randomize=False, substep=None):
+                 randomize=False, substep=None, version=0):
+        if version not in ENV_VERSIONS:
+            raise ConfigError(f"version = {version!r}: must be one of {list(ENV_VERSIONS)} (SliderCrankImpact-v0, -v1)")
+        self.version = int(version)
         if task not in ("position", "speed"):
             raise ConfigError(f"task = {task!r}: must be 'position' or 'speed'")
         self.impact_choices = impact_choices(impact)
@@ -169,17 +175,19 @@ class EnvSpec:
         self.config = cfg
         self.g_max = float(cfg["divergence"]["g_max_over_l"]) * rig.rod_length
         self.e_max = float(cfg["divergence"]["e_max"])
-        self.observation_names = obsm.observation_names(task, rig.n_modes)
+        self.observation_names = obsm.observation_names(task, rig.n_modes, self.version)
+        self.term_columns = rwm.term_names(self.version, task)
 
     def core_spec(self) -> CoreSpec:
         cfg = self.config
         return CoreSpec(
             task=self.task, model=self.model, grid=self.grid, current_limit=self.current_limit, side=self.side,
             target=self.target, reference_a=self.tracker.coef.a,
-            reward=rwm.reward_params(cfg["reward"], self.e_max, self.g_max, self.current_limit),
+            reward=rwm.reward_params(cfg["reward"], self.e_max, self.g_max, self.current_limit, self.version,
+                                     cfg["reward_v1"], self.target if self.task == "speed" else 0.0),
             termination=tmm.termination_params(cfg["divergence"], cfg["success"], self.rig.rod_length),
             observation=obsm.observation_params(cfg["observation_scales"]),
-            substep=self.substep, max_dtheta=ENV_MAX_DTHETA, max_ddtheta=ENV_MAX_DDTHETA)
+            substep=self.substep, max_dtheta=ENV_MAX_DTHETA, max_ddtheta=ENV_MAX_DDTHETA, version=self.version)
 
     def episode_start(self, rng):
         """(plant model, y0, xr0, plant state, impact model) of one episode from the RNG (a
@@ -255,12 +263,14 @@ class SliderCrankImpactEnv(gym.Env):
         randomize: Any = False,
         render_mode: Optional[str] = None,
         substep: Optional[float] = None,
+        version: int = 0,
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigError(f"render_mode = {render_mode!r}: must be one of {self.metadata['render_modes']} or None")
-        spec = EnvSpec(task, impact, scenario, rig, control_dt, tau_end, randomize, substep)
+        spec = EnvSpec(task, impact, scenario, rig, control_dt, tau_end, randomize, substep, version)
         self.spec_ = spec
         self.task, self.impact, self.scenario, self.rig, self.model = spec.task, spec.impact, spec.scenario, spec.rig, spec.model
+        self.version = spec.version
         self.render_mode = render_mode
         self.control_dt, self.tau_end, self.grid, self.n_steps = spec.control_dt, spec.tau_end, spec.grid, spec.n_steps
         self.current_limit, self.side, self.target = spec.current_limit, spec.side, spec.target
@@ -398,9 +408,7 @@ class SliderCrankImpactEnv(gym.Env):
         core = self._core
         inf = core.info[0].tolist()
         terms = core.terms[0].tolist()
-        rt = {"tracking": terms[0], "vibration": terms[1], "current": terms[2]}
-        if term:
-            rt["divergence"] = terms[3]
+        rt = {name: terms[c] for name, c in self.spec_.term_columns.items() if name != "divergence" or term}
         info = {
             "tau": inf[IN_TAU],
             "reference": inf[IN_REF],

@@ -7,7 +7,8 @@ Features, in order (``observation_names``): ``sin_theta``, ``cos_theta``, ``tau_
 ``ref = theta_rm - theta*``, ``dref = theta_rm'``, ``ddref = theta_rm''``; speed:
 ``ref = omega_rm - theta'*``, ``dref = omega_rm'``), the modal co-ordinates ``g1..gn`` (m) and
 rates ``dg1..dgn`` (m/tau), the ``gap`` from B to P (m) and B's ``closing_speed`` toward P (m/tau).
-Everything lies in [-1, 1]; nothing is clipped.
+Everything lies in [-1, 1]; nothing is clipped.  Version 1 appends ``u_prev``: the current applied
+over the previous step (A) over the current limit (0 at reset), so its current-rate term is Markov.
 """
 
 from __future__ import annotations
@@ -25,13 +26,13 @@ N_OB = 11
 _KEYS = ("e", "de", "z_s", "dtheta", "ref", "dref", "ddref", "g", "dg", "gap", "closing_speed")
 
 
-def observation_names(task: str, n_modes: int) -> list:
-    """Feature names of the task's observation with ``n_modes`` modes."""
+def observation_names(task: str, n_modes: int, version: int = 0) -> list:
+    """Feature names of the task's observation with ``n_modes`` modes (env ``version`` 0 or 1)."""
     names = ["sin_theta", "cos_theta", "tau_frac", "e", "de", "z_s", "dtheta", "ref", "dref"]
     if task == "position":
         names.append("ddref")
     names += [f"g{i}" for i in range(1, n_modes + 1)] + [f"dg{i}" for i in range(1, n_modes + 1)]
-    return names + ["gap", "closing_speed"]
+    return names + ["gap", "closing_speed"] + (["u_prev"] if version >= 1 else [])
 
 
 def observation_params(scales: dict) -> np.ndarray:
@@ -40,11 +41,12 @@ def observation_params(scales: dict) -> np.ndarray:
 
 
 @njit(cache=True, error_model="numpy")
-def observe(position, tau_frac, e, de, xr, target, y, k, gap, closing, sp, out):
+def observe(position, tau_frac, e, de, xr, target, y, k, gap, closing, sp, out, u_prev_frac=0.0, v1=False):
     """Write the observation into ``out`` (float32).
 
     ``position``: task flag; ``xr`` the tracker's states (``sc_gym.tracking``); ``y`` the plant
-    state ``[q (k), q' (k), x_P, v_P, I]`` in tau units; ``gap`` (m) and ``closing`` (m/tau) of B to P.
+    state ``[q (k), q' (k), x_P, v_P, I]`` in tau units; ``gap`` (m) and ``closing`` (m/tau) of B to P;
+    ``v1``: append ``u_prev_frac`` (the previous applied current over the limit).
     """
     th = y[0]
     out[0] = math.sin(th)
@@ -68,3 +70,5 @@ def observe(position, tau_frac, e, de, xr, target, y, k, gap, closing, sp, out):
         j += 1
     out[j] = math.tanh(gap / sp[OB_GAP])
     out[j + 1] = math.tanh(closing / sp[OB_CLOSING])
+    if v1:
+        out[j + 2] = u_prev_frac

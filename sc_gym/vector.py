@@ -39,7 +39,6 @@ from . import core as cm
 from .env import EnvSpec
 from .impact import MODEL_CODES
 from .params import ConfigError
-from .reward import TERM_NAMES
 
 __all__ = ["SliderCrankImpactVectorEnv"]
 
@@ -52,12 +51,13 @@ class SliderCrankImpactVectorEnv(gym.vector.VectorEnv):
 
     def __init__(self, num_envs: int = 1, task: str = "position", impact: str = "cfm", scenario: Any = "lab",
                  rig: Any = None, control_dt: Optional[float] = None, tau_end: Optional[float] = None,
-                 randomize: Any = False, render_mode: Optional[str] = None, substep: Optional[float] = None):
+                 randomize: Any = False, render_mode: Optional[str] = None, substep: Optional[float] = None,
+                 version: int = 0):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ConfigError(f"num_envs = {num_envs!r}: must be an integer >= 1")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigError(f"render_mode = {render_mode!r}: must be 'rgb_array' or None (env 0 is drawn)")
-        spec = EnvSpec(task, impact, scenario, rig, control_dt, tau_end, randomize, substep)
+        spec = EnvSpec(task, impact, scenario, rig, control_dt, tau_end, randomize, substep, version)
         self.spec_ = spec
         self.num_envs = int(num_envs)
         self.task, self.impact, self.scenario, self.rig, self.model = spec.task, spec.impact, spec.scenario, spec.rig, spec.model
@@ -223,8 +223,9 @@ class SliderCrankImpactVectorEnv(gym.vector.VectorEnv):
             for name, c in (("base_current", cm.IN_UBASE), ("residual_current", cm.IN_URES)):
                 out[name] = inf[:, c].copy()
                 out["_" + name] = stepping.copy()
-        terms = _masked({TERM_NAMES[j]: core.terms[:, j].copy() for j in range(3)}, stepping)
-        terms["divergence"] = core.terms[:, 3].copy()
+        cols = self.spec_.term_columns
+        terms = _masked({name: core.terms[:, c].copy() for name, c in cols.items() if name != "divergence"}, stepping)
+        terms["divergence"] = core.terms[:, cols["divergence"]].copy()
         terms["_divergence"] = term.copy()
         out["reward_terms"] = terms
         out["_reward_terms"] = stepping.copy()

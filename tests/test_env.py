@@ -19,14 +19,20 @@ from sc_gym.wrappers import ResidualWrapper
 
 
 @pytest.mark.parametrize("task", ["position", "speed"])
-def test_env_checkers_pass_without_warnings(task):
+@pytest.mark.parametrize("env_id", [sc_gym.ENV_ID, sc_gym.ENV_ID_V1])
+def test_env_checkers_pass_without_warnings(task, env_id):
+    """Gymnasium's and SB3's env checkers raise no warning (making v0 warns, by Gymnasium's rule,
+    that v1 exists: the envs are made before the checks)."""
     from gymnasium.utils.env_checker import check_env
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        envs = [gym.make(env_id, task=task, tau_end=2.0) for _ in range(2)]
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        check_env(gym.make(sc_gym.ENV_ID, task=task, tau_end=2.0).unwrapped)
-        sb3_check_env(gym.make(sc_gym.ENV_ID, task=task, tau_end=2.0))
+        check_env(envs[0].unwrapped)
+        sb3_check_env(envs[1])
     assert [str(w.message) for w in caught] == []
 
 
