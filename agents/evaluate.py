@@ -31,6 +31,7 @@ from typing import Dict, List, NamedTuple, Optional
 from sc_gym.params import ConfigError
 
 from .agent import load_config, shipped_agents
+from .command import command_main
 from .metrics import episode_metrics
 from .report import plot_costs, plot_episodes, summarize, write_csv
 from .rollout import EVAL_SEED0, IMPACTS, TASKS, Entry, rollout
@@ -220,13 +221,7 @@ def run(args: argparse.Namespace) -> int:
 
 def main(argv: Optional[list] = None) -> int:
     """``python -m agents.evaluate ...``: a bad argument exits with the usage and one error line."""
-    parser = argparse.ArgumentParser(prog="sc-gym evaluate", description=DESCRIPTION)
-    add_arguments(parser)
-    args = parser.parse_args(argv)
-    try:
-        return run(args)
-    except ConfigError as exc:
-        parser.error(str(exc))
+    return command_main("sc-gym evaluate", DESCRIPTION, add_arguments, run, argv)
 
 
 if __name__ == "__main__":

@@ -27,7 +27,15 @@ import yaml
 
 from sc_gym.params import ConfigError
 
-from .agent import ALGOS, VECTORIZATION_MODES, algorithm_classes, load_config, make_env, make_vec_env
+from .agent import (
+    ALGOS,
+    VECTORIZATION_MODES,
+    algorithm_classes,
+    load_config,
+    make_env,
+    make_vec_env,
+)
+from .command import command_main
 from .residual import zero_init_actor
 
 #: one line for ``--help`` and the command tree
@@ -160,13 +168,7 @@ def run(args: argparse.Namespace) -> int:
 
 def main(argv=None) -> int:
     """``python -m agents.train ...``: a bad argument exits with the usage and one error line."""
-    parser = argparse.ArgumentParser(prog="python -m agents.train", description=DESCRIPTION)
-    add_arguments(parser)
-    args = parser.parse_args(argv)
-    try:
-        return run(args)
-    except ConfigError as exc:
-        parser.error(str(exc))
+    return command_main("python -m agents.train", DESCRIPTION, add_arguments, run, argv)
 
 
 if __name__ == "__main__":

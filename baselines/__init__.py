@@ -22,12 +22,22 @@ from dataclasses import dataclass
 from functools import lru_cache
 from typing import Optional
 
-import yaml
 
-from sc_gym.dynamics import SliderCrankModel
 from sc_gym.controller import register_controller_resolver
-from sc_gym.params import ConfigError, Scenario, config_dir, load_scenario, positive_number
-from sc_gym.reference import REFERENCE_PARAMETERS, reference_coefficients, reference_parameters
+from sc_gym.dynamics import SliderCrankModel
+from sc_gym.params import (
+    ConfigError,
+    Scenario,
+    config_dir,
+    load_scenario,
+    positive_number,
+    read_yaml,
+)
+from sc_gym.reference import (
+    REFERENCE_PARAMETERS,
+    reference_coefficients,
+    reference_parameters,
+)
 
 from .compiled import CompiledLaw, compiled_law
 from .lqr import LQR
@@ -107,13 +117,7 @@ PAPER_TAU_SWITCH = 10.0
 @lru_cache(maxsize=1)
 def _load_yaml() -> dict:
     path = config_dir() / "controllers.yaml"
-    try:
-        with open(path, "r", encoding="utf-8") as fh:
-            data = yaml.safe_load(fh) or {}
-    except FileNotFoundError:
-        raise ConfigError(f"controller defaults file not found: {path}") from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path} must hold a mapping of sections")
+    data = read_yaml(path, "controller defaults")
     needed = {s for e in REGISTRY.values() for s in e.sections}
     missing = sorted(needed - set(data))
     if missing:

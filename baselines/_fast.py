@@ -8,13 +8,12 @@ model's SI terms are converted with ``omega_ref`` inside.
 
 from __future__ import annotations
 
-
 import numpy as np
 from numba import njit
 
-from .antiwindup import conditional_rate
-
 from sc_gym.terms import AXIAL_, KT_, effective_reduced, reduced, solve_small
+
+from .antiwindup import conditional_rate
 
 # slots of the VSC parameter vector ``cp``
 (

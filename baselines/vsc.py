@@ -36,11 +36,17 @@ from sc_gym.dynamics import SliderCrankModel
 from sc_gym.params import ConfigError
 
 from . import _fast as F
-from .compiled import LAW_VSC, CompiledLaw, make_law
 from .antiwindup import limit_value
 from .base import TrackingController, check_positive
+from .compiled import LAW_VSC, CompiledLaw, make_law
 from .shaping import shaper
-from .stabilizer import equilibrium, linearized_model, paper_poles, parse_poles, stabilizer_gain
+from .stabilizer import (
+    equilibrium,
+    linearized_model,
+    paper_poles,
+    parse_poles,
+    stabilizer_gain,
+)
 
 __all__ = ["VSC", "rigid_model"]
 

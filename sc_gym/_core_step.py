@@ -14,14 +14,19 @@ import math
 
 from numba import njit
 
-from baselines.compiled import law_current, law_derivative, reference2_derivative, reference3_derivative
+from baselines.compiled import (
+    law_current,
+    law_derivative,
+    reference2_derivative,
+    reference3_derivative,
+)
 
 from . import _kernels as kern
-from .terms import KernelModel
-from ._figures import axial_ratio_w
 from . import observation as obsm
 from . import reward as rwm
 from . import termination as tmm
+from ._figures import axial_ratio_w
+from .terms import KernelModel
 
 __all__ = ["step_envs", "observe_envs"]
 

@@ -9,7 +9,15 @@ import math
 from numba import njit
 
 from ._kernels import workspace
-from .terms import EI_, L_, OMEGA_, axial_coeffs, reduced_terms, solve_accel, solve_accel_prescribed
+from .terms import (
+    EI_,
+    L_,
+    OMEGA_,
+    axial_coeffs,
+    reduced_terms,
+    solve_accel,
+    solve_accel_prescribed,
+)
 
 __all__ = ["axial_ratio", "axial_ratio_w", "sample_figures"]
 

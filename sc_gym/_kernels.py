@@ -34,11 +34,11 @@ from numba import njit
 from ._contact import cfm_force, closing_speed, contact_force, gap  # noqa: F401 - re-exported (kern.closing_speed)
 from ._profile import profile_eval
 from .terms import (
-    KernelModel,
     J_,
     KT_,
     MP_,
     OMEGA_,
+    KernelModel,
     kinematics,
     reduced_terms,
     reduced_terms_w,

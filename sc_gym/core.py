@@ -36,19 +36,65 @@ from numba import get_num_threads
 from baselines.compiled import LAW_NONE, CompiledLaw
 
 from . import _kernels as kern
-from ._figures import axial_ratio
 from . import observation as obsm
 from . import reward as rwm
-from ._core_step import (CF_HFREE, CF_LIMIT, CF_MAXDDTH, CF_MAXDTH, CF_POSITION, CF_RA0, CF_RA1, CF_RA2,
-                         CF_RECORD, CF_RESIDUAL, CF_SCALE, CF_SIDE, CF_TARGET, CF_TAU_END, CF_VERSION, CF_XIM,
-                         IN_CONTACT, IN_E,
-                         IN_G, IN_RATIO, IN_REF, IN_SUCCESS, IN_TAU, IN_TERM, IN_TRUNC, IN_U, IN_UBASE,
-                         IN_UCMD, IN_URES, INFO_NAMES, LAW_EXTERNAL, LY_CS, LY_DONE, LY_K, LY_TN, LY_TOK, LY_W,
-                         LY_UP, LY_XO, LY_XR, LY_Y, N_RUN_WORK, N_CF, N_INFO, N_PL, PL_CODE, PL_CRATIO, PL_MB, PL_RE, observe_envs,
-                         step_envs)
+from ._core_step import (
+    CF_HFREE,
+    CF_LIMIT,
+    CF_MAXDDTH,
+    CF_MAXDTH,
+    CF_POSITION,
+    CF_RA0,
+    CF_RA1,
+    CF_RA2,
+    CF_RECORD,
+    CF_RESIDUAL,
+    CF_SCALE,
+    CF_SIDE,
+    CF_TARGET,
+    CF_TAU_END,
+    CF_VERSION,
+    CF_XIM,
+    IN_CONTACT,
+    IN_E,
+    IN_G,
+    IN_RATIO,
+    IN_REF,
+    IN_SUCCESS,
+    IN_TAU,
+    IN_TERM,
+    IN_TRUNC,
+    IN_U,
+    IN_UBASE,
+    IN_UCMD,
+    IN_URES,
+    INFO_NAMES,
+    LAW_EXTERNAL,
+    LY_CS,
+    LY_DONE,
+    LY_K,
+    LY_TN,
+    LY_TOK,
+    LY_UP,
+    LY_W,
+    LY_XO,
+    LY_XR,
+    LY_Y,
+    N_CF,
+    N_INFO,
+    N_PL,
+    N_RUN_WORK,
+    PL_CODE,
+    PL_CRATIO,
+    PL_MB,
+    PL_RE,
+    observe_envs,
+    step_envs,
+)
+from ._figures import axial_ratio
+from .controller import PlantState
 from .dynamics import SliderCrankModel
 from .impact import cfm_damping_ratio
-from .controller import PlantState
 from .integrate_rk4 import impact_events
 
 __all__ = ["StateLayout", "CoreSpec", "EnvCore", "LAW_EXTERNAL", "N_INFO", "INFO_NAMES", "MIN_ENVS_PER_THREAD",

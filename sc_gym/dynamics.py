@@ -34,10 +34,31 @@ import math
 from typing import Optional
 
 import numpy as np
+
 from .params import Rig, positive_number
-from .terms import (AXIAL_, KernelModel, BM_, EI_, GRAV_, J_, KG_, KT_, L_, MB_, MP_, N_PRM, OMEGA_, R_, RHOA_, accel, full_terms,
-                    effective_reduced, kinematics, reduced_terms,
-                    solve_accel_prescribed)
+from .terms import (
+    AXIAL_,
+    BM_,
+    EI_,
+    GRAV_,
+    J_,
+    KG_,
+    KT_,
+    L_,
+    MB_,
+    MP_,
+    N_PRM,
+    OMEGA_,
+    R_,
+    RHOA_,
+    KernelModel,
+    accel,
+    effective_reduced,
+    full_terms,
+    kinematics,
+    reduced_terms,
+    solve_accel_prescribed,
+)
 
 __all__ = ["SliderCrankModel"]
 

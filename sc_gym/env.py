@@ -90,22 +90,46 @@ from typing import Any, Optional
 
 import gymnasium as gym
 import numpy as np
-import yaml
 from gymnasium import spaces
 
 from . import observation as obsm
 from . import reward as rwm
 from . import termination as tmm
-from .core import (IN_CONTACT, IN_E, IN_G, IN_RATIO, IN_REF, IN_SUCCESS, IN_TAU, IN_TERM, IN_TRUNC, IN_U, IN_UBASE,
-                   IN_UCMD, IN_URES, CoreSpec, EnvCore)
+from .controller import PlantState, checked_current
+from .core import (
+    IN_CONTACT,
+    IN_E,
+    IN_G,
+    IN_RATIO,
+    IN_REF,
+    IN_SUCCESS,
+    IN_TAU,
+    IN_TERM,
+    IN_TRUNC,
+    IN_U,
+    IN_UBASE,
+    IN_UCMD,
+    IN_URES,
+    CoreSpec,
+    EnvCore,
+)
 from .dynamics import SliderCrankModel
 from .impact import MODEL_CODES
-from .params import IMPACT_MODELS, ConfigError, Rig, Scenario, config_dir, load_rig, load_scenario, positive_number
-from .randomization import DEFAULT_RANDOMIZE_RANGES, draw_plant, resolve_ranges
-from .controller import PlantState, checked_current
 from .integrate_rk4 import controller_rk4
-from .trajectory import grid_of
+from .params import (
+    IMPACT_MODELS,
+    ConfigError,
+    Rig,
+    Scenario,
+    config_dir,
+    load_rig,
+    load_scenario,
+    positive_number,
+    read_yaml,
+)
+from .randomization import DEFAULT_RANDOMIZE_RANGES, draw_plant, resolve_ranges
 from .tracking import TrackingReference
+from .trajectory import grid_of
 
 #: env versions: 0 = SliderCrankImpact-v0 (its reward and observation frozen), 1 = -v1 (SPEC §7)
 ENV_VERSIONS = (0, 1)
@@ -122,8 +146,7 @@ ENV_MAX_DDTHETA = 2.5e-3
 
 def env_config() -> dict:
     """The env's settings (``configs/env.yaml``)."""
-    with open(config_dir() / "env.yaml", "r", encoding="utf-8") as fh:
-        return yaml.safe_load(fh)
+    return read_yaml(config_dir() / "env.yaml", "env settings")
 
 
 class EnvSpec:

@@ -78,11 +78,10 @@ from pathlib import Path
 from typing import Optional, Union
 
 import numpy as np
-import yaml
 
 from .dynamics import SliderCrankModel
 from .dynamics import geometric_integrals as closed_form_integrals
-from .params import ConfigError, config_dir, positive_number
+from .params import ConfigError, config_dir, positive_number, read_yaml
 from .terms import axial_coeffs
 
 __all__ = [
@@ -120,13 +119,7 @@ def load_validity_thresholds(path: Union[str, Path, None] = None) -> dict:
 
 
 def _read_thresholds(p: Path) -> dict:
-    try:
-        with open(p, "r", encoding="utf-8") as fh:
-            data = yaml.safe_load(fh) or {}
-    except FileNotFoundError:
-        raise ConfigError(f"validity thresholds file not found: {p}") from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"validity thresholds file {p} must hold a mapping of fields")
+    data = read_yaml(p, "validity thresholds")
     unknown = sorted(set(data) - set(VALIDITY_FIELDS))
     if unknown:
         raise ConfigError(f"validity thresholds {p}: unknown field(s) {unknown}; allowed {sorted(VALIDITY_FIELDS)}")

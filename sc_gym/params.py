@@ -237,7 +237,9 @@ class Rig:
         return dataclasses.asdict(self)
 
 
-def _read_yaml(path: Path, what: str) -> dict:
+def read_yaml(path: Path, what: str) -> dict:
+    """The mapping a YAML file holds ({} when empty), or ConfigError naming ``what`` and the path
+    (missing file, not a mapping).  The project's one reader of config files."""
     try:
         with open(path, "r", encoding="utf-8") as fh:
             data = yaml.safe_load(fh)
@@ -272,7 +274,7 @@ def load_rig(path: Union[str, Path, None] = None, overrides: Optional[Mapping[st
         Frozen and validated; raises :class:`ConfigError` on a bad or unknown field.
     """
     p = Path(path) if path is not None else config_dir() / "rig.yaml"
-    data = _read_yaml(p, "rig")
+    data = read_yaml(p, "rig")
     allowed = {f.name for f in dataclasses.fields(Rig)}
     _check_keys(f"rig {p}", data, allowed)
     if overrides:
@@ -390,7 +392,7 @@ def load_scenario(name_or_path: Union[str, Path], task: str = "position") -> Sce
                 f"scenario '{name_or_path}' not found; shipped scenarios are {scenario_names()} "
                 "(or pass a path to a .yaml file)"
             )
-    data = _read_yaml(p, "scenario")
+    data = read_yaml(p, "scenario")
     allowed = {f.name for f in dataclasses.fields(Scenario)}
     _check_keys(f"scenario {p}", data, allowed)
     data.setdefault("name", p.stem)

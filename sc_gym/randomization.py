@@ -11,15 +11,12 @@ from __future__ import annotations
 
 from typing import Any, Optional
 
-import yaml
-
-from .params import ConfigError, Rig, Scenario, config_dir
+from .params import ConfigError, Rig, Scenario, config_dir, read_yaml
 
 __all__ = ["DEFAULT_RANDOMIZE_RANGES", "resolve_ranges", "draw_plant"]
 
 def _default_ranges() -> dict:
-    with open(config_dir() / "env.yaml", "r", encoding="utf-8") as fh:
-        ranges = (yaml.safe_load(fh) or {}).get("randomize")
+    ranges = read_yaml(config_dir() / "env.yaml", "env settings").get("randomize")
     if not isinstance(ranges, dict):
         raise ConfigError(f"{config_dir() / 'env.yaml'}: section 'randomize' (the plant ranges) is missing")
     return ranges

@@ -34,9 +34,8 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-import yaml
 
-from .params import REFERENCE_FORMS, ConfigError, config_dir, positive_number
+from .params import REFERENCE_FORMS, ConfigError, config_dir, positive_number, read_yaml
 
 __all__ = ["ReferenceCoefficients", "reference_coefficients", "reference_parameters", "REFERENCE_PARAMETERS"]
 
@@ -47,14 +46,10 @@ REFERENCE_PARAMETERS = ("zeta_r", "omega_nr", "lambda_r")
 @lru_cache(maxsize=1)
 def _load_parameters() -> tuple:
     path = config_dir() / "reference.yaml"
-    try:
-        with open(path, "r", encoding="utf-8") as fh:
-            data = yaml.safe_load(fh) or {}
-    except FileNotFoundError:
-        raise ConfigError(f"reference-model file not found: {path}") from None
-    if not isinstance(data, dict) or set(data) != set(REFERENCE_PARAMETERS):
+    data = read_yaml(path, "reference-model")
+    if set(data) != set(REFERENCE_PARAMETERS):
         raise ConfigError(f"{path} must hold exactly the fields {list(REFERENCE_PARAMETERS)}; "
-                          f"got {sorted(data) if isinstance(data, dict) else data!r}")
+                          f"got {sorted(data)}")
     return tuple((k, positive_number(f"{path.name} {k}", data[k])) for k in REFERENCE_PARAMETERS)
 
 

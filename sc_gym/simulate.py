@@ -47,7 +47,14 @@ from .dynamics import SliderCrankModel
 from .integrate_common import CrankProfile, drive
 from .integrate_reference import ReferenceRun
 from .integrate_rk4 import RK4Run, controller_rk4, impact_events
-from .params import HOLDS, IMPACT_MODELS, INTEGRATORS, ConfigError, Scenario, positive_number
+from .params import (
+    HOLDS,
+    IMPACT_MODELS,
+    INTEGRATORS,
+    ConfigError,
+    Scenario,
+    positive_number,
+)
 from .trajectory import Trajectory, grid_of
 
 __all__ = ["PlantState", "Trajectory", "simulate", "as_controller", "DEFAULT_SUBSTEP", "grid_of", "controller_rk4",

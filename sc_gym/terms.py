@@ -16,6 +16,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+
 class KernelModel(NamedTuple):
     """One plant model as the compiled kernels take it (``SliderCrankModel.kernel_args``).
 

@@ -291,8 +291,9 @@ def lab_table(ctx: Context) -> List[dict]:
 
 def reference_forms() -> List[dict]:
     """Step-response settling of the position reference model (47), printed vs factored (kappa = 1)."""
-    from sc_gym.reference import reference_coefficients
     from scipy import signal
+
+    from sc_gym.reference import reference_coefficients
 
     out = []
     for form in ("printed", "factored"):
