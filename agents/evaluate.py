@@ -1,6 +1,6 @@
 """The evaluation harness: every classical controller and every trained agent over one suite.
 
-    sc-gym evaluate [--quick] [--out DIR] [--seeds N] [--agents PATH ...] [--workers W]
+    sc-gym evaluate [--quick] [--out DIR] [--seeds N] [--agents PATH ...] [--workers W] [--resume]
     python -m agents.evaluate ...
 
 The suite (SPEC §8) is impact model none / gmb / cfm / cfm_emc x nominal / randomized plant x both
@@ -14,8 +14,10 @@ This module is the orchestration (the suite's jobs, running them, the command); 
 :mod:`agents.report` (metrics.csv, summary.md, plots).  The episode cost is -return with the
 SPEC §7 defaults, the same for everybody.
 
-Writes ``DIR/metrics.csv`` (one row per episode), ``DIR/summary.md`` (mean +- 95 % CI per metric and
-a paired comparison of each agent with its task's default controller) and plots.
+Writes ``DIR/metrics.csv`` (one row per episode, appended as each finishes), ``DIR/summary.md``
+(mean +- 95 % CI per metric and a paired comparison of each agent with its task's default
+controller), plots and ``DIR/suite.json``; an interrupted run continues with ``--resume``
+(:mod:`agents.suite_run`).
 """
 
 from __future__ import annotations
@@ -24,7 +26,6 @@ import argparse
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Dict, List, NamedTuple, Optional
 
@@ -32,11 +33,11 @@ from sc_gym.params import ConfigError
 
 from .agent import load_config, shipped_agents
 from .command import command_main
-from .metrics import episode_metrics
 from .report import plot_costs, plot_episodes, summarize, write_csv
 from .rollout import EVAL_SEED0, IMPACTS, TASKS, Entry, rollout
+from .suite_run import RowLog, SuiteRecord, read_rows, row_key, run_episodes, write_atomic
 
-__all__ = ["EVAL_SEED0", "IMPACTS", "TASKS", "Job", "run_job", "suite_jobs", "run_suite", "episode_histories",
+__all__ = ["EVAL_SEED0", "IMPACTS", "TASKS", "Job", "suite_jobs", "episode_histories",
            "agent_entries", "add_arguments", "run", "main"]
 
 #: one line for ``--help`` and the command tree
@@ -51,20 +52,6 @@ class Job(NamedTuple):
     randomized: bool
     entry: Entry
     seeds: List[int]
-
-
-def run_job(job: Job) -> list:
-    """Worker: run a job's episodes; one row per episode (``wall_s`` on the last)."""
-    t0 = time.perf_counter()
-    env, policy = job.entry.open(job.task, job.impact, job.randomized)
-    rows = []
-    for seed in job.seeds:
-        m = episode_metrics(rollout(env, policy, seed))
-        rows.append({"task": job.task, "impact": job.impact, "randomized": int(job.randomized),
-                     "controller": job.entry.label, "kind": job.entry.kind, "seed": seed, **m})
-    env.close()
-    rows[-1]["wall_s"] = time.perf_counter() - t0
-    return rows
 
 
 # ---------------------------------------------------------------------------------------
@@ -99,32 +86,14 @@ def suite_jobs(tasks, impacts, n_seeds: int, agents: Dict[str, List[Entry]], con
     return jobs
 
 
-def _progress(it, total, on):
-    if not on:
-        return it
+def _progress(total: int, on: bool):
+    """A callable that advances a progress bar of ``total`` episodes (and the bar, or None)."""
+    if not on or not total:
+        return None, None
     from tqdm import tqdm
 
-    return tqdm(it, total=total, desc="evaluate", unit="job")
-
-
-def run_suite(jobs, workers: int = 2, executor: str = "process", progress: bool = True) -> list:
-    """Run the jobs (a local process pool, in this process for ``workers <= 1``, or Ray); the rows
-    in job order."""
-    if executor == "ray":
-        try:
-            import ray
-        except ImportError:
-            raise SystemExit("--executor ray needs Ray (pip install ray); the default is a local process pool") from None
-
-        ray.init(num_cpus=workers, ignore_reinit_error=True, include_dashboard=False)
-        remote = ray.remote(run_job)
-        results = ray.get([remote.remote(j) for j in jobs])
-    elif workers <= 1:
-        results = map(run_job, jobs)
-    else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            return [row for r in _progress(pool.map(run_job, jobs), len(jobs), progress) for row in r]
-    return [row for r in _progress(results, len(jobs), progress) for row in r]
+    bar = tqdm(total=total, desc="evaluate", unit="episode")
+    return (lambda: bar.update(1)), bar
 
 
 def episode_histories(agents: Dict[str, List[Entry]], impact: str = "cfm") -> dict:
@@ -160,6 +129,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--impacts", nargs="*", default=list(IMPACTS), choices=IMPACTS)
     parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     parser.add_argument("--executor", choices=("process", "ray"), default="process")
+    parser.add_argument("--resume", action="store_true",
+                        help="continue an interrupted run of the same suite in --out (finished episodes are kept)")
     parser.add_argument("--no-progress", action="store_true")
 
 
@@ -194,28 +165,64 @@ def _seeds(args) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    """``sc-gym evaluate``: run the suite and write its outputs; returns the exit code.
+    """``sc-gym evaluate``: run the suite and write its outputs; returns the exit code (130 when
+    interrupted: the finished episodes stay in metrics.csv, ``--resume`` continues).
 
     Raises
     ------
     ConfigError
-        A bad argument (seeds, agent folders, controller names).
+        A bad argument (seeds, agent folders, controller names, a --resume of another suite); nothing
+        is written then.
     """
     n_seeds = _seeds(args)
     paths = [Path(p) for p in args.agents] if args.agents is not None else shipped_agents()
     agents = agent_entries(paths)
     _check_controllers(args.controllers)
     out = Path(args.out or ("results/eval_quick" if args.quick else "results/eval"))
-    out.mkdir(parents=True, exist_ok=True)
     jobs = suite_jobs(args.tasks, args.impacts, n_seeds, agents, args.controllers)
+    episodes = [Job(j.task, j.impact, j.randomized, j.entry, [s]) for j in jobs for s in j.seeds]
+    keys = [(e.task, e.impact, int(e.randomized), e.entry.label, e.seeds[0]) for e in episodes]
+    entries = {e.entry.label: e.entry for e in episodes}
+    record = SuiteRecord(tasks=list(args.tasks), impacts=list(args.impacts), seeds=n_seeds, entries=sorted(entries))
+    kept = []
+    if args.resume:
+        record.check_resume(out)
+        wanted = set(keys)
+        kept = [dict(r, kind=entries[r["controller"]].kind) for r in read_rows(out / "metrics.csv")
+                if row_key(r) in wanted]
+    out.mkdir(parents=True, exist_ok=True)
+    record.write(out)
+    done = {row_key(r) for r in kept}
+    todo = [e for e, k in zip(episodes, keys) if k not in done]
+    rows = list(kept)
+    log = RowLog(out / "metrics.csv", kept)
+
+    def finished(new_rows):
+        log.add(new_rows)
+        rows.extend(new_rows)
+
     t0 = time.perf_counter()
-    rows = run_suite(jobs, workers=args.workers, executor=args.executor, progress=not args.no_progress)
-    write_csv(rows, out / "metrics.csv")
-    (out / "summary.md").write_text(summarize(rows, n_seeds), encoding="utf-8")
-    plot_costs(rows, out / "cost.png")
-    plot_episodes(episode_histories({t: a for t, a in agents.items() if t in args.tasks}), out / "episodes.png")
-    print(f"{len(rows)} episodes in {time.perf_counter() - t0:.0f} s -> {out / 'metrics.csv'}, {out / 'summary.md'}, "
-          f"{out / 'cost.png'}, {out / 'episodes.png'}")
+    tick, bar = _progress(len(todo), not args.no_progress)
+    try:
+        run_episodes(todo, finished, workers=args.workers, executor=args.executor, progress=tick)
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: {len(rows)} of {len(episodes)} episodes are in {out / 'metrics.csv'}; the same "
+              "command with --resume continues", file=sys.stderr)
+        return 130
+    finally:
+        log.close()
+        if bar is not None:
+            bar.close()
+    order = {k: i for i, k in enumerate(keys)}
+    rows.sort(key=lambda r: order[row_key(r)])
+    write_atomic(out / "metrics.csv", lambda p: write_csv(rows, p))
+    write_atomic(out / "summary.md", lambda p: p.write_text(summarize(rows, n_seeds), encoding="utf-8"))
+    write_atomic(out / "cost.png", lambda p: plot_costs(rows, p))
+    histories = episode_histories({t: a for t, a in agents.items() if t in args.tasks})
+    write_atomic(out / "episodes.png", lambda p: plot_episodes(histories, p))
+    resumed = f" ({len(kept)} kept from the interrupted run)" if args.resume else ""
+    print(f"{len(rows)} episodes{resumed} in {time.perf_counter() - t0:.0f} s -> {out / 'metrics.csv'}, "
+          f"{out / 'summary.md'}, {out / 'cost.png'}, {out / 'episodes.png'}")
     return 0
 
 
