@@ -35,6 +35,7 @@ from .agent import load_config, shipped_agents
 from .command import command_main
 from .report import plot_costs, plot_episodes, summarize, write_csv
 from .rollout import EVAL_SEED0, IMPACTS, TASKS, Entry, rollout
+from .statistics import agent_bases, plot_profiles, rliable_section
 from .suite_run import RowLog, SuiteRecord, read_rows, row_key, run_episodes, write_atomic
 
 __all__ = ["EVAL_SEED0", "IMPACTS", "TASKS", "Job", "suite_jobs", "episode_histories",
@@ -216,8 +217,11 @@ def run(args: argparse.Namespace) -> int:
     order = {k: i for i, k in enumerate(keys)}
     rows.sort(key=lambda r: order[row_key(r)])
     write_atomic(out / "metrics.csv", lambda p: write_csv(rows, p))
-    write_atomic(out / "summary.md", lambda p: p.write_text(summarize(rows, n_seeds), encoding="utf-8"))
+    bases = agent_bases(entries.values())
+    text = summarize(rows, n_seeds) + "\n".join(["", *rliable_section(rows, bases)])
+    write_atomic(out / "summary.md", lambda p: p.write_text(text, encoding="utf-8"))
     write_atomic(out / "cost.png", lambda p: plot_costs(rows, p))
+    write_atomic(out / "profiles.png", lambda p: plot_profiles(rows, bases, p))
     histories = episode_histories({t: a for t, a in agents.items() if t in args.tasks})
     write_atomic(out / "episodes.png", lambda p: plot_episodes(histories, p))
     resumed = f" ({len(kept)} kept from the interrupted run)" if args.resume else ""
