@@ -62,10 +62,18 @@ def load_config(path) -> dict:
     return cfg
 
 
+def env_id_of(cfg: dict) -> str:
+    """The env id a config names (``env_id``; a config without one, like the v0 agents', is v0)."""
+    env_id = cfg.get("env_id", sc_gym.ENV_ID)
+    if env_id not in (sc_gym.ENV_ID, sc_gym.ENV_ID_V1):
+        raise ConfigError(f"env_id = {env_id!r}: must be {sc_gym.ENV_ID!r} or {sc_gym.ENV_ID_V1!r}")
+    return env_id
+
+
 def make_env(cfg: dict, **env_overrides) -> gym.Env:
     """The env of a config: ``gymnasium.make`` with its env_kwargs (overridable) and its wrapper."""
     kwargs = {**cfg["env_kwargs"], "task": cfg["task"], **env_overrides}
-    env = gym.make(sc_gym.ENV_ID, **kwargs)
+    env = gym.make(env_id_of(cfg), **kwargs)
     w = cfg.get("wrapper") or {}
     if w.get("residual", False):
         env = ResidualWrapper(env, base=w.get("base", "default"), scale=w.get("scale"))
@@ -87,7 +95,7 @@ def make_vec_env(cfg: dict, num_envs: int, vectorization_mode: str = "vector_ent
     residual = bool(w.get("residual", False))
     base, scale = w.get("base", "default"), w.get("scale")
     if vectorization_mode == "vector_entry_point":
-        venv = gym.make_vec(sc_gym.ENV_ID, num_envs=num_envs, vectorization_mode=vectorization_mode, **kwargs)
+        venv = gym.make_vec(env_id_of(cfg), num_envs=num_envs, vectorization_mode=vectorization_mode, **kwargs)
         if residual:
             try:
                 from sc_gym.wrappers import ResidualVectorWrapper
@@ -98,7 +106,7 @@ def make_vec_env(cfg: dict, num_envs: int, vectorization_mode: str = "vector_ent
             venv = ResidualVectorWrapper(venv, base=base, scale=scale)
         return venv
     wrappers = [lambda e: ResidualWrapper(e, base=base, scale=scale)] if residual else None
-    return gym.make_vec(sc_gym.ENV_ID, num_envs=num_envs, vectorization_mode=vectorization_mode, wrappers=wrappers,
+    return gym.make_vec(env_id_of(cfg), num_envs=num_envs, vectorization_mode=vectorization_mode, wrappers=wrappers,
                         **kwargs)
 
 

@@ -2,9 +2,10 @@
 name: sac_position_residual
 algo: sac
 task: position
+env_id: SliderCrankImpact-v1   # v1: current-rate and speed terms, integrated running costs (SPEC §7)
 env_kwargs:                 # gymnasium.make("SliderCrankImpact-v0", **env_kwargs)
   task: position
-  impact: cfm
+  impact: random            # none | gmb | cfm | cfm_emc drawn per episode (train on every model)
   scenario: lab
   randomize: true           # train on randomized plants (mass/stiffness/restitution mismatch)
 wrapper:
