@@ -6,7 +6,7 @@ name: ppo_position_residual_vec
 algo: ppo
 task: position
 env_id: SliderCrankImpact-v1   # v1: current-rate and speed terms, integrated running costs (SPEC §7)
-env_kwargs: {task: position, impact: cfm, scenario: lab, randomize: true}
+env_kwargs: {task: position, impact: random, scenario: lab, randomize: true}
 wrapper: {residual: true, base: default, scale: 2.0}
 n_envs: 16
 vectorization_mode: vector_entry_point
