@@ -1,0 +1,454 @@
+"""Optimal-control oracle: the env's episode as a finite-horizon optimal control problem (SPEC §12).
+
+Same plant (any rig or randomized draw, ``sc_gym.oracle_model``), zero-order-hold current per
+control interval bounded by ``+-current_limit``, the reward of ``SliderCrankImpact-v0`` sampled as the
+env samples it (at the end of each control interval, times the interval's length dtau), the same
+horizon, reference trajectory and initial state.  Direct multiple shooting with classical RK4
+sub-steps inside each interval, IPOPT through CasADi.
+
+The v0 cost (SPEC §7, ``sc_gym.reward``) of the currents ``U_k`` (A) held on ``[tau_k, tau_k+1]``::
+
+    tracking  = sum_k dtau_k w_e (e(tau_k+1) / e_scale)^2
+    vibration = sum_k dtau_k w_G (||G(tau_k+1)|| / G_scale)^2
+    current   = sum_k dtau_k w_u (U_k / current_limit)^2
+
+with ``e = theta - theta_rm`` (position) or ``e = int (theta' - omega_rm) dtau = theta - theta(0) -
+int omega_rm dtau`` (speed, eq. 44); either way ``e_k = theta_k - ref_k`` with ``ref_k`` computed
+here with NumPy (exact discretisation of the linear reference model).  The env's caps of e and
+||G|| at e_max, g_max and its divergence penalty are not in the problem (they do not bind on a
+sensible solution; the replay in the real env prices them).  Terms are named functions of the
+problem's trajectories (:data:`COST_TERMS`), so a later version can add its own.
+
+This module is physics layer: it imports no controller and no env module.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Optional, Sequence
+
+import numpy as np
+from scipy.linalg import expm
+
+from .oracle_model import OracleModel, import_casadi
+
+__all__ = ["OracleTask", "ContactLaw", "OracleProblem", "OracleSolution", "OracleError", "solve",
+           "reference_offsets", "simulate_open_loop", "COST_TERMS", "V0_REWARD"]
+
+#: the v0 reward's defaults (configs/env.yaml ``reward``)
+V0_REWARD = {"e_scale": 0.05, "G_scale": 0.003, "w_e": 1.0, "w_G": 1.0, "w_u": 0.01}
+#: IPOPT return statuses accepted as a solution
+SOLVED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+
+class OracleError(RuntimeError):
+    """IPOPT did not solve the problem; ``status`` is IPOPT's return status."""
+
+    def __init__(self, status: str, iterations: int):
+        super().__init__(f"IPOPT failed: return status {status!r} after {iterations} iterations")
+        self.status = status
+        self.iterations = iterations
+
+
+@dataclass(frozen=True)
+class OracleTask:
+    """The env's task: what is tracked and where the episode starts.
+
+    Attributes
+    ----------
+    task : {"position", "speed"}
+    theta0_rad, dtheta0_rad_per_tau : float
+        Initial crank angle (rad) and speed (rad/tau).
+    target : float
+        theta* (rad, position) or theta'* (rad/tau, speed).
+    reference_a : sequence of float
+        The reference model's coefficients, as the env's ``TrackingReference.coef.a``: position
+        ``th''' = -a2 th'' - a1 th' - a0 (th - target)``, speed ``w'' = -a1 w' - a0 (w - target)``.
+    x_P0_m : float
+        P's initial position (m).
+    side : {+1, -1}
+        P's side of B.
+    """
+
+    task: str
+    theta0_rad: float
+    dtheta0_rad_per_tau: float
+    target: float
+    reference_a: tuple
+    x_P0_m: float
+    side: int
+
+
+@dataclass(frozen=True)
+class ContactLaw:
+    """The smoothed CFM law of the problem (``sc_gym.oracle_model``).
+
+    Attributes
+    ----------
+    stiffness_N_per_m : float
+        K (N/m); 0 = no contact force (impact "none").
+    hysteresis_N_s_per_m2 : float
+        mu (N s/m^2).
+    smoothing_m : float
+        Softplus width of the penetration (m).
+    """
+
+    stiffness_N_per_m: float = 0.0
+    hysteresis_N_s_per_m2: float = 0.0
+    smoothing_m: float = 2.0e-6
+
+
+def reference_offsets(task: OracleTask, grid_tau: np.ndarray) -> np.ndarray:
+    """``ref_k`` (rad) with the env's tracking error ``e_k = theta(tau_k) - ref_k`` on ``grid_tau``.
+
+    Position: ``ref = theta_rm`` of (47) with ``theta_rm(0) = theta0``, ``theta_rm'(0) = theta_rm''(0) = 0``.
+    Speed: ``ref = theta0 + int_0^tau omega_rm dtau`` of (46) with ``omega_rm(0) = theta0'``,
+    ``omega_rm'(0) = 0``.  Exact (matrix exponential) on each grid step.
+    """
+    a = np.asarray(task.reference_a, float)
+    if task.task == "position":
+        A = np.array([[0, 1, 0, 0], [0, 0, 1, 0], [-a[0], -a[1], -a[2], a[0] * task.target], [0, 0, 0, 0]], float)
+        x = np.array([task.theta0_rad, 0.0, 0.0, 1.0])
+        pick = 0
+    else:  # states [int omega dtau, omega, omega', 1]
+        A = np.array([[0, 1, 0, 0], [0, 0, 1, 0], [0, -a[0], -a[1], a[0] * task.target], [0, 0, 0, 0]], float)
+        x = np.array([task.theta0_rad, task.dtheta0_rad_per_tau, 0.0, 1.0])
+        pick = 0
+    out = np.empty(len(grid_tau))
+    out[0] = x[pick]
+    for j in range(1, len(grid_tau)):
+        x = expm(A * (grid_tau[j] - grid_tau[j - 1])) @ x
+        out[j] = x[pick]
+    return out
+
+
+# ----------------------------------------------------------------------------------------
+# cost terms of v0 (named; each maps the problem's trajectories to a CasADi expression)
+# ----------------------------------------------------------------------------------------
+def _tracking(prob, theta, G2, U):
+    e = theta - import_casadi().DM(prob.reference[1:]).T
+    return prob.reward["w_e"] * _dsum(prob.dtau, (e / prob.reward["e_scale"]) ** 2)
+
+
+def _vibration(prob, theta, G2, U):
+    return prob.reward["w_G"] * _dsum(prob.dtau, G2 / prob.reward["G_scale"] ** 2)
+
+
+def _current(prob, theta, G2, U):
+    return prob.reward["w_u"] * _dsum(prob.dtau, (U / prob.current_limit) ** 2)
+
+
+def _dsum(dtau, v):
+    ca = import_casadi()
+    return ca.dot(ca.DM(dtau), ca.vec(v))
+
+
+#: v0's cost terms, in ``info["reward_terms"]`` order: name -> f(problem, theta_end, G2_end, U)
+COST_TERMS = {"tracking": _tracking, "vibration": _vibration, "current": _current}
+
+
+@dataclass
+class OracleProblem:
+    """One env episode as an optimal control problem.
+
+    Parameters
+    ----------
+    model : OracleModel
+        The plant.
+    task : OracleTask
+        Task, reference and initial state.
+    impact : {"none", "gmb", "cfm", "cfm_emc"}
+        The env's impact model; any model but "none" needs ``contact`` (the smoothed law standing
+        in for it in the problem).
+    tau_end, control_dt : float
+        Horizon and control interval (tau); the grid is ``0, dt, 2 dt, ..`` with a shorter last
+        interval where tau_end is not a multiple of dt (as the env's).
+    current_limit : float
+        Bound on the held current (A).
+    contact : ContactLaw, optional
+    substep : float
+        Largest RK4 sub-step outside the contact window (tau; the env's default is 1/60).
+    fine_intervals : sequence of int
+        Control intervals integrated with ``fine_substep`` (those that may hold a contact).
+    fine_substep : float
+        RK4 sub-step in ``fine_intervals`` (tau).
+    reward : dict
+        ``e_scale`` (rad), ``G_scale`` (m), ``w_e``, ``w_G``, ``w_u`` (default v0's).
+    terms : dict, optional
+        Cost terms (default :data:`COST_TERMS`).
+    """
+
+    model: OracleModel
+    task: OracleTask
+    impact: str
+    tau_end: float
+    control_dt: float
+    current_limit: float
+    contact: ContactLaw = field(default_factory=ContactLaw)
+    substep: float = 1.0 / 60.0
+    fine_intervals: Sequence[int] = ()
+    fine_substep: float = 1.0 / 600.0
+    reward: dict = field(default_factory=lambda: dict(V0_REWARD))
+    terms: dict = field(default_factory=lambda: dict(COST_TERMS))
+
+    def __post_init__(self):
+        _check_problem(self)
+        n = int(math.floor(self.tau_end / self.control_dt + 1e-9))
+        grid = self.control_dt * np.arange(n + 1)
+        if self.tau_end - grid[-1] > 1e-9 * self.control_dt:
+            grid = np.append(grid, self.tau_end)
+        self.grid = grid
+        self.dtau = np.diff(grid)
+        self.n_intervals = len(self.dtau)
+        self.reference = reference_offsets(self.task, grid)
+        self.y0 = self.model.initial_state(self.task.theta0_rad, self.task.dtheta0_rad_per_tau, self.task.x_P0_m)
+        c = self.contact if self.impact != "none" else ContactLaw()
+        self.p = np.array([c.stiffness_N_per_m, c.hysteresis_N_s_per_m2, c.smoothing_m, float(self.task.side)])
+        bad = [i for i in self.fine_intervals if not (0 <= int(i) < self.n_intervals)]
+        if bad:
+            raise ValueError(f"fine_intervals = {bad}: must be interval indices in [0, {self.n_intervals})")
+        self.fine = np.zeros(self.n_intervals, bool)
+        self.fine[list(map(int, self.fine_intervals))] = True
+
+    def n_sub(self, j: int) -> int:
+        """RK4 sub-steps of interval j (the smallest number not longer than the sub-step)."""
+        h = self.fine_substep if self.fine[j] else self.substep
+        return max(1, int(math.ceil(self.dtau[j] / h - 1e-9)))
+
+    @property
+    def state_scale(self) -> np.ndarray:
+        """Scale of each state (rad, m, rad/tau, m/tau, m, m/tau) for IPOPT's variables."""
+        k = self.model.n_q
+        s = np.ones(self.model.n_y)
+        s[1:k] = 1e-3
+        s[k] = 0.1
+        s[k + 1:2 * k] = 1e-3
+        s[2 * k] = 0.1
+        s[2 * k + 1] = 0.01
+        return s
+
+
+def _check_problem(p: OracleProblem) -> None:
+    for name in ("tau_end", "control_dt", "current_limit", "substep", "fine_substep"):
+        v = getattr(p, name)
+        if not (isinstance(v, (int, float, np.floating)) and math.isfinite(v) and v > 0):
+            raise ValueError(f"{name} = {v!r}: must be a finite number > 0")
+    if p.control_dt > p.tau_end:
+        raise ValueError(f"control_dt = {p.control_dt!r}: must be <= tau_end = {p.tau_end!r}")
+    if p.impact not in ("none", "gmb", "cfm", "cfm_emc"):
+        raise ValueError(f"impact = {p.impact!r}: must be one of ['none', 'gmb', 'cfm', 'cfm_emc']")
+    if p.task.task not in ("position", "speed"):
+        raise ValueError(f"task = {p.task.task!r}: must be 'position' or 'speed'")
+    if p.task.side not in (1, -1):
+        raise ValueError(f"side = {p.task.side!r}: must be +1 or -1")
+    if p.impact != "none" and not p.contact.stiffness_N_per_m > 0:
+        raise ValueError(f"contact.stiffness_N_per_m = {p.contact.stiffness_N_per_m!r}: impact {p.impact!r} "
+                         "needs a contact law with K > 0 (N/m)")
+
+
+@dataclass
+class OracleSolution:
+    """An optimal current sequence.
+
+    Attributes
+    ----------
+    u : ndarray
+        Current per control interval (A).
+    cost_model : float
+        The problem's cost (the model's, not the env's replay).
+    terms : dict
+        The cost split into its named terms.
+    status : str
+        IPOPT's return status.
+    iterations : int
+    wall_s : float
+        Solve time (s), building the NLP included.
+    y : ndarray
+        The model's states on the grid, (n_intervals + 1, n_y), tau units.
+    """
+
+    u: np.ndarray
+    cost_model: float
+    terms: dict
+    status: str
+    iterations: int
+    wall_s: float
+    y: np.ndarray
+
+
+# ----------------------------------------------------------------------------------------
+def checked_currents(problem: OracleProblem, u, name: str = "u_warm") -> np.ndarray:
+    """``u`` as a float array of one current per interval within the limit, or a clear ValueError."""
+    arr = np.asarray(u, dtype=float).reshape(-1)
+    if arr.shape[0] != problem.n_intervals:
+        raise ValueError(f"{name} has {arr.shape[0]} entries; the problem has {problem.n_intervals} control "
+                         "intervals (one current in A per interval)")
+    bad = np.flatnonzero(~np.isfinite(arr))
+    if bad.size:
+        raise ValueError(f"{name}[{bad[0]}] = {float(arr[bad[0]])!r}: every current must be finite (A)")
+    over = np.flatnonzero(np.abs(arr) > problem.current_limit * (1 + 1e-12))
+    if over.size:
+        raise ValueError(f"{name}[{over[0]}] = {float(arr[over[0]])!r} A: must lie within +-current_limit = "
+                         f"{problem.current_limit!r} A")
+    return arr
+
+
+def _interval_functions(problem: OracleProblem) -> dict:
+    """CasADi interval Function per distinct sub-step count of the problem."""
+    return {ns: problem.model.interval(ns) for ns in sorted({problem.n_sub(j) for j in range(problem.n_intervals)})}
+
+
+def simulate_open_loop(problem: OracleProblem, u) -> np.ndarray:
+    """The model's states (n_intervals + 1, n_y) under the held currents ``u`` (A): the problem's
+    own discretisation (so a warm start satisfies its shooting constraints)."""
+    u = checked_currents(problem, u, "u")
+    fns = _interval_functions(problem)
+    ys = np.empty((problem.n_intervals + 1, problem.model.n_y))
+    ys[0] = problem.y0
+    for j in range(problem.n_intervals):
+        ys[j + 1] = np.asarray(fns[problem.n_sub(j)](ys[j], u[j], problem.p, problem.dtau[j])).ravel()
+    return ys
+
+
+# ----------------------------------------------------------------------------------------
+# the NLP: direct multiple shooting
+# ----------------------------------------------------------------------------------------
+def _build_nlp(problem: OracleProblem):
+    """(nlp dict, terms Function of x, bounds) of the problem, in scaled variables
+    ``x = [vec(X / scale), U / current_limit]``."""
+    ca = import_casadi()
+    N, nx, k = problem.n_intervals, problem.model.n_y, problem.model.n_q
+    S = problem.state_scale
+    Xs = ca.MX.sym("X", nx, N + 1)
+    A = ca.MX.sym("A", 1, N)
+    X = ca.repmat(ca.DM(S), 1, N + 1) * Xs
+    U = problem.current_limit * A
+    defects = []
+    for ns, fn in _interval_functions(problem).items():
+        idx = [j for j in range(N) if problem.n_sub(j) == ns]
+        nxt = [j + 1 for j in idx]
+        Y1 = fn.map(len(idx))(X[:, idx], U[:, idx], ca.repmat(ca.DM(problem.p), 1, len(idx)),
+                              ca.DM(problem.dtau[idx]).T)
+        defects.append(ca.vec((Y1 - X[:, nxt]) / ca.repmat(ca.DM(S), 1, len(idx))))
+    theta = X[0, 1:]
+    G2 = ca.sum1(X[1:k, 1:] ** 2) if k > 1 else ca.MX.zeros(1, N)
+    terms = {name: fn(problem, theta, G2, U) for name, fn in problem.terms.items()}
+    x = ca.vertcat(ca.vec(Xs), ca.vec(A))
+    f = sum(terms.values())
+    lbx = np.full(x.shape[0], -np.inf)
+    ubx = np.full(x.shape[0], np.inf)
+    lbx[:nx] = ubx[:nx] = problem.y0 / S
+    lbx[nx * (N + 1):] = -1.0
+    ubx[nx * (N + 1):] = 1.0
+    nlp = {"x": x, "f": f, "g": ca.vertcat(*defects)}
+    term_fn = ca.Function("terms", [x], list(terms.values()))
+    return nlp, term_fn, list(terms), lbx, ubx
+
+
+def _cost_hessian(nlp):
+    """``hess_lag`` Function of IPOPT with the cost's Hessian alone, ``lam_f d^2 f / dx^2`` (its
+    upper triangle; constant for the quadratic v0 cost)."""
+    ca = import_casadi()
+    x = nlp["x"]
+    H = ca.triu(ca.hessian(nlp["f"], x)[0])
+    lam_f = ca.MX.sym("lam_f")
+    lam_g = ca.MX.sym("lam_g", nlp["g"].shape[0])
+    p = ca.MX.sym("p", 0)
+    return ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [lam_f * H], ["x", "p", "lam_f", "lam_g"],
+                       ["hess_gamma_x_x"])
+
+
+def _progress_callback(n_x: int, n_g: int, progress: Callable, every: int):
+    """A CasADi iteration callback that calls ``progress(iteration, cost)`` every ``every`` iterations."""
+    ca = import_casadi()
+
+    class _Progress(ca.Callback):
+        def __init__(self):
+            ca.Callback.__init__(self)
+            self.it = 0
+            self.construct("oracle_progress", {})
+
+        def get_n_in(self):
+            return ca.nlpsol_n_out()
+
+        def get_n_out(self):
+            return 1
+
+        def get_name_in(self, i):
+            return ca.nlpsol_out(i)
+
+        def get_name_out(self, i):
+            return "ret"
+
+        def get_sparsity_in(self, i):
+            name = ca.nlpsol_out(i)
+            if name == "f":
+                return ca.Sparsity.scalar()
+            if name in ("x", "lam_x"):
+                return ca.Sparsity.dense(n_x)
+            if name in ("g", "lam_g"):
+                return ca.Sparsity.dense(n_g)
+            return ca.Sparsity(0, 0)
+
+        def eval(self, arg):
+            if self.it % every == 0:
+                progress(self.it, float(arg[1]))
+            self.it += 1
+            return [0]
+
+    return _Progress()
+
+
+def solve(problem: OracleProblem, u_warm, *, max_iter: int = 500, tol: float = 1e-8, acceptable_tol: float = 1e-4,
+          progress: Optional[Callable[[int, float], None]] = None, progress_every: int = 10,
+          accept_max_iter: bool = False, hessian: str = "exact",
+          ipopt_options: Optional[dict] = None) -> OracleSolution:
+    """Solve the problem with IPOPT from the warm-start currents ``u_warm`` (A, one per interval).
+
+    The warm-start states come from simulating ``u_warm`` on the problem's own discretisation.
+    ``progress(iteration, cost)`` is called every ``progress_every`` IPOPT iterations.  With
+    ``accept_max_iter`` the last iterate of a run that hit ``max_iter`` is returned (its status
+    says so) when it is feasible to 1e-6; otherwise any status but a solve raises OracleError.
+    IPOPT stops at ``tol``, or "acceptably" after 5 iterations in a row with the scaled NLP error
+    below ``acceptable_tol``, shooting defects below 1e-8 and a relative cost change below 1e-6
+    (the long-horizon problem is non-convex: past a local optimum the cost creeps down slowly).
+    ``hessian="gauss-newton"`` gives IPOPT the cost's Hessian only (constant; the
+    constraints' curvature is left out: a generalised Gauss-Newton method, cheap per iteration but
+    slow to converge here); ``"exact"`` (default) lets CasADi build the full Hessian of the Lagrangian.
+    """
+    ca = import_casadi()
+    u_warm = checked_currents(problem, u_warm)
+    if not (isinstance(max_iter, (int, np.integer)) and max_iter >= 1):
+        raise ValueError(f"max_iter = {max_iter!r}: must be an integer >= 1")
+    t0 = time.perf_counter()
+    nlp, term_fn, names, lbx, ubx = _build_nlp(problem)
+    y_warm = simulate_open_loop(problem, u_warm)
+    x0 = np.concatenate([(y_warm / problem.state_scale).ravel(), u_warm / problem.current_limit])
+    opts = {"ipopt.max_iter": int(max_iter), "ipopt.tol": tol, "ipopt.acceptable_tol": acceptable_tol,
+            "ipopt.acceptable_iter": 5, "ipopt.acceptable_constr_viol_tol": 1e-8,
+            "ipopt.acceptable_obj_change_tol": 1e-6,
+            "ipopt.print_level": int(__import__("os").environ.get("ORACLE_IPOPT_PRINT", "0")), "ipopt.sb": "yes", "print_time": False}
+    if progress is not None:
+        opts["iteration_callback"] = _progress_callback(x0.size, nlp["g"].shape[0], progress, progress_every)
+    opts.update({f"ipopt.{k}": v for k, v in (ipopt_options or {}).items()})
+    if hessian == "gauss-newton":
+        opts["hess_lag"] = _cost_hessian(nlp)
+    elif hessian != "exact":
+        raise ValueError(f"hessian = {hessian!r}: must be 'gauss-newton' or 'exact'")
+    solver = ca.nlpsol("oracle", "ipopt", nlp, opts)
+    res = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
+    stats = solver.stats()
+    status, iters = str(stats["return_status"]), int(stats["iter_count"])
+    x = np.asarray(res["x"]).ravel()
+    if status not in SOLVED:
+        viol = float(np.max(np.abs(np.asarray(res["g"])))) if nlp["g"].shape[0] else 0.0
+        if not (accept_max_iter and status == "Maximum_Iterations_Exceeded" and viol < 1e-6):
+            raise OracleError(status, iters)
+    nx, N = problem.model.n_y, problem.n_intervals
+    y = x[:nx * (N + 1)].reshape(N + 1, nx) * problem.state_scale
+    u = np.clip(x[nx * (N + 1):] * problem.current_limit, -problem.current_limit, problem.current_limit)
+    terms = {name: float(v) for name, v in zip(names, term_fn(x))}
+    return OracleSolution(u=u, cost_model=float(res["f"]), terms=terms, status=status, iterations=iters,
+                          wall_s=time.perf_counter() - t0, y=y)

@@ -1,0 +1,197 @@
+"""CasADi model of the reduced flexible slider-crank for the optimal-control oracle (SPEC §3, §4, §12).
+
+The model is derived here from the energies of SPEC §3, independently of the compiled kernels of
+``sc_gym.dynamics`` (it shares only the equations): with ``phi(theta) = asin(r sin(theta) / l)``
+substituted, the kinetic energy ``T(q, qdot)`` of crank, rod (assumed modes, closed-form modal
+integrals) and slider B is a function of the independent co-ordinates ``q = [theta, g]`` alone,
+so Lagrange's equations in q give the reduced form of eq. (5)/(17) directly::
+
+    Mhat = d^2 T / dqdot^2,
+    Nhat = (d/dq dT/dqdot) qdot - dT/dq + dV/dq + C qdot + [B_m thetadot, 0, ..],
+    Mhat qdd + Nhat = Qhat U + J_B^T F_Bx,   Qhat = [K_t, 0, ..].
+
+(eliminating the multiplier of eq. (3) by co-ordinate partitioning yields the same equations,
+since the constraint of eq. (2) is holonomic and solved explicitly for phi).
+
+Free slider P and the contact (SPEC §4) are part of the state: ``xi = side (x_B - x_P)``,
+``xi_dot = side (xdot_B - v_P)`` (SI) and a smoothed CFM force, so that the problem is smooth::
+
+    F = K sp(xi; w) spos(1 + (mu / K) xi_dot)
+
+with ``sp(x; w) = w log(1 + exp(x / w))`` (softplus of width w, m) and ``spos`` a softplus of width
+0.02 on the dimensionless damping factor (the exact law has ``F = max(0, xi (K + mu xi_dot))`` for
+xi > 0).  ``K = 0`` turns the contact off.  The generalised force on q is ``-side J_B^T F``, on P
+``+side F``.
+
+State (tau units, tau = omega_ref t): ``y = [theta, g_1..g_n, theta', g', x_P, v_P]`` in rad, m,
+rad/tau, m/tau, m, m/tau.  CasADi is imported lazily (an optional extra, ``pip install .[oracle]``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+import numpy as np
+
+from .dynamics import SliderCrankModel
+from .params import Rig
+
+__all__ = ["OracleModel", "import_casadi", "DAMPING_SMOOTHING"]
+
+#: width of the softplus that keeps the damping factor ``1 + (mu/K) xi_dot`` positive (dimensionless)
+DAMPING_SMOOTHING = 0.02
+
+
+def import_casadi():
+    """The ``casadi`` module, or a clear ImportError naming the optional extra."""
+    try:
+        import casadi
+    except ImportError as exc:  # pragma: no cover - depends on the install
+        raise ImportError("the optimal-control oracle needs CasADi: pip install 'sc-gym[oracle]' "
+                          "(casadi>=3.6)") from exc
+    return casadi
+
+
+def _softplus(ca, x, width):
+    """Numerically safe softplus ``width log(1 + exp(x / width))`` (same units as x)."""
+    return ca.fmax(x, 0) + width * ca.log1p(ca.exp(-ca.fabs(x) / width))
+
+
+class OracleModel:
+    """CasADi functions of one plant (a rig, nominal or a randomized draw).
+
+    Parameters
+    ----------
+    plant : Rig or SliderCrankModel
+        The plant.  A ``SliderCrankModel`` also gives its ``omega_ref``.
+    omega_ref : float, optional
+        Time base of tau in rad/s (default: the model's, else the rig's own omega_1).  Randomized
+        plants of the env use the nominal rig's omega_1.
+
+    Raises
+    ------
+    NotImplementedError
+        For a rig with ``axial_stiffening`` on (the geometric stiffness is not in this model).
+    """
+
+    def __init__(self, plant, omega_ref: Optional[float] = None):
+        if isinstance(plant, SliderCrankModel):
+            rig = plant.rig
+            omega_ref = plant.omega_ref if omega_ref is None else omega_ref
+        elif isinstance(plant, Rig):
+            rig = plant
+        else:
+            raise TypeError(f"plant must be a Rig or a SliderCrankModel, got {type(plant).__name__}")
+        if rig.axial_stiffening:
+            raise NotImplementedError("OracleModel: axial_stiffening = true is not modelled by the oracle "
+                                      "(the rod's geometric stiffness, SPEC §11); use a rig with axial_stiffening false")
+        self.rig = rig
+        self.omega_ref = float(rig.omega_1 if omega_ref is None else omega_ref)
+        if not (math.isfinite(self.omega_ref) and self.omega_ref > 0):
+            raise ValueError(f"omega_ref = {omega_ref!r}: must be a finite number > 0 (rad/s)")
+        self.n_modes = rig.n_modes
+        self.n_q = rig.n_modes + 1
+        self.n_y = 2 * self.n_q + 2
+        self._build()
+
+    # ----------------------------------------------------------------------------------
+    def _energies(self, ca, q, qd):
+        """(T, V) in J of the reduced co-ordinates (SI), from SPEC §3."""
+        rig = self.rig
+        n = self.n_modes
+        r, l, rA = rig.crank_length, rig.rod_length, rig.rho_A
+        th = q[0]
+        g = q[1:]
+        gd = qd[1:]
+        i = np.arange(1, n + 1, dtype=float)
+        a = l / (i * np.pi) * (1.0 - (-1.0) ** i)  # int_0^l sin(i pi x / l) dx
+        b = -(l**2) * (-1.0) ** i / (i * np.pi)  # int_0^l x sin(i pi x / l) dx
+        phi = ca.asin(r * ca.sin(th) / l)
+        phid = ca.jtimes(phi, q, qd)
+        xBd = ca.jtimes(r * ca.cos(th) + l * ca.cos(phi), q, qd)
+        thd = qd[0]
+        ag = ca.dot(ca.DM(a), g) if n else 0
+        agd = ca.dot(ca.DM(a), gd) if n else 0
+        bgd = ca.dot(ca.DM(b), gd) if n else 0
+        gg = ca.dot(g, g) if n else 0
+        ggd = ca.dot(gd, gd) if n else 0
+        s, c = ca.sin(th + phi), ca.cos(th + phi)
+        # rho A int |Rdot|^2 dx with Rdot = Adot + w phid e1 + (wdot - x phid) e2,
+        # Adot.e1 = -r thd sin(th + phi), Adot.e2 = r thd cos(th + phi)
+        rod = rA * (l * r * r * thd**2 + phid**2 * 0.5 * l * gg + 0.5 * l * ggd - 2 * phid * bgd
+                    + phid**2 * l**3 / 3 - 2 * r * thd * s * phid * ag + 2 * r * thd * c * (agd - phid * 0.5 * l * l))
+        T = 0.5 * rig.crank_inertia * thd**2 + 0.5 * rod + 0.5 * rig.slider_mass * xBd**2
+        kmod = 0.5 * rig.EI * l * (i * np.pi / l) ** 4 / 2.0  # V = sum 1/4 EI l (i pi/l)^4 g_i^2
+        V = ca.dot(ca.DM(kmod), g**2) if n else 0
+        if rig.gravity != 0.0:
+            V = V + rig.gravity * rA * (l * r * ca.sin(th) - 0.5 * l * l * ca.sin(phi) + ca.cos(phi) * ag)
+        return T, V
+
+    def _build(self):
+        ca = import_casadi()
+        rig = self.rig
+        k, n, om = self.n_q, self.n_modes, self.omega_ref
+        r, l = rig.crank_length, rig.rod_length
+        q = ca.SX.sym("q", k)
+        qd = ca.SX.sym("qd", k)
+        T, V = self._energies(ca, q, qd)
+        M = ca.hessian(T, qd)[0]
+        dTdqd = ca.gradient(T, qd)
+        i = np.arange(1, n + 1, dtype=float)
+        omega_i = (i * np.pi) ** 2 * math.sqrt(rig.EI / (rig.rho_A * l**4))
+        cmod = np.concatenate([[rig.viscous_friction], 2 * rig.structural_damping * omega_i * 0.5 * l * rig.rho_A])
+        N = ca.mtimes(ca.jacobian(dTdqd, q), qd) - ca.gradient(T, q) + ca.gradient(V, q) + ca.DM(cmod) * qd
+        xB = r * ca.cos(q[0]) + ca.sqrt(l * l - (r * ca.sin(q[0])) ** 2)
+        JB = ca.jacobian(xB, q).T
+        self.terms = ca.Function("terms", [q, qd], [M, N, JB, xB], ["q", "qd"], ["M_hat", "N_hat", "J_B", "x_B"])
+        # the tau-unit right-hand side with the contact
+        y = ca.SX.sym("y", self.n_y)
+        U = ca.SX.sym("U")
+        p = ca.SX.sym("p", 4)  # K (N/m), mu (N s/m^2), softplus width w (m), side (+1/-1)
+        K, mu, w, side = p[0], p[1], p[2], p[3]
+        qy, qdy = y[:k], om * y[k:2 * k]
+        Mq, Nq, Jq, xBq = self.terms(qy, qdy)
+        xi = side * (xBq - y[2 * k])
+        xi_dot = side * (ca.dot(Jq, qdy) - om * y[2 * k + 1])
+        ratio = ca.if_else(K > 0, mu / ca.fmax(K, 1e-300), 0)
+        F = K * _softplus(ca, xi, w) * _softplus(ca, 1 + ratio * xi_dot, DAMPING_SMOOTHING)
+        rhs = -Nq + Jq * (-side * F)
+        rhs[0] += rig.torque_constant * U
+        qdd = ca.solve(Mq, rhs)
+        dy = ca.vertcat(y[k:2 * k], qdd / om**2, y[2 * k + 1], side * F / (rig.free_slider_mass * om**2))
+        self.rhs = ca.Function("rhs", [y, U, p], [dy, F], ["y", "U", "p"], ["dy", "F"])
+
+    # ----------------------------------------------------------------------------------
+    def interval(self, n_sub: int):
+        """CasADi Function ``(y, U, p, dtau) -> y_next``: ``n_sub`` classical RK4 steps of length
+        ``dtau / n_sub`` (tau) with the current U (A) held (zero-order hold)."""
+        ca = import_casadi()
+        if int(n_sub) < 1:
+            raise ValueError(f"n_sub = {n_sub!r}: must be an integer >= 1")
+        y = ca.SX.sym("y", self.n_y)
+        U = ca.SX.sym("U")
+        p = ca.SX.sym("p", 4)
+        dtau = ca.SX.sym("dtau")
+        h = dtau / int(n_sub)
+        x = y
+        for _ in range(int(n_sub)):
+            k1 = self.rhs(x, U, p)[0]
+            k2 = self.rhs(x + 0.5 * h * k1, U, p)[0]
+            k3 = self.rhs(x + 0.5 * h * k2, U, p)[0]
+            k4 = self.rhs(x + h * k3, U, p)[0]
+            x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return ca.Function(f"interval_{n_sub}", [y, U, p, dtau], [x], ["y", "U", "p", "dtau"], ["y_next"])
+
+    def initial_state(self, theta0: float, dtheta0: float, x_P0: float) -> np.ndarray:
+        """The state vector at tau = 0: crank at theta0 (rad), theta0' (rad/tau), rod undeflected, P
+        at rest at x_P0 (m)."""
+        y0 = np.zeros(self.n_y)
+        y0[0] = theta0
+        y0[self.n_q] = dtheta0
+        y0[2 * self.n_q] = x_P0
+        return y0
+
+    def x_B(self, theta: float) -> float:
+        """Slider position x_B (m) at crank angle theta (rad)."""
+        return float(self.terms(np.r_[theta, np.zeros(self.n_modes)], np.zeros(self.n_q))[3])

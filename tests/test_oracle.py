@@ -1,0 +1,185 @@
+"""The optimal-control oracle (SPEC §12): its CasADi model against ``sc_gym.simulate``, a small
+solve, bad input, and its layer (physics: no controller, no env)."""
+
+from __future__ import annotations
+
+import ast
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+casadi = pytest.importorskip("casadi")
+
+import sc_gym  # noqa: E402
+from sc_gym.oracle import (SOLVED, ContactLaw, OracleProblem, OracleTask, reference_offsets,  # noqa: E402
+                           simulate_open_loop, solve)
+from sc_gym.oracle_model import OracleModel  # noqa: E402
+
+# the lab scenario's printed reference model (47) at kappa = 0.1: a2 = 2 zeta w + l, a1 = 2 (zeta w l + w^2),
+# a0 = w^2 l with w = 0.2828, l = 0.2 (SPEC §6)
+_W, _L, _Z = 0.2828, 0.2, 0.707
+POSITION_A = (_W**2 * _L, 2 * (_Z * _W * _L + _W**2), 2 * _Z * _W + _L)
+
+
+def _task(theta0=math.pi):
+    return OracleTask("position", theta0, 0.0, 2 * math.pi, POSITION_A, 0.30, 1)
+
+
+def _drawn_rig():
+    """A plant unlike the nominal one: three modes and changed masses, inertia and stiffness."""
+    rig = sc_gym.load_rig()
+    return rig.replace(n_modes=3, slider_mass=1.15 * rig.slider_mass, crank_inertia=0.85 * rig.crank_inertia,
+                       rod_youngs_modulus=1.07 * rig.rod_youngs_modulus, structural_damping=0.01,
+                       viscous_friction=3e-5)
+
+
+def test_model_terms_match_dynamics():
+    """Mhat, Nhat, J_B, x_B of the energy-derived CasADi model equal the compiled model's."""
+    rig = _drawn_rig()
+    ref = sc_gym.SliderCrankModel(rig)
+    om = OracleModel(ref)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q = rng.normal(size=4) * [2.0, 2e-3, 1e-3, 5e-4]
+        qd = rng.normal(size=4) * [8.0, 0.2, 0.1, 0.05]
+        M, N, J, xB = (np.asarray(v) for v in om.terms(q, qd))
+        np.testing.assert_allclose(M, ref.M_hat(q), rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(N.ravel(), ref.N_hat(q, qd), rtol=1e-10, atol=1e-14)
+        np.testing.assert_allclose(J.ravel(), ref.J_B(q), rtol=1e-12, atol=1e-15)
+        assert float(xB.ravel()[0]) == pytest.approx(ref.x_B(q), rel=1e-14)
+
+
+def test_model_matches_simulate_reference():
+    """Open-loop random currents (zero-order hold), impact none: the oracle's RK4 on the problem's
+    grid agrees with simulate's reference integrator (DOP853, rtol 1e-10) to 1e-8 relative."""
+    rig = _drawn_rig()
+    plant = sc_gym.SliderCrankModel(rig, omega_ref=sc_gym.load_rig().omega_1)
+    dt, n = 0.1, 20
+    u = np.random.default_rng(7).uniform(-8.0, 8.0, n)
+
+    def current(tau, state):
+        return float(u[min(int(round(tau / dt)), n - 1)])
+
+    traj = sc_gym.simulate(plant, tau_end=n * dt, q0=[1.0], dq0=[0.3], impact="none", controller=current,
+                           integrator="reference", hold="zoh", dt=dt)
+    task = OracleTask("position", 1.0, 0.3, 2 * math.pi, POSITION_A, 0.30, 1)
+    prob = OracleProblem(OracleModel(plant), task, "none", n * dt, dt, 20.0, substep=1e-3)
+    y = simulate_open_loop(prob, u)
+    k = plant.n_q
+    np.testing.assert_allclose(traj.tau, prob.grid, rtol=0, atol=1e-12)
+    th_err = np.max(np.abs(y[:, 0] - traj.q[:, 0])) / np.max(np.abs(traj.q[:, 0]))
+    g_err = np.max(np.abs(y[:, 1:k] - traj.q[:, 1:])) / np.max(np.abs(traj.q[:, 1:]))
+    dth_err = np.max(np.abs(y[:, k] - traj.dq[:, 0])) / np.max(np.abs(traj.dq[:, 0]))
+    assert np.max(np.abs(traj.q[:, 1:])) > 1e-4  # the modes are excited: the check is not vacuous
+    assert th_err < 1e-8 and g_err < 1e-8 and dth_err < 1e-8, (th_err, g_err, dth_err)
+
+
+def test_reference_offsets_match_ode():
+    """The NumPy reference (exact discretisation) solves the reference ODE (47)."""
+    from scipy.integrate import solve_ivp
+
+    a = POSITION_A
+    grid = np.linspace(0.0, 20.0, 41)
+    sol = solve_ivp(lambda t, x: [x[1], x[2], -a[2] * x[2] - a[1] * x[1] - a[0] * (x[0] - 2 * math.pi)],
+                    (0, 20), [math.pi, 0, 0], t_eval=grid, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(reference_offsets(_task(), grid), sol.y[0], rtol=0, atol=1e-9)
+
+
+def test_small_solve_lowers_cost_within_limit():
+    """A 2-tau problem (20 intervals) from a crude warm start: IPOPT solves it, the cost falls below
+    the warm start's (its cost is evaluated by the same problem) and the bound holds."""
+    prob = OracleProblem(OracleModel(sc_gym.load_rig()), _task(), "none", 2.0, 0.1, 20.0)
+    u_warm = np.full(prob.n_intervals, 3.0)
+    sol = solve(prob, u_warm, max_iter=100)
+    y_w = simulate_open_loop(prob, u_warm)
+    e = y_w[1:, 0] - prob.reference[1:]
+    G2 = np.sum(y_w[1:, 1:3] ** 2, axis=1)
+    warm_cost = float(np.sum(prob.dtau * (e / 0.05) ** 2 + prob.dtau * G2 / 0.003**2
+                             + 0.01 * prob.dtau * (u_warm / 20.0) ** 2))
+    assert sol.status in SOLVED
+    assert sol.cost_model < 0.5 * warm_cost
+    assert sol.cost_model == pytest.approx(sum(sol.terms.values()), rel=1e-12)
+    assert np.all(np.abs(sol.u) <= 20.0)
+    # the solution's own states satisfy the dynamics: re-simulating its currents gives them
+    np.testing.assert_allclose(simulate_open_loop(prob, sol.u)[:, 0], sol.y[:, 0], rtol=0, atol=1e-7)
+
+
+def test_smoothed_contact_restitution():
+    """The smoothed CFM law of the problem: B driven into P at constant crank speed rebounds P with
+    about the restitution-law impulse (two-mass check at the env's onset coefficients)."""
+    rig = sc_gym.load_rig()
+    model = OracleModel(rig)
+    fn = model.interval(400)
+    # theta where x_B = x_P0 - 0.5 mm, approaching (+x side, theta in (pi, 2 pi))
+    from scipy.optimize import brentq
+
+    x_P0 = 0.30
+    th = brentq(lambda t: model.x_B(t) - (x_P0 - 5e-4), 1.2 * math.pi, 1.95 * math.pi)
+    y = model.initial_state(th, 0.05, x_P0)
+    from sc_gym.impact import cfm_coefficients
+
+    xdB = float(np.asarray(model.terms(np.r_[th, 0, 0], np.zeros(3))[2]).ravel()[0]) * 0.05 * model.omega_ref
+    K, mu = cfm_coefficients(rig.slider_mass, rig.free_slider_mass, xdB, rig.max_penetration, rig.restitution)
+    p = [K, mu, 2e-6, 1.0]
+    for _ in range(5):
+        y = np.asarray(fn(y, 0.0, p, 0.1)).ravel()
+    v_P = y[-1] * model.omega_ref
+    assert v_P > 0.5 * xdB  # P was pushed away along +x
+    assert np.all(np.isfinite(y))
+
+
+# ----------------------------------------------------------------------------------------
+# bad input
+# ----------------------------------------------------------------------------------------
+def test_bad_input_errors():
+    model = OracleModel(sc_gym.load_rig())
+    prob = OracleProblem(model, _task(), "none", 1.0, 0.1, 20.0)
+    with pytest.raises(ValueError, match=r"u_warm has 9 entries; the problem has 10"):
+        solve(prob, np.zeros(9))
+    bad = np.zeros(10)
+    bad[4] = np.nan
+    with pytest.raises(ValueError, match=r"u_warm\[4\] = nan: every current must be finite"):
+        solve(prob, bad)
+    with pytest.raises(ValueError, match=r"u_warm\[0\] = 25.0 A: must lie within \+-current_limit = 20.0"):
+        solve(prob, np.r_[25.0, np.zeros(9)])
+    with pytest.raises(ValueError, match="max_iter = 0"):
+        solve(prob, np.zeros(10), max_iter=0)
+    with pytest.raises(ValueError, match=r"impact = 'hard'"):
+        OracleProblem(model, _task(), "hard", 1.0, 0.1, 20.0)
+    with pytest.raises(ValueError, match=r"contact.stiffness_N_per_m = 0.0: impact 'cfm' needs"):
+        OracleProblem(model, _task(), "cfm", 1.0, 0.1, 20.0)
+    with pytest.raises(ValueError, match=r"control_dt = -0.1"):
+        OracleProblem(model, _task(), "none", 1.0, -0.1, 20.0)
+    with pytest.raises(ValueError, match=r"fine_intervals = \[12\]"):
+        OracleProblem(model, _task(), "cfm", 1.0, 0.1, 20.0, contact=ContactLaw(1e5, 1e6), fine_intervals=[12])
+    with pytest.raises(NotImplementedError, match="axial_stiffening"):
+        OracleModel(sc_gym.load_rig().replace(axial_stiffening=True))
+    with pytest.raises(TypeError, match="Rig or a SliderCrankModel"):
+        OracleModel("rig")
+
+
+def test_oracle_is_physics_layer():
+    """sc_gym.oracle and sc_gym.oracle_model import no controller, no env module, no private name
+    of another module; CasADi only inside functions (an optional extra)."""
+    root = Path(sc_gym.__file__).parent
+    allowed = {"__future__", "math", "time", "dataclasses", "typing", "numpy", "scipy.linalg", "casadi",
+               "dynamics", "params", "impact", "simulate", "oracle_model"}
+    for name in ("oracle.py", "oracle_model.py"):
+        tree = ast.parse((root / name).read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                mods = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                mods = [node.module or ""]
+                assert not any(a.name.startswith("_") for a in node.names), (name, ast.dump(node))
+            else:
+                continue
+            for m in mods:
+                assert m in allowed, (name, m)
+        top = [n for n in tree.body if isinstance(n, (ast.Import, ast.ImportFrom))]
+        top_mods = [a.name for n in top if isinstance(n, ast.Import) for a in n.names]
+        top_mods += [n.module for n in top if isinstance(n, ast.ImportFrom)]
+        assert "casadi" not in top_mods, name
+        assert len((root / name).read_text().splitlines()) <= 600
