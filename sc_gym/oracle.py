@@ -168,12 +168,15 @@ class OracleProblem:
     current_limit : float
         Bound on the held current (A).
     contact : ContactLaw, optional
+        The contact law of the intervals outside every contact window.
     substep : float
-        Largest RK4 sub-step outside the contact window (tau; the env's default is 1/60).
-    fine_intervals : sequence of int
-        Control intervals integrated with ``fine_substep`` (those that may hold a contact).
+        Largest RK4 sub-step outside the contact windows (tau; the env's default is 1/60).
+    contact_windows : sequence of (first, last, ContactLaw)
+        Control intervals ``first..last`` (inclusive) that may hold a contact: integrated with
+        ``fine_substep`` and with their own contact law (a CFM law's K and mu are fixed at each
+        contact's onset, so successive contacts have their own).
     fine_substep : float
-        RK4 sub-step in ``fine_intervals`` (tau).
+        RK4 sub-step in the contact windows (tau).
     reward : dict
         ``e_scale`` (rad), ``G_scale`` (m), ``w_e``, ``w_G``, ``w_u`` (default v0's).
     terms : dict, optional
@@ -188,7 +191,7 @@ class OracleProblem:
     current_limit: float
     contact: ContactLaw = field(default_factory=ContactLaw)
     substep: float = 1.0 / 60.0
-    fine_intervals: Sequence[int] = ()
+    contact_windows: Sequence[tuple] = ()
     fine_substep: float = 1.0 / 600.0
     reward: dict = field(default_factory=lambda: dict(V0_REWARD))
     terms: dict = field(default_factory=lambda: dict(COST_TERMS))
@@ -205,12 +208,16 @@ class OracleProblem:
         self.reference = reference_offsets(self.task, grid)
         self.y0 = self.model.initial_state(self.task.theta0_rad, self.task.dtheta0_rad_per_tau, self.task.x_P0_m)
         c = self.contact if self.impact != "none" else ContactLaw()
-        self.p = np.array([c.stiffness_N_per_m, c.hysteresis_N_s_per_m2, c.smoothing_m, float(self.task.side)])
-        bad = [i for i in self.fine_intervals if not (0 <= int(i) < self.n_intervals)]
-        if bad:
-            raise ValueError(f"fine_intervals = {bad}: must be interval indices in [0, {self.n_intervals})")
+        #: contact parameters per interval, (4, n_intervals): K, mu, smoothing width, side
+        self.p = np.tile(_law_vector(c, self.task.side), (self.n_intervals, 1)).T.copy()
         self.fine = np.zeros(self.n_intervals, bool)
-        self.fine[list(map(int, self.fine_intervals))] = True
+        for first, last, law in self.contact_windows:
+            if not (0 <= int(first) <= int(last) < self.n_intervals):
+                raise ValueError(f"contact window ({first}, {last}): must satisfy 0 <= first <= last < "
+                                 f"{self.n_intervals} (interval indices)")
+            if self.impact != "none":
+                self.p[:, int(first):int(last) + 1] = _law_vector(law, self.task.side)[:, None]
+            self.fine[int(first):int(last) + 1] = True
 
     def n_sub(self, j: int) -> int:
         """RK4 sub-steps of interval j (the smallest number not longer than the sub-step)."""
@@ -228,6 +235,10 @@ class OracleProblem:
         s[2 * k] = 0.1
         s[2 * k + 1] = 0.01
         return s
+
+
+def _law_vector(law: ContactLaw, side: int) -> np.ndarray:
+    return np.array([law.stiffness_N_per_m, law.hysteresis_N_s_per_m2, law.smoothing_m, float(side)])
 
 
 def _check_problem(p: OracleProblem) -> None:
@@ -308,7 +319,7 @@ def simulate_open_loop(problem: OracleProblem, u) -> np.ndarray:
     ys = np.empty((problem.n_intervals + 1, problem.model.n_y))
     ys[0] = problem.y0
     for j in range(problem.n_intervals):
-        ys[j + 1] = np.asarray(fns[problem.n_sub(j)](ys[j], u[j], problem.p, problem.dtau[j])).ravel()
+        ys[j + 1] = np.asarray(fns[problem.n_sub(j)](ys[j], u[j], problem.p[:, j], problem.dtau[j])).ravel()
     return ys
 
 
@@ -329,7 +340,7 @@ def _build_nlp(problem: OracleProblem):
     for ns, fn in _interval_functions(problem).items():
         idx = [j for j in range(N) if problem.n_sub(j) == ns]
         nxt = [j + 1 for j in idx]
-        Y1 = fn.map(len(idx))(X[:, idx], U[:, idx], ca.repmat(ca.DM(problem.p), 1, len(idx)),
+        Y1 = fn.map(len(idx))(X[:, idx], U[:, idx], ca.DM(problem.p[:, idx]),
                               ca.DM(problem.dtau[idx]).T)
         defects.append(ca.vec((Y1 - X[:, nxt]) / ca.repmat(ca.DM(S), 1, len(idx))))
     theta = X[0, 1:]

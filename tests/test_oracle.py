@@ -152,8 +152,9 @@ def test_bad_input_errors():
         OracleProblem(model, _task(), "cfm", 1.0, 0.1, 20.0)
     with pytest.raises(ValueError, match=r"control_dt = -0.1"):
         OracleProblem(model, _task(), "none", 1.0, -0.1, 20.0)
-    with pytest.raises(ValueError, match=r"fine_intervals = \[12\]"):
-        OracleProblem(model, _task(), "cfm", 1.0, 0.1, 20.0, contact=ContactLaw(1e5, 1e6), fine_intervals=[12])
+    with pytest.raises(ValueError, match=r"contact window \(8, 12\)"):
+        OracleProblem(model, _task(), "cfm", 1.0, 0.1, 20.0, contact=ContactLaw(1e5, 1e6),
+                      contact_windows=[(8, 12, ContactLaw(1e5, 1e6))])
     with pytest.raises(NotImplementedError, match="axial_stiffening"):
         OracleModel(sc_gym.load_rig().replace(axial_stiffening=True))
     with pytest.raises(TypeError, match="Rig or a SliderCrankModel"):

@@ -1,0 +1,276 @@
+"""The optimal-control oracle of one evaluation cell (SPEC §8, §12): warm starts from classical
+controllers, IPOPT solves (``sc_gym.oracle``), open-loop replay in the real env, a JSON cache.
+
+A cell is (task, impact, plant = nominal or one evaluation seed's randomized draw) on the ``lab``
+scenario with the v0 reward.  For each warm-start controller the classical episode runs in the
+env (``ResidualWrapper`` with zero residual, as ``agents.evaluate`` runs it); its applied currents
+warm-start a solve; the optimal currents are **replayed open-loop in the real env** and the best
+replayed cost is the oracle's cost.  The cache ``results/oracle/<key>.json`` holds the currents,
+the replayed cost and its reward terms, IPOPT's status, iterations and wall time, and the
+warm starts' costs.  A failed solve writes nothing.
+
+CLI: ``python -m agents.oracle --task position --impact cfm [--seed N | --seeds N]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import hashlib
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Optional
+
+import gymnasium as gym
+import numpy as np
+
+import sc_gym
+from sc_gym.impact import cfm_coefficients
+from sc_gym.oracle import ContactLaw, OracleError, OracleProblem, OracleTask, solve
+from sc_gym.oracle_model import OracleModel
+from sc_gym.wrappers import ResidualWrapper
+
+__all__ = ["WARM_STARTS", "cell_key", "cache_path", "run_controller", "replay", "solve_cell", "oracle_cost",
+           "main"]
+
+#: classical controllers whose episodes warm-start the solves, per task
+WARM_STARTS = {"position": ("lqr", "vsc_stabilizer"), "speed": ("vsc_speed", "pid_speed")}
+SCENARIO = "lab"
+REWARD_VERSION = "v0"
+CACHE_DIR = Path(__file__).resolve().parent.parent / "results" / "oracle"
+#: contact window (control intervals either side of the warm start's contact onset) with fine sub-steps
+WINDOW = 5
+#: fine RK4 sub-steps (tau): CFM contacts last ~0.05 tau here; the GMB stand-in is 4x stiffer
+FINE_SUBSTEP = {"cfm": 1.0 / 600.0, "cfm_emc": 1.0 / 600.0, "gmb": 1.0 / 2400.0}
+#: relative agreement of model and replayed cost under which no further pass is made
+AGREEMENT = 0.02
+#: the GMB jump's stand-in in the smooth problem: the exact-restitution CFM law with this design penetration
+GMB_PENETRATION_FACTOR = 0.25
+
+
+def _reset_seed(seed: Optional[int]) -> int:
+    return 0 if seed is None else int(seed)
+
+
+def make_env(task: str, impact: str, seed: Optional[int]):
+    """The raw env of the cell (randomized draw when ``seed`` is given), reset with its seed."""
+    env = gym.make("SliderCrankImpact-v0", task=task, impact=impact, scenario=SCENARIO,
+                   randomize=seed is not None, disable_env_checker=True)
+    env.reset(seed=_reset_seed(seed))
+    return env
+
+
+def rig_hash(rig) -> str:
+    """Short hash of the nominal rig's fields (part of the cache key)."""
+    blob = json.dumps(dataclasses.asdict(rig), sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:10]
+
+
+def cell_key(task: str, impact: str, seed: Optional[int] = None) -> str:
+    """Cache key of a cell: task, impact, plant draw, scenario, reward version, rig."""
+    plant = "nominal" if seed is None else f"seed{int(seed)}"
+    return f"{task}_{impact}_{plant}_{SCENARIO}_{REWARD_VERSION}_{rig_hash(sc_gym.load_rig())}"
+
+
+def cache_path(task: str, impact: str, seed: Optional[int] = None, cache_dir: Optional[Path] = None) -> Path:
+    return Path(cache_dir or CACHE_DIR) / f"{cell_key(task, impact, seed)}.json"
+
+
+def _episode(env, actions) -> dict:
+    """Step ``env`` (reset) with the actions, collecting cost (-return), its terms and the trace."""
+    terms = {"tracking": 0.0, "vibration": 0.0, "current": 0.0, "divergence": 0.0}
+    out = {"current_A": [], "theta_rad": [], "G_norm_m": [], "tau": [], "reference": [], "impacts": []}
+    ret = 0.0
+    for a in actions:
+        _, r, term, trunc, info = env.step(a)
+        ret += r
+        for k, v in info["reward_terms"].items():
+            terms[k] += v
+        out["current_A"].append(info["current"])
+        out["theta_rad"].append(float(env.unwrapped.plant_state.q[0]))
+        out["G_norm_m"].append(info["G_norm"])
+        out["tau"].append(info["tau"])
+        out["reference"].append(info["reference"])
+        out["impacts"] += info["impacts"]
+        if term or trunc:
+            break
+    out["cost"] = -ret
+    out["terms"] = {k: -v for k, v in terms.items()}
+    out["diverged"] = bool(term)
+    return out
+
+
+def run_controller(task: str, impact: str, seed: Optional[int], name: str) -> dict:
+    """A classical controller's episode in the env (ResidualWrapper, zero residual)."""
+    env = ResidualWrapper(gym.make("SliderCrankImpact-v0", task=task, impact=impact, scenario=SCENARIO,
+                                   randomize=seed is not None, disable_env_checker=True), base=name)
+    env.reset(seed=_reset_seed(seed))
+    zero = np.zeros(1)
+    return _episode(env, (zero for _ in range(env.unwrapped.n_steps)))
+
+
+def replay(task: str, impact: str, seed: Optional[int], u) -> dict:
+    """Replay the currents ``u`` (A) open-loop in the raw env (action = U / current_limit)."""
+    env = make_env(task, impact, seed)
+    limit = env.unwrapped.current_limit
+    return _episode(env, (np.array([float(x) / limit]) for x in u))
+
+
+def _contact_law(rig, impact: str, ev) -> ContactLaw:
+    """The smoothed contact law standing in for the env's impact model at one of its impacts
+    (CFM: that contact's onset K and mu; GMB: the exact-restitution CFM law of a 4x smaller design
+    penetration at its closing speed)."""
+    if impact in ("cfm", "cfm_emc"):
+        return ContactLaw(float(ev.stiffness), float(ev.hysteresis))
+    K, mu = cfm_coefficients(rig.slider_mass, rig.free_slider_mass, float(ev.xi_dot_in),
+                             GMB_PENETRATION_FACTOR * rig.max_penetration, rig.restitution, "exact")
+    return ContactLaw(K, mu)
+
+
+def contact_windows(events, rig, impact: str, control_dt: float, n_steps: int) -> list:
+    """(first, last, law) per impact of an episode: the intervals from WINDOW before its onset to
+    WINDOW after its end, split at the midpoint between successive impacts."""
+    events = sorted(events, key=lambda e: e.tau_start)
+    spans = [(int(e.tau_start / control_dt), int(e.tau_end / control_dt)) for e in events]
+    out = []
+    for m, (ev, (j0, j1)) in enumerate(zip(events, spans)):
+        first = max(0, j0 - WINDOW) if m == 0 else (spans[m - 1][1] + j0) // 2 + 1
+        last = min(n_steps - 1, j1 + WINDOW) if m == len(events) - 1 else (j1 + spans[m + 1][0]) // 2
+        first = max(first, out[-1][1] + 1) if out else first
+        if first <= last:
+            out.append((first, last, _contact_law(rig, impact, ev)))
+    return out
+
+
+def coarse_substep(model, control_dt: float) -> float:
+    """RK4 sub-step outside contacts (tau): the control interval, or less where the highest mode
+    would have omega h > 0.5 (documented coarser than the env's 1/60: on the nominal lqr episode
+    one step per 0.1 tau changes theta by < 4e-7 rad against the env)."""
+    n = model.n_modes
+    if n == 0:
+        return control_dt
+    omega_n = n * n * model.rig.omega_1 / model.omega_ref  # rad/tau
+    return min(control_dt, 0.5 / omega_n)
+
+
+def build_problem(task: str, impact: str, seed: Optional[int], events) -> OracleProblem:
+    """The cell's optimal control problem (the env's plant draw, start, reference, limit) with the
+    contact windows of an episode's impacts ``events``."""
+    env = make_env(task, impact, seed)
+    raw = env.unwrapped
+    sp = raw.spec_
+    start = raw.plant_state
+    x_P0 = float(start.x_P) if impact != "none" else float(sp.scenario.x_P0 or 0.0)
+    otask = OracleTask(task, float(start.q[0]), float(start.dq[0]), sp.target, tuple(float(a) for a in sp.tracker.coef.a),
+                       x_P0, sp.side)
+    windows = contact_windows(events, raw.plant_rig, impact, sp.control_dt, sp.n_steps) if impact != "none" else []
+    contact = windows[0][2] if windows else ContactLaw()
+    if impact != "none" and not windows:
+        raise OracleError(f"no impact in the warm-start episode of {task}/{impact}", 0)
+    return OracleProblem(OracleModel(raw.plant_model), otask, impact, sp.tau_end, sp.control_dt, sp.current_limit,
+                         contact=contact, substep=coarse_substep(raw.plant_model, sp.control_dt),
+                         contact_windows=windows, fine_substep=FINE_SUBSTEP.get(impact, 1.0 / 600.0),
+                         reward=dict(sp.config["reward"]))
+
+
+def _solve_once(task, impact, seed, name, events, u0, max_iter, log, tag) -> dict:
+    """One solve from currents ``u0`` with the contact windows of ``events``, replayed in the env."""
+    prob = build_problem(task, impact, seed, events)
+    t0 = time.perf_counter()
+
+    def progress(it, f):
+        log(f"[oracle]   {tag}: IPOPT iteration {it:4d}  model cost {f:.5f}  {time.perf_counter() - t0:6.1f} s")
+
+    try:
+        sol = solve(prob, u0, max_iter=max_iter, progress=progress, accept_max_iter=True)
+    except OracleError as exc:
+        log(f"[oracle]   {tag}: {exc}")
+        return {"warm_start": name, "status": exc.status, "iterations": exc.iterations, "failed": True}
+    rep = replay(task, impact, seed, sol.u)
+    log(f"[oracle]   {tag}: {sol.status} in {sol.iterations} iterations, {sol.wall_s:.1f} s; model cost "
+        f"{sol.cost_model:.4f}, replayed env cost {rep['cost']:.4f}")
+    return {"warm_start": name, "status": sol.status, "iterations": sol.iterations, "wall_s": sol.wall_s,
+            "cost_model": sol.cost_model, "terms_model": sol.terms, "replayed_cost": rep["cost"],
+            "replayed_terms": rep["terms"], "replay_diverged": rep["diverged"],
+            "contact_windows": [[int(f), int(l), dataclasses.asdict(law)] for f, l, law in prob.contact_windows],
+            "u_A": [float(x) for x in sol.u], "failed": False, "_impacts": rep["impacts"]}
+
+
+def solve_cell(task: str, impact: str, seed: Optional[int] = None, *, max_iter: int = 150, passes: int = 2,
+               cache_dir: Optional[Path] = None, log=print) -> dict:
+    """Solve one cell from every warm start, replay, keep the best replayed cost, write the cache.
+
+    With an impact, each warm start gets up to ``passes`` solves: while the model's cost and the
+    env's replayed cost differ by more than AGREEMENT (relative), the next pass re-derives the
+    contact windows and laws from the previous solution's replayed impacts and starts from its
+    currents (the CFM law's K is fixed by each contact's closing speed).
+    """
+    results = []
+    for name in WARM_STARTS[task]:
+        warm = run_controller(task, impact, seed, name)
+        log(f"[oracle] {task}/{impact}/{'nominal' if seed is None else seed}: warm start {name}: env cost {warm['cost']:.4f}")
+        events, u0 = warm["impacts"], warm["current_A"]
+        for k in range(1 if impact == "none" else passes):
+            run = _solve_once(task, impact, seed, name, events, u0, max_iter, log, f"{name} pass {k + 1}")
+            run.update(warm_cost=warm["cost"], warm_terms=warm["terms"], pass_=k + 1)
+            results.append(run)
+            if run["failed"] or run["replay_diverged"] or not run["_impacts"]:
+                break
+            if abs(run["replayed_cost"] - run["cost_model"]) <= AGREEMENT * run["replayed_cost"]:
+                break  # the contact law of this pass already predicts the env's cost
+            events, u0 = run.pop("_impacts"), run["u_A"]
+        results[-1].pop("_impacts", None)
+    ok = [r for r in results if not r["failed"] and not r["replay_diverged"]]
+    if not ok:
+        raise OracleError(results[-1]["status"] if results else "no warm start", 0)
+    best = min(ok, key=lambda r: r["replayed_cost"])
+    record = {"key": cell_key(task, impact, seed), "task": task, "impact": impact, "seed": seed,
+              "scenario": SCENARIO, "reward_version": REWARD_VERSION, "cost": best["replayed_cost"],
+              "terms": best["replayed_terms"], "best_warm_start": best["warm_start"],
+              "spread": {"min": min(r["replayed_cost"] for r in ok), "max": max(r["replayed_cost"] for r in ok)},
+              "warm_costs": {r["warm_start"]: r["warm_cost"] for r in results},
+              "u_A": best["u_A"], "runs": [{k: v for k, v in r.items() if k not in ("u_A", "_impacts")} for r in results]}
+    path = cache_path(task, impact, seed, cache_dir)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(record, indent=1))
+    log(f"[oracle] wrote {path} (oracle cost {record['cost']:.4f})")
+    return record
+
+
+def oracle_cost(task: str, impact: str, seed: Optional[int] = None, cache_dir: Optional[Path] = None) -> Optional[float]:
+    """The cached oracle cost of a cell (env replay), or None where no solution is cached."""
+    path = cache_path(task, impact, seed, cache_dir)
+    if not path.exists():
+        return None
+    cost = json.loads(path.read_text()).get("cost")
+    return float(cost) if cost is not None and math.isfinite(cost) else None
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="sc-gym oracle", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--task", choices=["position", "speed"], required=True)
+    ap.add_argument("--impact", choices=["none", "gmb", "cfm", "cfm_emc"], required=True)
+    g = ap.add_mutually_exclusive_group()
+    g.add_argument("--seed", type=int, default=None, help="a randomized plant draw (evaluation seed); default nominal")
+    g.add_argument("--seeds", type=int, default=None, help="the first N evaluation seeds' draws (1000000 up)")
+    ap.add_argument("--max-iter", type=int, default=150)
+    ap.add_argument("--passes", type=int, default=2, help="solves per warm start with an impact (contact-law refinement)")
+    ap.add_argument("--out", type=Path, default=None, help="cache folder (default results/oracle)")
+    args = ap.parse_args(argv)
+    seeds = [args.seed] if args.seeds is None else [1_000_000 + i for i in range(args.seeds)]
+    status = 0
+    for seed in seeds:
+        try:
+            solve_cell(args.task, args.impact, seed, max_iter=args.max_iter, passes=args.passes, cache_dir=args.out,
+                       log=lambda s: print(s, flush=True))
+        except OracleError as exc:
+            print(f"[oracle] {args.task}/{args.impact}/{seed}: no solution ({exc}); nothing written", flush=True)
+            status = 1
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())
