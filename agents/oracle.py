@@ -185,14 +185,15 @@ def _solve_once(task, impact, seed, name, events, u0, max_iter, log, tag) -> dic
         log(f"[oracle]   {tag}: IPOPT iteration {it:4d}  model cost {f:.5f}  {time.perf_counter() - t0:6.1f} s")
 
     try:
-        sol = solve(prob, u0, max_iter=max_iter, progress=progress, accept_max_iter=True)
+        sol = solve(prob, u0, max_iter=max_iter, progress=progress, accept_best=True)
     except OracleError as exc:
         log(f"[oracle]   {tag}: {exc}")
         return {"warm_start": name, "status": exc.status, "iterations": exc.iterations, "failed": True}
     rep = replay(task, impact, seed, sol.u)
     log(f"[oracle]   {tag}: {sol.status} in {sol.iterations} iterations, {sol.wall_s:.1f} s; model cost "
         f"{sol.cost_model:.4f}, replayed env cost {rep['cost']:.4f}")
-    return {"warm_start": name, "status": sol.status, "iterations": sol.iterations, "wall_s": sol.wall_s,
+    return {"warm_start": name, "status": sol.status, "iterations": sol.iterations,
+            "best_iteration": sol.best_iteration, "wall_s": sol.wall_s,
             "cost_model": sol.cost_model, "terms_model": sol.terms, "replayed_cost": rep["cost"],
             "replayed_terms": rep["terms"], "replay_diverged": rep["diverged"],
             "contact_windows": [[int(f), int(l), dataclasses.asdict(law)] for f, l, law in prob.contact_windows],

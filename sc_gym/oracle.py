@@ -278,6 +278,8 @@ class OracleSolution:
         Solve time (s), building the NLP included.
     y : ndarray
         The model's states on the grid, (n_intervals + 1, n_y), tau units.
+    best_iteration : int
+        The iteration whose iterate is returned (``iterations`` unless a best feasible iterate).
     """
 
     u: np.ndarray
@@ -287,6 +289,7 @@ class OracleSolution:
     iterations: int
     wall_s: float
     y: np.ndarray
+    best_iteration: int = -1
 
 
 # ----------------------------------------------------------------------------------------
@@ -371,15 +374,18 @@ def _cost_hessian(nlp):
                        ["hess_gamma_x_x"])
 
 
-def _progress_callback(n_x: int, n_g: int, progress: Callable, every: int):
-    """A CasADi iteration callback that calls ``progress(iteration, cost)`` every ``every`` iterations."""
+def _iteration_callback(n_x: int, n_g: int, progress: Optional[Callable], every: int, feas_tol: float):
+    """A CasADi iteration callback: calls ``progress(iteration, cost)`` every ``every`` iterations and
+    keeps the best iterate whose shooting defects are all below ``feas_tol`` (``.best``: (cost,
+    iteration, x) or None)."""
     ca = import_casadi()
 
-    class _Progress(ca.Callback):
+    class _Iterations(ca.Callback):
         def __init__(self):
             ca.Callback.__init__(self)
             self.it = 0
-            self.construct("oracle_progress", {})
+            self.best = None
+            self.construct("oracle_iterations", {})
 
         def get_n_in(self):
             return ca.nlpsol_n_out()
@@ -404,24 +410,30 @@ def _progress_callback(n_x: int, n_g: int, progress: Callable, every: int):
             return ca.Sparsity(0, 0)
 
         def eval(self, arg):
-            if self.it % every == 0:
-                progress(self.it, float(arg[1]))
+            f = float(arg[1])
+            viol = float(np.max(np.abs(np.asarray(arg[2])))) if n_g else 0.0
+            if viol < feas_tol and (self.best is None or f < self.best[0]):
+                self.best = (f, self.it, np.asarray(arg[0]).ravel().copy())
+            if progress is not None and self.it % every == 0:
+                progress(self.it, f)
             self.it += 1
             return [0]
 
-    return _Progress()
+    return _Iterations()
 
 
 def solve(problem: OracleProblem, u_warm, *, max_iter: int = 500, tol: float = 1e-8, acceptable_tol: float = 1e-4,
           progress: Optional[Callable[[int, float], None]] = None, progress_every: int = 10,
-          accept_max_iter: bool = False, hessian: str = "exact",
+          accept_best: bool = False, feas_tol: float = 1e-6, hessian: str = "exact",
           ipopt_options: Optional[dict] = None) -> OracleSolution:
     """Solve the problem with IPOPT from the warm-start currents ``u_warm`` (A, one per interval).
 
     The warm-start states come from simulating ``u_warm`` on the problem's own discretisation.
-    ``progress(iteration, cost)`` is called every ``progress_every`` IPOPT iterations.  With
-    ``accept_max_iter`` the last iterate of a run that hit ``max_iter`` is returned (its status
-    says so) when it is feasible to 1e-6; otherwise any status but a solve raises OracleError.
+    ``progress(iteration, cost)`` is called every ``progress_every`` IPOPT iterations.  Any IPOPT
+    status but a solve raises OracleError, unless ``accept_best``: then the best iterate seen
+    whose shooting defects (scaled states) are all below ``feas_tol`` is returned, if it is better
+    than the warm start (its status says "best feasible iterate"; the long-horizon problem with
+    contact is non-convex and IPOPT can wander off after a good early iterate).
     IPOPT stops at ``tol``, or "acceptably" after 5 iterations in a row with the scaled NLP error
     below ``acceptable_tol``, shooting defects below 1e-8 and a relative cost change below 1e-6
     (the long-horizon problem is non-convex: past a local optimum the cost creeps down slowly).
@@ -441,8 +453,8 @@ def solve(problem: OracleProblem, u_warm, *, max_iter: int = 500, tol: float = 1
             "ipopt.acceptable_iter": 5, "ipopt.acceptable_constr_viol_tol": 1e-8,
             "ipopt.acceptable_obj_change_tol": 1e-6,
             "ipopt.print_level": int(__import__("os").environ.get("ORACLE_IPOPT_PRINT", "0")), "ipopt.sb": "yes", "print_time": False}
-    if progress is not None:
-        opts["iteration_callback"] = _progress_callback(x0.size, nlp["g"].shape[0], progress, progress_every)
+    callback = _iteration_callback(x0.size, nlp["g"].shape[0], progress, progress_every, feas_tol)
+    opts["iteration_callback"] = callback
     opts.update({f"ipopt.{k}": v for k, v in (ipopt_options or {}).items()})
     if hessian == "gauss-newton":
         opts["hess_lag"] = _cost_hessian(nlp)
@@ -453,13 +465,16 @@ def solve(problem: OracleProblem, u_warm, *, max_iter: int = 500, tol: float = 1
     stats = solver.stats()
     status, iters = str(stats["return_status"]), int(stats["iter_count"])
     x = np.asarray(res["x"]).ravel()
+    best_iteration = iters
     if status not in SOLVED:
-        viol = float(np.max(np.abs(np.asarray(res["g"])))) if nlp["g"].shape[0] else 0.0
-        if not (accept_max_iter and status == "Maximum_Iterations_Exceeded" and viol < 1e-6):
+        best = callback.best
+        if not (accept_best and best is not None and best[1] > 0):
             raise OracleError(status, iters)
+        x, best_iteration = best[2], best[1]
+        status = f"best feasible iterate ({best_iteration}; IPOPT: {status})"
     nx, N = problem.model.n_y, problem.n_intervals
     y = x[:nx * (N + 1)].reshape(N + 1, nx) * problem.state_scale
     u = np.clip(x[nx * (N + 1):] * problem.current_limit, -problem.current_limit, problem.current_limit)
     terms = {name: float(v) for name, v in zip(names, term_fn(x))}
-    return OracleSolution(u=u, cost_model=float(res["f"]), terms=terms, status=status, iterations=iters,
-                          wall_s=time.perf_counter() - t0, y=y)
+    return OracleSolution(u=u, cost_model=float(sum(terms.values())), terms=terms, status=status, iterations=iters,
+                          wall_s=time.perf_counter() - t0, y=y, best_iteration=best_iteration)

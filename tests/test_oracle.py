@@ -184,3 +184,26 @@ def test_oracle_is_physics_layer():
         top_mods += [n.module for n in top if isinstance(n, ast.ImportFrom)]
         assert "casadi" not in top_mods, name
         assert len((root / name).read_text().splitlines()) <= 600
+
+
+def test_ipopt_failure_is_a_clear_error():
+    """An unsolved problem raises OracleError carrying IPOPT's return status."""
+    from sc_gym.oracle import OracleError
+
+    prob = OracleProblem(OracleModel(sc_gym.load_rig()), _task(), "none", 1.0, 0.1, 20.0)
+    with pytest.raises(OracleError, match="Maximum_Iterations_Exceeded") as info:
+        solve(prob, np.full(10, 5.0), max_iter=1)
+    assert info.value.status == "Maximum_Iterations_Exceeded"
+
+
+def test_oracle_cost_reads_cache(tmp_path):
+    """agents.oracle.oracle_cost: the cached cost of a cell, None where nothing is cached."""
+    import json
+
+    from agents.oracle import cache_path, oracle_cost
+
+    assert oracle_cost("position", "cfm", seed=1_000_123, cache_dir=tmp_path) is None
+    path = cache_path("position", "cfm", seed=1_000_123, cache_dir=tmp_path)
+    path.write_text(json.dumps({"cost": 2.5}))
+    assert oracle_cost("position", "cfm", seed=1_000_123, cache_dir=tmp_path) == 2.5
+    assert oracle_cost("position", "cfm", cache_dir=tmp_path) is None  # the nominal cell is another key
