@@ -28,7 +28,7 @@ import gymnasium as gym
 import numpy as np
 
 import sc_gym
-from sc_gym.impact import cfm_coefficients
+from sc_gym.impact import cfm_damping_ratio
 from sc_gym.oracle import ContactLaw, OracleError, OracleProblem, OracleTask, solve
 from sc_gym.oracle_model import OracleModel
 from sc_gym.wrappers import ResidualWrapper
@@ -120,14 +120,15 @@ def replay(task: str, impact: str, seed: Optional[int], u) -> dict:
 
 
 def _contact_law(rig, impact: str, ev) -> ContactLaw:
-    """The smoothed contact law standing in for the env's impact model at one of its impacts
-    (CFM: that contact's onset K and mu; GMB: the exact-restitution CFM law of a 4x smaller design
-    penetration at its closing speed)."""
-    if impact in ("cfm", "cfm_emc"):
-        return ContactLaw(float(ev.stiffness), float(ev.hysteresis))
-    K, mu = cfm_coefficients(rig.slider_mass, rig.free_slider_mass, float(ev.xi_dot_in),
-                             GMB_PENETRATION_FACTOR * rig.max_penetration, rig.restitution, "exact")
-    return ContactLaw(K, mu)
+    """The smoothed contact law standing in for the env's impact model at one of its impacts: the
+    CFM law with the env's m_i (m_B, or CFM+EMC's m_f at that onset), restitution law and design
+    penetration; K and mu follow the closing speed held at onset inside the problem.  GMB's jump
+    is stood in for by the exact-restitution law of a 4x smaller design penetration, m_i = m_B."""
+    m_i = float(ev.mass_i) if impact == "cfm_emc" else rig.slider_mass
+    m_star = m_i * rig.free_slider_mass / (m_i + rig.free_slider_mass)
+    law = "exact" if impact == "gmb" else rig.cfm_damping
+    xi_m = rig.max_penetration * (GMB_PENETRATION_FACTOR if impact == "gmb" else 1.0)
+    return ContactLaw(m_star, cfm_damping_ratio(rig.restitution, law), xi_m)
 
 
 def contact_windows(events, rig, impact: str, control_dt: float, n_steps: int) -> list:

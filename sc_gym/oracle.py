@@ -83,21 +83,29 @@ class OracleTask:
 
 @dataclass(frozen=True)
 class ContactLaw:
-    """The smoothed CFM law of the problem (``sc_gym.oracle_model``).
+    """The smoothed CFM law of the problem (``sc_gym.oracle_model``): K = m* (kappa / xi_m)^2 and
+    mu = c K / kappa with kappa the closing speed held at each contact's onset (as the env's law).
 
     Attributes
     ----------
-    stiffness_N_per_m : float
-        K (N/m); 0 = no contact force (impact "none").
-    hysteresis_N_s_per_m2 : float
-        mu (N s/m^2).
+    effective_mass_kg : float
+        m* = m_i m_P / (m_i + m_P) (kg); 0 = no contact force (impact "none").
+    damping_ratio : float
+        c = mu kappa / K of the law (``sc_gym.impact.cfm_damping_ratio``), dimensionless.
+    max_penetration_m : float
+        Design penetration xi_m (m).
     smoothing_m : float
         Softplus width of the penetration (m).
+    tracking_rate_per_tau : float
+        Rate (1/tau) at which the held onset speed follows the closing speed while apart, in the
+        contact windows (outside them it is held).
     """
 
-    stiffness_N_per_m: float = 0.0
-    hysteresis_N_s_per_m2: float = 0.0
+    effective_mass_kg: float = 0.0
+    damping_ratio: float = 0.0
+    max_penetration_m: float = 1e-4
     smoothing_m: float = 2.0e-6
+    tracking_rate_per_tau: float = 100.0
 
 
 def reference_offsets(task: OracleTask, grid_tau: np.ndarray) -> np.ndarray:
@@ -208,15 +216,15 @@ class OracleProblem:
         self.reference = reference_offsets(self.task, grid)
         self.y0 = self.model.initial_state(self.task.theta0_rad, self.task.dtheta0_rad_per_tau, self.task.x_P0_m)
         c = self.contact if self.impact != "none" else ContactLaw()
-        #: contact parameters per interval, (4, n_intervals): K, mu, smoothing width, side
-        self.p = np.tile(_law_vector(c, self.task.side), (self.n_intervals, 1)).T.copy()
+        #: contact parameters per interval, (6, n_intervals): m*, c, xi_m, w, side, lam
+        self.p = np.tile(_law_vector(c, self.task.side, False), (self.n_intervals, 1)).T.copy()
         self.fine = np.zeros(self.n_intervals, bool)
         for first, last, law in self.contact_windows:
             if not (0 <= int(first) <= int(last) < self.n_intervals):
                 raise ValueError(f"contact window ({first}, {last}): must satisfy 0 <= first <= last < "
                                  f"{self.n_intervals} (interval indices)")
             if self.impact != "none":
-                self.p[:, int(first):int(last) + 1] = _law_vector(law, self.task.side)[:, None]
+                self.p[:, int(first):int(last) + 1] = _law_vector(law, self.task.side, True)[:, None]
             self.fine[int(first):int(last) + 1] = True
 
     def n_sub(self, j: int) -> int:
@@ -226,7 +234,7 @@ class OracleProblem:
 
     @property
     def state_scale(self) -> np.ndarray:
-        """Scale of each state (rad, m, rad/tau, m/tau, m, m/tau) for IPOPT's variables."""
+        """Scale of each state (rad, m, rad/tau, m/tau, m, m/tau, m/s) for IPOPT's variables."""
         k = self.model.n_q
         s = np.ones(self.model.n_y)
         s[1:k] = 1e-3
@@ -234,11 +242,13 @@ class OracleProblem:
         s[k + 1:2 * k] = 1e-3
         s[2 * k] = 0.1
         s[2 * k + 1] = 0.01
+        s[2 * k + 2] = 0.1
         return s
 
 
-def _law_vector(law: ContactLaw, side: int) -> np.ndarray:
-    return np.array([law.stiffness_N_per_m, law.hysteresis_N_s_per_m2, law.smoothing_m, float(side)])
+def _law_vector(law: ContactLaw, side: int, window: bool) -> np.ndarray:
+    return np.array([law.effective_mass_kg, law.damping_ratio, law.max_penetration_m, law.smoothing_m, float(side),
+                     law.tracking_rate_per_tau if window else 0.0])
 
 
 def _check_problem(p: OracleProblem) -> None:
@@ -254,9 +264,10 @@ def _check_problem(p: OracleProblem) -> None:
         raise ValueError(f"task = {p.task.task!r}: must be 'position' or 'speed'")
     if p.task.side not in (1, -1):
         raise ValueError(f"side = {p.task.side!r}: must be +1 or -1")
-    if p.impact != "none" and not p.contact.stiffness_N_per_m > 0:
-        raise ValueError(f"contact.stiffness_N_per_m = {p.contact.stiffness_N_per_m!r}: impact {p.impact!r} "
-                         "needs a contact law with K > 0 (N/m)")
+    laws = [p.contact] + [w[2] for w in p.contact_windows]
+    if p.impact != "none" and not all(law.effective_mass_kg > 0 and law.max_penetration_m > 0 for law in laws):
+        raise ValueError(f"contact.effective_mass_kg = {p.contact.effective_mass_kg!r}: impact {p.impact!r} "
+                         "needs contact laws with m* > 0 (kg) and xi_m > 0 (m)")
 
 
 @dataclass

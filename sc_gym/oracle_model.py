@@ -16,15 +16,24 @@ since the constraint of eq. (2) is holonomic and solved explicitly for phi).
 Free slider P and the contact (SPEC §4) are part of the state: ``xi = side (x_B - x_P)``,
 ``xi_dot = side (xdot_B - v_P)`` (SI) and a smoothed CFM force, so that the problem is smooth::
 
-    F = K sp(xi; w) spos(1 + (mu / K) xi_dot)
+    F = K sp(xi; w) spos(1 + c xi_dot / kappa),   K = m* (kappa / xi_m)^2   (mu = c K / kappa)
 
-with ``sp(x; w) = w log(1 + exp(x / w))`` (softplus of width w, m) and ``spos`` a softplus of width
+with ``sp(x; w) = w log(1 + exp(x / w))`` (softplus of width w, m), ``spos`` a softplus of width
 0.02 on the dimensionless damping factor (the exact law has ``F = max(0, xi (K + mu xi_dot))`` for
-xi > 0).  ``K = 0`` turns the contact off.  The generalised force on q is ``-side J_B^T F``, on P
-``+side F``.
+xi > 0), ``c`` the law's damping ratio (``sc_gym.impact.cfm_damping_ratio``) and ``kappa`` (m/s) the
+closing speed at contact onset.  The env fixes K and mu at each contact's onset from its closing
+speed, so a slower approach gives a softer contact; the model carries that as a smooth
+sample-and-hold state ``kappa`` that follows the closing speed while B and P are apart and freezes
+during contact::
 
-State (tau units, tau = omega_ref t): ``y = [theta, g_1..g_n, theta', g', x_P, v_P]`` in rad, m,
-rad/tau, m/tau, m, m/tau.  CasADi is imported lazily (an optional extra, ``pip install .[oracle]``).
+    kappa' = lam (1 - s(xi)) (xi_dot - kappa),   s(xi) = (1 + tanh((xi + 3 w) / w)) / 2
+
+(``lam`` in 1/tau; 0 holds kappa).  ``m* = 0`` turns the contact off.  The generalised force on q is
+``-side J_B^T F``, on P ``+side F``.
+
+State (tau units, tau = omega_ref t): ``y = [theta, g_1..g_n, theta', g', x_P, v_P, kappa]`` in rad,
+m, rad/tau, m/tau, m, m/tau, m/s.  Contact parameters ``p = [m*, c, xi_m, w, side, lam]`` (kg, -, m,
+m, +-1, 1/tau).  CasADi is imported lazily (an optional extra, ``pip install .[oracle]``).
 """
 
 from __future__ import annotations
@@ -41,6 +50,10 @@ __all__ = ["OracleModel", "import_casadi", "DAMPING_SMOOTHING"]
 
 #: width of the softplus that keeps the damping factor ``1 + (mu/K) xi_dot`` positive (dimensionless)
 DAMPING_SMOOTHING = 0.02
+#: width of the softplus that keeps the held onset speed kappa positive (m/s)
+SPEED_SMOOTHING = 1e-3
+#: number of contact parameters
+N_P = 6
 
 
 def import_casadi():
@@ -92,7 +105,7 @@ class OracleModel:
             raise ValueError(f"omega_ref = {omega_ref!r}: must be a finite number > 0 (rad/s)")
         self.n_modes = rig.n_modes
         self.n_q = rig.n_modes + 1
-        self.n_y = 2 * self.n_q + 2
+        self.n_y = 2 * self.n_q + 3
         self._build()
 
     # ----------------------------------------------------------------------------------
@@ -148,18 +161,21 @@ class OracleModel:
         # the tau-unit right-hand side with the contact
         y = ca.SX.sym("y", self.n_y)
         U = ca.SX.sym("U")
-        p = ca.SX.sym("p", 4)  # K (N/m), mu (N s/m^2), softplus width w (m), side (+1/-1)
-        K, mu, w, side = p[0], p[1], p[2], p[3]
+        p = ca.SX.sym("p", N_P)  # m* (kg), c, xi_m (m), w (m), side (+1/-1), lam (1/tau)
+        m_star, c, xi_m, w, side, lam = (p[j] for j in range(N_P))
         qy, qdy = y[:k], om * y[k:2 * k]
         Mq, Nq, Jq, xBq = self.terms(qy, qdy)
         xi = side * (xBq - y[2 * k])
         xi_dot = side * (ca.dot(Jq, qdy) - om * y[2 * k + 1])
-        ratio = ca.if_else(K > 0, mu / ca.fmax(K, 1e-300), 0)
-        F = K * _softplus(ca, xi, w) * _softplus(ca, 1 + ratio * xi_dot, DAMPING_SMOOTHING)
+        kappa = _softplus(ca, y[2 * k + 2], SPEED_SMOOTHING)
+        K = m_star * (kappa / xi_m) ** 2
+        F = K * _softplus(ca, xi, w) * _softplus(ca, 1 + c * xi_dot / kappa, DAMPING_SMOOTHING)
         rhs = -Nq + Jq * (-side * F)
         rhs[0] += rig.torque_constant * U
         qdd = ca.solve(Mq, rhs)
-        dy = ca.vertcat(y[k:2 * k], qdd / om**2, y[2 * k + 1], side * F / (rig.free_slider_mass * om**2))
+        hold = 0.5 * (1 + ca.tanh((xi + 3 * w) / w))
+        dkappa = lam * (1 - hold) * (xi_dot - y[2 * k + 2])
+        dy = ca.vertcat(y[k:2 * k], qdd / om**2, y[2 * k + 1], side * F / (rig.free_slider_mass * om**2), dkappa)
         self.rhs = ca.Function("rhs", [y, U, p], [dy, F], ["y", "U", "p"], ["dy", "F"])
 
     # ----------------------------------------------------------------------------------
@@ -171,7 +187,7 @@ class OracleModel:
             raise ValueError(f"n_sub = {n_sub!r}: must be an integer >= 1")
         y = ca.SX.sym("y", self.n_y)
         U = ca.SX.sym("U")
-        p = ca.SX.sym("p", 4)
+        p = ca.SX.sym("p", N_P)
         dtau = ca.SX.sym("dtau")
         h = dtau / int(n_sub)
         x = y
@@ -185,7 +201,7 @@ class OracleModel:
 
     def initial_state(self, theta0: float, dtheta0: float, x_P0: float) -> np.ndarray:
         """The state vector at tau = 0: crank at theta0 (rad), theta0' (rad/tau), rod undeflected, P
-        at rest at x_P0 (m)."""
+        at rest at x_P0 (m), the held closing speed kappa at 0 m/s."""
         y0 = np.zeros(self.n_y)
         y0[0] = theta0
         y0[self.n_q] = dtheta0

@@ -106,28 +106,30 @@ def test_small_solve_lowers_cost_within_limit():
     np.testing.assert_allclose(simulate_open_loop(prob, sol.u)[:, 0], sol.y[:, 0], rtol=0, atol=1e-7)
 
 
-def test_smoothed_contact_restitution():
-    """The smoothed CFM law of the problem: B driven into P at constant crank speed rebounds P with
-    about the restitution-law impulse (two-mass check at the env's onset coefficients)."""
-    rig = sc_gym.load_rig()
-    model = OracleModel(rig)
-    fn = model.interval(400)
-    # theta where x_B = x_P0 - 0.5 mm, approaching (+x side, theta in (pi, 2 pi))
+def test_smoothed_contact_matches_env_law():
+    """The smoothed CFM law with the held onset speed: B driven into P at zero current rebounds P as
+    simulate's exact CFM contact does (P's velocity and the crank speed after contact to 2 %)."""
     from scipy.optimize import brentq
 
-    x_P0 = 0.30
-    th = brentq(lambda t: model.x_B(t) - (x_P0 - 5e-4), 1.2 * math.pi, 1.95 * math.pi)
-    y = model.initial_state(th, 0.05, x_P0)
-    from sc_gym.impact import cfm_coefficients
+    from sc_gym.impact import cfm_damping_ratio
 
-    xdB = float(np.asarray(model.terms(np.r_[th, 0, 0], np.zeros(3))[2]).ravel()[0]) * 0.05 * model.omega_ref
-    K, mu = cfm_coefficients(rig.slider_mass, rig.free_slider_mass, xdB, rig.max_penetration, rig.restitution)
-    p = [K, mu, 2e-6, 1.0]
-    for _ in range(5):
-        y = np.asarray(fn(y, 0.0, p, 0.1)).ravel()
-    v_P = y[-1] * model.omega_ref
-    assert v_P > 0.5 * xdB  # P was pushed away along +x
-    assert np.all(np.isfinite(y))
+    rig = sc_gym.load_rig()
+    plant = sc_gym.SliderCrankModel(rig)
+    model = OracleModel(plant)
+    x_P0 = 0.30
+    th = brentq(lambda t: model.x_B(t) - (x_P0 - 2e-3), 1.2 * math.pi, 1.95 * math.pi)
+    traj = sc_gym.simulate(plant, tau_end=1.0, q0=[th], dq0=[0.08], impact="cfm", x_P0=x_P0, side=1,
+                           integrator="reference", dt=0.1)
+    assert len(traj.impacts) >= 1
+    m_star = rig.slider_mass * rig.free_slider_mass / (rig.slider_mass + rig.free_slider_mass)
+    law = ContactLaw(m_star, cfm_damping_ratio(rig.restitution, rig.cfm_damping), rig.max_penetration)
+    task = OracleTask("position", th, 0.08, 2 * math.pi, POSITION_A, x_P0, 1)
+    prob = OracleProblem(model, task, "cfm", 1.0, 0.1, 20.0, contact=law, contact_windows=[(0, 9, law)],
+                         fine_substep=1.0 / 2000.0)
+    y = simulate_open_loop(prob, np.zeros(10))
+    k = model.n_q
+    assert y[-1, 2 * k + 1] == pytest.approx(traj.v_P[-1], rel=0.02)
+    assert y[-1, k] == pytest.approx(traj.dq[-1, 0], rel=0.02)
 
 
 # ----------------------------------------------------------------------------------------
@@ -148,13 +150,13 @@ def test_bad_input_errors():
         solve(prob, np.zeros(10), max_iter=0)
     with pytest.raises(ValueError, match=r"impact = 'hard'"):
         OracleProblem(model, _task(), "hard", 1.0, 0.1, 20.0)
-    with pytest.raises(ValueError, match=r"contact.stiffness_N_per_m = 0.0: impact 'cfm' needs"):
+    with pytest.raises(ValueError, match=r"contact.effective_mass_kg = 0.0: impact 'cfm' needs"):
         OracleProblem(model, _task(), "cfm", 1.0, 0.1, 20.0)
     with pytest.raises(ValueError, match=r"control_dt = -0.1"):
         OracleProblem(model, _task(), "none", 1.0, -0.1, 20.0)
     with pytest.raises(ValueError, match=r"contact window \(8, 12\)"):
-        OracleProblem(model, _task(), "cfm", 1.0, 0.1, 20.0, contact=ContactLaw(1e5, 1e6),
-                      contact_windows=[(8, 12, ContactLaw(1e5, 1e6))])
+        OracleProblem(model, _task(), "cfm", 1.0, 0.1, 20.0, contact=ContactLaw(0.02, 0.4),
+                      contact_windows=[(8, 12, ContactLaw(0.02, 0.4))])
     with pytest.raises(NotImplementedError, match="axial_stiffening"):
         OracleModel(sc_gym.load_rig().replace(axial_stiffening=True))
     with pytest.raises(TypeError, match="Rig or a SliderCrankModel"):
