@@ -52,6 +52,8 @@ __all__ = ["OracleModel", "import_casadi", "DAMPING_SMOOTHING"]
 DAMPING_SMOOTHING = 0.02
 #: width of the softplus that keeps the held onset speed kappa positive (m/s)
 SPEED_SMOOTHING = 1e-3
+#: floor of the held onset speed (m/s): a separating kappa (< 0) makes the softplus underflow to 0
+SPEED_FLOOR = 1e-4
 #: number of contact parameters
 N_P = 6
 
@@ -167,7 +169,7 @@ class OracleModel:
         Mq, Nq, Jq, xBq = self.terms(qy, qdy)
         xi = side * (xBq - y[2 * k])
         xi_dot = side * (ca.dot(Jq, qdy) - om * y[2 * k + 1])
-        kappa = _softplus(ca, y[2 * k + 2], SPEED_SMOOTHING)
+        kappa = _softplus(ca, y[2 * k + 2], SPEED_SMOOTHING) + SPEED_FLOOR
         K = m_star * (kappa / xi_m) ** 2
         F = K * _softplus(ca, xi, w) * _softplus(ca, 1 + c * xi_dot / kappa, DAMPING_SMOOTHING)
         rhs = -Nq + Jq * (-side * F)
