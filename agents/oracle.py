@@ -45,8 +45,8 @@ CACHE_DIR = Path(__file__).resolve().parent.parent / "results" / "oracle"
 WINDOW = 5
 #: fine RK4 sub-steps (tau): CFM contacts last ~0.05 tau here; the GMB stand-in is 4x stiffer
 FINE_SUBSTEP = {"cfm": 1.0 / 600.0, "cfm_emc": 1.0 / 600.0, "gmb": 1.0 / 2400.0}
-#: relative agreement of model and replayed cost under which no further pass is made
-AGREEMENT = 0.02
+#: stage 2 of a solve with impact starts this many intervals after the last contact's end
+STAGE_MARGIN = 3
 #: the GMB jump's stand-in in the smooth problem: the exact-restitution CFM law with this design penetration
 GMB_PENETRATION_FACTOR = 0.25
 
@@ -157,9 +157,11 @@ def coarse_substep(model, control_dt: float) -> float:
     return min(control_dt, 0.5 / omega_n)
 
 
-def build_problem(task: str, impact: str, seed: Optional[int], events) -> OracleProblem:
+def build_problem(task: str, impact: str, seed: Optional[int], events, start_interval: int = 0,
+                  y_start=None) -> OracleProblem:
     """The cell's optimal control problem (the env's plant draw, start, reference, limit) with the
-    contact windows of an episode's impacts ``events``."""
+    contact windows of an episode's impacts ``events``; from ``start_interval`` on (with the env's
+    state ``y_start`` there) it is the contact-free remainder of a staged solve."""
     env = make_env(task, impact, seed)
     raw = env.unwrapped
     sp = raw.spec_
@@ -167,72 +169,116 @@ def build_problem(task: str, impact: str, seed: Optional[int], events) -> Oracle
     x_P0 = float(start.x_P) if impact != "none" else float(sp.scenario.x_P0 or 0.0)
     otask = OracleTask(task, float(start.q[0]), float(start.dq[0]), sp.target, tuple(float(a) for a in sp.tracker.coef.a),
                        x_P0, sp.side)
+    staged = start_interval > 0
     windows = contact_windows(events, raw.plant_rig, impact, sp.control_dt, sp.n_steps) if impact != "none" else []
     contact = windows[0][2] if windows else ContactLaw()
-    if impact != "none" and not windows:
+    if impact != "none" and not windows and not staged:
         raise OracleError(f"no impact in the warm-start episode of {task}/{impact}", 0)
-    return OracleProblem(OracleModel(raw.plant_model), otask, impact, sp.tau_end, sp.control_dt, sp.current_limit,
-                         contact=contact, substep=coarse_substep(raw.plant_model, sp.control_dt),
-                         contact_windows=windows, fine_substep=FINE_SUBSTEP.get(impact, 1.0 / 600.0),
-                         reward=dict(sp.config["reward"]))
+    return OracleProblem(OracleModel(raw.plant_model), otask, "none" if staged else impact, sp.tau_end, sp.control_dt,
+                         sp.current_limit, contact=contact, substep=coarse_substep(raw.plant_model, sp.control_dt),
+                         contact_windows=[] if staged else windows, fine_substep=FINE_SUBSTEP.get(impact, 1.0 / 600.0),
+                         reward=dict(sp.config["reward"]), start_interval=start_interval, y_start=y_start)
 
 
-def _solve_once(task, impact, seed, name, events, u0, max_iter, log, tag) -> dict:
-    """One solve from currents ``u0`` with the contact windows of ``events``, replayed in the env."""
-    prob = build_problem(task, impact, seed, events)
-    t0 = time.perf_counter()
-
-    def progress(it, f):
-        log(f"[oracle]   {tag}: IPOPT iteration {it:4d}  model cost {f:.5f}  {time.perf_counter() - t0:6.1f} s")
-
-    try:
-        sol = solve(prob, u0, max_iter=max_iter, progress=progress, accept_best=True)
-    except OracleError as exc:
-        log(f"[oracle]   {tag}: {exc}")
-        return {"warm_start": name, "status": exc.status, "iterations": exc.iterations, "failed": True}
-    rep = replay(task, impact, seed, sol.u)
-    log(f"[oracle]   {tag}: {sol.status} in {sol.iterations} iterations, {sol.wall_s:.1f} s; model cost "
-        f"{sol.cost_model:.4f}, replayed env cost {rep['cost']:.4f}")
+def _record(name, sol, prob, rep) -> dict:
     return {"warm_start": name, "status": sol.status, "iterations": sol.iterations,
             "best_iteration": sol.best_iteration, "wall_s": sol.wall_s,
             "cost_model": sol.cost_model, "terms_model": sol.terms, "replayed_cost": rep["cost"],
             "replayed_terms": rep["terms"], "replay_diverged": rep["diverged"],
             "contact_windows": [[int(f), int(l), dataclasses.asdict(law)] for f, l, law in prob.contact_windows],
-            "u_A": [float(x) for x in sol.u], "failed": False, "_impacts": rep["impacts"]}
+            "start_interval": prob.start_interval, "failed": False}
 
 
-def solve_cell(task: str, impact: str, seed: Optional[int] = None, *, max_iter: int = 150, passes: int = 2,
+def _progress(log, tag):
+    t0 = time.perf_counter()
+
+    def progress(it, f):
+        log(f"[oracle]   {tag}: IPOPT iteration {it:4d}  model cost {f:.5f}  {time.perf_counter() - t0:6.1f} s")
+
+    return progress
+
+
+def _solve_once(task, impact, seed, name, events, u0, max_iter, log, tag):
+    """One solve of the whole episode from currents ``u0`` with the contact windows of ``events``,
+    replayed in the env: (record, currents, replay) or (failure record, None, None)."""
+    prob = build_problem(task, impact, seed, events)
+    try:
+        sol = solve(prob, u0, max_iter=max_iter, progress=_progress(log, tag), accept_best=True)
+    except OracleError as exc:
+        log(f"[oracle]   {tag}: {exc}")
+        return {"warm_start": name, "status": exc.status, "iterations": exc.iterations, "failed": True}, None, None
+    rep = replay(task, impact, seed, sol.u)
+    log(f"[oracle]   {tag}: {sol.status} in {sol.iterations} iterations, {sol.wall_s:.1f} s; model cost "
+        f"{sol.cost_model:.4f}, replayed env cost {rep['cost']:.4f}")
+    return _record(name, sol, prob, rep), sol.u, rep
+
+
+def env_state_after(task, impact, seed, u, n_steps) -> np.ndarray:
+    """The env's plant state vector ``[q, q', x_P, v_P]`` (tau units) after replaying the first
+    ``n_steps`` currents of ``u`` (A)."""
+    env = make_env(task, impact, seed)
+    limit = env.unwrapped.current_limit
+    for x in u[:n_steps]:
+        _, _, term, _, _ = env.step(np.array([float(x) / limit]))
+        if term:
+            raise OracleError("the replay diverged before the stage cut", 0)
+    return env.unwrapped.state_vector[: 2 * env.unwrapped.plant_model.n_q + 2].copy()
+
+
+def _solve_staged(task, impact, seed, name, u1, rep1, max_iter, log, tag):
+    """Stage 2: keep ``u1`` up to STAGE_MARGIN intervals past the end of the last contact of its
+    replay, and re-solve the contact-free rest of the episode from the env's exact state there
+    (the open-loop replay is very sensitive to the contact's momentum exchange: a 0.5 % error in it
+    drifts theta by 0.03 rad by the episode's end, which the tracking term prices at ~20)."""
+    n = len(u1)
+    dt = build_problem(task, impact, seed, rep1["impacts"]).control_dt
+    cut = min(n - 1, max(int(ev.tau_end / dt) for ev in rep1["impacts"]) + STAGE_MARGIN)
+    y = env_state_after(task, impact, seed, u1, cut)
+    prob = build_problem(task, impact, seed, [], start_interval=cut, y_start=np.r_[y, 0.0])
+    try:
+        sol = solve(prob, u1[cut:], max_iter=max_iter, progress=_progress(log, tag), accept_best=True)
+    except OracleError as exc:
+        log(f"[oracle]   {tag}: {exc}")
+        return {"warm_start": name, "status": exc.status, "iterations": exc.iterations, "failed": True}, None
+    u = np.r_[np.asarray(u1)[:cut], sol.u]
+    rep = replay(task, impact, seed, u)
+    log(f"[oracle]   {tag}: from interval {cut}: {sol.status} in {sol.iterations} iterations, {sol.wall_s:.1f} s; "
+        f"replayed env cost {rep['cost']:.4f}")
+    return _record(name, sol, prob, rep), u
+
+
+def solve_cell(task: str, impact: str, seed: Optional[int] = None, *, max_iter: int = 150,
                cache_dir: Optional[Path] = None, log=print) -> dict:
     """Solve one cell from every warm start, replay, keep the best replayed cost, write the cache.
 
-    With an impact, each warm start gets up to ``passes`` solves: while the model's cost and the
-    env's replayed cost differ by more than AGREEMENT (relative), the next pass re-derives the
-    contact windows and laws from the previous solution's replayed impacts and starts from its
-    currents (the CFM law's K is fixed by each contact's closing speed).
+    With an impact the solve is staged: stage 1 solves the whole episode with the smoothed
+    contact; stage 2 keeps its currents through its replayed contacts and re-solves the rest from
+    the env's exact state after them (:func:`_solve_staged`).
     """
     results = []
     for name in WARM_STARTS[task]:
         warm = run_controller(task, impact, seed, name)
         log(f"[oracle] {task}/{impact}/{'nominal' if seed is None else seed}: warm start {name}: env cost {warm['cost']:.4f}")
-        events, u0 = warm["impacts"], warm["current_A"]
-        for k in range(1 if impact == "none" else passes):
-            run = _solve_once(task, impact, seed, name, events, u0, max_iter, log, f"{name} pass {k + 1}")
-            run.update(warm_cost=warm["cost"], warm_terms=warm["terms"], pass_=k + 1)
-            results.append(run)
-            if run["failed"] or run["replay_diverged"] or not run["_impacts"]:
-                break
-            if abs(run["replayed_cost"] - run["cost_model"]) <= AGREEMENT * run["replayed_cost"]:
-                break  # the contact law of this pass already predicts the env's cost
-            events, u0 = run.pop("_impacts"), run["u_A"]
-        results[-1].pop("_impacts", None)
+        run, u1, rep1 = _solve_once(task, impact, seed, name, warm["impacts"], warm["current_A"], max_iter, log,
+                                    f"{name} stage 1")
+        run.update(warm_cost=warm["cost"], warm_terms=warm["terms"], stage=1, u_A=_listed(u1))
+        results.append(run)
+        if impact != "none" and not run["failed"] and rep1["impacts"] and not rep1["diverged"]:
+            run2, u2 = _solve_staged(task, impact, seed, name, u1, rep1, max_iter, log, f"{name} stage 2")
+            run2.update(warm_cost=warm["cost"], warm_terms=warm["terms"], stage=2, u_A=_listed(u2))
+            results.append(run2)
     ok = [r for r in results if not r["failed"] and not r["replay_diverged"]]
     if not ok:
         raise OracleError(results[-1]["status"] if results else "no warm start", 0)
     best = min(ok, key=lambda r: r["replayed_cost"])
+    per_warm = {}
+    for r in ok:  # each warm start's best replayed cost
+        per_warm[r["warm_start"]] = min(per_warm.get(r["warm_start"], math.inf), r["replayed_cost"])
     record = {"key": cell_key(task, impact, seed), "task": task, "impact": impact, "seed": seed,
               "scenario": SCENARIO, "reward_version": REWARD_VERSION, "cost": best["replayed_cost"],
               "terms": best["replayed_terms"], "best_warm_start": best["warm_start"],
-              "spread": {"min": min(r["replayed_cost"] for r in ok), "max": max(r["replayed_cost"] for r in ok)},
+              "per_warm_start": per_warm,
+              "spread": {"min": min(per_warm.values()), "max": max(per_warm.values())},
               "warm_costs": {r["warm_start"]: r["warm_cost"] for r in results},
               "u_A": best["u_A"], "runs": [{k: v for k, v in r.items() if k not in ("u_A", "_impacts")} for r in results]}
     path = cache_path(task, impact, seed, cache_dir)
@@ -240,6 +286,10 @@ def solve_cell(task: str, impact: str, seed: Optional[int] = None, *, max_iter: 
     path.write_text(json.dumps(record, indent=1))
     log(f"[oracle] wrote {path} (oracle cost {record['cost']:.4f})")
     return record
+
+
+def _listed(u):
+    return None if u is None else [float(x) for x in u]
 
 
 def oracle_cost(task: str, impact: str, seed: Optional[int] = None, cache_dir: Optional[Path] = None) -> Optional[float]:
@@ -259,14 +309,13 @@ def main(argv=None) -> int:
     g.add_argument("--seed", type=int, default=None, help="a randomized plant draw (evaluation seed); default nominal")
     g.add_argument("--seeds", type=int, default=None, help="the first N evaluation seeds' draws (1000000 up)")
     ap.add_argument("--max-iter", type=int, default=150)
-    ap.add_argument("--passes", type=int, default=2, help="solves per warm start with an impact (contact-law refinement)")
     ap.add_argument("--out", type=Path, default=None, help="cache folder (default results/oracle)")
     args = ap.parse_args(argv)
     seeds = [args.seed] if args.seeds is None else [1_000_000 + i for i in range(args.seeds)]
     status = 0
     for seed in seeds:
         try:
-            solve_cell(args.task, args.impact, seed, max_iter=args.max_iter, passes=args.passes, cache_dir=args.out,
+            solve_cell(args.task, args.impact, seed, max_iter=args.max_iter, cache_dir=args.out,
                        log=lambda s: print(s, flush=True))
         except OracleError as exc:
             print(f"[oracle] {args.task}/{args.impact}/{seed}: no solution ({exc}); nothing written", flush=True)

@@ -189,6 +189,12 @@ class OracleProblem:
         ``e_scale`` (rad), ``G_scale`` (m), ``w_e``, ``w_G``, ``w_u`` (default v0's).
     terms : dict, optional
         Cost terms (default :data:`COST_TERMS`).
+    start_interval : int
+        Solve only the episode's intervals from this one on (a later stage of a staged solve), from
+        the state ``y_start`` at its start (tau units, the model's state layout; the held onset
+        speed may be 0); the grid, reference and cost are the episode's from there on, and the
+        contact windows' indices count from ``start_interval``.
+    y_start : array_like, optional
     """
 
     model: OracleModel
@@ -203,6 +209,8 @@ class OracleProblem:
     fine_substep: float = 1.0 / 600.0
     reward: dict = field(default_factory=lambda: dict(V0_REWARD))
     terms: dict = field(default_factory=lambda: dict(COST_TERMS))
+    start_interval: int = 0
+    y_start: Optional[np.ndarray] = None
 
     def __post_init__(self):
         _check_problem(self)
@@ -210,11 +218,20 @@ class OracleProblem:
         grid = self.control_dt * np.arange(n + 1)
         if self.tau_end - grid[-1] > 1e-9 * self.control_dt:
             grid = np.append(grid, self.tau_end)
-        self.grid = grid
-        self.dtau = np.diff(grid)
+        j0 = int(self.start_interval)
+        if not (0 <= j0 < len(grid) - 1):
+            raise ValueError(f"start_interval = {self.start_interval!r}: must be an interval index in [0, {len(grid) - 1})")
+        self.grid = grid[j0:]
+        self.dtau = np.diff(self.grid)
         self.n_intervals = len(self.dtau)
-        self.reference = reference_offsets(self.task, grid)
+        self.reference = reference_offsets(self.task, grid)[j0:]
         self.y0 = self.model.initial_state(self.task.theta0_rad, self.task.dtheta0_rad_per_tau, self.task.x_P0_m)
+        if j0 > 0 or self.y_start is not None:
+            ys = np.asarray(self.y_start, float).reshape(-1) if self.y_start is not None else None
+            if ys is None or ys.shape != self.y0.shape or not np.all(np.isfinite(ys)):
+                raise ValueError(f"y_start = {self.y_start!r}: a later stage needs a finite start state of "
+                                 f"{self.y0.shape[0]} entries (tau units)")
+            self.y0 = ys
         c = self.contact if self.impact != "none" else ContactLaw()
         #: contact parameters per interval, (6, n_intervals): m*, c, xi_m, w, side, lam
         self.p = np.tile(_law_vector(c, self.task.side, False), (self.n_intervals, 1)).T.copy()
