@@ -1,5 +1,5 @@
 """The optimal-control oracle of one evaluation cell (SPEC §8, §12): warm starts from classical
-controllers, IPOPT solves (``sc_gym.oracle``), open-loop replay in the real env, a JSON cache.
+controllers (and the cell's no-impact oracle solution), IPOPT solves (``sc_gym.oracle``), open-loop replay in the real env, a JSON cache.
 
 A cell is (task, impact, plant = nominal or one evaluation seed's randomized draw) on the ``lab``
 scenario with the v0 reward.  For each warm-start controller the classical episode runs in the
@@ -256,8 +256,8 @@ def solve_cell(task: str, impact: str, seed: Optional[int] = None, *, max_iter: 
     the env's exact state after them (:func:`_solve_staged`).
     """
     results = []
-    for name in WARM_STARTS[task]:
-        warm = run_controller(task, impact, seed, name)
+    for name in _warm_starts(task, impact, seed, cache_dir):
+        warm = _warm_episode(task, impact, seed, name, cache_dir)
         log(f"[oracle] {task}/{impact}/{'nominal' if seed is None else seed}: warm start {name}: env cost {warm['cost']:.4f}")
         run, u1, rep1 = _solve_once(task, impact, seed, name, warm["impacts"], warm["current_A"], max_iter, log,
                                     f"{name} stage 1")
@@ -286,6 +286,23 @@ def solve_cell(task: str, impact: str, seed: Optional[int] = None, *, max_iter: 
     path.write_text(json.dumps(record, indent=1))
     log(f"[oracle] wrote {path} (oracle cost {record['cost']:.4f})")
     return record
+
+
+def _warm_starts(task, impact, seed, cache_dir) -> list:
+    """The warm starts of a cell: the task's classical controllers, and with an impact the cached
+    oracle solution of the same cell without impact (``"oracle_none"``) where there is one."""
+    names = list(WARM_STARTS[task])
+    if impact != "none" and cache_path(task, "none", seed, cache_dir).exists():
+        names.append("oracle_none")
+    return names
+
+
+def _warm_episode(task, impact, seed, name, cache_dir) -> dict:
+    """The warm start's episode in the cell's env: a controller's, or the replay of ``oracle_none``."""
+    if name == "oracle_none":
+        u = json.loads(cache_path(task, "none", seed, cache_dir).read_text())["u_A"]
+        return replay(task, impact, seed, u)
+    return run_controller(task, impact, seed, name)
 
 
 def _listed(u):
