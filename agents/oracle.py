@@ -45,6 +45,9 @@ CACHE_DIR = Path(__file__).resolve().parent.parent / "results" / "oracle"
 WINDOW = 5
 #: fine RK4 sub-steps (tau): CFM contacts last ~0.05 tau here; the GMB stand-in is 4x stiffer
 FINE_SUBSTEP = {"cfm": 1.0 / 600.0, "cfm_emc": 1.0 / 600.0, "gmb": 1.0 / 2400.0}
+#: shooting-defect tolerance (scaled states) of stage 1's best iterate with impact: stage 2 re-solves
+#: from the env's exact state after the contacts, and the replay judges, so stage 1 may be looser
+STAGE1_FEAS_TOL = 1e-4
 #: stage 2 of a solve with impact starts this many intervals after the last contact's end
 STAGE_MARGIN = 3
 #: the GMB jump's stand-in in the smooth problem: the exact-restitution CFM law with this design penetration
@@ -203,7 +206,8 @@ def _solve_once(task, impact, seed, name, events, u0, max_iter, log, tag):
     replayed in the env: (record, currents, replay) or (failure record, None, None)."""
     prob = build_problem(task, impact, seed, events)
     try:
-        sol = solve(prob, u0, max_iter=max_iter, progress=_progress(log, tag), accept_best=True)
+        sol = solve(prob, u0, max_iter=max_iter, progress=_progress(log, tag), accept_best=True,
+                    feas_tol=STAGE1_FEAS_TOL if impact != "none" else 1e-6)
     except OracleError as exc:
         log(f"[oracle]   {tag}: {exc}")
         return {"warm_start": name, "status": exc.status, "iterations": exc.iterations, "failed": True}, None, None
@@ -342,3 +346,37 @@ def main(argv=None) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
+def summary_table(metrics_csv: Optional[Path] = None, cache_dir: Optional[Path] = None) -> str:
+    """Markdown table of the cached nominal cells beside the classical controllers' costs (the
+    evaluation's ``metrics.csv``, nominal rows; mean over its seeds)."""
+    import csv
+
+    path = Path(metrics_csv or CACHE_DIR.parent / "eval" / "metrics.csv")
+    rows = [r for r in csv.DictReader(path.open()) if r["randomized"] == "0" and not r["controller"].startswith("agent:")]
+    lines = ["| task | impact | oracle cost | tracking | vibration | current | best classical | warm starts (oracle cost) | IPOPT (iterations, s) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for task in ("position", "speed"):
+        for impact in ("none", "gmb", "cfm", "cfm_emc"):
+            p = cache_path(task, impact, None, cache_dir)
+            if not p.exists():
+                lines.append(f"| {task} | {impact} | (not solved) | | | | | | |")
+                continue
+            rec = json.loads(p.read_text())
+            cls = {}
+            for r in rows:
+                if r["task"] == task and r["impact"] == impact:
+                    cls.setdefault(r["controller"], []).append(float(r["cost"]))
+            name, cost = min(((n, float(np.mean(v))) for n, v in cls.items()), key=lambda t: t[1])
+            t = rec["terms"]
+            per = {}
+            for r in rec["runs"]:
+                if not r.get("failed") and not r.get("replay_diverged"):
+                    per[r["warm_start"]] = min(per.get(r["warm_start"], math.inf), r["replayed_cost"])
+            warm = ", ".join(f"{k} {v:.3f}" for k, v in per.items())
+            ipopt = "; ".join(f"{r['warm_start']} s{r.get('stage', 1)}: {r['iterations']}, {r.get('wall_s', float('nan')):.0f}"
+                              for r in rec["runs"] if not r.get("failed"))
+            lines.append(f"| {task} | {impact} | {rec['cost']:.3f} | {t['tracking']:.3f} | {t['vibration']:.3f} | "
+                         f"{t['current']:.3f} | {name} {cost:.3f} ({100 * (1 - rec['cost'] / cost):.0f} % lower) | {warm} | {ipopt} |")
+    return "\n".join(lines)
