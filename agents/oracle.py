@@ -262,6 +262,9 @@ def solve_cell(task: str, impact: str, seed: Optional[int] = None, *, max_iter: 
     results = []
     for name in _warm_starts(task, impact, seed, cache_dir):
         warm = _warm_episode(task, impact, seed, name, cache_dir)
+        if warm["diverged"]:
+            log(f"[oracle] {task}/{impact}: warm start {name} diverges in the env (cost {warm['cost']:.4g}); skipped")
+            continue
         log(f"[oracle] {task}/{impact}/{'nominal' if seed is None else seed}: warm start {name}: env cost {warm['cost']:.4f}")
         run, u1, rep1 = _solve_once(task, impact, seed, name, warm["impacts"], warm["current_A"], max_iter, log,
                                     f"{name} stage 1")
