@@ -274,9 +274,10 @@ def solve_cell(task: str, impact: str, seed: Optional[int] = None, *, max_iter: 
             run2, u2 = _solve_staged(task, impact, seed, name, u1, rep1, max_iter, log, f"{name} stage 2")
             run2.update(warm_cost=warm["cost"], warm_terms=warm["terms"], stage=2, u_A=_listed(u2))
             results.append(run2)
-    ok = [r for r in results if not r["failed"] and not r["replay_diverged"]]
+    # a solution counts only if its replay beats its own warm start's episode in the env
+    ok = [r for r in results if not r["failed"] and not r["replay_diverged"] and r["replayed_cost"] < r["warm_cost"]]
     if not ok:
-        raise OracleError(results[-1]["status"] if results else "no warm start", 0)
+        raise OracleError("no solution whose env replay beats its warm start" if results else "no warm start", 0)
     best = min(ok, key=lambda r: r["replayed_cost"])
     per_warm = {}
     for r in ok:  # each warm start's best replayed cost
