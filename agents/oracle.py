@@ -180,7 +180,8 @@ def build_problem(task: str, impact: str, seed: Optional[int], events, start_int
     return OracleProblem(OracleModel(raw.plant_model), otask, "none" if staged else impact, sp.tau_end, sp.control_dt,
                          sp.current_limit, contact=contact, substep=coarse_substep(raw.plant_model, sp.control_dt),
                          contact_windows=[] if staged else windows, fine_substep=FINE_SUBSTEP.get(impact, 1.0 / 600.0),
-                         reward=dict(sp.config["reward"]), start_interval=start_interval, y_start=y_start)
+                         reward=dict(sp.config["reward"]), start_interval=start_interval, y_start=y_start,
+                         keep_apart=staged and impact != "none")
 
 
 def _record(name, sol, prob, rep) -> dict:

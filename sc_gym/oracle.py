@@ -195,6 +195,9 @@ class OracleProblem:
         speed may be 0); the grid, reference and cost are the episode's from there on, and the
         contact windows' indices count from ``start_interval``.
     y_start : array_like, optional
+    keep_apart : bool
+        Constrain B to stay behind P (``xi <= 0``) at every grid point after the start: a contact-free
+        stage must not touch P again.
     """
 
     model: OracleModel
@@ -211,6 +214,7 @@ class OracleProblem:
     terms: dict = field(default_factory=lambda: dict(COST_TERMS))
     start_interval: int = 0
     y_start: Optional[np.ndarray] = None
+    keep_apart: bool = False
 
     def __post_init__(self):
         _check_problem(self)
@@ -384,9 +388,18 @@ def _build_nlp(problem: OracleProblem):
     lbx[:nx] = ubx[:nx] = problem.y0 / S
     lbx[nx * (N + 1):] = -1.0
     ubx[nx * (N + 1):] = 1.0
-    nlp = {"x": x, "f": f, "g": ca.vertcat(*defects)}
+    g = ca.vertcat(*defects)
+    ubg = np.zeros(g.shape[0])
+    if problem.keep_apart:  # xi = side (x_B - x_P) <= 0 at tau_1 .. tau_N
+        xB = problem.model.terms.map(N)(X[:k, 1:], ca.DM.zeros(k, N))[3]
+        gap = float(problem.task.side) * (xB - X[2 * k, 1:])
+        g = ca.vertcat(g, ca.vec(gap) / 1e-3)
+        ubg = np.r_[ubg, np.zeros(N)]
+    lbg = np.zeros(g.shape[0])
+    lbg[len(lbg) - (N if problem.keep_apart else 0):] = -np.inf
+    nlp = {"x": x, "f": f, "g": g}
     term_fn = ca.Function("terms", [x], list(terms.values()))
-    return nlp, term_fn, list(terms), lbx, ubx
+    return nlp, term_fn, list(terms), lbx, ubx, lbg, ubg
 
 
 def _cost_hessian(nlp):
@@ -402,7 +415,8 @@ def _cost_hessian(nlp):
                        ["hess_gamma_x_x"])
 
 
-def _iteration_callback(n_x: int, n_g: int, progress: Optional[Callable], every: int, feas_tol: float):
+def _iteration_callback(n_x: int, n_g: int, progress: Optional[Callable], every: int, feas_tol: float,
+                        n_eq: Optional[int] = None):
     """A CasADi iteration callback: calls ``progress(iteration, cost)`` every ``every`` iterations and
     keeps the best iterate whose shooting defects are all below ``feas_tol`` (``.best``: (cost,
     iteration, x) or None)."""
@@ -439,7 +453,10 @@ def _iteration_callback(n_x: int, n_g: int, progress: Optional[Callable], every:
 
         def eval(self, arg):
             f = float(arg[1])
-            viol = float(np.max(np.abs(np.asarray(arg[2])))) if n_g else 0.0
+            gv = np.asarray(arg[2]).ravel()
+            ne = n_g if n_eq is None else n_eq
+            viol = max(float(np.max(np.abs(gv[:ne]))) if ne else 0.0,
+                       float(np.max(gv[ne:])) if n_g > ne else 0.0)
             if viol < feas_tol and (self.best is None or f < self.best[0]):
                 self.best = (f, self.it, np.asarray(arg[0]).ravel().copy())
             if progress is not None and self.it % every == 0:
@@ -474,14 +491,15 @@ def solve(problem: OracleProblem, u_warm, *, max_iter: int = 500, tol: float = 1
     if not (isinstance(max_iter, (int, np.integer)) and max_iter >= 1):
         raise ValueError(f"max_iter = {max_iter!r}: must be an integer >= 1")
     t0 = time.perf_counter()
-    nlp, term_fn, names, lbx, ubx = _build_nlp(problem)
+    nlp, term_fn, names, lbx, ubx, lbg, ubg = _build_nlp(problem)
     y_warm = simulate_open_loop(problem, u_warm)
     x0 = np.concatenate([(y_warm / problem.state_scale).ravel(), u_warm / problem.current_limit])
     opts = {"ipopt.max_iter": int(max_iter), "ipopt.tol": tol, "ipopt.acceptable_tol": acceptable_tol,
             "ipopt.acceptable_iter": 5, "ipopt.acceptable_constr_viol_tol": 1e-8,
             "ipopt.acceptable_obj_change_tol": 1e-6,
             "ipopt.print_level": int(__import__("os").environ.get("ORACLE_IPOPT_PRINT", "0")), "ipopt.sb": "yes", "print_time": False}
-    callback = _iteration_callback(x0.size, nlp["g"].shape[0], progress, progress_every, feas_tol)
+    n_eq = int(np.sum(np.isfinite(lbg)))  # the shooting defects come first; then any xi <= 0 rows
+    callback = _iteration_callback(x0.size, nlp["g"].shape[0], progress, progress_every, feas_tol, n_eq)
     opts["iteration_callback"] = callback
     opts.update({f"ipopt.{k}": v for k, v in (ipopt_options or {}).items()})
     if hessian == "gauss-newton":
@@ -489,7 +507,7 @@ def solve(problem: OracleProblem, u_warm, *, max_iter: int = 500, tol: float = 1
     elif hessian != "exact":
         raise ValueError(f"hessian = {hessian!r}: must be 'gauss-newton' or 'exact'")
     solver = ca.nlpsol("oracle", "ipopt", nlp, opts)
-    res = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
+    res = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
     stats = solver.stats()
     status, iters = str(stats["return_status"]), int(stats["iter_count"])
     x = np.asarray(res["x"]).ravel()

@@ -209,3 +209,19 @@ def test_oracle_cost_reads_cache(tmp_path):
     path.write_text(json.dumps({"cost": 2.5}))
     assert oracle_cost("position", "cfm", seed=1_000_123, cache_dir=tmp_path) == 2.5
     assert oracle_cost("position", "cfm", cache_dir=tmp_path) is None  # the nominal cell is another key
+
+
+def test_keep_apart_constraint():
+    """keep_apart: B stays behind P at every grid point (a contact-free stage), here against a
+    warm start that drives B into P."""
+    model = OracleModel(sc_gym.load_rig())
+    k = model.n_q
+    y0 = model.initial_state(1.5 * math.pi, 0.3, 0.305)
+    task = OracleTask("position", 1.5 * math.pi, 0.3, 2 * math.pi, POSITION_A, 0.305, 1)
+    prob = OracleProblem(model, task, "none", 1.0, 0.1, 20.0, start_interval=0, y_start=y0, keep_apart=True)
+    free = simulate_open_loop(prob, np.full(10, 5.0))
+    xB = np.array([model.x_B(t) for t in free[:, 0]])
+    assert np.max(xB - free[:, 2 * k]) > 0  # unconstrained, B would pass P
+    sol = solve(prob, np.full(10, 5.0), max_iter=200)
+    xB = np.array([model.x_B(t) for t in sol.y[1:, 0]])
+    assert np.all(xB - sol.y[1:, 2 * k] <= 1e-9)
