@@ -44,7 +44,7 @@ CACHE_DIR = Path(__file__).resolve().parent.parent / "results" / "oracle"
 #: contact window (control intervals either side of the warm start's contact onset) with fine sub-steps
 WINDOW = 5
 #: fine RK4 sub-steps (tau): CFM contacts last ~0.05 tau here; the GMB stand-in is 4x stiffer
-FINE_SUBSTEP = {"cfm": 1.0 / 600.0, "cfm_emc": 1.0 / 600.0, "gmb": 1.0 / 2400.0}
+FINE_SUBSTEP = {"cfm": 1.0 / 600.0, "cfm_emc": 1.0 / 600.0, "gmb": 1.0 / 1200.0}
 #: shooting-defect tolerance (scaled states) of stage 1's best iterate with impact: stage 2 re-solves
 #: from the env's exact state after the contacts, and the replay judges, so stage 1 may be looser
 STAGE1_FEAS_TOL = 1e-4
