@@ -238,7 +238,11 @@ def _solve_staged(task, impact, seed, name, u1, rep1, max_iter, log, tag):
     n = len(u1)
     dt = build_problem(task, impact, seed, rep1["impacts"]).control_dt
     cut = min(n - 1, max(int(ev.tau_end / dt) for ev in rep1["impacts"]) + STAGE_MARGIN)
-    y = env_state_after(task, impact, seed, u1, cut)
+    try:
+        y = env_state_after(task, impact, seed, u1, cut)
+    except OracleError as exc:
+        log(f"[oracle]   {tag}: {exc}")
+        return {"warm_start": name, "status": str(exc), "iterations": 0, "failed": True}, None
     prob = build_problem(task, impact, seed, [], start_interval=cut, y_start=np.r_[y, 0.0])
     try:
         sol = solve(prob, u1[cut:], max_iter=max_iter, progress=_progress(log, tag), accept_best=True)
@@ -271,7 +275,7 @@ def solve_cell(task: str, impact: str, seed: Optional[int] = None, *, max_iter: 
                                     f"{name} stage 1")
         run.update(warm_cost=warm["cost"], warm_terms=warm["terms"], stage=1, u_A=_listed(u1))
         results.append(run)
-        if impact != "none" and not run["failed"] and rep1["impacts"] and not rep1["diverged"]:
+        if impact != "none" and not run["failed"] and rep1["impacts"]:  # a replay diverging after them is re-solved
             run2, u2 = _solve_staged(task, impact, seed, name, u1, rep1, max_iter, log, f"{name} stage 2")
             run2.update(warm_cost=warm["cost"], warm_terms=warm["terms"], stage=2, u_A=_listed(u2))
             results.append(run2)
