@@ -33,7 +33,7 @@ from sc_gym.params import ConfigError
 
 from .agent import load_config, shipped_agents
 from .command import command_main
-from .report import plot_costs, plot_episodes, summarize, write_csv
+from .report import optimality_section, plot_costs, plot_episodes, summarize, write_csv
 from .rollout import EVAL_SEED0, IMPACTS, TASKS, Entry, rollout
 from .statistics import agent_bases, plot_profiles, rliable_section
 from .suite_run import RowLog, SuiteRecord, read_rows, row_key, run_episodes, write_atomic
@@ -85,6 +85,20 @@ def suite_jobs(tasks, impacts, n_seeds: int, agents: Dict[str, List[Entry]], con
                 seeds = list(range(EVAL_SEED0, EVAL_SEED0 + (n_seeds if randomized else 1)))
                 jobs += [Job(task, impact, randomized, entry, seeds) for entry in entries]
     return jobs
+
+
+def add_optimality_gaps(rows) -> None:
+    """Each row's ``optimality_gap`` = cost / the oracle's cost of its cell (nominal plant, or the
+    randomized draw of its seed), "" where ``results/oracle/`` holds no solution (SPEC §12)."""
+    from .oracle import oracle_cost
+
+    costs: dict = {}
+    for r in rows:
+        cell = (r["task"], r["impact"], int(r["seed"]) if int(r["randomized"]) else None)
+        if cell not in costs:
+            costs[cell] = oracle_cost(*cell)
+        o = costs[cell]
+        r["optimality_gap"] = float(r["cost"]) / o if o else ""
 
 
 def _progress(total: int, on: bool):
@@ -216,9 +230,10 @@ def run(args: argparse.Namespace) -> int:
             bar.close()
     order = {k: i for i, k in enumerate(keys)}
     rows.sort(key=lambda r: order[row_key(r)])
+    add_optimality_gaps(rows)
     write_atomic(out / "metrics.csv", lambda p: write_csv(rows, p))
     bases = agent_bases(entries.values())
-    text = summarize(rows, n_seeds) + "\n".join(["", *rliable_section(rows, bases)])
+    text = summarize(rows, n_seeds) + "\n".join(["", *optimality_section(rows), *rliable_section(rows, bases)])
     write_atomic(out / "summary.md", lambda p: p.write_text(text, encoding="utf-8"))
     write_atomic(out / "cost.png", lambda p: plot_costs(rows, p))
     write_atomic(out / "profiles.png", lambda p: plot_profiles(rows, bases, p))

@@ -33,6 +33,8 @@ from sc_gym.oracle import ContactLaw, OracleError, OracleProblem, OracleTask, so
 from sc_gym.oracle_model import OracleModel
 from sc_gym.wrappers import ResidualWrapper
 
+from .command import command_main
+
 __all__ = ["WARM_STARTS", "cell_key", "cache_path", "run_controller", "replay", "solve_cell", "oracle_cost",
            "main"]
 
@@ -52,6 +54,10 @@ STAGE1_FEAS_TOL = 1e-4
 STAGE_MARGIN = 3
 #: the GMB jump's stand-in in the smooth problem: the exact-restitution CFM law with this design penetration
 GMB_PENETRATION_FACTOR = 0.25
+
+
+#: one line for ``--help`` and the command tree
+DESCRIPTION = __doc__.split("\n\n")[0].replace("\n", " ")
 
 
 def _reset_seed(seed: Optional[int]) -> int:
@@ -331,8 +337,8 @@ def oracle_cost(task: str, impact: str, seed: Optional[int] = None, cache_dir: O
     return float(cost) if cost is not None and math.isfinite(cost) else None
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="sc-gym oracle", description=__doc__.split("\n\n")[0])
+def add_arguments(ap: argparse.ArgumentParser) -> None:
+    """The options of ``sc-gym oracle``."""
     ap.add_argument("--task", choices=["position", "speed"], required=True)
     ap.add_argument("--impact", choices=["none", "gmb", "cfm", "cfm_emc"], required=True)
     g = ap.add_mutually_exclusive_group()
@@ -340,7 +346,10 @@ def main(argv=None) -> int:
     g.add_argument("--seeds", type=int, default=None, help="the first N evaluation seeds' draws (1000000 up)")
     ap.add_argument("--max-iter", type=int, default=150)
     ap.add_argument("--out", type=Path, default=None, help="cache folder (default results/oracle)")
-    args = ap.parse_args(argv)
+
+
+def run(args: argparse.Namespace) -> int:
+    """``sc-gym oracle``: solve and cache the cell(s); 1 when a cell has no solution (nothing written)."""
     seeds = [args.seed] if args.seeds is None else [1_000_000 + i for i in range(args.seeds)]
     status = 0
     for seed in seeds:
@@ -351,6 +360,11 @@ def main(argv=None) -> int:
             print(f"[oracle] {args.task}/{args.impact}/{seed}: no solution ({exc}); nothing written", flush=True)
             status = 1
     return status
+
+
+def main(argv=None) -> int:
+    """``python -m agents.oracle ...``."""
+    return command_main("sc-gym oracle", DESCRIPTION, add_arguments, run, argv)
 
 
 if __name__ == "__main__":

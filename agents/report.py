@@ -8,6 +8,7 @@ written to the CSV), ``seed`` and the metrics of :data:`agents.metrics.METRICS`.
 from __future__ import annotations
 
 import csv
+import math
 from pathlib import Path
 from typing import Dict, Iterator, List, Optional, Tuple
 
@@ -17,7 +18,8 @@ from .metrics import METRICS, mean_ci
 from .rollout import AGENT, EVAL_SEED0, IMPACTS, TASKS, Episode
 
 #: metrics.csv's columns
-CSV_COLUMNS = ["task", "impact", "randomized", "controller", "seed"] + [k for k, _ in METRICS] + ["steps"]
+CSV_COLUMNS = (["task", "impact", "randomized", "controller", "seed", "cost", "optimality_gap"]
+               + [k for k, _ in METRICS if k != "cost"] + ["steps"])
 #: the metrics of summary.md's tables
 SHOWN = ["cost", "rms_error", "final_error", "int_G2", "max_G", "residual_G", "rms_current", "peak_current",
          "success", "max_deflection_ratio", "max_axial_load_ratio"]
@@ -130,6 +132,33 @@ def _validity_table(validity: Dict, th_ax: float, th_G: float) -> List[str]:
         worst_ax = f"{max(axs):.3g}" if axs else "–"
         lines.append(f"| {task} | {who} | {n_past} of {len(cells)}{flag} | {worst_ax} | {max(c[2] for c in cells):.3g} |")
     return lines + [""]
+
+
+def optimality_section(rows) -> List[str]:
+    """summary.md lines: per task, the oracle's cost of each nominal cell and every entry's
+    optimality gap (episode cost / oracle cost; "–" where the cell has no oracle solution)."""
+    lines = ["## Optimality gap (the optimal-control oracle, SPEC §12)", "",
+             "Episode cost over the oracle's cost (its optimal currents replayed open-loop in the env, "
+             "`results/oracle/`) on the nominal plant: 1 is optimal; \"–\": no oracle solution for the cell.", ""]
+    for task in sorted({r["task"] for r in rows}):
+        nominal = [r for r in rows if r["task"] == task and int(r["randomized"]) == 0]
+        impacts = [i for i in IMPACTS if any(r["impact"] == i for r in nominal)]
+        oracle = {r["impact"]: r["cost"] / r["optimality_gap"] for r in nominal
+                  if _finite(r.get("optimality_gap"))}
+        lines += [f"### {task}", "", "| entry | " + " | ".join(impacts) + " |", "|---" * (len(impacts) + 1) + "|",
+                  "| oracle cost | " + " | ".join(f"{oracle[i]:.4g}" if i in oracle else "–" for i in impacts) + " |"]
+        for who in sorted({r["controller"] for r in nominal}):
+            by = {r["impact"]: r.get("optimality_gap") for r in nominal if r["controller"] == who}
+            lines.append(f"| {who} | " + " | ".join(f"{by[i]:.2f}" if _finite(by.get(i)) else "–" for i in impacts) + " |")
+        lines.append("")
+    return lines
+
+
+def _finite(x) -> bool:
+    try:
+        return x is not None and x != "" and math.isfinite(float(x))
+    except (TypeError, ValueError):
+        return False
 
 
 def summarize(rows, n_seeds: int, thresholds: Optional[dict] = None) -> str:

@@ -41,6 +41,8 @@ def row_key(row: dict) -> tuple:
 
 
 def _value(text: str):
+    if text == "":  # an empty cell (no oracle solution for the optimality gap)
+        return ""
     try:
         return int(text)
     except ValueError:

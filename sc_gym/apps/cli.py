@@ -5,11 +5,13 @@
   the main job (``agents.evaluate``): every classical controller and every trained agent over the suite.
 * ``sc-gym paper [--out DIR] [--fast]``: the paper's figures and REPORT.md (``sc_gym.apps.paper``).
 * ``sc-gym demo [--fast]``: the physics demo (paper Fig. 3 and Fig. 6 on our rig, every impact model).
+* ``sc-gym oracle --task T --impact I [--seed N | --seeds N]``: solve and cache an optimal-control
+  oracle cell (``agents.oracle``).
 
 A command is a module with ``add_arguments(parser)`` and ``run(args) -> int`` (each also has a
 ``main(argv)`` on the same two functions, e.g. ``python -m agents.train``); :data:`COMMANDS` lists
 them.  A module that has only ``main(argv)`` mounts as a pass-through command (its argv goes to
-``main`` unparsed), which is how a later ``sc-gym oracle`` (``agents.oracle``) plugs in.  A bad
+``main`` unparsed), for commands that parse their own arguments.  A bad
 argument, or a :class:`~sc_gym.params.ConfigError` from a command, exits with one line on stderr.
 """
 
@@ -57,9 +59,7 @@ COMMANDS = (
     Command("evaluate", "agents.evaluate", "evaluate every controller and agent over the suite (the main job)"),
     Command("paper", "sc_gym.apps.paper", "reproduce the paper's figures 3-8, §5.2 and Table 1 into DIR"),
     Command("demo", "sc_gym.apps.demo", "physics demo: fig3 / fig6 numbers for every impact model"),
-    # The optimal-control oracle (SPEC §12) mounts here once agents/oracle.py exists: with only
-    # main(argv), as Command("oracle", "agents.oracle", "<one line>", passthrough=True); with
-    # add_arguments/run, without passthrough.
+    Command("oracle", "agents.oracle", "solve one cell's optimal-control oracle (SPEC §12) into results/oracle/"),
 )
 
 
