@@ -25,6 +25,7 @@ This module is physics layer: it imports no controller and no env module.
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Optional, Sequence
@@ -497,7 +498,7 @@ def solve(problem: OracleProblem, u_warm, *, max_iter: int = 500, tol: float = 1
     opts = {"ipopt.max_iter": int(max_iter), "ipopt.tol": tol, "ipopt.acceptable_tol": acceptable_tol,
             "ipopt.acceptable_iter": 5, "ipopt.acceptable_constr_viol_tol": 1e-8,
             "ipopt.acceptable_obj_change_tol": 1e-6,
-            "ipopt.print_level": int(__import__("os").environ.get("ORACLE_IPOPT_PRINT", "0")), "ipopt.sb": "yes", "print_time": False}
+            "ipopt.print_level": int(os.environ.get("ORACLE_IPOPT_PRINT", "0")), "ipopt.sb": "yes", "print_time": False}
     n_eq = int(np.sum(np.isfinite(lbg)))  # the shooting defects come first; then any xi <= 0 rows
     callback = _iteration_callback(x0.size, nlp["g"].shape[0], progress, progress_every, feas_tol, n_eq)
     opts["iteration_callback"] = callback
