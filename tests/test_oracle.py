@@ -167,7 +167,7 @@ def test_oracle_is_physics_layer():
     """sc_gym.oracle and sc_gym.oracle_model import no controller, no env module, no private name
     of another module; CasADi only inside functions (an optional extra)."""
     root = Path(sc_gym.__file__).parent
-    allowed = {"__future__", "math", "time", "dataclasses", "typing", "numpy", "scipy.linalg", "casadi",
+    allowed = {"__future__", "math", "os", "time", "dataclasses", "typing", "numpy", "scipy.linalg", "casadi",
                "dynamics", "params", "impact", "simulate", "oracle_model"}
     for name in ("oracle.py", "oracle_model.py"):
         tree = ast.parse((root / name).read_text())
