@@ -9,9 +9,10 @@ config's ``vectorization_mode`` (default ``vector_entry_point``, the env's batch
 ``seed + i``.  ``eval.freq`` and ``checkpoint_freq`` stay in env steps (all envs together).
 Validation runs on one env as with ``n_envs: 1``.
 
-Writes ``runs/<name>_seed<seed>/``: ``model.zip``, the resolved ``config.yaml`` (with seed, algo
-and the total steps), TensorBoard logs (``tb/``), checkpoints (``checkpoints/``) and validation
-results.  Training and validation use seeds below 1,000,000 (evaluation uses seeds from 1,000,000
+Writes ``runs/<name>_seed<seed>/``: ``model.zip`` (the checkpoint with the best validation cost,
+the untrained start included: :mod:`agents.validation`), ``final_model.zip``, the resolved
+``config.yaml`` (with seed, algo and the total steps), TensorBoard logs (``tb/``), checkpoints
+(``checkpoints/``) and the validation curve (``validation/costs.csv``).  Training and validation use seeds below 1,000,000 (evaluation uses seeds from 1,000,000
 up, see ``agents.evaluate``).
 """
 
@@ -37,6 +38,7 @@ from .agent import (
 )
 from .command import command_main
 from .residual import zero_init_actor
+from .validation import BestValidation
 
 #: one line for ``--help`` and the command tree
 DESCRIPTION = __doc__.splitlines()[0]
@@ -87,9 +89,10 @@ def make_training_env(cfg: dict, seed: int):
 
 def train(cfg: dict, seed: int, out_root: Path = Path("runs"), progress: bool = True) -> Path:
     """Train one agent; returns its run folder."""
+    import shutil
+
     import torch
-    from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
-    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.callbacks import CheckpointCallback
 
     torch.set_num_threads(1)
     n_envs = int(cfg.get("n_envs", 1))
@@ -101,19 +104,19 @@ def train(cfg: dict, seed: int, out_root: Path = Path("runs"), progress: bool = 
     cfg = {**cfg, "seed": int(seed)}
     (run / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False), encoding="utf-8")
     env = make_training_env(cfg, seed)
-    eval_env = Monitor(make_env(cfg))
-    eval_env.reset(seed=VALIDATION_SEED_OFFSET + seed)
+    eval_env = make_env(cfg)
     model = build_model(cfg, env, seed, run / "tb")
     ev = cfg.get("eval") or {}
     per_call = lambda steps: max(int(steps) // n_envs, 1)  # noqa: E731  callbacks count vector steps
+    seeds = [VALIDATION_SEED_OFFSET + i for i in range(int(ev.get("episodes", 2)))]  # one validation set for all runs
     callbacks = [
         CheckpointCallback(save_freq=per_call(cfg.get("checkpoint_freq", 10000)), save_path=str(run / "checkpoints"),
                            name_prefix="model"),
-        EvalCallback(eval_env, eval_freq=per_call(ev.get("freq", 10000)), n_eval_episodes=int(ev.get("episodes", 2)),
-                     log_path=str(run / "validation"), best_model_save_path=None, deterministic=True, verbose=0),
+        BestValidation(eval_env, seeds, int(ev.get("freq", 10000)), run),
     ]
     model.learn(total_timesteps=int(cfg["total_timesteps"]), callback=callbacks, progress_bar=progress)
-    model.save(str(run / "model.zip"))
+    model.save(str(run / "final_model.zip"))
+    shutil.copyfile(run / "best_model.zip", run / "model.zip")  # the run's model: its best validated checkpoint
     env.close()
     eval_env.close()
     return run

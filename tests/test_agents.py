@@ -45,7 +45,28 @@ def test_training_writes_model_config_logs_checkpoints(tiny_run):
     assert cfg["seed"] == 3 and cfg["algo"] == "sac" and cfg["total_timesteps"] == 240
     assert any((tiny_run / "tb").iterdir())
     assert any((tiny_run / "checkpoints").glob("model_*_steps.zip"))
-    assert (tiny_run / "validation" / "evaluations.npz").is_file()
+    assert (tiny_run / "final_model.zip").is_file() and (tiny_run / "best_model.zip").is_file()
+
+
+def test_run_model_is_its_best_validated_checkpoint(tiny_run):
+    """validation/costs.csv holds the start (0 steps) and every eval.freq steps on the same seeds;
+    model.zip re-validated on those seeds gives exactly the curve's lowest cost."""
+    import csv
+
+    from agents.agent import algorithm_classes
+    from agents.train import VALIDATION_SEED_OFFSET
+    from agents.validation import episode_cost, read_curve
+
+    curve = read_curve(tiny_run)
+    assert curve[0, 0] == 0 and list(curve[1:, 0]) == [120, 240]
+    cfg = yaml.safe_load((tiny_run / "config.yaml").read_text())
+    model = algorithm_classes()["sac"].load(str(tiny_run / "model.zip"), device="cpu")
+    env = make_env(cfg)
+    seeds = [VALIDATION_SEED_OFFSET + i for i in range(cfg["eval"]["episodes"])]
+    again = float(np.mean([episode_cost(model, env, s) for s in seeds]))
+    assert again == pytest.approx(curve[:, 1].min(), rel=1e-12)
+    with open(tiny_run / "validation" / "costs.csv") as fh:
+        assert next(csv.reader(fh))[2:] == [f"seed_{s}" for s in seeds]
 
 
 def test_loaded_agent_builds_its_env_and_predicts(tiny_run):
@@ -174,3 +195,25 @@ def test_zero_initialised_residual_agent_reproduces_its_base(algo, tmp_path):
     plain = build_model({**cfg, "wrapper": {**cfg["wrapper"], "zero_init": False}}, env, seed=0, tb_dir=tmp_path)
     other, _ = episode(lambda o: plain.predict(o, deterministic=True)[0])
     assert not np.array_equal(other, base)
+
+
+def test_learning_curves_are_median_and_iqr_over_seeds(tmp_path, tiny_run):
+    """Three synthetic runs of one configuration: the band is the per-step median and quartiles."""
+    from agents.curves import curve_bands, plot_learning_curves
+
+    rng = np.random.default_rng(0)
+    runs, values = [], []
+    for s in range(3):
+        run = tmp_path / f"cfg_seed{s}"
+        (run / "validation").mkdir(parents=True)
+        v = rng.uniform(1, 10, 4)
+        values.append(v)
+        rows = "\n".join(f"{k * 100},{float(x)!r}" for k, x in enumerate(v))
+        (run / "validation" / "costs.csv").write_text("env_steps,mean_cost\n" + rows + "\n")
+        runs.append(run)
+    b = curve_bands(runs)["cfg"]
+    np.testing.assert_allclose(b["median"], np.median(values, axis=0))
+    np.testing.assert_allclose(b["q75"], np.percentile(values, 75, axis=0))
+    assert list(b["steps"]) == [0, 100, 200, 300] and b["n_runs"] == 3
+    plot_learning_curves(runs + [tiny_run], tmp_path / "curves.png")
+    assert (tmp_path / "curves.png").stat().st_size > 10_000

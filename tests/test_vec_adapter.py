@@ -224,11 +224,12 @@ def test_train_with_n_envs(algo, mode, tmp_path):
     assert (run / "model.zip").is_file()
     cfg = yaml.safe_load((run / "config.yaml").read_text())
     assert cfg["n_envs"] == 2 and cfg["vectorization_mode"] == mode and cfg["seed"] == 2
-    # checkpoint_freq / eval.freq are env steps: 64 steps of 2 envs -> 2 of each
+    # checkpoint_freq / eval.freq are env steps: 64 steps of 2 envs -> 2 of each (and validation at the start)
     assert sorted(x.name for x in (run / "checkpoints").glob("model_*_steps.zip")) == ["model_32_steps.zip",
                                                                                       "model_64_steps.zip"]
-    ev = np.load(run / "validation" / "evaluations.npz")
-    assert list(ev["timesteps"]) == [32, 64]
+    from agents.validation import read_curve
+
+    assert list(read_curve(run)[:, 0]) == [0, 32, 64]  # the start, then every 32 env steps
     assert any((run / "tb").iterdir())
 
 

@@ -1,0 +1,73 @@
+"""Learning curves: validation cost against env steps, the median and interquartile band over the
+training seeds of each configuration (the runs ``<config>_seed<N>``, their ``validation/costs.csv``
+from :mod:`agents.validation`), as a PNG.
+
+    python -m agents.curves runs/sac_position_residual_seed* [--out curves.png]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Dict, List
+
+import numpy as np
+
+from .statistics import configuration
+from .validation import read_curve
+
+__all__ = ["curve_bands", "plot_learning_curves", "main"]
+
+
+def curve_bands(runs: List[Path]) -> Dict[str, dict]:
+    """configuration -> {steps, median, q25, q75, n_runs} over its runs, on the env steps all its
+    runs have validated at."""
+    groups: Dict[str, list] = {}
+    for run in runs:
+        groups.setdefault(configuration(Path(run).name), []).append(read_curve(run))
+    out = {}
+    for config, curves in groups.items():
+        steps = sorted(set.intersection(*[set(c[:, 0]) for c in curves]))
+        values = np.array([[dict(map(tuple, c))[s] for s in steps] for c in curves])
+        q25, med, q75 = np.percentile(values, [25, 50, 75], axis=0)
+        out[config] = {"steps": np.array(steps), "median": med, "q25": q25, "q75": q75, "n_runs": len(curves)}
+    return out
+
+
+def plot_learning_curves(runs: List[Path], path: Path) -> Dict[str, dict]:
+    """Draw the bands of :func:`curve_bands` into ``path`` (PNG); returns them."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    bands = curve_bands(runs)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for config, b in sorted(bands.items()):
+        ax.plot(b["steps"], b["median"], label=f"{config} (median of {b['n_runs']} seeds)")
+        ax.fill_between(b["steps"], b["q25"], b["q75"], alpha=0.25)
+    ax.set(xlabel="env steps", ylabel="validation cost (mean over the validation seeds)", yscale="log",
+           title="learning curves: median and interquartile band over training seeds")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return bands
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m agents.curves", description=__doc__.splitlines()[0])
+    ap.add_argument("runs", nargs="+", type=Path, help="run folders (runs/<config>_seed<N>)")
+    ap.add_argument("--out", type=Path, default=Path("curves.png"))
+    args = ap.parse_args(argv)
+    missing = [str(r) for r in args.runs if not (r / "validation" / "costs.csv").is_file()]
+    if missing:
+        ap.error(f"no validation/costs.csv in {missing} (runs of agents.train)")
+    plot_learning_curves(args.runs, args.out)
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

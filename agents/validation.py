@@ -1,0 +1,88 @@
+"""Validation during training: the deterministic policy's mean episode cost on fixed validation
+seeds (the same plants every time, below the evaluation range), once before training and every
+``freq`` env steps; the best model so far is kept (``best_model.zip``), so a run's model is its best
+validated checkpoint, never worse on validation than its start (a zero-initialised residual agent
+starts as its base).  Costs go to ``validation/costs.csv`` (env steps, mean cost, per-seed costs),
+the learning curve of the run.
+
+SB3's ``EvalCallback`` resets its env from one RNG stream, so its evaluations meet different
+plants each time and cannot rank checkpoints; this callback is the small replacement.
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+__all__ = ["BestValidation", "episode_cost", "read_curve"]
+
+
+def episode_cost(model, env, seed: int) -> float:
+    """-return of one deterministic episode of ``model`` on ``env`` from ``reset(seed=seed)``."""
+    obs, _ = env.reset(seed=int(seed))
+    ret, done = 0.0, False
+    while not done:
+        action, _ = model.predict(obs, deterministic=True)
+        obs, r, term, trunc, _ = env.step(action)
+        ret += float(r)
+        done = term or trunc
+    return -ret
+
+
+def read_curve(run: Path) -> np.ndarray:
+    """A run's validation curve: rows (env steps, mean cost)."""
+    with open(Path(run) / "validation" / "costs.csv", newline="", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    return np.array([[float(r["env_steps"]), float(r["mean_cost"])] for r in rows]).reshape(-1, 2)
+
+
+def _callback_base():
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    return BaseCallback
+
+
+class BestValidation(_callback_base()):
+    """Validate before training and every ``freq`` env steps; keep the best model.
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        The validation env (the training env's config, one env).
+    seeds : sequence of int
+        Validation seeds (the same each time).
+    freq : int
+        Env steps between validations (all training envs together).
+    folder : Path
+        The run folder: writes ``best_model.zip`` and ``validation/costs.csv``.
+    """
+
+    def __init__(self, env, seeds: Sequence[int], freq: int, folder: Path):
+        super().__init__(verbose=0)
+        self.env, self.seeds, self.freq, self.folder = env, [int(s) for s in seeds], int(freq), Path(folder)
+        self.best = float("inf")
+        self.last = -1
+
+    def _on_training_start(self) -> None:
+        (self.folder / "validation").mkdir(parents=True, exist_ok=True)
+        with open(self.folder / "validation" / "costs.csv", "w", newline="", encoding="utf-8") as fh:
+            csv.writer(fh).writerow(["env_steps", "mean_cost"] + [f"seed_{s}" for s in self.seeds])
+        self._validate()
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps - self.last >= self.freq:
+            self._validate()
+        return True
+
+    def _validate(self) -> None:
+        costs = [episode_cost(self.model, self.env, s) for s in self.seeds]
+        mean = float(np.mean(costs))
+        with open(self.folder / "validation" / "costs.csv", "a", newline="", encoding="utf-8") as fh:
+            csv.writer(fh).writerow([self.num_timesteps, repr(mean)] + [repr(c) for c in costs])
+        self.last = self.num_timesteps
+        if mean < self.best:
+            self.best = mean
+            self.model.save(str(self.folder / "best_model.zip"))
