@@ -217,3 +217,29 @@ def test_learning_curves_are_median_and_iqr_over_seeds(tmp_path, tiny_run):
     assert list(b["steps"]) == [0, 100, 200, 300] and b["n_runs"] == 3
     plot_learning_curves(runs + [tiny_run], tmp_path / "curves.png")
     assert (tmp_path / "curves.png").stat().st_size > 10_000
+
+
+def test_optuna_tune_runs_trials_into_sqlite_and_writes_the_summary(tmp_path):
+    """Two tiny trials: each trains, returns its best validation cost; the SQLite study holds both
+    (a second call adds to it) and the summary names the best."""
+    import optuna
+
+    from agents import tune
+
+    cfg = load_config("configs/agents/sac_position.yaml")
+    cfg["env_kwargs"] = {**cfg["env_kwargs"], "tau_end": 2.0}
+    cfg["hyperparameters"] = {**cfg["hyperparameters"], "learning_starts": 10}
+    cfg["eval"] = {"freq": 20, "episodes": 1}
+    cfg["checkpoint_freq"] = 40
+    p = tmp_path / "c.yaml"
+    p.write_text(yaml.safe_dump(cfg))
+    args = ["--config", str(p), "--trials", "1", "--steps", "40", "--out", str(tmp_path)]
+    assert tune.main(args) == 0 and tune.main(args) == 0
+    study = optuna.load_study(study_name=cfg["name"], storage=f"sqlite:///{tmp_path / (cfg['name'] + '.db')}")
+    values = [t.value for t in study.trials]
+    assert len(values) == 2 and all(np.isfinite(values))
+    from agents.validation import read_curve
+    run0 = tmp_path / f"{cfg['name']}_trial0_seed0"
+    assert values[0] == pytest.approx(read_curve(run0)[:, 1].min())
+    text = (tmp_path / f"{cfg['name']}_study.md").read_text()
+    assert f"validation cost {min(values):.5g}" in text and "| 1 |" in text
