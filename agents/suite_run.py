@@ -22,7 +22,7 @@ import os
 import signal
 from functools import lru_cache
 from pathlib import Path
-from typing import Callable, Iterable, List, Optional
+from typing import Callable, List, Optional
 
 from sc_gym.params import ConfigError
 
@@ -30,7 +30,7 @@ from .metrics import episode_metrics
 from .report import CSV_COLUMNS
 from .rollout import rollout
 
-__all__ = ["row_key", "read_rows", "RowLog", "SuiteRecord", "run_episodes", "write_atomic", "write_rows"]
+__all__ = ["row_key", "read_rows", "RowLog", "SuiteRecord", "run_episodes", "write_atomic"]
 
 _TEXT = ("task", "impact", "controller")
 
@@ -61,13 +61,6 @@ def read_rows(path: Path) -> List[dict]:
                 continue
             rows.append({k: (v if k in _TEXT else _value(v)) for k, v in r.items()})
         return rows
-
-
-def write_rows(rows: Iterable[dict], fh) -> None:
-    w = csv.DictWriter(fh, fieldnames=CSV_COLUMNS, extrasaction="ignore")
-    w.writeheader()
-    for r in rows:
-        w.writerow(r)
 
 
 def write_atomic(path: Path, write: Callable) -> None:

@@ -17,19 +17,15 @@ from typing import Sequence
 
 import numpy as np
 
+from .rollout import rollout
+
 __all__ = ["BestValidation", "episode_cost", "read_curve"]
 
 
 def episode_cost(model, env, seed: int) -> float:
-    """-return of one deterministic episode of ``model`` on ``env`` from ``reset(seed=seed)``."""
-    obs, _ = env.reset(seed=int(seed))
-    ret, done = 0.0, False
-    while not done:
-        action, _ = model.predict(obs, deterministic=True)
-        obs, r, term, trunc, _ = env.step(action)
-        ret += float(r)
-        done = term or trunc
-    return -ret
+    """-return of one deterministic episode of ``model`` on ``env`` from ``reset(seed=seed)``
+    (the evaluation's episode loop, :func:`agents.rollout.rollout`)."""
+    return -rollout(env, lambda obs: model.predict(obs, deterministic=True)[0], int(seed)).ret
 
 
 def read_curve(run: Path) -> np.ndarray:

@@ -29,7 +29,7 @@ import numpy as np
 from numba import njit
 
 from . import _fast as F
-from .antiwindup import conditional_rate, limit_value, saturated
+from .antiwindup import conditional_rate, saturated
 
 __all__ = [
     "LAW_NONE",
@@ -41,7 +41,6 @@ __all__ = [
     "compiled_law",
     "law_current",
     "law_derivative",
-    "limit_value",
 ]
 
 LAW_NONE, LAW_VSC, LAW_PID, LAW_PI_SPEED, LAW_LQR = 0, 1, 2, 3, 4

@@ -108,14 +108,20 @@ def _companion_rk4(stg, h, u, xr, xo, position, k, cfg, law, n_shared, cp, vec, 
         xo[j] = xo[j] + h / 6.0 * (kx[0, 4 + j] + 2.0 * kx[1, 4 + j] + 2.0 * kx[2, 4 + j] + kx[3, 4 + j])
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _g_norm(y, k):
+    """||G|| (m): the norm of the modal co-ordinates of the plant state y."""
+    G2 = 0.0
+    for j in range(1, k):
+        G2 += y[j] * y[j]
+    return math.sqrt(G2)
+
+
 @njit(cache=True, error_model="numpy")
 def _running(position, xr, y, k, rp, out):
     """v1's running costs at the state (y, xr) into ``out`` (``reward.running_cost``)."""
     e, _ = _tracking_error(position, xr, y, k)
-    G2 = 0.0
-    for j in range(1, k):
-        G2 += y[j] * y[j]
-    rwm.running_cost(e, math.sqrt(G2), 0.0 if position else y[k] - xr[0], rp, out)
+    rwm.running_cost(e, _g_norm(y, k), 0.0 if position else y[k] - xr[0], rp, out)
 
 
 @njit(cache=True, error_model="numpy")
@@ -248,10 +254,7 @@ def _step_env(i, act, ub, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n
     step += 1
     row[lay[LY_K]] = step
     e, _ = _tracking_error(position, xr, y, k)
-    G2 = 0.0
-    for j in range(1, k):
-        G2 += y[j] * y[j]
-    G = math.sqrt(G2)
+    G = _g_norm(y, k)
     div = bad or tmm.diverged(e, G, tp)
     terms = TERMS[i]
     if cfg[CF_VERSION] >= 1.0:
