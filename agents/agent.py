@@ -59,6 +59,9 @@ def load_config(path) -> dict:
     if cfg.get("vectorization_mode", VECTORIZATION_MODES[0]) not in VECTORIZATION_MODES:
         raise ConfigError(f"agent config {p}: vectorization_mode = {cfg['vectorization_mode']!r}: must be one of "
                           f"{list(VECTORIZATION_MODES)}")
+    nr = cfg.get("normalize_reward", False)
+    if not isinstance(nr, bool):
+        raise ConfigError(f"agent config {p}: normalize_reward = {nr!r}: must be true or false")
     return cfg
 
 

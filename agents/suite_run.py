@@ -1,17 +1,20 @@
 """Running an evaluation suite so that a long one loses nothing (SPEC §8).
 
-* Every episode is a job of its own; its row is appended to ``metrics.csv`` and flushed as soon as
-  it finishes (in completion order while the run lasts).
+* A job is one entry in one cell, all its seeds at once on the native vector env (an entry
+  without a vector face, e.g. ``vsc_shaped``, runs them one by one on the single env); its rows
+  are appended to ``metrics.csv`` and flushed as soon as it finishes (in completion order while
+  the run lasts).
 * ``--resume`` continues an interrupted run of the same suite (``suite.json`` in the folder says
-  which) without redoing the episodes ``metrics.csv`` already holds.
+  which) without redoing the episodes ``metrics.csv`` already holds (a job's rows are written
+  together, so an interrupted job is run again whole).
 * At the end ``metrics.csv`` is rewritten in the suite's order (so a finished run's file does not
   depend on the worker count or on interruptions) and the summary and plots are written, each
   atomically (a temporary file, then a rename).
 * Ctrl-C stops the run and its worker processes within seconds (workers ignore SIGINT; the parent
   terminates them) and keeps every finished row.
 
-Workers are a local ``multiprocessing`` pool (or this process for one worker, or Ray tasks);
-each keeps the envs it opened for the next episode of the same entry and cell.
+Workers are :func:`agents.executor.run_jobs`'s (a local process pool, this process, or Ray tasks);
+a worker keeps the single envs it opened for the next job of the same entry and cell.
 """
 
 from __future__ import annotations
@@ -19,16 +22,16 @@ from __future__ import annotations
 import csv
 import json
 import os
-import signal
 from functools import lru_cache
 from pathlib import Path
 from typing import Callable, List, Optional
 
 from sc_gym.params import ConfigError
 
+from .executor import run_jobs
 from .metrics import episode_metrics
 from .report import CSV_COLUMNS
-from .rollout import rollout
+from .rollout import rollout, vector_rollout
 
 __all__ = ["row_key", "read_rows", "RowLog", "SuiteRecord", "run_episodes", "write_atomic"]
 
@@ -118,69 +121,38 @@ class SuiteRecord:
 # workers
 # ---------------------------------------------------------------------------------------
 @lru_cache(maxsize=8)
-def _opened(entry, task: str, impact: str, randomized: bool):
-    return entry.open(task, impact, randomized)
+def _opened(entry, task: str, impact: str, randomized: bool, env_id: str):
+    return entry.open(task, impact, randomized, env_id)
+
+
+def job_episodes(job) -> list:
+    """The episodes of a job (one per seed of ``job.seeds``): on the entry's native vector env, all
+    seeds at once (:func:`agents.rollout.vector_rollout`), or one by one on the single env for an
+    entry without a vector face."""
+    opened = job.entry.open_vector(job.task, job.impact, job.randomized, len(job.seeds), job.env_id)
+    if opened is not None:
+        venv, policy = opened
+        try:
+            return vector_rollout(venv, policy, job.seeds)
+        finally:
+            venv.close()
+    env, policy = _opened(job.entry, job.task, job.impact, job.randomized, job.env_id)
+    return [rollout(env, policy, seed) for seed in job.seeds]
 
 
 def run_episode_job(job) -> List[dict]:
-    """Worker: one episode (``job.seeds`` holds one seed); its metrics row."""
-    env, policy = _opened(job.entry, job.task, job.impact, job.randomized)
-    rows = []
-    for seed in job.seeds:
-        m = episode_metrics(rollout(env, policy, seed))
-        rows.append({"task": job.task, "impact": job.impact, "randomized": int(job.randomized),
-                     "controller": job.entry.label, "kind": job.entry.kind, "seed": seed, **m})
-    return rows
+    """Worker: the episodes of one entry in one cell (``job.seeds``); their metrics rows.  One
+    thread for the compiled core: the workers are the parallelism."""
+    import numba
 
-
-def _quiet_worker() -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops the pool on Ctrl-C
+    numba.set_num_threads(1)
+    return [{"task": job.task, "impact": job.impact, "randomized": int(job.randomized),
+             "controller": job.entry.label, "kind": job.entry.kind, "seed": seed, **episode_metrics(ep)}
+            for seed, ep in zip(job.seeds, job_episodes(job))]
 
 
 def run_episodes(jobs: list, on_rows: Callable, workers: int = 2, executor: str = "process",
                  progress: Optional[Callable] = None) -> None:
     """Run the jobs, calling ``on_rows(rows)`` in this process as each finishes (completion
-    order).  KeyboardInterrupt terminates the workers and propagates."""
-    if not jobs:
-        return
-    tick = progress or (lambda: None)
-    if executor == "ray":
-        _run_ray(jobs, on_rows, workers, tick)
-        return
-    if workers <= 1:
-        for j in jobs:
-            on_rows(run_episode_job(j))
-            tick()
-        return
-    import multiprocessing as mp
-
-    pool = mp.get_context("spawn" if os.name == "nt" else "fork").Pool(workers, initializer=_quiet_worker)
-    try:
-        for rows in pool.imap_unordered(run_episode_job, jobs, chunksize=1):
-            on_rows(rows)
-            tick()
-        pool.close()
-    except BaseException:
-        pool.terminate()
-        raise
-    finally:
-        pool.join()
-
-
-def _run_ray(jobs, on_rows, workers, tick) -> None:
-    try:
-        import ray
-    except ImportError:
-        raise ConfigError("--executor ray needs Ray (pip install ray); the default is a local process pool") from None
-    ray.init(num_cpus=workers, ignore_reinit_error=True, include_dashboard=False, log_to_driver=False)
-    remote = ray.remote(run_episode_job)
-    pending = [remote.remote(j) for j in jobs]
-    try:
-        while pending:
-            done, pending = ray.wait(pending, num_returns=1)
-            on_rows(ray.get(done[0]))
-            tick()
-    except BaseException:
-        for ref in pending:
-            ray.cancel(ref, force=True)
-        raise
+    order), on :func:`agents.executor.run_jobs`.  KeyboardInterrupt terminates the workers and propagates."""
+    run_jobs(run_episode_job, jobs, on_rows, workers, executor, progress)

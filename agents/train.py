@@ -6,7 +6,8 @@
 A config with ``n_envs: N > 1`` trains on N envs stepped together: ``gymnasium.make_vec`` with the
 config's ``vectorization_mode`` (default ``vector_entry_point``, the env's batched face; ``sync`` or
 ``async`` for Gymnasium's vectorizers) behind ``agents.vec_env.Sb3VecEnv``; env i is seeded
-``seed + i``.  ``eval.freq`` and ``checkpoint_freq`` stay in env steps (all envs together).
+``seed * n_envs + i``, so runs of different seeds never share an env seed (a sweep's runs are
+independent).  ``eval.freq`` and ``checkpoint_freq`` stay in env steps (all envs together).
 Validation runs on one env as with ``n_envs: 1``.
 
 Writes ``runs/<name>_seed<seed>/``: ``model.zip`` (the checkpoint with the best validation cost,
@@ -67,23 +68,31 @@ def build_model(cfg: dict, env, seed: int, tb_dir: Path):
 
 def make_training_env(cfg: dict, seed: int):
     """The training env of a config: a Monitor-ed env, or for ``n_envs > 1`` a VecMonitor-ed
-    :class:`~agents.vec_env.Sb3VecEnv` over ``make_vec_env`` (env i seeded ``seed + i``)."""
+    :class:`~agents.vec_env.Sb3VecEnv` over ``make_vec_env`` (env i seeded ``seed * n_envs + i``)."""
     from stable_baselines3.common.monitor import Monitor
+
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor, VecNormalize
 
     n_envs = int(cfg.get("n_envs", 1))
     if n_envs == 1:
         env = Monitor(make_env(cfg))
         env.reset(seed=seed)
         env.action_space.seed(seed)
-        return env
-    from stable_baselines3.common.vec_env import VecMonitor
+        if not cfg.get("normalize_reward", False):
+            return env
+        env = DummyVecEnv([lambda: env])
+    else:
+        from .vec_env import Sb3VecEnv
 
-    from .vec_env import Sb3VecEnv
-
-    mode = cfg.get("vectorization_mode", VECTORIZATION_MODES[0])
-    env = VecMonitor(Sb3VecEnv(make_vec_env(cfg, n_envs, mode)))
-    env.seed(seed)  # used at the first reset (model.learn)
-    env.action_space.seed(seed)
+        mode = cfg.get("vectorization_mode", VECTORIZATION_MODES[0])
+        env = VecMonitor(Sb3VecEnv(make_vec_env(cfg, n_envs, mode)))
+        env.seed(seed * n_envs)  # env i: seed * n_envs + i, used at the first reset (model.learn)
+        env.action_space.seed(seed)
+    if cfg.get("normalize_reward", False):
+        # rewards divided by a running std of the discounted return (observations are already scaled
+        # by the env); the policy needs no statistics at inference, so model.zip stays self-contained
+        gamma = float((cfg.get("hyperparameters") or {}).get("gamma", 0.99))
+        env = VecNormalize(env, norm_obs=False, norm_reward=True, gamma=gamma)
     return env
 
 
@@ -96,8 +105,8 @@ def train(cfg: dict, seed: int, out_root: Path = Path("runs"), progress: bool = 
 
     torch.set_num_threads(1)
     n_envs = int(cfg.get("n_envs", 1))
-    if not (0 <= seed and seed + n_envs <= VALIDATION_SEED_OFFSET):
-        raise ConfigError(f"seed = {seed} with n_envs = {n_envs}: training seeds (seed .. seed + n_envs - 1) must be in "
+    if not (0 <= seed and (seed + 1) * n_envs <= VALIDATION_SEED_OFFSET):
+        raise ConfigError(f"seed = {seed} with n_envs = {n_envs}: training env seeds (seed * n_envs .. (seed + 1) * n_envs - 1) must be in "
                          f"[0, {VALIDATION_SEED_OFFSET})")
     run = Path(out_root) / f"{cfg['name']}_seed{seed}"
     run.mkdir(parents=True, exist_ok=True)

@@ -10,23 +10,25 @@ from agents.agent import load_config
 from sc_gym.apps import cli
 
 
-def test_tree_has_the_five_commands(capsys):
-    assert [c.name for c in cli.COMMANDS] == ["train", "evaluate", "paper", "demo", "oracle"]
+def test_tree_has_the_six_commands(capsys):
+    assert [c.name for c in cli.COMMANDS] == ["train", "sweep", "evaluate", "paper", "demo", "oracle"]
     with pytest.raises(SystemExit) as exc:
         cli.main(["--help"])
     assert exc.value.code == 0
     out = capsys.readouterr().out
-    for name in ("train", "evaluate", "paper", "demo", "oracle"):
+    for name in ("train", "sweep", "evaluate", "paper", "demo", "oracle"):
         assert f"    {name} " in out
 
 
 @pytest.mark.parametrize("name, module, option", [("train", "agents.train", "--algo"),
+                                                   ("sweep", "agents.sweep", "--executor"),
                                                    ("evaluate", "agents.evaluate", "--seeds"),
                                                    ("paper", "sc_gym.apps.paper", "--out"),
                                                    ("demo", "sc_gym.apps.demo", "--fast"),
                                                    ("oracle", "agents.oracle", "--impact")])
 def test_each_command_mounts_its_module(name, module, option, capsys):
-    required = {"train": ["--algo", "sac", "--config", "c.yaml"], "oracle": ["--task", "position", "--impact", "none"]}
+    required = {"train": ["--algo", "sac", "--config", "c.yaml"], "sweep": ["--configs", "c.yaml"],
+                "oracle": ["--task", "position", "--impact", "none"]}
     args = cli.build_parser().parse_args([name] + required.get(name, []))
     assert args.run is sys.modules[module].run
     with pytest.raises(SystemExit) as exc:

@@ -1,6 +1,7 @@
 """The ``sc-gym`` command line: one argparse tree over the command modules.
 
 * ``sc-gym train --algo ALGO --config FILE [--seed N] ...``: train an SB3 agent (``agents.train``).
+* ``sc-gym sweep --configs FILE ... [--seeds N ...] [--executor ray]``: a seed sweep (``agents.sweep``).
 * ``sc-gym evaluate [--quick] [--out DIR] [--seeds N] [--agents PATH ...]``: the evaluation harness,
   the main job (``agents.evaluate``): every classical controller and every trained agent over the suite.
 * ``sc-gym paper [--out DIR] [--fast]``: the paper's figures and REPORT.md (``sc_gym.apps.paper``).
@@ -56,6 +57,7 @@ class Command:
 #: the command tree, in ``--help`` order
 COMMANDS = (
     Command("train", "agents.train", "train an SB3 agent from a YAML config (configs/agents/)"),
+    Command("sweep", "agents.sweep", "train agent configs over many seeds in parallel (process pool or Ray)"),
     Command("evaluate", "agents.evaluate", "evaluate every controller and agent over the suite (the main job)"),
     Command("paper", "sc_gym.apps.paper", "reproduce the paper's figures 3-8, §5.2 and Table 1 into DIR"),
     Command("demo", "sc_gym.apps.demo", "physics demo: fig3 / fig6 numbers for every impact model"),
