@@ -85,8 +85,12 @@ def unbatch_info(info: dict, num_envs: int) -> list[dict]:
             for i in np.flatnonzero(present):
                 out[i][key] = per_env[i]
         else:
-            for i in np.flatnonzero(present):
-                out[i][key] = _plain(value[i])
+            if isinstance(value, np.ndarray) and value.ndim == 1 and value.dtype != object:
+                values = value.tolist()  # Python scalars, as a single env gives (one call, not one per env)
+            else:
+                values = [_plain(v) for v in value]
+            for i in np.flatnonzero(present).tolist():
+                out[i][key] = values[i]
     return out
 
 
