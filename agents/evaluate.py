@@ -29,9 +29,11 @@ import time
 from pathlib import Path
 from typing import Dict, List, NamedTuple, Optional
 
+import sc_gym
 from sc_gym.params import ConfigError
 
-from .agent import load_config, shipped_agents
+from .agent import env_id_of, load_config, shipped_agents
+from .executor import EXECUTORS
 from .command import command_main
 from .report import optimality_section, plot_costs, plot_episodes, summarize, write_csv
 from .rollout import EVAL_SEED0, IMPACTS, TASKS, Entry, rollout
@@ -46,19 +48,22 @@ DESCRIPTION = __doc__.splitlines()[0]
 
 
 class Job(NamedTuple):
-    """All seeds of one entry in one cell of the suite."""
+    """All seeds of one entry in one cell of the suite, on the env ``env_id`` (controllers; an
+    agent runs on the env of its config, which must be the same)."""
 
     task: str
     impact: str
     randomized: bool
     entry: Entry
     seeds: List[int]
+    env_id: str = sc_gym.ENV_ID_V1
 
 
 # ---------------------------------------------------------------------------------------
 # the suite
 # ---------------------------------------------------------------------------------------
-def suite_jobs(tasks, impacts, n_seeds: int, agents: Dict[str, List[Entry]], controllers=None) -> List[Job]:
+def suite_jobs(tasks, impacts, n_seeds: int, agents: Dict[str, List[Entry]], controllers=None,
+               env_id: str = sc_gym.ENV_ID_V1) -> List[Job]:
     """Jobs of the suite.
 
     Parameters
@@ -71,6 +76,8 @@ def suite_jobs(tasks, impacts, n_seeds: int, agents: Dict[str, List[Entry]], con
         task -> the agent entries of that task.
     controllers : collection of str, optional
         Limits the classical controllers (None: all of each task).
+    env_id : str
+        The env of the suite (``SliderCrankImpact-v1`` by default).
     """
     import baselines
 
@@ -83,7 +90,7 @@ def suite_jobs(tasks, impacts, n_seeds: int, agents: Dict[str, List[Entry]], con
         for impact in impacts:
             for randomized in (False, True):
                 seeds = list(range(EVAL_SEED0, EVAL_SEED0 + (n_seeds if randomized else 1)))
-                jobs += [Job(task, impact, randomized, entry, seeds) for entry in entries]
+                jobs += [Job(task, impact, randomized, entry, seeds, env_id) for entry in entries]
     return jobs
 
 
@@ -102,16 +109,16 @@ def add_optimality_gaps(rows) -> None:
 
 
 def _progress(total: int, on: bool):
-    """A callable that advances a progress bar of ``total`` episodes (and the bar, or None)."""
+    """A callable that advances a progress bar of ``total`` jobs, an entry's cell each (and the bar, or None)."""
     if not on or not total:
         return None, None
     from tqdm import tqdm
 
-    bar = tqdm(total=total, desc="evaluate", unit="episode")
+    bar = tqdm(total=total, desc="evaluate", unit="cell")
     return (lambda: bar.update(1)), bar
 
 
-def episode_histories(agents: Dict[str, List[Entry]], impact: str = "cfm") -> dict:
+def episode_histories(agents: Dict[str, List[Entry]], impact: str = "cfm", env_id: str = sc_gym.ENV_ID_V1) -> dict:
     """One nominal-plant episode (seed :data:`EVAL_SEED0`) of each task's default controller and of
     its agents: task -> [(label, Episode)], for the tasks with agents."""
     import baselines
@@ -122,7 +129,7 @@ def episode_histories(agents: Dict[str, List[Entry]], impact: str = "cfm") -> di
             continue
         out[task] = []
         for entry in [Entry.controller(baselines.default_for(task))] + list(agents[task]):
-            env, policy = entry.open(task, impact, randomized=False)
+            env, policy = entry.open(task, impact, randomized=False, env_id=env_id)
             out[task].append((entry.label, rollout(env, policy, EVAL_SEED0)))
             env.close()
     return out
@@ -143,15 +150,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tasks", nargs="*", default=list(TASKS), choices=TASKS)
     parser.add_argument("--impacts", nargs="*", default=list(IMPACTS), choices=IMPACTS)
     parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
-    parser.add_argument("--executor", choices=("process", "ray"), default="process")
+    parser.add_argument("--executor", choices=EXECUTORS, default=EXECUTORS[0])
+    parser.add_argument("--env-id", default=sc_gym.ENV_ID_V1, choices=(sc_gym.ENV_ID_V1, sc_gym.ENV_ID),
+                        help=f"the suite's env (default {sc_gym.ENV_ID_V1}; {sc_gym.ENV_ID} reproduces the v0 "
+                             "baselines, results/eval_v0)")
     parser.add_argument("--resume", action="store_true",
                         help="continue an interrupted run of the same suite in --out (finished episodes are kept)")
     parser.add_argument("--no-progress", action="store_true")
 
 
-def agent_entries(paths) -> Dict[str, List[Entry]]:
+def agent_entries(paths, env_id: Optional[str] = None) -> Dict[str, List[Entry]]:
     """task -> agent entries of the folders ``paths``; refuses two folders of the same name (an
-    agent is reported as ``agent:<folder name>``)."""
+    agent is reported as ``agent:<folder name>``) and, given ``env_id``, an agent trained on
+    another env (its costs would not compare with the suite's)."""
     entries = [Entry.agent(p) for p in paths]
     names = [e.name for e in entries]
     dup = sorted({n for n in names if names.count(n) > 1})
@@ -160,7 +171,14 @@ def agent_entries(paths) -> Dict[str, List[Entry]]:
                           "agent:<folder name>")
     agents: Dict[str, List[Entry]] = {}
     for e in entries:
-        agents.setdefault(load_config(Path(e.path) / "config.yaml")["task"], []).append(e)
+        if not (Path(e.path) / "config.yaml").is_file():
+            raise ConfigError(f"--agents: {e.path} is not an agent folder (no config.yaml; a runs/<name>_seed<N>/ "
+                              "folder of agents.train or agents/pretrained/<name>/)")
+        cfg = load_config(Path(e.path) / "config.yaml")
+        if env_id is not None and env_id_of(cfg) != env_id:
+            raise ConfigError(f"--agents: {e.path} was trained on {env_id_of(cfg)}, the suite runs {env_id}; "
+                              f"pass --env-id {env_id_of(cfg)} or leave the agent out")
+        agents.setdefault(cfg["task"], []).append(e)
     return agents
 
 
@@ -170,6 +188,11 @@ def _check_controllers(controllers) -> None:
     unknown = sorted(set(controllers or ()) - set(baselines.names()))
     if unknown:
         raise ConfigError(f"--controllers: unknown {unknown}; known: {baselines.names()}")
+
+
+def _key(job: Job, seed: int) -> tuple:
+    """The metrics.csv key (:func:`agents.suite_run.row_key`) of one episode of a job."""
+    return (job.task, job.impact, int(job.randomized), job.entry.label, seed)
 
 
 def _seeds(args) -> int:
@@ -191,14 +214,14 @@ def run(args: argparse.Namespace) -> int:
     """
     n_seeds = _seeds(args)
     paths = [Path(p) for p in args.agents] if args.agents is not None else shipped_agents()
-    agents = agent_entries(paths)
+    agents = agent_entries(paths, args.env_id)
     _check_controllers(args.controllers)
     out = Path(args.out or ("results/eval_quick" if args.quick else "results/eval"))
-    jobs = suite_jobs(args.tasks, args.impacts, n_seeds, agents, args.controllers)
-    episodes = [Job(j.task, j.impact, j.randomized, j.entry, [s]) for j in jobs for s in j.seeds]
-    keys = [(e.task, e.impact, int(e.randomized), e.entry.label, e.seeds[0]) for e in episodes]
-    entries = {e.entry.label: e.entry for e in episodes}
-    record = SuiteRecord(tasks=list(args.tasks), impacts=list(args.impacts), seeds=n_seeds, entries=sorted(entries))
+    jobs = suite_jobs(args.tasks, args.impacts, n_seeds, agents, args.controllers, args.env_id)
+    keys = [_key(j, s) for j in jobs for s in j.seeds]
+    entries = {j.entry.label: j.entry for j in jobs}
+    record = SuiteRecord(tasks=list(args.tasks), impacts=list(args.impacts), seeds=n_seeds, entries=sorted(entries),
+                         env_id=args.env_id)
     kept = []
     if args.resume:
         record.check_resume(out)
@@ -208,7 +231,7 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     record.write(out)
     done = {row_key(r) for r in kept}
-    todo = [e for e, k in zip(episodes, keys) if k not in done]
+    todo = [j._replace(seeds=missing) for j in jobs if (missing := [s for s in j.seeds if _key(j, s) not in done])]
     rows = list(kept)
     log = RowLog(out / "metrics.csv", kept)
 
@@ -221,7 +244,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         run_episodes(todo, finished, workers=args.workers, executor=args.executor, progress=tick)
     except KeyboardInterrupt:
-        print(f"\ninterrupted: {len(rows)} of {len(episodes)} episodes are in {out / 'metrics.csv'}; the same "
+        print(f"\ninterrupted: {len(rows)} of {len(keys)} episodes are in {out / 'metrics.csv'}; the same "
               "command with --resume continues", file=sys.stderr)
         return 130
     finally:
@@ -237,7 +260,7 @@ def run(args: argparse.Namespace) -> int:
     write_atomic(out / "summary.md", lambda p: p.write_text(text, encoding="utf-8"))
     write_atomic(out / "cost.png", lambda p: plot_costs(rows, p))
     write_atomic(out / "profiles.png", lambda p: plot_profiles(rows, bases, p))
-    histories = episode_histories({t: a for t, a in agents.items() if t in args.tasks})
+    histories = episode_histories({t: a for t, a in agents.items() if t in args.tasks}, env_id=args.env_id)
     write_atomic(out / "episodes.png", lambda p: plot_episodes(histories, p))
     resumed = f" ({len(kept)} kept from the interrupted run)" if args.resume else ""
     print(f"{len(rows)} episodes{resumed} in {time.perf_counter() - t0:.0f} s -> {out / 'metrics.csv'}, "

@@ -21,6 +21,7 @@ METRICS = [
     ("residual_G", "max ||G|| over the last 20 %, m"),
     ("rms_current", "RMS current, A"),
     ("peak_current", "peak |current|, A"),
+    ("rms_current_rate", "RMS current change per step, A"),
     ("n_impacts", "impacts"),
     ("impulse", "first impact's impulse, N s"),
     ("peak_force", "first impact's peak force, N"),
@@ -43,6 +44,13 @@ def _first_impact(ep: Episode) -> dict:
     }
 
 
+def rms_current_rate(current) -> float:
+    """RMS of the per-step change of the applied current U_k - U_{k-1}, A (U_{-1} = 0 A, the drive
+    at rest at the reset, as v1's reward counts it); the chatter the v1 current-rate term prices."""
+    du = np.diff(np.asarray(current, float), prepend=0.0)
+    return float(np.sqrt(np.mean(du**2)))
+
+
 def episode_metrics(ep: Episode) -> dict:
     """The SPEC §8 metrics of one episode (the keys of :data:`METRICS`, plus ``steps``)."""
     dt, e, G, u, ax = ep.dt, ep.tracking_error, ep.G_norm, ep.current, ep.axial_load_ratio
@@ -56,6 +64,7 @@ def episode_metrics(ep: Episode) -> dict:
         "residual_G": float(tail.max()),
         "rms_current": float(np.sqrt(np.sum(dt * u**2) / np.sum(dt))),
         "peak_current": float(np.abs(u).max()),
+        "rms_current_rate": rms_current_rate(u),
         "n_impacts": len(ep.impacts),
         **_first_impact(ep),
         "success": float(ep.success),

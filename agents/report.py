@@ -22,7 +22,7 @@ CSV_COLUMNS = (["task", "impact", "randomized", "controller", "seed", "cost", "o
                + [k for k, _ in METRICS if k != "cost"] + ["steps"])
 #: the metrics of summary.md's tables
 SHOWN = ["cost", "rms_error", "final_error", "int_G2", "max_G", "residual_G", "rms_current", "peak_current",
-         "success", "max_deflection_ratio", "max_axial_load_ratio"]
+         "rms_current_rate", "success", "max_deflection_ratio", "max_axial_load_ratio"]
 
 
 def write_csv(rows, path: Path) -> None:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, List, Optional, Tuple
+from typing import Callable, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -26,8 +26,8 @@ AGENT = "agent"
 
 
 def zero_residual(obs) -> np.ndarray:
-    """The policy of a classical controller: a zero residual action."""
-    return np.zeros(1, dtype=np.float32)
+    """The policy of a classical controller: a zero residual action (one per row of a batch)."""
+    return np.zeros(np.shape(obs)[:-1] + (1,), dtype=np.float32)
 
 
 @dataclass(frozen=True)
@@ -67,25 +67,51 @@ class Entry:
         """The ``controller`` column of metrics.csv: the controller's name or ``agent:<name>``."""
         return f"agent:{self.name}" if self.is_agent else self.name
 
-    def open(self, task: str, impact: str, randomized: bool) -> Tuple[object, Callable]:
+    def open(self, task: str, impact: str, randomized: bool, env_id: Optional[str] = None) -> Tuple[object, Callable]:
         """The entry's env on the ``lab`` scenario and its policy ``policy(obs) -> action``.
 
-        A controller runs on ``SliderCrankImpact-v0`` of ``task`` behind a zero-residual
-        :class:`~sc_gym.wrappers.ResidualWrapper`; an agent on the env it was trained with (its
-        own task).
+        A controller runs on ``env_id`` (default ``SliderCrankImpact-v1``) of ``task`` behind a
+        zero-residual :class:`~sc_gym.wrappers.ResidualWrapper`; an agent on the env it was trained
+        with (its own task and env id).
         """
         if self.is_agent:
             from .agent import load_agent
 
             agent = load_agent(self.path)
             return agent.make_env(impact=impact, randomize=randomized, scenario="lab"), agent.predict
-        import gymnasium as gym
+        from .agent import make_env
 
+        return make_env(self._controller_config(task, env_id), impact=impact, scenario="lab",
+                        randomize=randomized), zero_residual
+
+    def open_vector(self, task: str, impact: str, randomized: bool, num_envs: int,
+                    env_id: Optional[str] = None) -> Optional[Tuple[object, Callable]]:
+        """The entry's native vector env of ``num_envs`` sub-envs and its batched policy, as
+        :meth:`open`; None when the entry has no vector face (a base controller without a compiled
+        law, such as ``vsc_shaped``: it runs on the single env)."""
+        from sc_gym.params import ConfigError
+
+        from .agent import make_vec_env
+
+        if self.is_agent:
+            from .agent import load_agent
+
+            agent = load_agent(self.path)
+            cfg, policy = agent.config, agent.predict
+        else:
+            cfg, policy = self._controller_config(task, env_id), zero_residual
+        try:
+            venv = make_vec_env(cfg, num_envs, impact=impact, scenario="lab", randomize=randomized)
+        except ConfigError:
+            return None  # no compiled law for the base: the single env's slow path
+        return venv, policy
+
+    def _controller_config(self, task: str, env_id: Optional[str]) -> dict:
+        """The agent-style config of a controller: a zero-residual wrapper over it as the base."""
         import sc_gym
-        from sc_gym.wrappers import ResidualWrapper
 
-        env = gym.make(sc_gym.ENV_ID, task=task, impact=impact, scenario="lab", randomize=randomized)
-        return ResidualWrapper(env, base=self.name), zero_residual
+        return {"env_id": env_id or sc_gym.ENV_ID_V1, "task": task, "env_kwargs": {"task": task},
+                "wrapper": {"residual": True, "base": self.name}}
 
 
 @dataclass
@@ -108,6 +134,8 @@ class Episode:
         ``info["success"]`` at the last step.
     rod_length : float
         The rig's rod length l, m.
+
+    The current before the first step is 0 A (the drive starts at rest; v1's ``u_prev`` at reset).
     """
 
     ret: float
@@ -151,3 +179,45 @@ def rollout(env, policy, seed: int) -> Episode:
                    current=np.asarray(u), axial_load_ratio=np.asarray(axial, float), impacts=events,
                    terminated=bool(term), success=bool(info.get("success", False)),
                    rod_length=env.unwrapped.rig.rod_length)
+
+
+def vector_rollout(venv, policy, seeds: Sequence[int]) -> List[Episode]:
+    """Run one episode per seed at once on a native vector env of ``len(seeds)`` sub-envs (all of
+    a cell's seeds in one compiled call per step); sub-env i is reset with ``seeds[i]`` and its
+    :class:`Episode` equals :func:`rollout`'s on the single env of that seed.
+
+    ``policy(obs_batch) -> action_batch``; a sub-env that has finished is stepped on (the vector
+    env's next-step autoreset) but its record stops at its last step.
+    """
+    n = len(seeds)
+    if venv.num_envs != n:
+        raise ValueError(f"vector_rollout: {venv.num_envs} sub-envs for {n} seeds")
+    obs, info = venv.reset(seed=[int(s) for s in seeds])
+    rec = {k: [[] for _ in range(n)] for k in ("tau", "e", "G", "u", "axial", "events")}
+    for i in range(n):
+        rec["tau"][i].append(float(info["tau"][i]))
+    ret = np.zeros(n)
+    running = np.ones(n, dtype=bool)
+    term_at = np.zeros(n, dtype=bool)
+    success = np.zeros(n, dtype=bool)
+    rod = venv.unwrapped.rig.rod_length
+    while running.any():
+        obs, r, term, trunc, info = venv.step(policy(obs))
+        axial = info["validity"]["axial_load_ratio"]
+        for i in np.flatnonzero(running):
+            ret[i] += float(r[i])
+            rec["tau"][i].append(float(info["tau"][i]))
+            rec["e"][i].append(float(info["tracking_error"][i]))
+            rec["G"][i].append(float(info["G_norm"][i]))
+            rec["u"][i].append(float(info["current"][i]))
+            rec["axial"][i].append(float(axial[i]))
+            if info["_impacts"][i]:
+                rec["events"][i].extend(info["impacts"][i])
+            if term[i] or trunc[i]:
+                running[i] = False
+                term_at[i] = bool(term[i])
+                success[i] = bool(info["success"][i])
+    return [Episode(ret=float(ret[i]), tau=np.asarray(rec["tau"][i]), tracking_error=np.asarray(rec["e"][i]),
+                    G_norm=np.asarray(rec["G"][i]), current=np.asarray(rec["u"][i]),
+                    axial_load_ratio=np.asarray(rec["axial"][i], float), impacts=rec["events"][i],
+                    terminated=bool(term_at[i]), success=bool(success[i]), rod_length=rod) for i in range(n)]

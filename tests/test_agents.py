@@ -243,3 +243,45 @@ def test_optuna_tune_runs_trials_into_sqlite_and_writes_the_summary(tmp_path):
     assert values[0] == pytest.approx(read_curve(run0)[:, 1].min())
     text = (tmp_path / f"{cfg['name']}_study.md").read_text()
     assert f"validation cost {min(values):.5g}" in text and "| 1 |" in text
+
+
+@pytest.mark.parametrize("impact", ["none", "cfm"])
+def test_vector_rollout_equals_single_env_episodes(impact, tiny_run):
+    """The evaluation's vector face: all seeds of a cell at once give, per seed, the single env's
+    episode bit for bit (return, every recorded signal, impacts, termination, success), for a
+    controller and for a trained agent; a base without a compiled law has no vector face."""
+    from agents.rollout import Entry, rollout, vector_rollout
+
+    seeds = [EVAL_SEED0 + 3, EVAL_SEED0, EVAL_SEED0 + 7]
+    for entry, task in [(Entry.controller("vsc_stabilizer"), "position"), (Entry.controller("vsc_speed"), "speed"),
+                        (Entry.agent(tiny_run), "position")]:
+        venv, policy = entry.open_vector(task, impact, True, len(seeds))
+        batch = vector_rollout(venv, policy, seeds)
+        env, policy1 = entry.open(task, impact, True)
+        for seed, ep in zip(seeds, batch):
+            ref = rollout(env, policy1, seed)
+            assert ep.ret == ref.ret and ep.terminated == ref.terminated and ep.success == ref.success
+            for key in ("tau", "tracking_error", "G_norm", "current", "axial_load_ratio"):
+                np.testing.assert_array_equal(getattr(ep, key), getattr(ref, key), err_msg=f"{entry.label} {key}")
+            assert [(e.tau_start, e.impulse) for e in ep.impacts] == [(e.tau_start, e.impulse) for e in ref.impacts]
+    assert Entry.controller("vsc_shaped").open_vector("position", impact, True, 2) is None
+
+
+def test_rms_current_rate_is_what_the_v1_reward_prices():
+    """v1's current-rate term is -w_du ((U_k - U_{k-1})/limit)^2 per step with U_{-1} = 0: summed over
+    an episode it equals -w_du * steps * rms_current_rate^2 / limit^2 (the metric from the applied
+    currents alone, the term from the env's reward_terms)."""
+    from agents.metrics import rms_current_rate
+
+    env = ResidualWrapper(gym.make(sc_gym.ENV_ID_V1, impact="cfm", randomize=True), base="vsc_stabilizer")
+    env.reset(seed=EVAL_SEED0)
+    rng = np.random.default_rng(0)
+    currents, term = [], 0.0
+    for _ in range(300):
+        _, _, term_, trunc, info = env.step(rng.uniform(-0.5, 0.5, 1).astype(np.float32))
+        currents.append(info["current"])
+        term += info["reward_terms"]["current_rate"]
+    limit = env.unwrapped.rig.current_limit
+    w_du = yaml.safe_load(open("configs/env.yaml"))["reward_v1"]["w_du"]
+    assert term < 0
+    assert math.isclose(term, -w_du * len(currents) * rms_current_rate(currents) ** 2 / limit**2, rel_tol=1e-9)

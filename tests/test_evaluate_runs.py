@@ -33,7 +33,7 @@ def full_run(tmp_path_factory):
 
 def test_resume_completes_an_interrupted_run_to_the_same_files(full_run, tmp_path, monkeypatch):
     """Keep the header and 3 of the 12 episodes (what an interruption leaves), resume: only the 9
-    missing episodes run, and metrics.csv and summary.md equal the uninterrupted run's bytes."""
+    missing episodes run (a cell's job holds only its missing seeds), and metrics.csv and summary.md equal the uninterrupted run's bytes."""
     out = tmp_path / "resumed"
     shutil.copytree(full_run, out)
     lines = (out / "metrics.csv").read_text().splitlines()
@@ -44,7 +44,7 @@ def test_resume_completes_an_interrupted_run_to_the_same_files(full_run, tmp_pat
     real = suite_run.run_episode_job
     monkeypatch.setattr(suite_run, "run_episode_job", lambda job: ran.append(job) or real(job))
     assert ev.main(SMALL + ["--out", str(out), "--workers", "1", "--resume"]) == 0
-    assert len(ran) == 9
+    assert sum(len(job.seeds) for job in ran) == 9  # only the missing seeds of each cell
     for name in ("metrics.csv", "summary.md"):
         assert (out / name).read_bytes() == (full_run / name).read_bytes(), name
 
@@ -67,7 +67,7 @@ def test_bad_agents_path_is_one_line_and_writes_nothing(tmp_path, capsys):
         ev.main(["--agents", str(tmp_path / "missing"), "--out", str(out), "--no-progress"])
     assert exc.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert err[-1].startswith("sc-gym evaluate: error: agent config not found")
+    assert err[-1].startswith("sc-gym evaluate: error: --agents:") and "missing is not an agent folder" in err[-1]
     assert not out.exists()
 
 
