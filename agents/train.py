@@ -8,7 +8,7 @@ config's ``vectorization_mode`` (default ``vector_entry_point``, the env's batch
 ``async`` for Gymnasium's vectorizers) behind ``agents.vec_env.Sb3VecEnv``; env i is seeded
 ``seed * n_envs + i``, so runs of different seeds never share an env seed (a sweep's runs are
 independent).  ``eval.freq`` and ``checkpoint_freq`` stay in env steps (all envs together).
-Validation runs on one env as with ``n_envs: 1``.
+Validation runs all its seeds at once on the native vector env (:func:`make_validation_env`).
 
 Writes ``runs/<name>_seed<seed>/``: ``model.zip`` (the checkpoint with the best validation cost,
 the untrained start included: :mod:`agents.validation`), ``final_model.zip``, the resolved
@@ -46,6 +46,29 @@ DESCRIPTION = __doc__.splitlines()[0]
 VALIDATION_SEED_OFFSET = 500_000  # validation seeds: 500,000 + ..., below the evaluation range
 
 
+def schedule(value, name: str = "learning_rate"):
+    """A hyperparameter that may be annealed, as rl-baselines3-zoo writes it: a number (constant) or
+    ``"lin_<v0>"``, linear from v0 at the start of training to 0 at its end (SB3 calls it with the
+    remaining progress, 1 -> 0).
+
+    Raises
+    ------
+    ConfigError
+        Neither a positive number nor ``lin_<positive number>``.
+    """
+    if isinstance(value, str) and value.startswith("lin_"):
+        try:
+            v0 = float(value[4:])
+        except ValueError:
+            v0 = float("nan")
+        if not v0 > 0:
+            raise ConfigError(f"{name} = {value!r}: lin_<v0> needs a positive number v0, e.g. lin_3e-4")
+        return lambda progress_remaining: progress_remaining * v0
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+        raise ConfigError(f"{name} = {value!r}: must be a positive number or lin_<v0> (linear to 0)")
+    return float(value)
+
+
 def build_model(cfg: dict, env, seed: int, tb_dir: Path):
     """The SB3 model of a config (hyperparameters passed through; TD3's action noise built).  A
     residual agent's actor output layer is zero-initialised (``wrapper.zero_init``, default true),
@@ -53,6 +76,9 @@ def build_model(cfg: dict, env, seed: int, tb_dir: Path):
     from stable_baselines3.common.noise import NormalActionNoise
 
     hp = copy.deepcopy(cfg.get("hyperparameters") or {})
+    for key in ("learning_rate", "clip_range"):
+        if key in hp:
+            hp[key] = schedule(hp[key], key)
     noise_std = hp.pop("action_noise_std", None)
     if noise_std is not None:
         n = env.action_space.shape[0]
@@ -96,6 +122,16 @@ def make_training_env(cfg: dict, seed: int):
     return env
 
 
+def make_validation_env(cfg: dict, n_seeds: int):
+    """The validation env: the config's native vector env of one sub-env per validation seed (all
+    episodes at once, the same as on the single env), or its single env where the config has no
+    vector face (a base without a compiled law)."""
+    try:
+        return make_vec_env(cfg, n_seeds, "vector_entry_point")
+    except ConfigError:
+        return make_env(cfg)
+
+
 def train(cfg: dict, seed: int, out_root: Path = Path("runs"), progress: bool = True) -> Path:
     """Train one agent; returns its run folder."""
     import shutil
@@ -113,11 +149,11 @@ def train(cfg: dict, seed: int, out_root: Path = Path("runs"), progress: bool = 
     cfg = {**cfg, "seed": int(seed)}
     (run / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False), encoding="utf-8")
     env = make_training_env(cfg, seed)
-    eval_env = make_env(cfg)
-    model = build_model(cfg, env, seed, run / "tb")
     ev = cfg.get("eval") or {}
-    per_call = lambda steps: max(int(steps) // n_envs, 1)  # noqa: E731  callbacks count vector steps
     seeds = [VALIDATION_SEED_OFFSET + i for i in range(int(ev.get("episodes", 2)))]  # one validation set for all runs
+    eval_env = make_validation_env(cfg, len(seeds))
+    model = build_model(cfg, env, seed, run / "tb")
+    per_call = lambda steps: max(int(steps) // n_envs, 1)  # noqa: E731  callbacks count vector steps
     callbacks = [
         CheckpointCallback(save_freq=per_call(cfg.get("checkpoint_freq", 10000)), save_path=str(run / "checkpoints"),
                            name_prefix="model"),

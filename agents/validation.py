@@ -17,15 +17,25 @@ from typing import Sequence
 
 import numpy as np
 
-from .rollout import rollout
+from .rollout import rollout, vector_rollout
 
-__all__ = ["BestValidation", "episode_cost", "read_curve"]
+__all__ = ["BestValidation", "episode_cost", "validation_costs", "read_curve"]
 
 
 def episode_cost(model, env, seed: int) -> float:
     """-return of one deterministic episode of ``model`` on ``env`` from ``reset(seed=seed)``
     (the evaluation's episode loop, :func:`agents.rollout.rollout`)."""
     return -rollout(env, lambda obs: model.predict(obs, deterministic=True)[0], int(seed)).ret
+
+
+def validation_costs(model, env, seeds: Sequence[int]) -> list:
+    """Episode costs of ``model``'s deterministic policy for each seed: all at once on a native
+    vector env of ``len(seeds)`` sub-envs (:func:`agents.rollout.vector_rollout`, the same episodes
+    as the single env's), or one by one on a single env."""
+    policy = lambda obs: model.predict(obs, deterministic=True)[0]  # noqa: E731
+    if hasattr(env, "num_envs"):
+        return [-ep.ret for ep in vector_rollout(env, policy, seeds)]
+    return [-rollout(env, policy, int(s)).ret for s in seeds]
 
 
 def read_curve(run: Path) -> np.ndarray:
@@ -46,8 +56,9 @@ class BestValidation(_callback_base()):
 
     Parameters
     ----------
-    env : gymnasium.Env
-        The validation env (the training env's config, one env).
+    env : gymnasium.Env or gymnasium.vector.VectorEnv
+        The validation env (the training env's config): one env, or a native vector env of one
+        sub-env per seed (all validation episodes at once).
     seeds : sequence of int
         Validation seeds (the same each time).
     freq : int
@@ -74,7 +85,7 @@ class BestValidation(_callback_base()):
         return True
 
     def _validate(self) -> None:
-        costs = [episode_cost(self.model, self.env, s) for s in self.seeds]
+        costs = validation_costs(self.model, self.env, self.seeds)
         mean = float(np.mean(costs))
         with open(self.folder / "validation" / "costs.csv", "a", newline="", encoding="utf-8") as fh:
             csv.writer(fh).writerow([self.num_timesteps, repr(mean)] + [repr(c) for c in costs])

@@ -285,3 +285,15 @@ def test_rms_current_rate_is_what_the_v1_reward_prices():
     w_du = yaml.safe_load(open("configs/env.yaml"))["reward_v1"]["w_du"]
     assert term < 0
     assert math.isclose(term, -w_du * len(currents) * rms_current_rate(currents) ** 2 / limit**2, rel_tol=1e-9)
+
+
+def test_schedule_is_constant_or_linear_to_zero():
+    """rl-zoo's ``lin_<v0>``: v0 at the start (SB3's progress_remaining = 1), 0 at the end, linear between."""
+    from agents.train import schedule
+
+    assert schedule(3e-4) == 3e-4
+    lin = schedule("lin_3e-4")
+    assert lin(1.0) == 3e-4 and lin(0.0) == 0.0 and math.isclose(lin(0.25), 7.5e-5)
+    for bad in ("lin_x", "lin_-1", "fast", -1.0, True):
+        with pytest.raises(ConfigError, match="learning_rate"):
+            schedule(bad)
