@@ -2,9 +2,9 @@
 
 Same plant (any rig or randomized draw, ``sc_gym.oracle_model``), zero-order-hold current per
 control interval bounded by ``+-current_limit``, the reward of ``SliderCrankImpact-v0`` sampled as the
-env samples it (at the end of each control interval, times the interval's length dtau), the same
-horizon, reference trajectory and initial state.  Direct multiple shooting with classical RK4
-sub-steps inside each interval, IPOPT through CasADi.
+env samples it (at the end of each control interval, times the interval's length dtau; or v1's
+reward, below), the same horizon, reference trajectory and initial state.  Direct multiple
+shooting with classical RK4 sub-steps inside each interval, IPOPT through CasADi.
 
 The v0 cost (SPEC §7, ``sc_gym.reward``) of the currents ``U_k`` (A) held on ``[tau_k, tau_k+1]``::
 
@@ -14,10 +14,25 @@ The v0 cost (SPEC §7, ``sc_gym.reward``) of the currents ``U_k`` (A) held on ``
 
 with ``e = theta - theta_rm`` (position) or ``e = int (theta' - omega_rm) dtau = theta - theta(0) -
 int omega_rm dtau`` (speed, eq. 44); either way ``e_k = theta_k - ref_k`` with ``ref_k`` computed
-here with NumPy (exact discretisation of the linear reference model).  The env's caps of e and
+with NumPy (``oracle_model.reference_offsets``: exact discretisation of the linear reference model).  The env's caps of e and
 ||G|| at e_max, g_max and its divergence penalty are not in the problem (they do not bind on a
 sensible solution; the replay in the real env prices them).  Terms are named functions of the
-problem's trajectories (:data:`COST_TERMS`), so a later version can add its own.
+problem's trajectories (:data:`COST_TERMS`).
+
+``version=1`` is the reward of ``SliderCrankImpact-v1`` (:data:`COST_TERMS_V1`): the tracking,
+vibration and (speed task) speed terms integrate their running costs over each interval
+(``OracleModel.interval_quadrature``: Gauss-Legendre over each RK4 sub-step of the quintic Hermite
+interpolant of its end states, with the exact reference at the nodes; the env integrates the same
+running costs by the trapezoid over its own, finer sub-steps), and a current-rate term prices each
+change of the held current::
+
+    tracking     = w_e int (e / e_scale)^2 dtau
+    vibration    = w_G int (||G|| / G_scale)^2 dtau
+    speed        = w_v int ((theta' - omega_rm) / v_scale)^2 dtau    (speed task, v_scale = v_scale_rel theta'*)
+    current      = sum_k dtau_k w_u (U_k / current_limit)^2
+    current_rate = sum_k w_du ((U_k - U_k-1) / current_limit)^2     (U_-1 = u_prev, 0 at the episode's start)
+
+(the env's cap of the speed error at v_max_rel theta'* is not in the problem either).
 
 This module is physics layer: it imports no controller and no env module.
 """
@@ -31,15 +46,17 @@ from dataclasses import dataclass, field
 from typing import Callable, Optional, Sequence
 
 import numpy as np
-from scipy.linalg import expm
 
-from .oracle_model import OracleModel, import_casadi
+from .oracle_model import OracleModel, import_casadi, reference_offsets, reference_samples
 
 __all__ = ["OracleTask", "ContactLaw", "OracleProblem", "OracleSolution", "OracleError", "solve",
-           "reference_offsets", "simulate_open_loop", "COST_TERMS", "V0_REWARD"]
+           "reference_offsets", "simulate_open_loop", "objective_terms", "COST_TERMS", "COST_TERMS_V1",
+           "V0_REWARD", "V1_REWARD"]
 
 #: the v0 reward's defaults (configs/env.yaml ``reward``)
 V0_REWARD = {"e_scale": 0.05, "G_scale": 0.003, "w_e": 1.0, "w_G": 1.0, "w_u": 0.01}
+#: v1's added defaults (configs/env.yaml ``reward_v1``; ``v_max_rel``, the env's cap, is not in the problem)
+V1_REWARD = {"w_du": 1.0, "w_v": 1.0, "v_scale_rel": 0.1}
 #: IPOPT return statuses accepted as a solution
 SOLVED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
@@ -109,44 +126,32 @@ class ContactLaw:
     tracking_rate_per_tau: float = 100.0
 
 
-def reference_offsets(task: OracleTask, grid_tau: np.ndarray) -> np.ndarray:
-    """``ref_k`` (rad) with the env's tracking error ``e_k = theta(tau_k) - ref_k`` on ``grid_tau``.
-
-    Position: ``ref = theta_rm`` of (47) with ``theta_rm(0) = theta0``, ``theta_rm'(0) = theta_rm''(0) = 0``.
-    Speed: ``ref = theta0 + int_0^tau omega_rm dtau`` of (46) with ``omega_rm(0) = theta0'``,
-    ``omega_rm'(0) = 0``.  Exact (matrix exponential) on each grid step.
-    """
-    a = np.asarray(task.reference_a, float)
-    if task.task == "position":
-        A = np.array([[0, 1, 0, 0], [0, 0, 1, 0], [-a[0], -a[1], -a[2], a[0] * task.target], [0, 0, 0, 0]], float)
-        x = np.array([task.theta0_rad, 0.0, 0.0, 1.0])
-        pick = 0
-    else:  # states [int omega dtau, omega, omega', 1]
-        A = np.array([[0, 1, 0, 0], [0, 0, 1, 0], [0, -a[0], -a[1], a[0] * task.target], [0, 0, 0, 0]], float)
-        x = np.array([task.theta0_rad, task.dtheta0_rad_per_tau, 0.0, 1.0])
-        pick = 0
-    out = np.empty(len(grid_tau))
-    out[0] = x[pick]
-    for j in range(1, len(grid_tau)):
-        x = expm(A * (grid_tau[j] - grid_tau[j - 1])) @ x
-        out[j] = x[pick]
-    return out
-
-
 # ----------------------------------------------------------------------------------------
-# cost terms of v0 (named; each maps the problem's trajectories to a CasADi expression)
+# cost terms (named; each maps the problem's trajectories ``tr`` to a CasADi expression)
 # ----------------------------------------------------------------------------------------
-def _tracking(prob, theta, G2, U):
-    e = theta - import_casadi().DM(prob.reference[1:]).T
+@dataclass
+class Trajectories:
+    """What a cost term sees: theta (rad) and ||G||^2 (m^2) at the intervals' ends (1, N), the
+    held currents U (A, (1, N)) and, with v1, the integrals ``Q`` (3) over the episode of
+    ``OracleModel.interval_quadrature``'s running costs."""
+
+    theta: object
+    G2: object
+    U: object
+    Q: object = None
+
+
+def _tracking(prob, tr):
+    e = tr.theta - import_casadi().DM(prob.reference[1:]).T
     return prob.reward["w_e"] * _dsum(prob.dtau, (e / prob.reward["e_scale"]) ** 2)
 
 
-def _vibration(prob, theta, G2, U):
-    return prob.reward["w_G"] * _dsum(prob.dtau, G2 / prob.reward["G_scale"] ** 2)
+def _vibration(prob, tr):
+    return prob.reward["w_G"] * _dsum(prob.dtau, tr.G2 / prob.reward["G_scale"] ** 2)
 
 
-def _current(prob, theta, G2, U):
-    return prob.reward["w_u"] * _dsum(prob.dtau, (U / prob.current_limit) ** 2)
+def _current(prob, tr):
+    return prob.reward["w_u"] * _dsum(prob.dtau, (tr.U / prob.current_limit) ** 2)
 
 
 def _dsum(dtau, v):
@@ -154,8 +159,30 @@ def _dsum(dtau, v):
     return ca.dot(ca.DM(dtau), ca.vec(v))
 
 
-#: v0's cost terms, in ``info["reward_terms"]`` order: name -> f(problem, theta_end, G2_end, U)
+def _tracking_v1(prob, tr):
+    return prob.reward["w_e"] / prob.reward["e_scale"] ** 2 * tr.Q[0]
+
+
+def _vibration_v1(prob, tr):
+    return prob.reward["w_G"] / prob.reward["G_scale"] ** 2 * tr.Q[1]
+
+
+def _current_rate(prob, tr):
+    ca = import_casadi()
+    prev = ca.horzcat(ca.DM(float(prob.u_prev)), tr.U[:, :-1])
+    return prob.reward["w_du"] * ca.sumsqr((tr.U - prev) / prob.current_limit)
+
+
+def _speed(prob, tr):
+    v_scale = prob.reward["v_scale_rel"] * abs(prob.task.target)
+    return prob.reward["w_v"] / v_scale**2 * tr.Q[2]
+
+
+#: v0's cost terms, in ``info["reward_terms"]`` order: name -> f(problem, trajectories)
 COST_TERMS = {"tracking": _tracking, "vibration": _vibration, "current": _current}
+#: v1's cost terms of the position task, in ``info["reward_terms"]`` order (the speed task adds ``speed``)
+COST_TERMS_V1 = {"tracking": _tracking_v1, "vibration": _vibration_v1, "current": _current,
+                 "current_rate": _current_rate}
 
 
 @dataclass
@@ -186,10 +213,16 @@ class OracleProblem:
         contact's onset, so successive contacts have their own).
     fine_substep : float
         RK4 sub-step in the contact windows (tau).
-    reward : dict
-        ``e_scale`` (rad), ``G_scale`` (m), ``w_e``, ``w_G``, ``w_u`` (default v0's).
+    reward : dict, optional
+        ``e_scale`` (rad), ``G_scale`` (m), ``w_e``, ``w_G``, ``w_u`` (default :data:`V0_REWARD`);
+        with v1 also ``w_du``, ``w_v``, ``v_scale_rel`` (missing ones from :data:`V1_REWARD`).
     terms : dict, optional
-        Cost terms (default :data:`COST_TERMS`).
+        Cost terms (default :data:`COST_TERMS`; v1: :data:`COST_TERMS_V1`, with ``speed`` in the speed task).
+    version : {0, 1}
+        The env version whose reward is the cost (``SliderCrankImpact-v0`` / ``-v1``).
+    u_prev : float
+        v1: the current held before the first interval (A; 0 at the episode's start, the previous
+        stage's last current in a later stage).
     start_interval : int
         Solve only the episode's intervals from this one on (a later stage of a staged solve), from
         the state ``y_start`` at its start (tau units, the model's state layout; the held onset
@@ -211,14 +244,23 @@ class OracleProblem:
     substep: float = 1.0 / 60.0
     contact_windows: Sequence[tuple] = ()
     fine_substep: float = 1.0 / 600.0
-    reward: dict = field(default_factory=lambda: dict(V0_REWARD))
-    terms: dict = field(default_factory=lambda: dict(COST_TERMS))
+    reward: Optional[dict] = None
+    terms: Optional[dict] = None
     start_interval: int = 0
     y_start: Optional[np.ndarray] = None
     keep_apart: bool = False
+    version: int = 0
+    u_prev: float = 0.0
 
     def __post_init__(self):
         _check_problem(self)
+        if self.version == 1:
+            self.reward = {**V0_REWARD, **V1_REWARD, **(self.reward or {})}
+            if self.terms is None:
+                self.terms = dict(COST_TERMS_V1, **({"speed": _speed} if self.task.task == "speed" else {}))
+        else:
+            self.reward = dict(V0_REWARD) if self.reward is None else self.reward
+            self.terms = dict(COST_TERMS) if self.terms is None else self.terms
         n = int(math.floor(self.tau_end / self.control_dt + 1e-9))
         grid = self.control_dt * np.arange(n + 1)
         if self.tau_end - grid[-1] > 1e-9 * self.control_dt:
@@ -278,6 +320,10 @@ def _check_problem(p: OracleProblem) -> None:
         v = getattr(p, name)
         if not (isinstance(v, (int, float, np.floating)) and math.isfinite(v) and v > 0):
             raise ValueError(f"{name} = {v!r}: must be a finite number > 0")
+    if p.version not in (0, 1):
+        raise ValueError(f"version = {p.version!r}: must be 0 or 1 (SliderCrankImpact-v0, -v1)")
+    if not (isinstance(p.u_prev, (int, float, np.floating)) and abs(p.u_prev) <= p.current_limit):
+        raise ValueError(f"u_prev = {p.u_prev!r}: must be a current (A) within +-current_limit = {p.current_limit!r}")
     if p.control_dt > p.tau_end:
         raise ValueError(f"control_dt = {p.control_dt!r}: must be <= tau_end = {p.tau_end!r}")
     if p.impact not in ("none", "gmb", "cfm", "cfm_emc"):
@@ -359,6 +405,15 @@ def simulate_open_loop(problem: OracleProblem, u) -> np.ndarray:
     return ys
 
 
+def objective_terms(problem: OracleProblem, u) -> dict:
+    """The problem's cost terms (name -> value, the NLP's objective split) of the held currents
+    ``u`` (A) and the states they give on the problem's own discretisation."""
+    u = checked_currents(problem, u, "u")
+    _, term_fn, names, *_ = _build_nlp(problem)
+    x = np.concatenate([(simulate_open_loop(problem, u) / problem.state_scale).ravel(), u / problem.current_limit])
+    return {name: float(v) for name, v in zip(names, term_fn(x))}
+
+
 # ----------------------------------------------------------------------------------------
 # the NLP: direct multiple shooting
 # ----------------------------------------------------------------------------------------
@@ -373,15 +428,24 @@ def _build_nlp(problem: OracleProblem):
     X = ca.repmat(ca.DM(S), 1, N + 1) * Xs
     U = problem.current_limit * A
     defects = []
-    for ns, fn in _interval_functions(problem).items():
+    v1 = problem.version >= 1
+    if v1:
+        samples = reference_samples(problem.task, problem.grid, [problem.n_sub(j) for j in range(N)])
+    Q = ca.MX.zeros(3) if v1 else None
+    for ns in sorted({problem.n_sub(j) for j in range(N)}):
         idx = [j for j in range(N) if problem.n_sub(j) == ns]
         nxt = [j + 1 for j in idx]
-        Y1 = fn.map(len(idx))(X[:, idx], U[:, idx], ca.DM(problem.p[:, idx]),
-                              ca.DM(problem.dtau[idx]).T)
+        args = [X[:, idx], U[:, idx], ca.DM(problem.p[:, idx]), ca.DM(problem.dtau[idx]).T]
+        if v1:
+            Y1, Qs = problem.model.interval_quadrature(ns).map(len(idx))(*args, ca.DM(np.array([samples[j] for j in idx]).T))
+            Q = Q + ca.sum2(Qs)
+        else:
+            Y1 = problem.model.interval(ns).map(len(idx))(*args)
         defects.append(ca.vec((Y1 - X[:, nxt]) / ca.repmat(ca.DM(S), 1, len(idx))))
     theta = X[0, 1:]
     G2 = ca.sum1(X[1:k, 1:] ** 2) if k > 1 else ca.MX.zeros(1, N)
-    terms = {name: fn(problem, theta, G2, U) for name, fn in problem.terms.items()}
+    tr = Trajectories(theta, G2, U, Q)
+    terms = {name: fn(problem, tr) for name, fn in problem.terms.items()}
     x = ca.vertcat(ca.vec(Xs), ca.vec(A))
     f = sum(terms.values())
     lbx = np.full(x.shape[0], -np.inf)

@@ -33,7 +33,9 @@ during contact::
 
 State (tau units, tau = omega_ref t): ``y = [theta, g_1..g_n, theta', g', x_P, v_P, kappa]`` in rad,
 m, rad/tau, m/tau, m, m/tau, m/s.  Contact parameters ``p = [m*, c, xi_m, w, side, lam]`` (kg, -, m,
-m, +-1, 1/tau).  CasADi is imported lazily (an optional extra, ``pip install .[oracle]``).
+m, +-1, 1/tau).  The task's reference model (exact discretisation) is here too: its samples are an
+input of the v1 running costs (:meth:`OracleModel.interval_quadrature`).  CasADi is imported lazily
+(an optional extra, ``pip install .[oracle]``).
 """
 
 from __future__ import annotations
@@ -42,11 +44,12 @@ import math
 from typing import Optional
 
 import numpy as np
+from scipy.linalg import expm
 
 from .dynamics import SliderCrankModel
 from .params import Rig
 
-__all__ = ["OracleModel", "import_casadi", "DAMPING_SMOOTHING"]
+__all__ = ["OracleModel", "import_casadi", "reference_offsets", "reference_samples", "DAMPING_SMOOTHING"]
 
 #: width of the softplus that keeps the damping factor ``1 + (mu/K) xi_dot`` positive (dimensionless)
 DAMPING_SMOOTHING = 0.02
@@ -56,6 +59,24 @@ SPEED_SMOOTHING = 1e-3
 SPEED_FLOOR = 1e-4
 #: number of contact parameters
 N_P = 6
+#: Gauss-Legendre nodes (fractions of a sub-step) and weights of the v1 running costs' quadrature
+#: (6 nodes: exact for the squared quintic interpolants, degree 10)
+QUADRATURE_NODES = tuple(tuple(float(v) for v in a) for a in
+                         ((np.polynomial.legendre.leggauss(6)[0] + 1) / 2, np.polynomial.legendre.leggauss(6)[1] / 2))
+
+
+def _hermite5(s):
+    """Quintic Hermite basis on [0, 1] at s: value, rate, acceleration at 0, then at 1."""
+    return (1 - 10 * s**3 + 15 * s**4 - 6 * s**5, s - 6 * s**3 + 8 * s**4 - 3 * s**5,
+            (s**2 - 3 * s**3 + 3 * s**4 - s**5) / 2, 10 * s**3 - 15 * s**4 + 6 * s**5,
+            -4 * s**3 + 7 * s**4 - 3 * s**5, (s**3 - 2 * s**4 + s**5) / 2)
+
+
+def _hermite5_rate(s):
+    """d/ds of :func:`_hermite5`."""
+    return (-30 * s**2 + 60 * s**3 - 30 * s**4, 1 - 18 * s**2 + 32 * s**3 - 15 * s**4,
+            (2 * s - 9 * s**2 + 12 * s**3 - 5 * s**4) / 2, 30 * s**2 - 60 * s**3 + 30 * s**4,
+            -12 * s**2 + 28 * s**3 - 15 * s**4, (3 * s**2 - 8 * s**3 + 5 * s**4) / 2)
 
 
 def import_casadi():
@@ -184,22 +205,66 @@ class OracleModel:
     def interval(self, n_sub: int):
         """CasADi Function ``(y, U, p, dtau) -> y_next``: ``n_sub`` classical RK4 steps of length
         ``dtau / n_sub`` (tau) with the current U (A) held (zero-order hold)."""
+        return self._rk4(n_sub, False)
+
+    def interval_quadrature(self, n_sub: int):
+        """CasADi Function ``(y, U, p, dtau, r) -> (y_next, q)``: :meth:`interval` and the integrals
+        over the interval (tau) of the running costs ``(theta - theta_r)^2`` (rad^2), ``||g||^2`` (m^2)
+        and ``(theta' - omega_r)^2`` ((rad/tau)^2).  Per RK4 sub-step, theta and g follow the quintic
+        Hermite interpolant of their values, rates and accelerations at its two ends (the RK4 states,
+        accurate to the integrator's order; RK4's own stage states are not: their O(h^2) errors
+        would swamp a small squared tracking error), integrated by Gauss-Legendre at
+        :data:`QUADRATURE_NODES`.  ``r`` (``2 n_sub n_nodes``) holds ``theta_r`` (rad) at the nodes
+        ``tau_0 + (i + s) h`` (sub-step i, node s), then ``omega_r`` (rad/tau) there
+        (:func:`reference_samples`)."""
+        return self._rk4(n_sub, True)
+
+    def _quadrature(self, ca, xa, fa, xb, fb, h, r, off, n_r):
+        """The running costs' integrals over one sub-step of length h from its end states xa, xb
+        and their derivatives fa, fb; reference samples ``r[off + node]`` and ``r[n_r + off + node]``."""
+        k = self.n_q
+        c0, d0, a0 = xa[:k], xa[k:2 * k], fa[k:2 * k]
+        c1, d1, a1 = xb[:k], xb[k:2 * k], fb[k:2 * k]
+        q = 0
+        for m, (sg, wg) in enumerate(zip(*QUADRATURE_NODES)):
+            H = _hermite5(sg)
+            dH = _hermite5_rate(sg)
+            c = H[0] * c0 + h * H[1] * d0 + h * h * H[2] * a0 + H[3] * c1 + h * H[4] * d1 + h * h * H[5] * a1
+            dth = (dH[0] * c0[0] + h * dH[1] * d0[0] + h * h * dH[2] * a0[0] + dH[3] * c1[0] + h * dH[4] * d1[0]
+                   + h * h * dH[5] * a1[0]) / h
+            L = ca.vertcat((c[0] - r[off + m]) ** 2, ca.sumsqr(c[1:k]) if k > 1 else 0, (dth - r[n_r + off + m]) ** 2)
+            q = q + wg * h * L
+        return q
+
+    def _rk4(self, n_sub: int, quadrature: bool):
         ca = import_casadi()
         if int(n_sub) < 1:
             raise ValueError(f"n_sub = {n_sub!r}: must be an integer >= 1")
+        n_sub = int(n_sub)
+        n_r = n_sub * len(QUADRATURE_NODES[0])
         y = ca.SX.sym("y", self.n_y)
         U = ca.SX.sym("U")
         p = ca.SX.sym("p", N_P)
         dtau = ca.SX.sym("dtau")
-        h = dtau / int(n_sub)
+        r = ca.SX.sym("r", 2 * n_r)
+        h = dtau / n_sub
         x = y
-        for _ in range(int(n_sub)):
+        xs, fs = [y], []
+        for _ in range(n_sub):
             k1 = self.rhs(x, U, p)[0]
             k2 = self.rhs(x + 0.5 * h * k1, U, p)[0]
             k3 = self.rhs(x + 0.5 * h * k2, U, p)[0]
             k4 = self.rhs(x + h * k3, U, p)[0]
             x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-        return ca.Function(f"interval_{n_sub}", [y, U, p, dtau], [x], ["y", "U", "p", "dtau"], ["y_next"])
+            xs.append(x)
+            fs.append(k1)
+        if not quadrature:
+            return ca.Function(f"interval_{n_sub}", [y, U, p, dtau], [x], ["y", "U", "p", "dtau"], ["y_next"])
+        fs.append(self.rhs(x, U, p)[0])  # the end's accelerations under the held current
+        ng = len(QUADRATURE_NODES[0])
+        q = sum(self._quadrature(ca, xs[i], fs[i], xs[i + 1], fs[i + 1], h, r, i * ng, n_r) for i in range(n_sub))
+        return ca.Function(f"interval_q_{n_sub}", [y, U, p, dtau, r], [x, q], ["y", "U", "p", "dtau", "r"],
+                           ["y_next", "q"])
 
     def initial_state(self, theta0: float, dtheta0: float, x_P0: float) -> np.ndarray:
         """The state vector at tau = 0: crank at theta0 (rad), theta0' (rad/tau), rod undeflected, P
@@ -213,3 +278,61 @@ class OracleModel:
     def x_B(self, theta: float) -> float:
         """Slider position x_B (m) at crank angle theta (rad)."""
         return float(self.terms(np.r_[theta, np.zeros(self.n_modes)], np.zeros(self.n_q))[3])
+
+
+# ----------------------------------------------------------------------------------------
+# the task's reference (``task``: an ``sc_gym.oracle.OracleTask``)
+# ----------------------------------------------------------------------------------------
+def _reference_system(task):
+    """(A, x0) of the task's reference model as a linear system ``x' = A x`` (the last state is 1):
+    position ``[theta_rm, theta_rm', theta_rm'', 1]``, speed ``[theta0 + int omega_rm, omega_rm, omega_rm', 1]``."""
+    a = np.asarray(task.reference_a, float)
+    if task.task == "position":
+        A = np.array([[0, 1, 0, 0], [0, 0, 1, 0], [-a[0], -a[1], -a[2], a[0] * task.target], [0, 0, 0, 0]], float)
+        return A, np.array([task.theta0_rad, 0.0, 0.0, 1.0])
+    A = np.array([[0, 1, 0, 0], [0, 0, 1, 0], [0, -a[0], -a[1], a[0] * task.target], [0, 0, 0, 0]], float)
+    return A, np.array([task.theta0_rad, task.dtheta0_rad_per_tau, 0.0, 1.0])
+
+
+def reference_offsets(task, grid_tau: np.ndarray) -> np.ndarray:
+    """``ref_k`` (rad) with the env's tracking error ``e_k = theta(tau_k) - ref_k`` on ``grid_tau``.
+
+    Position: ``ref = theta_rm`` of (47) with ``theta_rm(0) = theta0``, ``theta_rm'(0) = theta_rm''(0) = 0``.
+    Speed: ``ref = theta0 + int_0^tau omega_rm dtau`` of (46) with ``omega_rm(0) = theta0'``,
+    ``omega_rm'(0) = 0``.  Exact (matrix exponential) on each grid step.
+    """
+    A, x = _reference_system(task)
+    out = np.empty(len(grid_tau))
+    out[0] = x[0]
+    for j in range(1, len(grid_tau)):
+        x = expm(A * (grid_tau[j] - grid_tau[j - 1])) @ x
+        out[j] = x[0]
+    return out
+
+
+def reference_samples(task, grid_tau: np.ndarray, n_sub) -> list:
+    """Per interval j of ``grid_tau`` (absolute tau, from any start >= 0) with ``n_sub[j]`` RK4
+    sub-steps: the ``r`` input of :meth:`OracleModel.interval_quadrature`, the reference angle of
+    :func:`reference_offsets` (rad) at its quadrature nodes, then the reference speed there
+    (rad/tau; theta_rm' for position).  Exact (matrix exponential)."""
+    A, x = _reference_system(task)
+    x = expm(A * grid_tau[0]) @ x
+    cache = {}
+
+    def prop(dt):
+        key = round(float(dt), 13)
+        if key not in cache:
+            cache[key] = expm(A * dt)
+        return cache[key]
+
+    out = []
+    for j in range(len(grid_tau) - 1):
+        h = (grid_tau[j + 1] - grid_tau[j]) / int(n_sub[j])
+        xs = []
+        for i in range(int(n_sub[j])):
+            x_i = prop(i * h) @ x
+            xs += [prop(sg * h) @ x_i for sg in QUADRATURE_NODES[0]]
+        xs = np.array(xs)
+        out.append(np.r_[xs[:, 0], xs[:, 1]])
+        x = prop(grid_tau[j + 1] - grid_tau[j]) @ x
+    return out
