@@ -24,11 +24,11 @@ OUT = Path(__file__).resolve().parent / "oracle_cfm.png"
 
 
 def main(argv=None) -> int:
-    task, impact = "position", "cfm"
-    record = json.loads(cache_path(task, impact).read_text())
-    runs = {"oracle": replay(task, impact, None, record["u_A"])}
+    task, impact, version = "position", "cfm", "v0"  # the figure of docs/oracle.md's v0 section
+    record = json.loads(cache_path(task, impact, version=version).read_text())
+    runs = {"oracle": replay(task, impact, None, record["u_A"], version)}
     for name in ("lqr", "vsc_stabilizer"):
-        runs[name] = run_controller(task, impact, None, name)
+        runs[name] = run_controller(task, impact, None, name, version)
     fig, ax = plt.subplots(3, 1, figsize=(8.0, 8.0), sharex=True)
     styles = {"oracle": dict(color="k", lw=1.6), "lqr": dict(color="tab:blue", lw=1.0),
               "vsc_stabilizer": dict(color="tab:orange", lw=1.0)}

@@ -13,8 +13,8 @@ import pytest
 casadi = pytest.importorskip("casadi")
 
 import sc_gym  # noqa: E402
-from sc_gym.oracle import (SOLVED, ContactLaw, OracleProblem, OracleTask, reference_offsets,  # noqa: E402
-                           simulate_open_loop, solve)
+from sc_gym.oracle import (SOLVED, ContactLaw, OracleProblem, OracleTask, objective_terms,  # noqa: E402
+                           reference_offsets, simulate_open_loop, solve)
 from sc_gym.oracle_model import OracleModel  # noqa: E402
 
 # the lab scenario's printed reference model (47) at kappa = 0.1: a2 = 2 zeta w + l, a1 = 2 (zeta w l + w^2),
@@ -157,6 +157,10 @@ def test_bad_input_errors():
     with pytest.raises(ValueError, match=r"contact window \(8, 12\)"):
         OracleProblem(model, _task(), "cfm", 1.0, 0.1, 20.0, contact=ContactLaw(0.02, 0.4),
                       contact_windows=[(8, 12, ContactLaw(0.02, 0.4))])
+    with pytest.raises(ValueError, match=r"version = 2: must be 0 or 1"):
+        OracleProblem(model, _task(), "none", 1.0, 0.1, 20.0, version=2)
+    with pytest.raises(ValueError, match=r"u_prev = 21.0: must be a current \(A\) within \+-current_limit = 20.0"):
+        OracleProblem(model, _task(), "none", 1.0, 0.1, 20.0, version=1, u_prev=21.0)
     with pytest.raises(NotImplementedError, match="axial_stiffening"):
         OracleModel(sc_gym.load_rig().replace(axial_stiffening=True))
     with pytest.raises(TypeError, match="Rig or a SliderCrankModel"):
@@ -199,16 +203,77 @@ def test_ipopt_failure_is_a_clear_error():
 
 
 def test_oracle_cost_reads_cache(tmp_path):
-    """agents.oracle.oracle_cost: the cached cost of a cell, None where nothing is cached."""
+    """agents.oracle.oracle_cost: the cached cost of a cell of one reward version (default v1),
+    None where nothing is cached; v0 and v1 are separate keys."""
     import json
 
     from agents.oracle import cache_path, oracle_cost
 
     assert oracle_cost("position", "cfm", seed=1_000_123, cache_dir=tmp_path) is None
     path = cache_path("position", "cfm", seed=1_000_123, cache_dir=tmp_path)
+    assert path.name.startswith("position_cfm_seed1000123_lab_v1_")
     path.write_text(json.dumps({"cost": 2.5}))
     assert oracle_cost("position", "cfm", seed=1_000_123, cache_dir=tmp_path) == 2.5
+    assert oracle_cost("position", "cfm", 1_000_123, version="v1", cache_dir=tmp_path) == 2.5
+    assert oracle_cost("position", "cfm", 1_000_123, version="v0", cache_dir=tmp_path) is None
+    v0 = cache_path("position", "cfm", seed=1_000_123, cache_dir=tmp_path, version="v0")
+    assert v0.name == path.name.replace("_lab_v1_", "_lab_v0_")
+    v0.write_text(json.dumps({"cost": 3.5}))
+    assert oracle_cost("position", "cfm", 1_000_123, version="v0", cache_dir=tmp_path) == 3.5
     assert oracle_cost("position", "cfm", cache_dir=tmp_path) is None  # the nominal cell is another key
+    with pytest.raises(ValueError, match=r"version = 'v2': must be one of \['v0', 'v1'\]"):
+        oracle_cost("position", "cfm", version="v2", cache_dir=tmp_path)
+
+
+@pytest.mark.parametrize("task", ["position", "speed"])
+@pytest.mark.parametrize("version", [0, 1])
+def test_objective_matches_env_return(task, version):
+    """The NLP's cost terms of a current sequence equal the env's reward terms of the same currents
+    (the env is the ground truth: its compiled step, here with 1/3000 tau sub-steps so that its
+    trapezoid is converged; the problem with 1/600).  A later stage of the episode (from interval
+    90 of 120, the env's state there, the previous current held before it) checks the reference's
+    absolute time and v1's current rate across the cut."""
+    import gymnasium as gym
+
+    env = gym.make(sc_gym.ENV_ID_V1 if version else sc_gym.ENV_ID, task=task, impact="none", tau_end=12.0,
+                   substep=1.0 / 3000.0, disable_env_checker=True)
+    env.reset(seed=0)
+    raw = env.unwrapped
+    sp, start, k = raw.spec_, raw.plant_state, raw.plant_model.n_q
+    u = np.clip(np.random.default_rng(5).normal(0.0, 1.0, sp.n_steps), -20, 20)  # A
+    j0, env_terms = 90, {}
+    for j, x in enumerate(u):
+        if j == j0:
+            y_cut = raw.state_vector[:2 * k + 2].copy()
+        _, _, term, _, info = env.step(np.array([x / sp.current_limit]))
+        assert not term
+        for name, v in info["reward_terms"].items():
+            env_terms[name] = env_terms.get(name, 0.0) - (v if j >= j0 else 0.0)
+    otask = OracleTask(task, float(start.q[0]), float(start.dq[0]), sp.target, tuple(sp.tracker.coef.a), 0.3, sp.side)
+    reward = dict(sp.config["reward"], **sp.config["reward_v1"])
+    prob = OracleProblem(OracleModel(raw.plant_model), otask, "none", sp.tau_end, sp.control_dt, sp.current_limit,
+                         substep=1.0 / 600.0, reward=reward, version=version, start_interval=j0,
+                         y_start=np.r_[y_cut, 0.0], u_prev=float(u[j0 - 1]))
+    terms = objective_terms(prob, u[j0:])
+    assert list(terms) == [n for n in env_terms if n != "divergence"]  # the env's terms, in its order
+    assert abs(prob.reference[-1] - prob.reference[0]) > 0.3  # the reference moves: its timing is checked
+    for name, v in terms.items():
+        assert env_terms[name] > 0
+        assert v == pytest.approx(env_terms[name], rel=1e-12 if name.startswith("current") else 1e-7), name
+
+
+def test_build_problem_v1_terms():
+    """agents.oracle.build_problem: v1's problem carries the env's v1 terms and reward settings."""
+    from agents.oracle import build_problem
+    from sc_gym.env import env_config
+
+    cfg = env_config()
+    for task, names in (("position", ["tracking", "vibration", "current", "current_rate"]),
+                        ("speed", ["tracking", "vibration", "current", "current_rate", "speed"])):
+        prob = build_problem(task, "none", None, [], version="v1")
+        assert prob.version == 1 and list(prob.terms) == names
+        assert {n: prob.reward[n] for n in cfg["reward_v1"]} == cfg["reward_v1"]
+        assert list(build_problem(task, "none", None, [], version="v0").terms) == names[:3]
 
 
 def test_keep_apart_constraint():
