@@ -20,7 +20,7 @@ import sc_gym
 from sc_gym.params import ConfigError
 from sc_gym.wrappers import ResidualWrapper
 
-__all__ = ["Agent", "load_agent", "make_env", "make_vec_env", "load_config", "algorithm_classes", "ALGOS",
+__all__ = ["Agent", "ObsNormalizer", "load_agent", "make_env", "make_vec_env", "load_config", "algorithm_classes", "ALGOS",
            "PRETRAINED_DIR", "VECTORIZATION_MODES"]
 
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
@@ -59,9 +59,9 @@ def load_config(path) -> dict:
     if cfg.get("vectorization_mode", VECTORIZATION_MODES[0]) not in VECTORIZATION_MODES:
         raise ConfigError(f"agent config {p}: vectorization_mode = {cfg['vectorization_mode']!r}: must be one of "
                           f"{list(VECTORIZATION_MODES)}")
-    nr = cfg.get("normalize_reward", False)
-    if not isinstance(nr, bool):
-        raise ConfigError(f"agent config {p}: normalize_reward = {nr!r}: must be true or false")
+    for key in ("normalize_obs", "normalize_reward"):
+        if not isinstance(cfg.get(key, False), bool):
+            raise ConfigError(f"agent config {p}: {key} = {cfg[key]!r}: must be true or false")
     return cfg
 
 
@@ -113,6 +113,43 @@ def make_vec_env(cfg: dict, num_envs: int, vectorization_mode: str = "vector_ent
                         **kwargs)
 
 
+class ObsNormalizer:
+    """The observation normalization an agent was trained with (``normalize_obs: true``): SB3's
+    ``VecNormalize`` formula ``clip((obs - mean) / sqrt(var + eps), -clip, clip)`` with the running
+    statistics frozen when the model was saved, kept as ``obs_normalizer.npz`` beside ``model.zip``
+    (plain arrays: loading needs no env and no pickle)."""
+
+    FILE = "obs_normalizer.npz"
+
+    def __init__(self, mean, var, clip: float, eps: float):
+        self.mean, self.var = np.asarray(mean, np.float64), np.asarray(var, np.float64)
+        self.clip, self.eps = float(clip), float(eps)
+
+    @classmethod
+    def of(cls, vec_normalize) -> "ObsNormalizer":
+        """The current statistics of an SB3 ``VecNormalize``."""
+        rms = vec_normalize.obs_rms
+        return cls(rms.mean.copy(), rms.var.copy(), vec_normalize.clip_obs, vec_normalize.epsilon)
+
+    def save(self, path) -> None:
+        """Write the statistics to ``path`` (an .npz; an agent folder's is :attr:`FILE`)."""
+        with open(path, "wb") as fh:
+            np.savez(fh, mean=self.mean, var=self.var, clip=self.clip, eps=self.eps)
+
+    @classmethod
+    def load(cls, folder) -> Optional["ObsNormalizer"]:
+        """The folder's normalizer, or None when it has none (an agent trained on raw observations)."""
+        path = Path(folder) / cls.FILE
+        if not path.is_file():
+            return None
+        with np.load(path) as z:
+            return cls(z["mean"], z["var"], float(z["clip"]), float(z["eps"]))
+
+    def __call__(self, obs) -> np.ndarray:
+        return np.clip((np.asarray(obs) - self.mean) / np.sqrt(self.var + self.eps), -self.clip, self.clip).astype(
+            np.float32)
+
+
 class Agent:
     """A trained policy with the env it was trained on.
 
@@ -126,8 +163,9 @@ class Agent:
         The resolved training config (algo, env kwargs, wrapper, hyperparameters, seed).
     """
 
-    def __init__(self, model, config: dict, path: Path):
+    def __init__(self, model, config: dict, path: Path, obs_normalizer: Optional[ObsNormalizer] = None):
         self.model = model
+        self.obs_normalizer = obs_normalizer
         self.config = config
         self.path = Path(path)
         # the folder's name: unique per run (runs/<name>_seed<N>) and per shipped agent
@@ -140,6 +178,9 @@ class Agent:
         return make_env(self.config, **env_overrides)
 
     def predict(self, obs, deterministic: bool = True) -> np.ndarray:
+        """The action for an observation (or a batch), normalized as in training first."""
+        if self.obs_normalizer is not None:
+            obs = self.obs_normalizer(obs)
         action, _ = self.model.predict(obs, deterministic=deterministic)
         return action
 
@@ -158,7 +199,10 @@ def load_agent(path) -> Agent:
                           "agents.train or a shipped agent in agents/pretrained/)")
     cfg = load_config(p / "config.yaml")
     model = algorithm_classes()[cfg["algo"]].load(str(p / "model.zip"), device="cpu")
-    return Agent(model, cfg, p)
+    normalizer = ObsNormalizer.load(p)
+    if cfg.get("normalize_obs", False) and normalizer is None:
+        raise ConfigError(f"agent folder {p}: its config has normalize_obs: true but {ObsNormalizer.FILE} is missing")
+    return Agent(model, cfg, p, normalizer)
 
 
 def shipped_agents(task: Optional[str] = None) -> list:

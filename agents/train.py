@@ -11,7 +11,9 @@ independent).  ``eval.freq`` and ``checkpoint_freq`` stay in env steps (all envs
 Validation runs all its seeds at once on the native vector env (:func:`make_validation_env`).
 
 Writes ``runs/<name>_seed<seed>/``: ``model.zip`` (the checkpoint with the best validation cost,
-the untrained start included: :mod:`agents.validation`), ``final_model.zip``, the resolved
+the untrained start included: :mod:`agents.validation`), ``final_model.zip``, with
+``normalize_obs: true`` their observation statistics (``obs_normalizer.npz``,
+``final_obs_normalizer.npz``), the resolved
 ``config.yaml`` (with seed, algo and the total steps), TensorBoard logs (``tb/``), checkpoints
 (``checkpoints/``) and the validation curve (``validation/costs.csv``).  Training and validation use seeds below 1,000,000 (evaluation uses seeds from 1,000,000
 up, see ``agents.evaluate``).
@@ -23,6 +25,7 @@ import argparse
 import copy
 import sys
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 import yaml
@@ -31,6 +34,7 @@ from sc_gym.params import ConfigError
 
 from .agent import (
     ALGOS,
+    ObsNormalizer,
     VECTORIZATION_MODES,
     algorithm_classes,
     load_config,
@@ -44,6 +48,7 @@ from .validation import BestValidation
 #: one line for ``--help`` and the command tree
 DESCRIPTION = __doc__.splitlines()[0]
 VALIDATION_SEED_OFFSET = 500_000  # validation seeds: 500,000 + ..., below the evaluation range
+CLIP_OBS = 10.0  # normalized observations are clipped to +-10 (SB3's VecNormalize default)
 
 
 def schedule(value, name: str = "learning_rate"):
@@ -100,11 +105,12 @@ def make_training_env(cfg: dict, seed: int):
     from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor, VecNormalize
 
     n_envs = int(cfg.get("n_envs", 1))
+    norm_obs, norm_reward = bool(cfg.get("normalize_obs", False)), bool(cfg.get("normalize_reward", False))
     if n_envs == 1:
         env = Monitor(make_env(cfg))
         env.reset(seed=seed)
         env.action_space.seed(seed)
-        if not cfg.get("normalize_reward", False):
+        if not (norm_obs or norm_reward):
             return env
         env = DummyVecEnv([lambda: env])
     else:
@@ -114,12 +120,21 @@ def make_training_env(cfg: dict, seed: int):
         env = VecMonitor(Sb3VecEnv(make_vec_env(cfg, n_envs, mode)))
         env.seed(seed * n_envs)  # env i: seed * n_envs + i, used at the first reset (model.learn)
         env.action_space.seed(seed)
-    if cfg.get("normalize_reward", False):
-        # rewards divided by a running std of the discounted return (observations are already scaled
-        # by the env); the policy needs no statistics at inference, so model.zip stays self-contained
+    if norm_obs or norm_reward:
+        # observations: running mean / std per feature (the env's tanh features of the holding phase
+        # are ~1e-4 wide; unscaled, the policy cannot see them); rewards: divided by a running std of
+        # the discounted return.  The observation statistics are saved with every model
+        # (agents.agent.ObsNormalizer), rewards need none at inference.
         gamma = float((cfg.get("hyperparameters") or {}).get("gamma", 0.99))
-        env = VecNormalize(env, norm_obs=False, norm_reward=True, gamma=gamma)
+        env = VecNormalize(env, norm_obs=norm_obs, norm_reward=norm_reward, clip_obs=CLIP_OBS, gamma=gamma)
     return env
+
+
+def obs_normalizer_of(env) -> Optional[ObsNormalizer]:
+    """The current observation statistics of a training env (None without normalize_obs)."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    return ObsNormalizer.of(env) if isinstance(env, VecNormalize) and env.norm_obs else None
 
 
 def make_validation_env(cfg: dict, n_seeds: int):
@@ -156,12 +171,16 @@ def train(cfg: dict, seed: int, out_root: Path = Path("runs"), progress: bool = 
     per_call = lambda steps: max(int(steps) // n_envs, 1)  # noqa: E731  callbacks count vector steps
     callbacks = [
         CheckpointCallback(save_freq=per_call(cfg.get("checkpoint_freq", 10000)), save_path=str(run / "checkpoints"),
-                           name_prefix="model"),
-        BestValidation(eval_env, seeds, int(ev.get("freq", 10000)), run),
+                           name_prefix="model", save_vecnormalize=True),
+        BestValidation(eval_env, seeds, int(ev.get("freq", 10000)), run, normalizer=lambda: obs_normalizer_of(env)),
     ]
     model.learn(total_timesteps=int(cfg["total_timesteps"]), callback=callbacks, progress_bar=progress)
     model.save(str(run / "final_model.zip"))
     shutil.copyfile(run / "best_model.zip", run / "model.zip")  # the run's model: its best validated checkpoint
+    final_norm = obs_normalizer_of(env)
+    if final_norm is not None:
+        final_norm.save(run / f"final_{ObsNormalizer.FILE}")
+        shutil.copyfile(run / f"best_{ObsNormalizer.FILE}", run / ObsNormalizer.FILE)
     env.close()
     eval_env.close()
     return run

@@ -28,11 +28,13 @@ def episode_cost(model, env, seed: int) -> float:
     return -rollout(env, lambda obs: model.predict(obs, deterministic=True)[0], int(seed)).ret
 
 
-def validation_costs(model, env, seeds: Sequence[int]) -> list:
+def validation_costs(model, env, seeds: Sequence[int], obs_filter=None) -> list:
     """Episode costs of ``model``'s deterministic policy for each seed: all at once on a native
     vector env of ``len(seeds)`` sub-envs (:func:`agents.rollout.vector_rollout`, the same episodes
-    as the single env's), or one by one on a single env."""
-    policy = lambda obs: model.predict(obs, deterministic=True)[0]  # noqa: E731
+    as the single env's), or one by one on a single env.  ``obs_filter`` (e.g. an
+    :class:`agents.agent.ObsNormalizer`) maps the env's observation to the policy's input."""
+    f = obs_filter or (lambda obs: obs)
+    policy = lambda obs: model.predict(f(obs), deterministic=True)[0]  # noqa: E731
     if hasattr(env, "num_envs"):
         return [-ep.ret for ep in vector_rollout(env, policy, seeds)]
     return [-rollout(env, policy, int(s)).ret for s in seeds]
@@ -65,10 +67,15 @@ class BestValidation(_callback_base()):
         Env steps between validations (all training envs together).
     folder : Path
         The run folder: writes ``best_model.zip`` and ``validation/costs.csv``.
+    normalizer : callable, optional
+        Returns the training env's current :class:`agents.agent.ObsNormalizer` (or None); the
+        policy is validated on normalized observations and the best model's statistics are saved
+        beside it (``best_obs_normalizer.npz``).
     """
 
-    def __init__(self, env, seeds: Sequence[int], freq: int, folder: Path):
+    def __init__(self, env, seeds: Sequence[int], freq: int, folder: Path, normalizer=None):
         super().__init__(verbose=0)
+        self.normalizer = normalizer or (lambda: None)
         self.env, self.seeds, self.freq, self.folder = env, [int(s) for s in seeds], int(freq), Path(folder)
         self.best = float("inf")
         self.last = -1
@@ -85,7 +92,8 @@ class BestValidation(_callback_base()):
         return True
 
     def _validate(self) -> None:
-        costs = validation_costs(self.model, self.env, self.seeds)
+        norm = self.normalizer()
+        costs = validation_costs(self.model, self.env, self.seeds, norm)
         mean = float(np.mean(costs))
         with open(self.folder / "validation" / "costs.csv", "a", newline="", encoding="utf-8") as fh:
             csv.writer(fh).writerow([self.num_timesteps, repr(mean)] + [repr(c) for c in costs])
@@ -93,3 +101,5 @@ class BestValidation(_callback_base()):
         if mean < self.best:
             self.best = mean
             self.model.save(str(self.folder / "best_model.zip"))
+            if norm is not None:
+                norm.save(self.folder / f"best_{norm.FILE}")
