@@ -94,16 +94,18 @@ def suite_jobs(tasks, impacts, n_seeds: int, agents: Dict[str, List[Entry]], con
     return jobs
 
 
-def add_optimality_gaps(rows) -> None:
+def add_optimality_gaps(rows, env_id: str = sc_gym.ENV_ID_V1) -> None:
     """Each row's ``optimality_gap`` = cost / the oracle's cost of its cell (nominal plant, or the
-    randomized draw of its seed), "" where ``results/oracle/`` holds no solution (SPEC §12)."""
+    randomized draw of its seed) under the suite's reward (v1 or v0), "" where ``results/oracle/``
+    holds no solution (SPEC §12)."""
     from .oracle import oracle_cost
 
+    version = "v1" if env_id == sc_gym.ENV_ID_V1 else "v0"
     costs: dict = {}
     for r in rows:
         cell = (r["task"], r["impact"], int(r["seed"]) if int(r["randomized"]) else None)
         if cell not in costs:
-            costs[cell] = oracle_cost(*cell)
+            costs[cell] = oracle_cost(*cell, version=version)
         o = costs[cell]
         r["optimality_gap"] = float(r["cost"]) / o if o else ""
 
@@ -253,10 +255,10 @@ def run(args: argparse.Namespace) -> int:
             bar.close()
     order = {k: i for i, k in enumerate(keys)}
     rows.sort(key=lambda r: order[row_key(r)])
-    add_optimality_gaps(rows)
+    add_optimality_gaps(rows, args.env_id)
     write_atomic(out / "metrics.csv", lambda p: write_csv(rows, p))
     bases = agent_bases(entries.values())
-    text = summarize(rows, n_seeds) + "\n".join(["", *optimality_section(rows), *rliable_section(rows, bases)])
+    text = summarize(rows, n_seeds, env_id=args.env_id) + "\n".join(["", *optimality_section(rows), *rliable_section(rows, bases)])
     write_atomic(out / "summary.md", lambda p: p.write_text(text, encoding="utf-8"))
     write_atomic(out / "cost.png", lambda p: plot_costs(rows, p))
     write_atomic(out / "profiles.png", lambda p: plot_profiles(rows, bases, p))

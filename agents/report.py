@@ -161,7 +161,7 @@ def _finite(x) -> bool:
         return False
 
 
-def summarize(rows, n_seeds: int, thresholds: Optional[dict] = None) -> str:
+def summarize(rows, n_seeds: int, thresholds: Optional[dict] = None, env_id: str = "SliderCrankImpact-v1") -> str:
     """The summary.md text: per-cell tables, paired agent comparisons, validity.
 
     Parameters
@@ -172,15 +172,17 @@ def summarize(rows, n_seeds: int, thresholds: Optional[dict] = None) -> str:
         Randomized seeds per cell (for the introduction).
     thresholds : dict, optional
         Validity thresholds (default :func:`sc_gym.fidelity.load_validity_thresholds`).
+    env_id : str
+        The suite's env (its reward is the episode cost's).
     """
     from sc_gym.fidelity import load_validity_thresholds
 
     th = thresholds or load_validity_thresholds()
     th_ax, th_G = th["axial_load_ratio"], th["deflection_ratio"]
     out = ["# sc-gym evaluation", "",
-           f"Suite: lab scenario, impact none/gmb/cfm/cfm_emc × nominal (1 episode: the plant is deterministic) / "
+           f"Suite: `{env_id}`, lab scenario, impact none/gmb/cfm/cfm_emc × nominal (1 episode: the plant is deterministic) / "
            f"randomized (N = {n_seeds} seeds from {EVAL_SEED0}). Cells: mean ± 95 % CI (Student t). Episode cost = "
-           "−return with the SPEC §7 defaults, the same for every controller and agent.", ""]
+           f"−return of {env_id} with the SPEC §7 defaults, the same for every controller and agent.", ""]
     validity: dict = {}
     for task in TASKS:
         trows = [r for r in rows if r["task"] == task]
