@@ -27,7 +27,10 @@ from .rollout import IMPACTS
 __all__ = ["configuration", "score_matrix", "best_classical", "rliable_section", "plot_profiles", "agent_bases"]
 
 _SEED = re.compile(r"_seed\d+$")
-REPS = 2000  # bootstrap replications
+REPS = 2000  # bootstrap replications (IQM, relative IQM change)
+#: bootstrap replications of P(improvement): rliable's estimator is a Mann-Whitney statistic per
+#: episode, ~15 ms a replication on a 10-seed cell here, so 2000 would cost most of the main job
+POI_REPS = 500
 
 
 def configuration(label: str) -> str:
@@ -67,24 +70,31 @@ def _iqm(x):
     return np.array([metrics.aggregate_iqm(x)])
 
 
-def _interval(scores: dict, fn, seed: int):
+def _interval(scores: dict, fn, seed: int, reps: int = REPS):
     """rliable's point estimates and stratified-bootstrap 95 % CIs of ``fn``; a configuration of one
     run has no run-to-run spread to resample, so its CI is its point (no bootstrap)."""
     from rliable import library as rly
 
-    def runs(v):
-        return min(x.shape[0] for x in v) if isinstance(v, tuple) else v.shape[0]
+    def runs(v):  # a pair is bootstrapped independently, each by its own runs (a 1-run base stays fixed)
+        return max(x.shape[0] for x in v) if isinstance(v, tuple) else v.shape[0]
 
     many = {k: v for k, v in scores.items() if runs(v) > 1}
     point, ci = {}, {}
     if many:
         np.random.seed(seed)  # rliable's bootstrap draws from NumPy's global RNG
-        point, ci = rly.get_interval_estimates(many, fn, reps=REPS)
+        point, ci = rly.get_interval_estimates(many, fn, reps=reps)
     for k, v in scores.items():
         if k not in many:
             point[k] = fn(*v) if isinstance(v, tuple) else fn(v)
             ci[k] = np.array([point[k], point[k]])
     return point, ci
+
+
+def _relative(x, y):
+    """IQM(cost x) / IQM(cost y) - 1: the agent's relative change of the IQM cost over its base."""
+    from rliable import metrics
+
+    return np.array([metrics.aggregate_iqm(x) / metrics.aggregate_iqm(y) - 1.0])
 
 
 def _poi(x, y):
@@ -95,32 +105,36 @@ def _poi(x, y):
 
 def rliable_section(rows, bases: Dict[str, str], seed: int = 0) -> List[str]:
     """summary.md lines: per task and cell the IQM cost [95 % CI] of every configuration, and each
-    agent configuration's probability of improvement over its base (``bases``: agent
-    configuration -> base controller name) [95 % CI]."""
+    agent configuration's relative IQM change over its base and probability of improvement over it
+    (``bases``: agent configuration -> base controller name) [95 % CIs; a pair is bootstrapped
+    independently over each one's runs]."""
     lines = ["## RL statistics (rliable: IQM, stratified-bootstrap 95 % CIs, probability of improvement)", "",
              f"Per task: every agent configuration, its base and the task's best classical controller (lowest "
              f"mean cost over the suite). Runs = training seeds of an agent configuration (one run for a "
-             f"controller, whose CI is then a point: the plants are fixed); {REPS} bootstrap replications; "
+             f"controller, whose CI is then a point: the plants are fixed); {REPS} bootstrap replications "
+             f"({POI_REPS} for P(improvement)); "
              "P(improvement) = P(cost of the agent < cost of its base).", ""]
     for task in sorted({r["task"] for r in rows}):
         agents = sorted({configuration(r["controller"]) for r in rows if r["task"] == task
                          and configuration(r["controller"]) in bases})
         configs = sorted(set(agents) | {bases[a] for a in agents} | {best_classical(rows, task, bases)})
-        lines += [f"### {task}", "", "| impact | plant | configuration | runs | IQM cost [95 % CI] | P(improvement over base) |",
-                  "|---|---|---|---|---|---|"]
+        lines += [f"### {task}", "", "| impact | plant | configuration | runs | IQM cost [95 % CI] | "
+                  "IQM change vs base [95 % CI] | P(improvement over base) |", "|---|---|---|---|---|---|---|"]
         for impact, randomized in _cells(rows, task):
             scores = {c: score_matrix(rows, task, impact, randomized, c) for c in configs}
             scores = {c: s for c, s in scores.items() if s.size}
             point, ci = _interval(scores, _iqm, seed)
             for c in sorted(scores):
-                poi = ""
+                poi = rel = ""
                 base = bases.get(c)
                 if base in scores and scores[c].shape[1] == scores[base].shape[1]:
-                    p, pci = _interval({c: (scores[c], scores[base])}, _poi, seed)
+                    p, pci = _interval({c: (scores[c], scores[base])}, _poi, seed, POI_REPS)
                     poi = f"{p[c][0]:.2f} [{pci[c][0, 0]:.2f}, {pci[c][1, 0]:.2f}] over `{base}`"
+                    d, dci = _interval({c: (scores[c], scores[base])}, _relative, seed)
+                    rel = f"{100 * d[c][0]:+.1f} % [{100 * dci[c][0, 0]:+.1f}, {100 * dci[c][1, 0]:+.1f}]"
                 plant = "randomized" if randomized else "nominal"
                 lines.append(f"| {impact} | {plant} | {c} | {scores[c].shape[0]} | {point[c][0]:.4g} "
-                             f"[{ci[c][0, 0]:.4g}, {ci[c][1, 0]:.4g}] | {poi} |")
+                             f"[{ci[c][0, 0]:.4g}, {ci[c][1, 0]:.4g}] | {rel} | {poi} |")
         if not agents:
             lines.append("")
             lines.append(f"(no agent configuration of the {task} task in this run)")

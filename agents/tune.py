@@ -33,8 +33,10 @@ SPACES = {
             "scale": ("cat", [1.0, 2.0, 4.0])},
     "td3": {"learning_rate": ("log", 1e-4, 1e-3), "batch_size": ("cat", [64, 128, 256]),
             "gamma": ("cat", [0.98, 0.99, 0.995]), "action_noise_std": ("log", 0.02, 0.3), "scale": ("cat", [1.0, 2.0, 4.0])},
-    "ppo": {"learning_rate": ("log", 1e-4, 1e-3), "n_steps": ("cat", [256, 512, 1024]), "gamma": ("cat", [0.98, 0.99, 0.995]),
-            "ent_coef": ("log", 1e-5, 1e-2), "scale": ("cat", [1.0, 2.0, 4.0])},
+    # PPO on the native vector env (n_steps per sub-env; 32 sub-envs in the shipped configs)
+    "ppo": {"learning_rate": ("log", 1e-4, 1e-3), "n_steps": ("cat", [64, 128, 256]),
+            "gamma": ("cat", [0.99, 0.995, 0.998, 0.999]), "target_kl": ("cat", [0.01, 0.02, 0.05]),
+            "scale": ("cat", [1.0, 2.0, 4.0])},
 }
 
 

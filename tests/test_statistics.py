@@ -46,11 +46,24 @@ def test_iqm_and_ci_of_a_configuration_over_its_seeds():
                                                            0.25), rel=1e-3)
 
 
+def test_relative_iqm_change_over_the_base():
+    """IQM(agent) / IQM(base) - 1, independently from trimmed means; its CI brackets it."""
+    rows = _rows(agent_shift=-4.0)
+    line = next(x for x in st.rliable_section(rows, {"agent:cfgA": "vsc_stabilizer"}) if "| agent:cfgA |" in x)
+    cell = line.split("|")[6]
+    point = float(cell.split("%")[0])
+    lo, hi = (float(v) for v in cell.split("[")[1].split("]")[0].split(","))
+    a = st.score_matrix(rows, "position", "cfm", 1, "agent:cfgA")
+    b = st.score_matrix(rows, "position", "cfm", 1, "vsc_stabilizer")
+    want = 100 * (stats.trim_mean(a.ravel(), 0.25) / stats.trim_mean(b.ravel(), 0.25) - 1)
+    assert point == pytest.approx(want, abs=0.06) and lo <= point <= hi and hi - lo > 0 and hi < 0
+
+
 @pytest.mark.parametrize("shift, expected", [(-1.0, 1.0), (+5.0, 0.0)])
 def test_probability_of_improvement_over_the_base(shift, expected):
     rows = _rows(agent_shift=shift)
     line = next(x for x in st.rliable_section(rows, {"agent:cfgA": "vsc_stabilizer"}) if "| agent:cfgA |" in x)
-    p = float(line.split("|")[6].split()[0])
+    p = float(line.split("|")[7].split()[0])
     a = st.score_matrix(rows, "position", "cfm", 1, "agent:cfgA")
     b = st.score_matrix(rows, "position", "cfm", 1, "vsc_stabilizer")
     # independent: per episode (task), the Mann-Whitney fraction of agent runs below base runs
