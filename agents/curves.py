@@ -2,7 +2,7 @@
 training seeds of each configuration (the runs ``<config>_seed<N>``, their ``validation/costs.csv``
 from :mod:`agents.validation`), as a PNG.
 
-    python -m agents.curves runs/sac_position_residual_seed* [--out curves.png]
+    python -m agents.curves runs/sweep/ppo_position_residual_seed* [--out curves.png]
 """
 
 from __future__ import annotations

@@ -15,8 +15,9 @@ This module is the orchestration (the suite's jobs, running them, the command); 
 SPEC §7 defaults, the same for everybody.
 
 Writes ``DIR/metrics.csv`` (one row per episode, appended as each finishes), ``DIR/summary.md``
-(mean +- 95 % CI per metric and a paired comparison of each agent with its task's default
-controller), plots and ``DIR/suite.json``; an interrupted run continues with ``--resume``
+(mean +- 95 % CI per metric, a paired comparison of each agent with its task's default
+controller, rliable's IQM / CIs / probability of improvement, the optimality gaps), plots (costs,
+episodes, performance profiles, the agents' learning curves) and ``DIR/suite.json``; an interrupted run continues with ``--resume``
 (:mod:`agents.suite_run`).
 """
 
@@ -35,6 +36,7 @@ from sc_gym.params import ConfigError
 from .agent import env_id_of, load_config, shipped_agents
 from .executor import EXECUTORS
 from .command import command_main
+from .curves import plot_learning_curves
 from .report import optimality_section, plot_costs, plot_episodes, summarize, write_csv
 from .rollout import EVAL_SEED0, IMPACTS, TASKS, Entry, rollout
 from .statistics import agent_bases, plot_profiles, rliable_section
@@ -262,6 +264,9 @@ def run(args: argparse.Namespace) -> int:
     write_atomic(out / "summary.md", lambda p: p.write_text(text, encoding="utf-8"))
     write_atomic(out / "cost.png", lambda p: plot_costs(rows, p))
     write_atomic(out / "profiles.png", lambda p: plot_profiles(rows, bases, p))
+    curves = [Path(e.path) for e in entries.values() if e.is_agent and (Path(e.path) / "validation" / "costs.csv").is_file()]
+    if curves:  # the agents' training curves (validation cost against env steps), median and IQR over seeds
+        write_atomic(out / "learning_curves.png", lambda p: plot_learning_curves(curves, p))
     histories = episode_histories({t: a for t, a in agents.items() if t in args.tasks}, env_id=args.env_id)
     write_atomic(out / "episodes.png", lambda p: plot_episodes(histories, p))
     resumed = f" ({len(kept)} kept from the interrupted run)" if args.resume else ""

@@ -1,8 +1,8 @@
 """Validation during training: the deterministic policy's mean episode cost on fixed validation
 seeds (the same plants every time, below the evaluation range), once before training and every
-``freq`` env steps; the best model so far is kept (``best_model.zip``), so a run's model is its best
-validated checkpoint, never worse on validation than its start (a zero-initialised residual agent
-starts as its base).  Costs go to ``validation/costs.csv`` (env steps, mean cost, per-seed costs),
+``freq`` env steps; the best model so far is kept (``best_model.zip``, see :class:`BestValidation`
+for "best"), so a run's model is its best validated checkpoint, never worse on validation than its
+start (a zero-initialised residual agent starts as its base).  Costs go to ``validation/costs.csv`` (env steps, mean cost, per-seed costs),
 the learning curve of the run.
 
 SB3's ``EvalCallback`` resets its env from one RNG stream, so its evaluations meet different
@@ -19,7 +19,7 @@ import numpy as np
 
 from .rollout import rollout, vector_rollout
 
-__all__ = ["BestValidation", "episode_cost", "validation_costs", "read_curve"]
+__all__ = ["BestValidation", "episode_cost", "validation_episodes", "validation_costs", "read_curve"]
 
 
 def episode_cost(model, env, seed: int) -> float:
@@ -28,16 +28,21 @@ def episode_cost(model, env, seed: int) -> float:
     return -rollout(env, lambda obs: model.predict(obs, deterministic=True)[0], int(seed)).ret
 
 
-def validation_costs(model, env, seeds: Sequence[int], obs_filter=None) -> list:
-    """Episode costs of ``model``'s deterministic policy for each seed: all at once on a native
-    vector env of ``len(seeds)`` sub-envs (:func:`agents.rollout.vector_rollout`, the same episodes
-    as the single env's), or one by one on a single env.  ``obs_filter`` (e.g. an
+def validation_episodes(model, env, seeds: Sequence[int], obs_filter=None) -> list:
+    """Episodes of ``model``'s deterministic policy, one per seed: all at once on a native vector
+    env of ``len(seeds)`` sub-envs (:func:`agents.rollout.vector_rollout`, the same episodes as the
+    single env's), or one by one on a single env.  ``obs_filter`` (e.g. an
     :class:`agents.agent.ObsNormalizer`) maps the env's observation to the policy's input."""
     f = obs_filter or (lambda obs: obs)
     policy = lambda obs: model.predict(f(obs), deterministic=True)[0]  # noqa: E731
     if hasattr(env, "num_envs"):
-        return [-ep.ret for ep in vector_rollout(env, policy, seeds)]
-    return [-rollout(env, policy, int(s)).ret for s in seeds]
+        return vector_rollout(env, policy, seeds)
+    return [rollout(env, policy, int(s)) for s in seeds]
+
+
+def validation_costs(model, env, seeds: Sequence[int], obs_filter=None) -> list:
+    """The episode costs (-return) of :func:`validation_episodes`."""
+    return [-ep.ret for ep in validation_episodes(model, env, seeds, obs_filter)]
 
 
 def read_curve(run: Path) -> np.ndarray:
@@ -55,6 +60,13 @@ def _callback_base():
 
 class BestValidation(_callback_base()):
     """Validate before training and every ``freq`` env steps; keep the best model.
+
+    The best model is the lowest mean validation cost among the checkpoints that meet the task's
+    success criterion (SPEC §8: final angle within tolerance, or the speed band over the last
+    10 %) on every validation episode; until one does (e.g. pure RL at its start), the lowest cost
+    of all.  A residual agent's start is its base, which succeeds, so a residual run never ships a
+    model that fails on validation where its base does not.  ``validation/costs.csv`` has the
+    success fraction of every validation.
 
     Parameters
     ----------
@@ -78,12 +90,13 @@ class BestValidation(_callback_base()):
         self.normalizer = normalizer or (lambda: None)
         self.env, self.seeds, self.freq, self.folder = env, [int(s) for s in seeds], int(freq), Path(folder)
         self.best = float("inf")
+        self.best_succeeds = False  # the kept model met the success criterion on every episode
         self.last = -1
 
     def _on_training_start(self) -> None:
         (self.folder / "validation").mkdir(parents=True, exist_ok=True)
         with open(self.folder / "validation" / "costs.csv", "w", newline="", encoding="utf-8") as fh:
-            csv.writer(fh).writerow(["env_steps", "mean_cost"] + [f"seed_{s}" for s in self.seeds])
+            csv.writer(fh).writerow(["env_steps", "mean_cost", "success"] + [f"seed_{s}" for s in self.seeds])
         self._validate()
 
     def _on_step(self) -> bool:
@@ -93,13 +106,15 @@ class BestValidation(_callback_base()):
 
     def _validate(self) -> None:
         norm = self.normalizer()
-        costs = validation_costs(self.model, self.env, self.seeds, norm)
-        mean = float(np.mean(costs))
+        episodes = validation_episodes(self.model, self.env, self.seeds, norm)
+        costs = [-ep.ret for ep in episodes]
+        mean, success = float(np.mean(costs)), float(np.mean([ep.success for ep in episodes]))
         with open(self.folder / "validation" / "costs.csv", "a", newline="", encoding="utf-8") as fh:
-            csv.writer(fh).writerow([self.num_timesteps, repr(mean)] + [repr(c) for c in costs])
+            csv.writer(fh).writerow([self.num_timesteps, repr(mean), repr(success)] + [repr(c) for c in costs])
         self.last = self.num_timesteps
-        if mean < self.best:
-            self.best = mean
+        succeeds = success == 1.0
+        if (succeeds and (not self.best_succeeds or mean < self.best)) or (not self.best_succeeds and mean < self.best):
+            self.best, self.best_succeeds = mean, succeeds
             self.model.save(str(self.folder / "best_model.zip"))
             if norm is not None:
                 norm.save(self.folder / f"best_{norm.FILE}")

@@ -50,7 +50,8 @@ def test_training_writes_model_config_logs_checkpoints(tiny_run):
 
 def test_run_model_is_its_best_validated_checkpoint(tiny_run):
     """validation/costs.csv holds the start (0 steps) and every eval.freq steps on the same seeds;
-    model.zip re-validated on those seeds gives exactly the curve's lowest cost."""
+    model.zip re-validated on those seeds gives exactly the lowest cost among the validations that
+    succeed on every episode (the lowest of all when none does)."""
     import csv
 
     from agents.agent import algorithm_classes
@@ -64,9 +65,11 @@ def test_run_model_is_its_best_validated_checkpoint(tiny_run):
     env = make_env(cfg)
     seeds = [VALIDATION_SEED_OFFSET + i for i in range(cfg["eval"]["episodes"])]
     again = float(np.mean([episode_cost(model, env, s) for s in seeds]))
-    assert again == pytest.approx(curve[:, 1].min(), rel=1e-12)
     with open(tiny_run / "validation" / "costs.csv") as fh:
-        assert next(csv.reader(fh))[2:] == [f"seed_{s}" for s in seeds]
+        rows = list(csv.reader(fh))
+    assert rows[0][:3] == ["env_steps", "mean_cost", "success"] and rows[0][3:] == [f"seed_{s}" for s in seeds]
+    ok = [float(r[1]) for r in rows[1:] if float(r[2]) == 1.0]  # checkpoints that succeed on every episode
+    assert again == pytest.approx(min(ok) if ok else curve[:, 1].min(), rel=1e-12)
 
 
 def test_loaded_agent_builds_its_env_and_predicts(tiny_run):
@@ -154,18 +157,33 @@ def test_suite_runs_every_controller_and_the_agent(tiny_run, tmp_path):
     assert "agents vs the default controller" in text
     assert (out / "cost.png").stat().st_size > 0
     assert (out / "episodes.png").stat().st_size > 0
+    assert (out / "learning_curves.png").stat().st_size > 0  # the agent's validation curve
 
 
-def test_shipped_agents_one_per_task():
-    found = {load_config(p / "config.yaml")["task"]: p for p in shipped_agents()}
-    assert set(found) == {"position", "speed"}
-    for task, p in found.items():
-        cfg = load_config(p / "config.yaml")
-        assert cfg["wrapper"]["residual"] and "seed" in cfg and cfg["seed"] < 1_000_000
-        agent = load_agent(p)
-        env = agent.make_env()
-        obs, _ = env.reset(seed=EVAL_SEED0)
-        assert env.action_space.contains(np.asarray(agent.predict(obs), np.float32))
+def test_shipped_agents_are_v1_configurations_of_at_least_five_seeds():
+    """agents/pretrained/<config>_seed<N>/: every shipped configuration has >= 5 training seeds, each
+    a v1 agent whose config.yaml names env_id, task, algo and the wrapper (residual, base, scale),
+    trained below the evaluation seeds, loadable, and predicting valid deterministic actions."""
+    from agents.statistics import configuration
+
+    folders = shipped_agents()
+    configs = {}
+    for p in folders:
+        configs.setdefault(configuration(p.name), []).append(p)
+    assert configs and {load_config(p / "config.yaml")["task"] for p in folders} == {"position", "speed"}
+    for config, runs in configs.items():
+        assert len(runs) >= 5, config
+        for p in runs:
+            cfg = load_config(p / "config.yaml")
+            assert p.name == f"{cfg['name']}_seed{cfg['seed']}" and cfg["seed"] < 500_000
+            assert cfg["env_id"] == sc_gym.ENV_ID_V1 and cfg["algo"] in ("ppo", "sac", "td3")
+            w = cfg["wrapper"]
+            assert isinstance(w["residual"], bool) and (not w["residual"] or ({"base", "scale"} <= set(w)))
+    agent = load_agent(folders[0])
+    env = agent.make_env()
+    obs, _ = env.reset(seed=EVAL_SEED0)
+    a = agent.predict(obs)
+    assert env.action_space.contains(np.asarray(a, np.float32)) and np.array_equal(agent.predict(obs), a)
 
 
 @pytest.mark.parametrize("algo", ["sac", "td3", "ppo"])
@@ -297,3 +315,23 @@ def test_schedule_is_constant_or_linear_to_zero():
     for bad in ("lin_x", "lin_-1", "fast", -1.0, True):
         with pytest.raises(ConfigError, match="learning_rate"):
             schedule(bad)
+
+
+def test_best_validation_prefers_checkpoints_that_succeed(monkeypatch, tmp_path):
+    """The kept model: the lowest cost among validations that succeed on every episode; a cheaper
+    failing one never replaces it; before any success, the cheapest of all."""
+    from types import SimpleNamespace
+
+    import agents.validation as val
+
+    saved = []
+    cb = val.BestValidation(env=None, seeds=[1], freq=1, folder=tmp_path)
+    cb.model = SimpleNamespace(save=lambda path: saved.append(cb.num_timesteps))
+    (tmp_path / "validation").mkdir()
+    script = [(50.0, False), (40.0, False), (60.0, True), (10.0, False), (55.0, True), (58.0, True)]
+    for step, (cost, ok) in enumerate(script):
+        episode = SimpleNamespace(ret=-cost, success=ok)
+        monkeypatch.setattr(val, "validation_episodes", lambda *a, _e=episode, **k: [_e])
+        cb.num_timesteps = step
+        cb._validate()
+    assert saved == [0, 1, 2, 4] and cb.best == 55.0 and cb.best_succeeds
