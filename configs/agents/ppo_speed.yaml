@@ -5,15 +5,15 @@ algo: ppo
 task: speed
 env_id: SliderCrankImpact-v1   # v1: current-rate and speed terms, integrated running costs (SPEC §7)
 env_kwargs: {task: speed, impact: random, scenario: lab, randomize: true}   # every impact model, randomized plants
-wrapper: {residual: true, base: vsc_speed, scale: 2.0}   # current = clip(base + scale [A] * action)
+wrapper: {residual: true, base: vsc_speed, scale: 0.5}   # current = clip(base + scale [A] * action)
 # 32 sub-envs of the native vector env (one compiled call per step); env i seeded seed * 32 + i
 n_envs: 32
 vectorization_mode: vector_entry_point
 normalize_obs: true        # running mean/std per observation feature, saved with the model (agents.agent.ObsNormalizer)
-total_timesteps: 800000
+total_timesteps: 400000
 policy: MlpPolicy
 hyperparameters:
-  learning_rate: lin_1.0e-4   # linear to 0 over the run
+  learning_rate: lin_3.0e-4   # linear to 0 over the run
   n_steps: 128              # per sub-env: a rollout is 4096 env steps (4 episodes)
   batch_size: 512
   n_epochs: 10
