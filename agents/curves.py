@@ -43,13 +43,20 @@ def plot_learning_curves(runs: List[Path], path: Path) -> Dict[str, dict]:
     import matplotlib.pyplot as plt
 
     bands = curve_bands(runs)
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for config, b in sorted(bands.items()):
-        ax.plot(b["steps"], b["median"], label=f"{config} (median of {b['n_runs']} seeds)")
-        ax.fill_between(b["steps"], b["q25"], b["q75"], alpha=0.25)
-    ax.set(xlabel="env steps", ylabel="validation cost (mean over the validation seeds)", yscale="log",
-           title="learning curves: median and interquartile band over training seeds")
-    ax.legend(fontsize=8)
+    n = len(bands)
+    cols = min(n, 2)
+    rows = -(-n // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(6 * cols, 3.4 * rows), squeeze=False)
+    for ax, (config, b) in zip(axes.flat, sorted(bands.items())):
+        ax.plot(b["steps"], b["median"], label=f"median of {b['n_runs']} seeds")
+        ax.fill_between(b["steps"], b["q25"], b["q75"], alpha=0.25, label="interquartile band")
+        ax.axhline(b["median"][0], color="0.4", lw=0.8, ls="--", label="at the start (a residual agent: its base)")
+        log = b["median"].max() > 20 * max(b["median"].min(), 1e-12)
+        ax.set(title=config, xlabel="env steps", ylabel="validation cost", yscale="log" if log else "linear")
+        ax.legend(fontsize=7)
+    for ax in list(axes.flat)[n:]:
+        ax.set_visible(False)
+    fig.suptitle("learning curves: validation cost (mean over the validation seeds) against env steps")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
