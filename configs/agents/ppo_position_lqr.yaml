@@ -10,16 +10,16 @@ wrapper: {residual: true, base: lqr, scale: 0.5}   # current = clip(base + scale
 n_envs: 32
 vectorization_mode: vector_entry_point
 normalize_obs: true        # running mean/std per observation feature, saved with the model (agents.agent.ObsNormalizer)
-total_timesteps: 800000
+total_timesteps: 400000
 policy: MlpPolicy
 hyperparameters:
-  learning_rate: lin_1.0e-4   # linear to 0 over the run
+  learning_rate: lin_3.0e-4   # linear to 0 over the run
   n_steps: 128              # per sub-env: a rollout is 4096 env steps (4 episodes)
   batch_size: 512
   n_epochs: 10
   gamma: 0.998              # horizon ~500 steps: damping pays over the rest of the episode
   gae_lambda: 0.95
   target_kl: 0.02            # stop an update's epochs early past this KL
-  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.0}   # initial exploration std 0.37 (x scale A)
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -2.5}   # initial exploration std 0.08 (x scale A)
 eval: {freq: 25000, episodes: 8}   # validation seeds 500000..500007; model.zip = best validated checkpoint
 checkpoint_freq: 500000
