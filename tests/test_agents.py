@@ -178,7 +178,7 @@ def test_shipped_agents_are_v1_configurations_of_at_least_five_seeds():
             assert p.name == f"{cfg['name']}_seed{cfg['seed']}" and cfg["seed"] < 500_000
             assert cfg["env_id"] == sc_gym.ENV_ID_V1 and cfg["algo"] in ("ppo", "sac", "td3")
             w = cfg["wrapper"]
-            assert isinstance(w["residual"], bool) and (not w["residual"] or ({"base", "scale"} <= set(w)))
+            assert isinstance(w["residual"], bool) and {"residual", "base", "scale"} <= set(w)  # null for pure RL
     agent = load_agent(folders[0])
     env = agent.make_env()
     obs, _ = env.reset(seed=EVAL_SEED0)

@@ -5,7 +5,7 @@ algo: ppo
 task: position
 env_id: SliderCrankImpact-v1   # v1: current-rate and speed terms, integrated running costs (SPEC §7)
 env_kwargs: {task: position, impact: random, scenario: lab, randomize: true}   # every impact model, randomized plants
-wrapper: {residual: false}   # the action is the current (1 = current limit)
+wrapper: {residual: false, base: null, scale: null}   # the action is the current (1 = current limit)
 # 32 sub-envs of the native vector env (one compiled call per step); env i seeded seed * 32 + i
 n_envs: 32
 vectorization_mode: vector_entry_point

@@ -9,6 +9,8 @@ env_kwargs:
   randomize: true
 wrapper:
   residual: false
+  base: null
+  scale: null
 n_envs: 32
 vectorization_mode: vector_entry_point
 normalize_obs: true
