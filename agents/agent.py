@@ -20,7 +20,7 @@ import sc_gym
 from sc_gym.params import ConfigError
 from sc_gym.wrappers import ResidualWrapper
 
-__all__ = ["Agent", "ObsNormalizer", "load_agent", "make_env", "make_vec_env", "load_config", "algorithm_classes", "ALGOS",
+__all__ = ["Agent", "ObsNormalizer", "load_agent", "make_env", "make_vec_env", "make_native_vec_env", "load_config", "algorithm_classes", "ALGOS",
            "PRETRAINED_DIR", "VECTORIZATION_MODES"]
 
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
@@ -111,6 +111,18 @@ def make_vec_env(cfg: dict, num_envs: int, vectorization_mode: str = "vector_ent
     wrappers = [lambda e: ResidualWrapper(e, base=base, scale=scale)] if residual else None
     return gym.make_vec(env_id_of(cfg), num_envs=num_envs, vectorization_mode=vectorization_mode, wrappers=wrappers,
                         **kwargs)
+
+
+def make_native_vec_env(cfg: dict, num_envs: int, **env_overrides):
+    """The config's native vector env (:func:`make_vec_env` with ``vector_entry_point``), or None
+    where its residual base has no vector face (:class:`sc_gym.vector.NoVectorFace`: a base without
+    a compiled law such as ``vsc_shaped``, which runs on the single env)."""
+    from sc_gym.vector import NoVectorFace
+
+    try:
+        return make_vec_env(cfg, num_envs, "vector_entry_point", **env_overrides)
+    except NoVectorFace:
+        return None
 
 
 class ObsNormalizer:

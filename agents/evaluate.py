@@ -100,9 +100,9 @@ def add_optimality_gaps(rows, env_id: str = sc_gym.ENV_ID_V1) -> None:
     """Each row's ``optimality_gap`` = cost / the oracle's cost of its cell (nominal plant, or the
     randomized draw of its seed) under the suite's reward (v1 or v0), "" where ``results/oracle/``
     holds no solution (SPEC §12)."""
-    from .oracle import oracle_cost
+    from .oracle import ENV_IDS, oracle_cost
 
-    version = "v1" if env_id == sc_gym.ENV_ID_V1 else "v0"
+    version = {eid: v for v, eid in ENV_IDS.items()}[env_id]
     costs: dict = {}
     for r in rows:
         cell = (r["task"], r["impact"], int(r["seed"]) if int(r["randomized"]) else None)

@@ -89,9 +89,7 @@ class Entry:
         """The entry's native vector env of ``num_envs`` sub-envs and its batched policy, as
         :meth:`open`; None when the entry has no vector face (a base controller without a compiled
         law, such as ``vsc_shaped``: it runs on the single env)."""
-        from sc_gym.params import ConfigError
-
-        from .agent import make_vec_env
+        from .agent import make_native_vec_env
 
         if self.is_agent:
             from .agent import load_agent
@@ -100,11 +98,8 @@ class Entry:
             cfg, policy = agent.config, agent.predict
         else:
             cfg, policy = self._controller_config(task, env_id), zero_residual
-        try:
-            venv = make_vec_env(cfg, num_envs, impact=impact, scenario="lab", randomize=randomized)
-        except ConfigError:
-            return None  # no compiled law for the base: the single env's slow path
-        return venv, policy
+        venv = make_native_vec_env(cfg, num_envs, impact=impact, scenario="lab", randomize=randomized)
+        return None if venv is None else (venv, policy)
 
     def _controller_config(self, task: str, env_id: Optional[str]) -> dict:
         """The agent-style config of a controller: a zero-residual wrapper over it as the base."""

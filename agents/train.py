@@ -39,6 +39,7 @@ from .agent import (
     algorithm_classes,
     load_config,
     make_env,
+    make_native_vec_env,
     make_vec_env,
 )
 from .command import command_main
@@ -101,7 +102,6 @@ def make_training_env(cfg: dict, seed: int):
     """The training env of a config: a Monitor-ed env, or for ``n_envs > 1`` a VecMonitor-ed
     :class:`~agents.vec_env.Sb3VecEnv` over ``make_vec_env`` (env i seeded ``seed * n_envs + i``)."""
     from stable_baselines3.common.monitor import Monitor
-
     from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor, VecNormalize
 
     n_envs = int(cfg.get("n_envs", 1))
@@ -141,10 +141,8 @@ def make_validation_env(cfg: dict, n_seeds: int):
     """The validation env: the config's native vector env of one sub-env per validation seed (all
     episodes at once, the same as on the single env), or its single env where the config has no
     vector face (a base without a compiled law)."""
-    try:
-        return make_vec_env(cfg, n_seeds, "vector_entry_point")
-    except ConfigError:
-        return make_env(cfg)
+    venv = make_native_vec_env(cfg, n_seeds)
+    return make_env(cfg) if venv is None else venv
 
 
 def train(cfg: dict, seed: int, out_root: Path = Path("runs"), progress: bool = True) -> Path:

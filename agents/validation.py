@@ -23,9 +23,9 @@ __all__ = ["BestValidation", "episode_cost", "validation_episodes", "validation_
 
 
 def episode_cost(model, env, seed: int) -> float:
-    """-return of one deterministic episode of ``model`` on ``env`` from ``reset(seed=seed)``
-    (the evaluation's episode loop, :func:`agents.rollout.rollout`)."""
-    return -rollout(env, lambda obs: model.predict(obs, deterministic=True)[0], int(seed)).ret
+    """-return of one deterministic episode of ``model`` on the single env ``env`` from
+    ``reset(seed=seed)`` (the evaluation's episode loop, :func:`agents.rollout.rollout`)."""
+    return validation_costs(model, env, [seed])[0]
 
 
 def validation_episodes(model, env, seeds: Sequence[int], obs_filter=None) -> list:
@@ -113,7 +113,7 @@ class BestValidation(_callback_base()):
             csv.writer(fh).writerow([self.num_timesteps, repr(mean), repr(success)] + [repr(c) for c in costs])
         self.last = self.num_timesteps
         succeeds = success == 1.0
-        if (succeeds and (not self.best_succeeds or mean < self.best)) or (not self.best_succeeds and mean < self.best):
+        if (not succeeds, mean) < (not self.best_succeeds, self.best):  # succeeding first, then the lower cost
             self.best, self.best_succeeds = mean, succeeds
             self.model.save(str(self.folder / "best_model.zip"))
             if norm is not None:

@@ -40,7 +40,12 @@ from .env import EnvSpec
 from .impact import MODEL_CODES
 from .params import ConfigError
 
-__all__ = ["SliderCrankImpactVectorEnv"]
+__all__ = ["SliderCrankImpactVectorEnv", "NoVectorFace"]
+
+
+class NoVectorFace(ConfigError):
+    """A residual base the vector face cannot run (no compiled law, or another reference model than
+    the env's scenario): it runs on the single env (:class:`sc_gym.wrappers.ResidualWrapper`)."""
 
 
 class SliderCrankImpactVectorEnv(gym.vector.VectorEnv):
@@ -93,10 +98,10 @@ class SliderCrankImpactVectorEnv(gym.vector.VectorEnv):
 
         law = compiled_law(base)
         if law is None:
-            raise ConfigError(f"base controller '{getattr(base, 'name', base)}' has no compiled law; it runs on the "
+            raise NoVectorFace(f"base controller '{getattr(base, 'name', base)}' has no compiled law; it runs on the "
                               "single env (ResidualWrapper) only")
         if not self._core.integrates_reference_of(law):
-            raise ConfigError(f"base controller '{getattr(base, 'name', base)}' tracks another reference model or "
+            raise NoVectorFace(f"base controller '{getattr(base, 'name', base)}' tracks another reference model or "
                               f"target than the env's scenario '{self.scenario.name}'; the vector face integrates one "
                               "reference for the reward and the controller (the single env runs it on its slow path)")
         self._build_core(law, scale)
