@@ -11,7 +11,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from sc_gym.terms import AXIAL_, KT_, effective_reduced, reduced, solve_small
+from sc_gym.fused_rhs import rhs_free
+from sc_gym.terms import AXIAL_, KT_, OMEGA_, effective_reduced, reduced, solve_small
 
 from .antiwindup import conditional_rate
 
@@ -40,8 +41,20 @@ N_CP = 15
 def theta_terms(q, dq, nq, omega, km):
     """``(bq, cn)`` with ``theta'' = bq U - cn`` for the nominal model without contact (tau units):
     ``bq = A1 Qhat / omega^2`` (rad/tau^2 per A) and ``cn = A1 Nhat / omega^2`` (rad/tau^2), with
-    ``A1`` the first row of ``Mhat^-1`` and Nhat at ``qdot = omega dq``."""
+    ``A1`` the first row of ``Mhat^-1`` and Nhat at ``qdot = omega dq``.  Without the axial
+    stiffening from two evaluations of the fused right-hand side (``sc_gym.fused_rhs.rhs_free``, a
+    fifth of the matrix form's time), with it from the matrix form."""
     prm, a, b, kmod, cmod = km
+    if prm[AXIAL_] == 0.0 and omega == prm[OMEGA_]:  # the fused right-hand side at U = 0, 1 A (affine in U)
+        y = np.zeros(2 * nq + 3)
+        dy = np.empty(2 * nq + 3)
+        for i in range(nq):
+            y[i] = q[i]
+            y[nq + i] = dq[i]
+        rhs_free(y, 0.0, 1.0, False, 0.0, 0.0, prm, a, b, kmod, cmod, dy)
+        cn = -dy[nq]
+        rhs_free(y, 1.0, 1.0, False, 0.0, 0.0, prm, a, b, kmod, cmod, dy)
+        return dy[nq] + cn, cn
     qn = np.empty(nq)
     qdn = np.empty(nq)
     for i in range(nq):

@@ -4,17 +4,22 @@ penetration, its rate and the CFM force, from the integrators' tau-unit state
 
 from __future__ import annotations
 
+import math
+
 from numba import njit
 
-from .terms import OMEGA_, kinematics
+from .terms import L_, OMEGA_, R_, kinematics
 
 __all__ = ["gap", "cfm_force", "closing_speed", "contact_force"]
 
 
 @njit(cache=True, error_model="numpy")
 def gap(y, side, prm, k):
-    """Penetration xi = side (x_B - x_P), m."""
-    _, _, _, xB, _ = kinematics(y[0], 0.0, prm)
+    """Penetration xi = side (x_B - x_P), m (x_B as ``terms.kinematics_t`` computes it)."""
+    r = prm[R_]
+    l = prm[L_]
+    sphi = r * math.sin(y[0]) / l
+    xB = r * math.cos(y[0]) + l * math.sqrt(1.0 - sphi * sphi)
     return side * (xB - y[2 * k])
 
 
@@ -30,8 +35,15 @@ def cfm_force(xB, xdB, xP, vP, side, K, mu):
 
 @njit(cache=True, error_model="numpy")
 def closing_speed(y, side, prm, k):
-    """Rate of the penetration xi' = side (x_B' - v_P), m/tau, from a tau-unit state."""
-    _, _, _, _, dxB = kinematics(y[0], 0.0, prm)
+    """Rate of the penetration xi' = side (x_B' - v_P), m/tau, from a tau-unit state (dx_B/dtheta
+    as ``terms.kinematics_t`` computes it)."""
+    r = prm[R_]
+    l = prm[L_]
+    st = math.sin(y[0])
+    sphi = r * st / l
+    cphi = math.sqrt(1.0 - sphi * sphi)
+    phi_th = r * math.cos(y[0]) / (l * cphi)
+    dxB = -r * st - l * sphi * phi_th
     return side * (dxB * y[k] - y[2 * k + 1])
 
 

@@ -25,8 +25,10 @@ from . import _kernels as kern
 from . import observation as obsm
 from . import reward as rwm
 from . import termination as tmm
-from ._figures import axial_ratio_w
-from .terms import KernelModel
+from ._contact import gap
+from ._figures import axial_ratio_state
+from .fused_rhs import rk4_free
+from .terms import AXIAL_, KernelModel
 
 __all__ = ["step_envs", "observe_envs"]
 
@@ -53,16 +55,17 @@ N_RUN_WORK = 6
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _tracker_derivative(position, x, y, k, cfg, out):
-    """d/dtau of the tracker's states (``sc_gym.tracking``) at plant state y: the reference model
-    (47)/(46) of ``baselines.compiled`` and the error integrals."""
+def _tracker_derivative(position, x, th, thp, cfg, dr):
+    """d/dtau of the tracker's states (``sc_gym.tracking``) into ``dr`` (4) at the plant's crank
+    angle th (rad) and speed thp (rad/tau): the reference model (47)/(46) of
+    ``baselines.compiled`` and the error integrals."""
     if position:
-        reference3_derivative(x, cfg[CF_TARGET], cfg[CF_RA0], cfg[CF_RA1], cfg[CF_RA2], out)
-        out[3] = y[0] - x[0]
+        reference3_derivative(x, cfg[CF_TARGET], cfg[CF_RA0], cfg[CF_RA1], cfg[CF_RA2], dr)
+        dr[3] = th - x[0]
     else:
-        reference2_derivative(x, cfg[CF_TARGET], cfg[CF_RA0], cfg[CF_RA1], out)
-        out[2] = y[k] - x[0]
-        out[3] = x[2]
+        reference2_derivative(x, cfg[CF_TARGET], cfg[CF_RA0], cfg[CF_RA1], dr)
+        dr[2] = thp - x[0]
+        dr[3] = x[2]
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -83,23 +86,32 @@ def _compose(xr, xo, n_shared, xcv):
 
 
 @njit(cache=True, error_model="numpy")
-def _companion_rk4(stg, h, u, xr, xo, position, k, cfg, law, n_shared, cp, vec, table, kx, xs, xcv, dxc):
+def _companion_rk4(stg, h, u, xr, xo, position, k, cfg, law, n_shared, cp, vec, table, kx, xs, xcv, dxc, qs):
     """RK4 of the tracker's and the base controller's states along the plant's four stage states
     of one accepted sub-step (``stg`` rows [tau, y]); the plant does not depend on them inside a
-    zero-order-hold interval, so this is the coupled RK4 step."""
+    zero-order-hold interval, so this is the coupled RK4 step.  Work arrays: ``xs`` (4 + own
+    states), ``xcv``, ``dxc`` (the law's states and rates), ``qs`` (2k: a stage's q, q'), and no
+    array views (each costs a reference count here)."""
     no = xo.shape[0]
     nx = 4 + no
+    dr = dxc  # the tracker's rates go through dxc's first 4 slots before the law's
     for st in range(4):
         c = 0.0 if st == 0 else (0.5 * h if st < 3 else h)
         for j in range(4):
             xs[j] = xr[j] + c * kx[st - 1, j] if st > 0 else xr[j]
         for j in range(no):
             xs[4 + j] = xo[j] + c * kx[st - 1, 4 + j] if st > 0 else xo[j]
-        ys = stg[st, 1:]
-        _tracker_derivative(position, xs[:4], ys, k, cfg, kx[st, :4])
+        _tracker_derivative(position, xs, stg[st, 1], stg[st, 1 + k], cfg, dr)
+        for j in range(4):
+            kx[st, j] = dr[j]
         if no > 0:
-            _compose(xs[:4], xs[4:nx], n_shared, xcv)
-            law_derivative(law, stg[st, 0], xcv, ys[:k], ys[k:2 * k], u, cp, vec, table, dxc)
+            for j in range(n_shared):
+                xcv[j] = xs[j]
+            for j in range(no):
+                xcv[n_shared + j] = xs[4 + j]
+            for j in range(2 * k):
+                qs[j] = stg[st, 1 + j]
+            law_derivative(law, stg[st, 0], xcv, qs[:k], qs[k:], u, cp, vec, table, dxc)
             for j in range(no):
                 kx[st, 4 + j] = dxc[n_shared + j]
     for j in range(4):
@@ -126,34 +138,61 @@ def _running(position, xr, y, k, rp, out):
 
 @njit(cache=True, error_model="numpy")
 def _interval(y, xr, xo, cs, t0, t1, u, position, cfg, km, pl, law, n_shared, cp, vec, table,
-              trace, events, counts, rec, y1, ytmp, stg, kx, xs, xcv, dxc, w, rp, acc, cnow):
+              trace, events, counts, rec, y1, ytmp, stg, kx, xs, xcv, dxc, qs, w, rp, acc, cnow):
     """Integrate one control interval [t0, t1] of one env with constant current u (A).  With
     ``cfg[CF_VERSION] >= 1`` also v1's running costs, by the trapezoid over the accepted sub-steps
-    into ``acc`` (``cnow``: work, 3)."""
+    into ``acc`` (``cnow``: work, 3).
+
+    A sub-step with no contact running and none starting in it (the common case) is the RK4 step
+    of ``fused_rhs.rk4_free`` taken here directly; any other goes through the physics kernel's
+    ``advance_step`` (onset and end located, CFM refinement), which takes the same trial step
+    first, so both give the same numbers."""
     prm, a, b, kmod, cmod = km
     k = a.shape[0] + 1
+    ny = y.shape[0]
     model = int(pl[PL_CODE])
     side = cfg[CF_SIDE]
     span = t1 - t0
     h_free = cfg[CF_HFREE]
+    max_dth = cfg[CF_MAXDTH]
     ratio = span / h_free
     if abs(ratio - round(ratio)) > 1e-9:  # not a whole number of sub-steps: equal sub-steps of < substep
         h_free = span / math.ceil(ratio)
     h_U = kern.motor_substep(u, h_free, prm, cfg[CF_MAXDDTH])
     record = cfg[CF_RECORD] != 0.0
     v1 = cfg[CF_VERSION] >= 1.0
+    fast = prm[AXIAL_] == 0.0
+    kk = w.kk
+    yt = w.yt
     if v1:
         for j in range(3):
             acc[j] = 0.0
         _running(position, xr, y, k, rp, cnow)
     tau = t0
     while t1 - tau > 1e-12 * span:
-        hs = kern.advance_step(y, tau, t1, u, h_free, h_U, cfg[CF_MAXDTH], model, side, pl[PL_RE], pl[PL_CRATIO],
-                               cfg[CF_XIM], pl[PL_MB], cs, km, trace, events, counts, y1, ytmp,
-                               stg, w)
-        if counts[kern.CT_STATUS] != kern.OK:
-            return
-        _companion_rk4(stg, hs, u, xr, xo, position, k, cfg, law, n_shared, cp, vec, table, kx, xs, xcv, dxc)
+        hs = -1.0
+        if fast and cs[kern.CS_ACTIVE] == 0.0:
+            h = min(h_free, h_U, t1 - tau)
+            spin = abs(y[k])
+            if spin * h > max_dth:
+                h = max_dth / spin
+            rk4_free(y, tau, h, u, side, False, 0.0, 0.0, prm, a, b, kmod, cmod, y1, stg, kk, yt)
+            if model == 0 or gap(y1, side, prm, k) <= 0.0:
+                finite = True
+                for j in range(ny):
+                    y[j] = y1[j]
+                    if not math.isfinite(y1[j]):
+                        finite = False
+                if not finite:
+                    counts[kern.CT_STATUS] = kern.ERR_NONFINITE
+                    return
+                hs = h
+        if hs < 0.0:
+            hs = kern.advance_step(y, tau, t1, u, h_free, h_U, max_dth, model, side, pl[PL_RE], pl[PL_CRATIO],
+                                   cfg[CF_XIM], pl[PL_MB], cs, km, trace, events, counts, y1, ytmp, stg, w)
+            if counts[kern.CT_STATUS] != kern.OK:
+                return
+        _companion_rk4(stg, hs, u, xr, xo, position, k, cfg, law, n_shared, cp, vec, table, kx, xs, xcv, dxc, qs)
         if v1:
             for j in range(3):
                 acc[j] += 0.5 * hs * cnow[j]
@@ -189,7 +228,7 @@ def _observe_env(i, S, P, lay, npr, n, cfg, sp, grid, OBS):
 @njit(cache=True, error_model="numpy")
 def _step_env(i, act, ub, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp, vec, table,
               mkm, akm,
-              OBS, REW, TERMS, INFO, EV, TR, REC, CNT, WK, STG, KX):
+              OBS, REW, TERMS, INFO, EV, TR, REC, CNT, WK, STG, KX, ws):
     """Advance env i by one control interval (see the module docstring)."""
     k = n + 1
     ny = 2 * k + 3
@@ -215,6 +254,7 @@ def _step_env(i, act, ub, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n
     dxc = w[o + 8 + 2 * no:o + 12 + 3 * no]
     acc = w[o + 12 + 3 * no:o + 15 + 3 * no]
     cnow = w[o + 15 + 3 * no:o + 18 + 3 * no]
+    qs = w[o + 18 + 3 * no:o + 18 + 3 * no + 2 * k]
     row = S[i]
     for j in range(lay[LY_W]):
         save[j] = row[j]
@@ -239,9 +279,8 @@ def _step_env(i, act, ub, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n
     cnt = CNT[i]
     for j in range(cnt.shape[0]):
         cnt[j] = 0
-    ws = kern.workspace(n)
     _interval(y, xr, xo, cs, t0, t1, u, position, cfg, km, pl, law, n_shared, cp, vec, table,
-              TR[i], EV[i], cnt, REC[i], y1, ytmp, STG[i], KX[i], xs, xcv, dxc, ws, rp, acc, cnow)
+              TR[i], EV[i], cnt, REC[i], y1, ytmp, STG[i], KX[i], xs, xcv, dxc, qs, ws, rp, acc, cnow)
     bad = cnt[kern.CT_STATUS] != kern.OK
     if not bad:
         for j in range(lay[LY_CS]):
@@ -285,7 +324,6 @@ def _step_env(i, act, ub, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n
     # info figures
     inf = INFO[i]
     active = cs[kern.CS_ACTIVE] != 0.0
-    F = kern.contact_force(y, cfg[CF_SIDE], cs[kern.CS_K], cs[kern.CS_MU], prm, k) if active else 0.0
     inf[IN_TAU] = t1
     inf[IN_REF] = xr[0]
     inf[IN_E] = e
@@ -295,7 +333,7 @@ def _step_env(i, act, ub, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n
     inf[IN_UBASE] = u_base
     inf[IN_URES] = u_res
     inf[IN_CONTACT] = 1.0 if active else 0.0
-    inf[IN_RATIO] = axial_ratio_w(y, u, F, cfg[CF_SIDE], km, ws)
+    inf[IN_RATIO] = axial_ratio_state(y, u, cfg[CF_SIDE], active, cs[kern.CS_K], cs[kern.CS_MU], km, ws)
     inf[IN_TERM] = 1.0 if div else 0.0
     inf[IN_TRUNC] = 1.0 if trunc else 0.0
     inf[IN_SUCCESS] = 1.0 if success else 0.0
@@ -308,11 +346,12 @@ def step_envs(lo, hi, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp,
     """Step every env i in [lo, hi) with mask[i].  Releases the GIL: Python threads step disjoint
     ranges of the same arrays at once (each env writes only its own rows).  Not ``parallel=True``:
     numba's OpenMP layer spins under load and does not survive a fork (``AsyncVectorEnv``)."""
+    ws = kern.workspace(n)  # the physics kernel's work arrays, one set for the range
     for i in range(lo, hi):
         if mask[i]:
             _step_env(i, ACT[i], UB[i], S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp, vec,
                       table, mkm, akm, OBS, REW, TERMS, INFO, EV, TR,
-                      REC, CNT, WK, STG, KX)
+                      REC, CNT, WK, STG, KX, ws)
 
 
 @njit(cache=True, error_model="numpy")

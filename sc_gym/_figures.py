@@ -8,8 +8,11 @@ import math
 
 from numba import njit
 
+from ._contact import contact_force
 from ._kernels import workspace
+from .fused_rhs import rhs_free
 from .terms import (
+    AXIAL_,
     EI_,
     L_,
     OMEGA_,
@@ -19,7 +22,7 @@ from .terms import (
     solve_accel_prescribed,
 )
 
-__all__ = ["axial_ratio", "axial_ratio_w", "sample_figures"]
+__all__ = ["axial_ratio", "axial_ratio_w", "axial_ratio_state", "sample_figures"]
 
 
 @njit(cache=True, error_model="numpy")
@@ -63,12 +66,36 @@ def axial_ratio_w(y, U, F, side, km, w):
     prm, a, b, kmod, cmod = km
     k = a.shape[0] + 1
     om = prm[OMEGA_]
+
     qd = w.qd
     for i in range(k):
         qd[i] = om * y[k + i]
     ratio, _ = _axial_figures(y[:k], qd, U, -side * F, 0.0, False, km, w.Mf, w.Nf, w.Mh, w.Nh, w.JB,
                               w.qdd)
     return ratio
+
+
+@njit(cache=True, error_model="numpy")
+def axial_ratio_state(y, U, side, active, K, mu, km, w):
+    """:func:`axial_ratio` at the tau-unit state y with current U (A) and the CFM contact
+    (``active``, K, mu) as the integrator sees it; the env's per-step validity figure.  Without the
+    axial stiffening theta_tt comes from the fused right-hand side (``fused_rhs.rhs_free``; the matrix
+    form costs about 4x as much), with it from :func:`axial_ratio_w`."""
+    prm, a, b, kmod, cmod = km
+    k = a.shape[0] + 1
+    if prm[AXIAL_] != 0.0:
+        F = contact_force(y, side, K, mu, prm, k) if active else 0.0
+        return axial_ratio_w(y, U, F, side, km, w)
+    om = prm[OMEGA_]
+    l = prm[L_]
+    dy = w.yt
+    F = rhs_free(y, U, side, active, K, mu, prm, a, b, kmod, cmod, dy)
+    thdd = dy[k] * om * om
+    c0, c1, c2, d0, d1 = axial_coeffs(y[0], om * y[k], -side * F, prm)
+    N0 = c0 + d0 * thdd
+    Nl = c0 + c1 * l + c2 * l * l + (d0 + d1 * l) * thdd
+    Nmin = N0 if N0 < Nl else Nl
+    return -Nmin / (math.pi * math.pi * prm[EI_] / (l * l)) if Nmin < 0.0 else 0.0
 
 
 @njit(cache=True, error_model="numpy")

@@ -33,7 +33,9 @@ from numba import njit
 
 from ._contact import cfm_force, closing_speed, contact_force, gap  # noqa: F401 - re-exported (kern.closing_speed)
 from ._profile import profile_eval
+from .fused_rhs import rhs_free, rk4_free
 from .terms import (
+    AXIAL_,
     J_,
     KT_,
     MP_,
@@ -80,10 +82,7 @@ class Work(NamedTuple):
     qdd: np.ndarray
     qd: np.ndarray
     Qd: np.ndarray
-    k1: np.ndarray
-    k2: np.ndarray
-    k3: np.ndarray
-    k4: np.ndarray
+    kk: np.ndarray  # (4, ny): the RK4 stage slopes
     yt: np.ndarray
 
 
@@ -93,7 +92,7 @@ def workspace(n):
     k = n + 1
     ny = 2 * k + 3
     return Work(np.empty((n + 2, n + 2)), np.empty(n + 2), np.empty((k, k)), np.empty(k), np.empty(k), np.empty(k),
-                np.empty(k), np.empty(n + 2), np.empty(ny), np.empty(ny), np.empty(ny), np.empty(ny), np.empty(ny))
+                np.empty(k), np.empty(n + 2), np.empty((4, ny)), np.empty(ny))
 
 
 @njit(cache=True, error_model="numpy")
@@ -105,22 +104,22 @@ def rhs(y, U, side, active, K, mu, km, dy):
 
 @njit(cache=True, error_model="numpy")
 def rhs_w(y, U, side, active, K, mu, km, dy, w):
-    """:func:`rhs` with the work arrays ``w`` (:func:`workspace`) given: no allocation."""
+    """:func:`rhs` with the work arrays ``w`` (:func:`workspace`) given: no allocation.  Without the
+    axial stiffening the fused one-pass form :func:`rhs_free`, with it the matrix form
+    (:func:`sc_gym.terms.reduced_terms_w` and :func:`sc_gym.terms.solve_accel`)."""
     prm, a, b, kmod, cmod = km
+    if prm[AXIAL_] == 0.0:
+        return rhs_free(y, U, side, active, K, mu, prm, a, b, kmod, cmod, dy)
     n = a.shape[0]
     k = n + 1
     om = prm[OMEGA_]
-    q = y[:k]
     qd = w.qd
     for i in range(k):
         qd[i] = om * y[k + i]
-    Mh = w.Mh
-    Nh = w.Nh
-    JB = w.JB
-    qdd = w.qdd
-    phi, phid, xB, xdB = reduced_terms_w(q, qd, km, w.Mf, w.Nf, Mh, Nh, JB, w.Qd)
+    phi, phid, xB, xdB = reduced_terms_w(y[:k], qd, km, w.Mf, w.Nf, w.Mh, w.Nh, w.JB, w.Qd)
     F = cfm_force(xB, xdB, y[2 * k], om * y[2 * k + 1], side, K, mu) if active else 0.0
-    solve_accel(q, qd, U, -side * F, prm, Mh, Nh, JB, qdd)
+    qdd = w.qdd
+    solve_accel(y[:k], qd, U, -side * F, prm, w.Mh, w.Nh, w.JB, qdd)
     w2 = om * om
     for i in range(k):
         dy[i] = y[k + i]
@@ -180,32 +179,24 @@ def rk4_step(y, tau, h, U, side, active, K, mu, km, yout, stages):
 def rk4_step_w(y, tau, h, U, side, active, K, mu, km, yout, stages, w):
     """:func:`rk4_step` with the work arrays ``w`` given: no allocation."""
     prm, a, b, kmod, cmod = km
+    if prm[AXIAL_] == 0.0:
+        rk4_free(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, yout, stages, w.kk, w.yt)
+        return
     ny = y.shape[0]
-    k1 = w.k1
-    k2 = w.k2
-    k3 = w.k3
-    k4 = w.k4
+    kk = w.kk
     yt = w.yt
     stages[0, 0] = tau
     stages[0, 1:] = y
-    rhs_w(y, U, side, active, K, mu, km, k1, w)
+    rhs_w(y, U, side, active, K, mu, km, kk[0], w)
+    for st in range(1, 4):
+        c = 0.5 * h if st < 3 else h
+        for i in range(ny):
+            yt[i] = y[i] + c * kk[st - 1, i]
+            stages[st, 1 + i] = yt[i]
+        stages[st, 0] = tau + c
+        rhs_w(yt, U, side, active, K, mu, km, kk[st], w)
     for i in range(ny):
-        yt[i] = y[i] + 0.5 * h * k1[i]
-    stages[1, 0] = tau + 0.5 * h
-    stages[1, 1:] = yt
-    rhs_w(yt, U, side, active, K, mu, km, k2, w)
-    for i in range(ny):
-        yt[i] = y[i] + 0.5 * h * k2[i]
-    stages[2, 0] = tau + 0.5 * h
-    stages[2, 1:] = yt
-    rhs_w(yt, U, side, active, K, mu, km, k3, w)
-    for i in range(ny):
-        yt[i] = y[i] + h * k3[i]
-    stages[3, 0] = tau + h
-    stages[3, 1:] = yt
-    rhs_w(yt, U, side, active, K, mu, km, k4, w)
-    for i in range(ny):
-        yout[i] = y[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        yout[i] = y[i] + h / 6.0 * (kk[0, i] + 2.0 * kk[1, i] + 2.0 * kk[2, i] + kk[3, i])
 
 
 @njit(cache=True, error_model="numpy")

@@ -91,7 +91,7 @@ from ._core_step import (
     observe_envs,
     step_envs,
 )
-from ._figures import axial_ratio
+from ._figures import axial_ratio_state
 from .controller import PlantState
 from .dynamics import SliderCrankModel
 from .impact import cfm_damping_ratio
@@ -256,7 +256,7 @@ class EnvCore:
         self.slices = self.layout.slices()
         W = self.layout.width
         self.state = np.zeros((self.num_envs, W))
-        self.work = np.zeros((self.num_envs, 2 * self.ny + W + 12 + 3 * n_own + N_RUN_WORK))
+        self.work = np.zeros((self.num_envs, 2 * self.ny + W + 12 + 3 * n_own + N_RUN_WORK + 2 * self.k))
         self.kx = np.zeros((self.num_envs, 4, 4 + n_own))
         self._bind()
 
@@ -365,8 +365,8 @@ class EnvCore:
         cs = self.cs(i)
         y = self.y(i)
         km = self.plant_models[i].kernel_args
-        F = kern.contact_force(y, self.cfg[CF_SIDE], cs[kern.CS_K], cs[kern.CS_MU], km.prm, self.k) if self.contact(i) else 0.0
-        return float(axial_ratio(y, current, F, self.cfg[CF_SIDE], km))
+        return float(axial_ratio_state(y, current, self.cfg[CF_SIDE], self.contact(i), cs[kern.CS_K], cs[kern.CS_MU], km,
+                                       kern.workspace(self.n)))
 
     def ok(self, i: int) -> bool:
         """Env i's last step ran without an integrator error."""

@@ -61,22 +61,27 @@ def impact_event(code, tau0, tau1, imp, xid_in, xid_out, K, mu, m_i, tr_tau, tr_
 
 
 def parabolic_peak(t: np.ndarray, F: np.ndarray) -> float:
-    """Peak of sampled F refined by a parabola through the largest sample and its neighbours."""
+    """Peak of sampled F refined by a parabola through the largest sample and its neighbours.
+
+    The parabola is written about the largest sample's time (x = t - t_i): in absolute times the
+    Lagrange coefficients cancel catastrophically (terms ~ t^3 F / dt^2 at t ~ 7 tau and
+    dt ~ 1e-4 tau left about 1e-4 relative of the peak).
+    """
     if F.size == 0:
         return float("nan")
     i = int(np.argmax(F))
     if 0 < i < F.size - 1:
-        t0, t1, t2 = t[i - 1 : i + 2]
-        f0, f1, f2 = F[i - 1 : i + 2]
-        # Lagrange parabola through three (possibly unevenly spaced) points
-        d = (t0 - t1) * (t0 - t2) * (t1 - t2)
-        A = (t2 * (f1 - f0) + t1 * (f0 - f2) + t0 * (f2 - f1)) / d
-        B = (t2 * t2 * (f0 - f1) + t1 * t1 * (f2 - f0) + t0 * t0 * (f1 - f2)) / d
-        C = (t1 * t2 * (t1 - t2) * f0 + t2 * t0 * (t2 - t0) * f1 + t0 * t1 * (t0 - t1) * f2) / d
+        x0 = float(t[i - 1] - t[i])
+        x2 = float(t[i + 1] - t[i])
+        f0, f1, f2 = (float(v) for v in F[i - 1 : i + 2])
+        s0 = (f0 - f1) / x0  # slopes of the chords to the neighbours
+        s2 = (f2 - f1) / x2
+        A = (s0 - s2) / (x0 - x2)  # f(x) = A x^2 + B x + f1
+        B = s0 - A * x0
         if A < 0:
-            tv = -B / (2 * A)
-            if t0 <= tv <= t2:
-                return float(max(f1, C - B * B / (4 * A)))
+            xv = -B / (2 * A)
+            if x0 <= xv <= x2:
+                return max(f1, f1 - B * B / (4 * A))
     return float(F[i])
 
 

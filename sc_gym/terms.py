@@ -96,6 +96,18 @@ def kinematics_t(st, ct, thetad, prm):
     return phi, phi_th, phid, xB, dxB
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def kinematics_s(st, ct, thetad, prm):
+    """sin phi, cos phi, phi_theta, phidot, x_B, dx_B/dtheta (SI) from st = sin(theta),
+    ct = cos(theta): :func:`kinematics_t` without phi itself (no arcsine)."""
+    r = prm[R_]
+    l = prm[L_]
+    sphi = r * st / l
+    cphi = math.sqrt(1.0 - sphi * sphi)
+    phi_th = r * ct / (l * cphi)
+    return sphi, cphi, phi_th, phi_th * thetad, r * ct + l * cphi, -r * st - l * sphi * phi_th
+
+
 @njit(cache=True, error_model="numpy")
 def full_terms(phi, q, Qd, km, M, N):
     """Mass matrix M(Q) and vector N(Q, Qdot) of eq. (3), Q = [phi, theta, g].
@@ -232,18 +244,22 @@ def axial_coeffs(theta, thd, FBx, prm):
     x-force ``FBx`` on slider B: Newton-Euler of the rigid rod (moment about A for the shear at
     B), of slider B along x, and of the rod part [x, l] along the chord.
     """
+    st = math.sin(theta)
+    ct = math.cos(theta)
+    sphi, cphi, phi_th, phid, _, _ = kinematics_s(st, ct, thd, prm)
+    return axial_coeffs_t(st, ct, sphi, cphi, phi_th, phid, thd, FBx, prm)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def axial_coeffs_t(st, ct, sphi, cphi, phi_th, phid, thd, FBx, prm):
+    """:func:`axial_coeffs` from sin/cos theta and the crank-rod kinematics (:func:`kinematics_s`)."""
     r = prm[R_]
     l = prm[L_]
     rA = prm[RHOA_]
     mB = prm[MB_]
     gr = prm[GRAV_]
-    phi, phi_th, phid, xB, dxB = kinematics(theta, thd, prm)
-    st = math.sin(theta)
-    ct = math.cos(theta)
-    sphi = math.sin(phi)
-    cphi = math.cos(phi)
-    s = math.sin(theta + phi)
-    c = math.cos(theta + phi)
+    s = st * cphi + ct * sphi  # sin(theta + phi)
+    c = ct * cphi - st * sphi  # cos(theta + phi)
     thd2 = thd * thd
     phid2 = phid * phid
     # phidd = phidd0 + phidd1 thetadd (twice-differentiated constraint)

@@ -177,3 +177,19 @@ def test_two_impacts_and_no_pass_through(impact, integrator):
     # contact only ever pushes P away from B (-x): its velocity never increases
     assert np.all(np.diff(traj.v_P) <= 1e-15)
     assert traj.v_P[-1] < 0
+
+
+def test_parabolic_peak_is_exact_for_a_parabola_far_from_tau_zero():
+    """Three samples of F = F_max - c (t - t_v)^2 spaced like a CFM contact's sub-steps (9e-5 tau)
+    at tau ~ 7: the refined peak is the vertex value to rounding (in absolute times the Lagrange
+    coefficients cancel to ~1e-4 relative here)."""
+    from sc_gym.integrate_common import parabolic_peak
+
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        t_v = 7.0 + rng.uniform(-1, 1)
+        dt = 9e-5 * rng.uniform(0.5, 1.5)
+        t = t_v + dt * (np.arange(-3, 4) + rng.uniform(-0.45, 0.45))
+        F_max, c = 5000.0 * rng.uniform(0.5, 2), 1e10 * rng.uniform(0.5, 2)
+        F = F_max - c * (t - t_v) ** 2
+        assert parabolic_peak(t, F) == pytest.approx(F_max, rel=1e-11)
