@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 from baselines.compiled import (
@@ -85,37 +86,39 @@ def _compose(xr, xo, n_shared, xcv):
         xcv[n_shared + j] = xo[j]
 
 
-@njit(cache=True, error_model="numpy")
-def _companion_rk4(stg, h, u, xr, xo, position, k, cfg, law, n_shared, cp, vec, table, kx, xs, xcv, dxc, qs):
-    """RK4 of the tracker's and the base controller's states along the plant's four stage states
-    of one accepted sub-step (``stg`` rows [tau, y]); the plant does not depend on them inside a
-    zero-order-hold interval, so this is the coupled RK4 step.  Work arrays: ``xs`` (4 + own
-    states), ``xcv``, ``dxc`` (the law's states and rates), ``qs`` (2k: a stage's q, q'), and no
-    array views (each costs a reference count here)."""
-    no = xo.shape[0]
-    nx = 4 + no
-    dr = dxc  # the tracker's rates go through dxc's first 4 slots before the law's
+@njit(cache=True, inline="always", error_model="numpy")
+def _tracker_rk4(stg, h, xr, position, k, cfg, kx, xs, dr):
+    """RK4 of the tracker's states (``sc_gym.tracking``) along the plant's four stage states of one
+    accepted sub-step (``stg`` rows [tau, y]); the plant does not depend on them inside a
+    zero-order-hold interval, so this is the coupled RK4 step.  No calls (see ``fused_rhs``)."""
     for st in range(4):
         c = 0.0 if st == 0 else (0.5 * h if st < 3 else h)
         for j in range(4):
             xs[j] = xr[j] + c * kx[st - 1, j] if st > 0 else xr[j]
-        for j in range(no):
-            xs[4 + j] = xo[j] + c * kx[st - 1, 4 + j] if st > 0 else xo[j]
         _tracker_derivative(position, xs, stg[st, 1], stg[st, 1 + k], cfg, dr)
         for j in range(4):
             kx[st, j] = dr[j]
-        if no > 0:
-            for j in range(n_shared):
-                xcv[j] = xs[j]
-            for j in range(no):
-                xcv[n_shared + j] = xs[4 + j]
-            for j in range(2 * k):
-                qs[j] = stg[st, 1 + j]
-            law_derivative(law, stg[st, 0], xcv, qs[:k], qs[k:], u, cp, vec, table, dxc)
-            for j in range(no):
-                kx[st, 4 + j] = dxc[n_shared + j]
     for j in range(4):
         xr[j] = xr[j] + h / 6.0 * (kx[0, j] + 2.0 * kx[1, j] + 2.0 * kx[2, j] + kx[3, j])
+
+
+@njit(cache=True, error_model="numpy")
+def _base_rk4(stg, h, u, xr0, xo, k, law, n_shared, cp, vec, table, kx, xcv, dxc, qs):
+    """RK4 of the base controller's own states ``xo`` along the same four stages, its shared
+    (reference) states rebuilt from the tracker's stage slopes in ``kx`` (:func:`_tracker_rk4`) and
+    ``xr0``, the tracker's states at the sub-step's start: the same numbers as one coupled loop."""
+    no = xo.shape[0]
+    for st in range(4):
+        c = 0.0 if st == 0 else (0.5 * h if st < 3 else h)
+        for j in range(n_shared):
+            xcv[j] = xr0[j] + c * kx[st - 1, j] if st > 0 else xr0[j]
+        for j in range(no):
+            xcv[n_shared + j] = xo[j] + c * kx[st - 1, 4 + j] if st > 0 else xo[j]
+        for j in range(2 * k):
+            qs[j] = stg[st, 1 + j]
+        law_derivative(law, stg[st, 0], xcv, qs[:k], qs[k:], u, cp, vec, table, dxc)
+        for j in range(no):
+            kx[st, 4 + j] = dxc[n_shared + j]
     for j in range(no):
         xo[j] = xo[j] + h / 6.0 * (kx[0, 4 + j] + 2.0 * kx[1, 4 + j] + 2.0 * kx[2, 4 + j] + kx[3, 4 + j])
 
@@ -138,7 +141,7 @@ def _running(position, xr, y, k, rp, out):
 
 @njit(cache=True, error_model="numpy")
 def _interval(y, xr, xo, cs, t0, t1, u, position, cfg, km, pl, law, n_shared, cp, vec, table,
-              trace, events, counts, rec, y1, ytmp, stg, kx, xs, xcv, dxc, qs, w, rp, acc, cnow):
+              trace, events, counts, rec, y1, ytmp, stg, kx, xs, xcv, dxc, qs, xr0, w, rp, acc, cnow):
     """Integrate one control interval [t0, t1] of one env with constant current u (A).  With
     ``cfg[CF_VERSION] >= 1`` also v1's running costs, by the trapezoid over the accepted sub-steps
     into ``acc`` (``cnow``: work, 3).
@@ -192,7 +195,12 @@ def _interval(y, xr, xo, cs, t0, t1, u, position, cfg, km, pl, law, n_shared, cp
                                    cfg[CF_XIM], pl[PL_MB], cs, km, trace, events, counts, y1, ytmp, stg, w)
             if counts[kern.CT_STATUS] != kern.OK:
                 return
-        _companion_rk4(stg, hs, u, xr, xo, position, k, cfg, law, n_shared, cp, vec, table, kx, xs, xcv, dxc, qs)
+        if xo.shape[0] > 0:
+            for j in range(4):
+                xr0[j] = xr[j]  # the tracker's states at the sub-step's start, for the base
+        _tracker_rk4(stg, hs, xr, position, k, cfg, kx, xs, dxc)
+        if xo.shape[0] > 0:
+            _base_rk4(stg, hs, u, xr0, xo, k, law, n_shared, cp, vec, table, kx, xcv, dxc, qs)
         if v1:
             for j in range(3):
                 acc[j] += 0.5 * hs * cnow[j]
@@ -255,6 +263,7 @@ def _step_env(i, act, ub, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n
     acc = w[o + 12 + 3 * no:o + 15 + 3 * no]
     cnow = w[o + 15 + 3 * no:o + 18 + 3 * no]
     qs = w[o + 18 + 3 * no:o + 18 + 3 * no + 2 * k]
+    xr0 = w[o + 18 + 3 * no + 2 * k:o + 22 + 3 * no + 2 * k]
     row = S[i]
     for j in range(lay[LY_W]):
         save[j] = row[j]
@@ -280,7 +289,7 @@ def _step_env(i, act, ub, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n
     for j in range(cnt.shape[0]):
         cnt[j] = 0
     _interval(y, xr, xo, cs, t0, t1, u, position, cfg, km, pl, law, n_shared, cp, vec, table,
-              TR[i], EV[i], cnt, REC[i], y1, ytmp, STG[i], KX[i], xs, xcv, dxc, qs, ws, rp, acc, cnow)
+              TR[i], EV[i], cnt, REC[i], y1, ytmp, STG[i], KX[i], xs, xcv, dxc, qs, xr0, ws, rp, acc, cnow)
     bad = cnt[kern.CT_STATUS] != kern.OK
     if not bad:
         for j in range(lay[LY_CS]):
@@ -345,13 +354,52 @@ def step_envs(lo, hi, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp,
               STG, KX):
     """Step every env i in [lo, hi) with mask[i].  Releases the GIL: Python threads step disjoint
     ranges of the same arrays at once (each env writes only its own rows).  Not ``parallel=True``:
-    numba's OpenMP layer spins under load and does not survive a fork (``AsyncVectorEnv``)."""
+    numba's OpenMP layer spins under load and does not survive a fork (``AsyncVectorEnv``).
+
+    Each env is stepped on private one-row copies of its state, plant, output and work rows,
+    copied in and out element by element: an array view of a shared table counts a reference
+    on the table, an atomic operation that the threads stepping other rows of it contend for
+    (measured: 2 threads gave 1.5x one thread's throughput with views of the shared tables, ~1.9x
+    without).  ``WK``, ``STG``, ``KX`` are then only the shapes of the work rows."""
     ws = kern.workspace(n)  # the physics kernel's work arrays, one set for the range
+    s1 = np.empty((1, S.shape[1]))
+    p1 = np.empty((1, P.shape[1]))
+    o1 = np.empty((1, OBS.shape[1]), dtype=OBS.dtype)
+    r1 = np.empty(1)
+    t1 = np.empty((1, TERMS.shape[1]))
+    i1 = np.empty((1, INFO.shape[1]))
+    e1 = np.empty((1, EV.shape[1], EV.shape[2]))
+    tr1 = np.empty((1, TR.shape[1], TR.shape[2]))
+    c1 = np.empty((1, CNT.shape[1]), dtype=CNT.dtype)
+    w1 = np.empty((1, WK.shape[1]))
+    g1 = np.empty((1, STG.shape[1], STG.shape[2]))
+    k1 = np.empty((1, KX.shape[1], KX.shape[2]))
     for i in range(lo, hi):
-        if mask[i]:
-            _step_env(i, ACT[i], UB[i], S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp, vec,
-                      table, mkm, akm, OBS, REW, TERMS, INFO, EV, TR,
-                      REC, CNT, WK, STG, KX, ws)
+        if not mask[i]:
+            continue
+        for j in range(S.shape[1]):
+            s1[0, j] = S[i, j]
+        for j in range(P.shape[1]):
+            p1[0, j] = P[i, j]
+        _step_env(0, ACT[i], UB[i], s1, p1, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp, vec,
+                  table, mkm, akm, o1, r1, t1, i1, e1, tr1, REC, c1, w1, g1, k1, ws)  # REC[0]: record mode is N = 1's
+        for j in range(S.shape[1]):
+            S[i, j] = s1[0, j]
+        for j in range(OBS.shape[1]):
+            OBS[i, j] = o1[0, j]
+        REW[i] = r1[0]
+        for j in range(TERMS.shape[1]):
+            TERMS[i, j] = t1[0, j]
+        for j in range(INFO.shape[1]):
+            INFO[i, j] = i1[0, j]
+        for j in range(CNT.shape[1]):
+            CNT[i, j] = c1[0, j]
+        for r in range(min(c1[0, kern.CT_EVENTS], EV.shape[1])):
+            for j in range(EV.shape[2]):
+                EV[i, r, j] = e1[0, r, j]
+        for r in range(min(c1[0, kern.CT_TRACE], TR.shape[1])):
+            for j in range(TR.shape[2]):
+                TR[i, r, j] = tr1[0, r, j]
 
 
 @njit(cache=True, error_model="numpy")

@@ -181,6 +181,8 @@ class EnvCore:
     def __init__(self, spec: CoreSpec, num_envs: int, parallel: bool = False, record: bool = False):
         self.spec = spec
         self.num_envs = N = int(num_envs)
+        if record and N != 1:
+            raise ValueError(f"record mode (a Python base controller's stage states) needs num_envs = 1, got {N}")
         model = spec.model
         self.n = n = model.n_modes
         self.k = k = n + 1
@@ -256,7 +258,7 @@ class EnvCore:
         self.slices = self.layout.slices()
         W = self.layout.width
         self.state = np.zeros((self.num_envs, W))
-        self.work = np.zeros((self.num_envs, 2 * self.ny + W + 12 + 3 * n_own + N_RUN_WORK + 2 * self.k))
+        self.work = np.zeros((self.num_envs, 2 * self.ny + W + 12 + 3 * n_own + N_RUN_WORK + 2 * self.k + 4))
         self.kx = np.zeros((self.num_envs, 4, 4 + n_own))
         self._bind()
 
