@@ -156,14 +156,20 @@ def vsc_derivative_into(tau, xc, q, dq, u, cp, shA, sht, out):
         out[0] = xc[1]
         out[1] = xc[2]
         out[2] = -cp[CP_A2] * xc[2] - a1 * xc[1] - a0 * (xc[0] - target)
-        e = q[0] - xc[0]
     else:
         out[0] = xc[1]
         out[1] = -a1 * xc[1] - a0 * (xc[0] - cp[CP_TARGET])
         out[2] = dq[0] - xc[0]
-        e = xc[2]
-    # z_s enters U with a negative sign (U ~ -k s / (eps bq), bq > 0): its increment e pushes U by -e
-    out[3] = conditional_rate(e, u, -1.0, cp[CP_LIMIT])
+    out[3] = vsc_zs_rate(xc, q[0], u, cp)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def vsc_zs_rate(xc, theta, u, cp):
+    """d z_s / d tau (24): the tracking error e (theta - theta_rm for position, ``xc[2]`` for
+    speed), frozen while the current ``u`` (A) is saturated and e would wind z_s up.  z_s enters
+    U with a negative sign (U ~ -k s / (eps bq), bq > 0): its increment e pushes U by -e."""
+    e = theta - xc[0] if cp[CP_TASK] == 0.0 else xc[2]
+    return conditional_rate(e, u, -1.0, cp[CP_LIMIT])
 
 
 @njit(cache=True, error_model="numpy")

@@ -41,9 +41,15 @@ __all__ = [
     "compiled_law",
     "law_current",
     "law_derivative",
+    "VSC_OWN_SHARED",
+    "vsc_zs_rate",
 ]
 
 LAW_NONE, LAW_VSC, LAW_PID, LAW_PI_SPEED, LAW_LQR = 0, 1, 2, 3, 4
+#: the compiled VSC's states: the reference model's 3 (shared with the env's tracker), then z_s,
+#: whose rate is :func:`vsc_zs_rate` (``xc``, theta (rad), the applied current (A), ``cp``)
+VSC_OWN_SHARED = 3
+vsc_zs_rate = F.vsc_zs_rate
 
 # slots of the PID parameter vector
 PID_KP, PID_KI, PID_KD, PID_LIMIT, PID_TARGET, PID_A0, PID_A1, PID_A2 = range(8)

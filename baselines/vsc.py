@@ -38,7 +38,7 @@ from sc_gym.params import ConfigError
 from . import _fast as F
 from .antiwindup import limit_value
 from .base import TrackingController, check_positive
-from .compiled import LAW_VSC, CompiledLaw, make_law
+from .compiled import LAW_VSC, VSC_OWN_SHARED, CompiledLaw, make_law
 from .shaping import shaper
 from .stabilizer import (
     equilibrium,
@@ -188,7 +188,7 @@ class VSC(TrackingController):
         if self._cp[F.CP_SHAPED]:
             return None
         return make_law(LAW_VSC, self._cp, np.concatenate([self.L, self.g_star]), np.zeros((1, 1)), self._args,
-                        self._args, self.n_states, 3, self.reference.a, self.target)
+                        self._args, self.n_states, VSC_OWN_SHARED, self.reference.a, self.target)
 
     # diagnostics -----------------------------------------------------------------------
     def signals(self, tau, xc, plant):

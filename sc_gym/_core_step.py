@@ -16,10 +16,13 @@ import numpy as np
 from numba import njit
 
 from baselines.compiled import (
+    LAW_VSC,
+    VSC_OWN_SHARED,
     law_current,
     law_derivative,
     reference2_derivative,
     reference3_derivative,
+    vsc_zs_rate,
 )
 
 from . import _kernels as kern
@@ -123,6 +126,19 @@ def _base_rk4(stg, h, u, xr0, xo, k, law, n_shared, cp, vec, table, kx, xcv, dxc
         xo[j] = xo[j] + h / 6.0 * (kx[0, 4 + j] + 2.0 * kx[1, 4 + j] + 2.0 * kx[2, 4 + j] + kx[3, 4 + j])
 
 
+@njit(cache=True, error_model="numpy")
+def _vsc_rk4(stg, h, u, xr0, xo, kx, xcv, cp):
+    """:func:`_base_rk4` of the compiled VSC (its one own state z_s, ``baselines.compiled``), with
+    no call in the stage loop: 4 law calls a sub-step cost ~0.25 us in the generic loop."""
+    for st in range(4):
+        c = 0.0 if st == 0 else (0.5 * h if st < 3 else h)
+        for j in range(VSC_OWN_SHARED):
+            xcv[j] = xr0[j] + c * kx[st - 1, j] if st > 0 else xr0[j]
+        xcv[VSC_OWN_SHARED] = xo[0] + c * kx[st - 1, 4] if st > 0 else xo[0]
+        kx[st, 4] = vsc_zs_rate(xcv, stg[st, 1], u, cp)
+    xo[0] = xo[0] + h / 6.0 * (kx[0, 4] + 2.0 * kx[1, 4] + 2.0 * kx[2, 4] + kx[3, 4])
+
+
 @njit(cache=True, inline="always", error_model="numpy")
 def _g_norm(y, k):
     """||G|| (m): the norm of the modal co-ordinates of the plant state y."""
@@ -165,6 +181,7 @@ def _interval(y, xr, xo, cs, t0, t1, u, position, cfg, km, pl, law, n_shared, cp
     record = cfg[CF_RECORD] != 0.0
     v1 = cfg[CF_VERSION] >= 1.0
     fast = prm[AXIAL_] == 0.0
+    vsc = law == LAW_VSC and n_shared == VSC_OWN_SHARED and xo.shape[0] == 1
     kk = w.kk
     yt = w.yt
     if v1:
@@ -199,7 +216,9 @@ def _interval(y, xr, xo, cs, t0, t1, u, position, cfg, km, pl, law, n_shared, cp
             for j in range(4):
                 xr0[j] = xr[j]  # the tracker's states at the sub-step's start, for the base
         _tracker_rk4(stg, hs, xr, position, k, cfg, kx, xs, dxc)
-        if xo.shape[0] > 0:
+        if vsc:
+            _vsc_rk4(stg, hs, u, xr0, xo, kx, xcv, cp)
+        elif xo.shape[0] > 0:
             _base_rk4(stg, hs, u, xr0, xo, k, law, n_shared, cp, vec, table, kx, xcv, dxc, qs)
         if v1:
             for j in range(3):
@@ -216,7 +235,7 @@ def _interval(y, xr, xo, cs, t0, t1, u, position, cfg, km, pl, law, n_shared, cp
         tau = tau + hs
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _observe_env(i, S, P, lay, npr, n, cfg, sp, grid, OBS):
     """The observation of env i at its current state into OBS[i]."""
     k = n + 1

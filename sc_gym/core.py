@@ -26,6 +26,7 @@ reference and error integrals, ``sc_gym.tracking``), ``xo`` (the base controller
 
 from __future__ import annotations
 
+import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Optional
@@ -159,6 +160,12 @@ class CoreSpec:
     version: int = 0  # env version: 0 (v0's reward and observation) or 1 (SPEC §7's v1)
 
 
+def _timed_step(lo, hi, mask, actions, ub, args) -> float:
+    """A worker thread's range of :func:`step_envs`; returns when it finished (perf_counter)."""
+    step_envs(lo, hi, mask, actions, ub, *args)
+    return time.perf_counter()
+
+
 # ------------------------------------------------------------------------------------------
 # the Python side: arrays, reset, one call per step
 # ------------------------------------------------------------------------------------------
@@ -221,6 +228,7 @@ class EnvCore:
         self._traces = [[] for _ in range(N)]  # contact samples of each env's running contact
         self._pool = None  # worker threads of the parallel step, made on first use
         self._pool_size = 0
+        self._main_share = 0.5  # of the envs stepped in the calling thread (see _balance)
         self.set_base(None)
 
     # -- base controller ---------------------------------------------------------------
@@ -322,12 +330,29 @@ class EnvCore:
                 self._pool.shutdown()
             self._pool = ThreadPoolExecutor(max_workers=threads - 1, thread_name_prefix="sc_gym-core")
             self._pool_size = threads
-        bounds = np.linspace(0, N, threads + 1).astype(int)
-        futures = [self._pool.submit(step_envs, int(bounds[t]), int(bounds[t + 1]), mask, actions, ub, *self._args)
+            self._main_share = 1.0 / threads
+        bounds = self._bounds(N, threads)
+        t0 = time.perf_counter()
+        futures = [self._pool.submit(_timed_step, int(bounds[t]), int(bounds[t + 1]), mask, actions, ub, self._args)
                    for t in range(1, threads)]
         step_envs(int(bounds[0]), int(bounds[1]), mask, actions, ub, *self._args)  # this thread: the first range
-        for f in futures:
-            f.result()
+        t_main = time.perf_counter()
+        t_workers = max(f.result() for f in futures)
+        self._balance(t_main - t0, t_workers - t0)
+
+    def _bounds(self, N: int, threads: int) -> np.ndarray:
+        """Range bounds: this thread's share first (``self._main_share`` of the envs), the rest
+        split equally among the worker threads."""
+        m = int(round(self._main_share * N))
+        return np.concatenate([[0], np.linspace(m, N, threads).round().astype(int)])
+
+    def _balance(self, dt_main: float, dt_workers: float) -> None:
+        """Move this thread's share so that it and the workers finish together: a worker starts
+        only after its thread wakes (~0.1 ms here, 10 % of a 256-env step), so equal shares leave
+        this thread idle.  Which env runs where does not change any result."""
+        T = max(dt_main, dt_workers)
+        if T > 0:
+            self._main_share = min(0.9, max(0.1, self._main_share + 0.25 * (dt_workers - dt_main) / T * self._main_share))
 
     def close(self) -> None:
         """Stop the worker threads of the parallel step (made again on the next step)."""

@@ -20,7 +20,7 @@ from .terms import BM_, GRAV_, J_, KT_, L_, MB_, MP_, OMEGA_, R_, RHOA_
 __all__ = ["rhs_free", "rk4_free"]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def rhs_free(y, U, side, active, K, mu, prm, a, b, kmod, cmod, dy):
     """dy/dtau of a model without the axial stiffening (``prm[AXIAL_] == 0``): the terms of
     :func:`sc_gym.terms.reduced_terms` and the solve of :func:`sc_gym.terms.solve_accel` fused into

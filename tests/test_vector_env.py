@@ -226,6 +226,38 @@ def test_parallel_threads_match_single_envs():
     assert numba.config.NUMBA_NUM_THREADS < 2 or venv.unwrapped._core._pool_size >= 2
 
 
+def test_thread_shares_do_not_change_results_and_stay_bounded():
+    """The calling thread's share of the envs (balanced from the threads' finish times) moves the
+    range bounds only: with shares forced to 0.1 and 0.9 every step gives the same numbers as
+    with equal shares, and the balancing keeps the share inside [0.1, 0.9]."""
+    from sc_gym import core as cm
+
+    before = numba.get_num_threads()
+    numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+    n = 2 * cm.MIN_ENVS_PER_THREAD
+    acts = random_actions(n, [1.0] * n, seed=4)
+    try:
+        runs = []
+        for share in (None, 0.1, 0.9):
+            venv = make_vec(n, "vsc_stabilizer", task="position", impact="cfm", randomize=True)
+            venv.reset(seed=5)
+            core = venv.unwrapped._core
+            out = []
+            for k in range(30):
+                if share is not None:
+                    core._main_share = share
+                obs, rew, term, trunc, _ = venv.step(acts(k))
+                out.append((obs.copy(), rew.copy()))
+                assert 0.1 <= core._main_share <= 0.9
+            runs.append(out)
+    finally:
+        numba.set_num_threads(before)
+    for other in runs[1:]:
+        for (o0, r0), (o1, r1) in zip(runs[0], other):
+            np.testing.assert_array_equal(o0, o1)
+            np.testing.assert_array_equal(r0, r1)
+
+
 # ------------------------------------------------------------------------------------------
 # seeding and reset
 # ------------------------------------------------------------------------------------------
