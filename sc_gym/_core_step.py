@@ -1,11 +1,18 @@
-"""The compiled step of the env core (``sc_gym.core``): one control interval of env i, and the
-loop over a range of envs; the slot constants of the arrays it works on.
+"""The compiled step of the env core (``sc_gym.core``): :func:`step_envs` advances a range of
+envs by one control interval each; the slot constants of the arrays it works on.
 
-One call advances env i by one control interval with no Python inside it: the held current (raw,
-or a compiled base law + the residual), the RK4 sub-steps of the physics kernel
-(``_kernels.advance_step``) with the reference, error integrals and base states integrated along
-the same stages, then the reward terms, divergence, success, observation and info figures.  All
-arrays are the ``EnvCore``'s (see its docstring for the layout); tau units, SI otherwise.
+One call advances every env of the range with no Python inside it: the held current (raw, or a
+compiled base law + the residual), the RK4 sub-steps (the fused right-hand side of
+``fused_rhs`` in the common sub-step, the physics kernel's ``_kernels.advance_step`` around a
+contact) with the reference, error integrals and base states integrated along the same stages,
+then the reward terms, divergence, success, observation and info figures.  All arrays are the
+``EnvCore``'s (see its docstring for the layout); tau units, SI otherwise.
+
+Why :func:`step_envs` is one long function: under numba every array passed to a call with
+branches counts a reference (an atomic operation) on the way in and out, about 30 ns an array
+here, and the per-env step and its interval took 42 and 41 arrays.  Written into the loop over
+envs, on private rows whose views are made once per range, one env-step of the lab task went
+from 4.4 to 2.3 us on one core (N = 256, best of 25 runs).
 """
 
 from __future__ import annotations
@@ -155,86 +162,6 @@ def _running(position, xr, y, k, rp, out):
     rwm.running_cost(e, _g_norm(y, k), 0.0 if position else y[k] - xr[0], rp, out)
 
 
-@njit(cache=True, error_model="numpy")
-def _interval(y, xr, xo, cs, t0, t1, u, position, cfg, km, pl, law, n_shared, cp, vec, table,
-              trace, events, counts, rec, y1, ytmp, stg, kx, xs, xcv, dxc, qs, xr0, w, rp, acc, cnow):
-    """Integrate one control interval [t0, t1] of one env with constant current u (A).  With
-    ``cfg[CF_VERSION] >= 1`` also v1's running costs, by the trapezoid over the accepted sub-steps
-    into ``acc`` (``cnow``: work, 3).
-
-    A sub-step with no contact running and none starting in it (the common case) is the RK4 step
-    of ``fused_rhs.rk4_free`` taken here directly; any other goes through the physics kernel's
-    ``advance_step`` (onset and end located, CFM refinement), which takes the same trial step
-    first, so both give the same numbers."""
-    prm, a, b, kmod, cmod = km
-    k = a.shape[0] + 1
-    ny = y.shape[0]
-    model = int(pl[PL_CODE])
-    side = cfg[CF_SIDE]
-    span = t1 - t0
-    h_free = cfg[CF_HFREE]
-    max_dth = cfg[CF_MAXDTH]
-    ratio = span / h_free
-    if abs(ratio - round(ratio)) > 1e-9:  # not a whole number of sub-steps: equal sub-steps of < substep
-        h_free = span / math.ceil(ratio)
-    h_U = kern.motor_substep(u, h_free, prm, cfg[CF_MAXDDTH])
-    record = cfg[CF_RECORD] != 0.0
-    v1 = cfg[CF_VERSION] >= 1.0
-    fast = prm[AXIAL_] == 0.0
-    vsc = law == LAW_VSC and n_shared == VSC_OWN_SHARED and xo.shape[0] == 1
-    kk = w.kk
-    yt = w.yt
-    if v1:
-        for j in range(3):
-            acc[j] = 0.0
-        _running(position, xr, y, k, rp, cnow)
-    tau = t0
-    while t1 - tau > 1e-12 * span:
-        hs = -1.0
-        if fast and cs[kern.CS_ACTIVE] == 0.0:
-            h = min(h_free, h_U, t1 - tau)
-            spin = abs(y[k])
-            if spin * h > max_dth:
-                h = max_dth / spin
-            rk4_free(y, tau, h, u, side, False, 0.0, 0.0, prm, a, b, kmod, cmod, y1, stg, kk, yt)
-            if model == 0 or gap(y1, side, prm, k) <= 0.0:
-                finite = True
-                for j in range(ny):
-                    y[j] = y1[j]
-                    if not math.isfinite(y1[j]):
-                        finite = False
-                if not finite:
-                    counts[kern.CT_STATUS] = kern.ERR_NONFINITE
-                    return
-                hs = h
-        if hs < 0.0:
-            hs = kern.advance_step(y, tau, t1, u, h_free, h_U, max_dth, model, side, pl[PL_RE], pl[PL_CRATIO],
-                                   cfg[CF_XIM], pl[PL_MB], cs, km, trace, events, counts, y1, ytmp, stg, w)
-            if counts[kern.CT_STATUS] != kern.OK:
-                return
-        if xo.shape[0] > 0:
-            for j in range(4):
-                xr0[j] = xr[j]  # the tracker's states at the sub-step's start, for the base
-        _tracker_rk4(stg, hs, xr, position, k, cfg, kx, xs, dxc)
-        if vsc:
-            _vsc_rk4(stg, hs, u, xr0, xo, kx, xcv, cp)
-        elif xo.shape[0] > 0:
-            _base_rk4(stg, hs, u, xr0, xo, k, law, n_shared, cp, vec, table, kx, xcv, dxc, qs)
-        if v1:
-            for j in range(3):
-                acc[j] += 0.5 * hs * cnow[j]
-            _running(position, xr, y, k, rp, cnow)
-            for j in range(3):
-                acc[j] += 0.5 * hs * cnow[j]
-        if record:
-            r = kern.record_stages(stg, hs, rec, counts[kern.CT_REC], rec.shape[0])
-            if r < 0:
-                counts[kern.CT_STATUS] = kern.ERR_STAGE_BUFFER
-                return
-            counts[kern.CT_REC] = r
-        tau = tau + hs
-
-
 @njit(cache=True, inline="always", error_model="numpy")
 def _observe_env(i, S, P, lay, npr, n, cfg, sp, grid, OBS):
     """The observation of env i at its current state into OBS[i]."""
@@ -252,121 +179,6 @@ def _observe_env(i, S, P, lay, npr, n, cfg, sp, grid, OBS):
                  S[i, lay[LY_UP]] / cfg[CF_LIMIT], cfg[CF_VERSION] >= 1.0)
 
 
-@njit(cache=True, error_model="numpy")
-def _step_env(i, act, ub, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp, vec, table,
-              mkm, akm,
-              OBS, REW, TERMS, INFO, EV, TR, REC, CNT, WK, STG, KX, ws):
-    """Advance env i by one control interval (see the module docstring)."""
-    k = n + 1
-    ny = 2 * k + 3
-    no = lay[LY_NO]
-    y = S[i, lay[LY_Y]:lay[LY_Y] + ny]
-    xr = S[i, lay[LY_XR]:lay[LY_XR] + 4]
-    xo = S[i, lay[LY_XO]:lay[LY_XO] + no]
-    cs = S[i, lay[LY_CS]:lay[LY_CS] + kern.N_CS]
-    prm = P[i, :npr]
-    kmod = P[i, npr:npr + n]
-    cmod = P[i, npr + n:npr + 2 * n]
-    km = KernelModel(prm, a, b, kmod, cmod)
-    pl = P[i, npr + 2 * n:npr + 2 * n + N_PL]
-    position = cfg[CF_POSITION] != 0.0
-    limit = cfg[CF_LIMIT]
-    w = WK[i]
-    y1 = w[:ny]
-    ytmp = w[ny:2 * ny]
-    save = w[2 * ny:2 * ny + lay[LY_W]]
-    o = 2 * ny + lay[LY_W]
-    xs = w[o:o + 4 + no]
-    xcv = w[o + 4 + no:o + 8 + 2 * no]
-    dxc = w[o + 8 + 2 * no:o + 12 + 3 * no]
-    acc = w[o + 12 + 3 * no:o + 15 + 3 * no]
-    cnow = w[o + 15 + 3 * no:o + 18 + 3 * no]
-    qs = w[o + 18 + 3 * no:o + 18 + 3 * no + 2 * k]
-    xr0 = w[o + 18 + 3 * no + 2 * k:o + 22 + 3 * no + 2 * k]
-    row = S[i]
-    for j in range(lay[LY_W]):
-        save[j] = row[j]
-    step = int(row[lay[LY_K]])
-    t0 = grid[step]
-    t1 = grid[step + 1]
-    dtau = t1 - t0
-    # the current held over the interval
-    if cfg[CF_RESIDUAL] != 0.0:
-        if law == LAW_EXTERNAL:
-            u_base = ub
-        else:
-            _compose(xr, xo, n_shared, xcv)
-            u_base = law_current(law, t0, xcv, y[:k], y[k:2 * k], cp, vec, table, mkm, akm)
-        u_res = cfg[CF_SCALE] * act
-        u_cmd = u_base + u_res
-    else:
-        u_base = 0.0
-        u_res = 0.0
-        u_cmd = act * limit
-    u = min(max(u_cmd, -limit), limit)
-    cnt = CNT[i]
-    for j in range(cnt.shape[0]):
-        cnt[j] = 0
-    _interval(y, xr, xo, cs, t0, t1, u, position, cfg, km, pl, law, n_shared, cp, vec, table,
-              TR[i], EV[i], cnt, REC[i], y1, ytmp, STG[i], KX[i], xs, xcv, dxc, qs, xr0, ws, rp, acc, cnow)
-    bad = cnt[kern.CT_STATUS] != kern.OK
-    if not bad:
-        for j in range(lay[LY_CS]):
-            if not math.isfinite(row[j]):
-                bad = True
-                break
-    if bad:  # the step failed: the state stays as it was
-        for j in range(lay[LY_W]):
-            row[j] = save[j]
-    step += 1
-    row[lay[LY_K]] = step
-    e, _ = _tracking_error(position, xr, y, k)
-    G = _g_norm(y, k)
-    div = bad or tmm.diverged(e, G, tp)
-    terms = TERMS[i]
-    if cfg[CF_VERSION] >= 1.0:
-        r = rwm.step_terms_v1(acc, u, row[lay[LY_UP]], dtau, rp, terms)
-        row[lay[LY_UP]] = u
-    else:
-        r = rwm.step_terms(e, G, u, dtau, rp, terms)
-    n_steps = grid.shape[0] - 1
-    terms[rwm.TERM_DIVERGENCE] = 0.0
-    if div:
-        terms[rwm.TERM_DIVERGENCE] = -(n_steps - step) * rwm.c_max(dtau, rp)
-        r += terms[rwm.TERM_DIVERGENCE]
-    REW[i] = r
-    trunc = (not div) and step >= n_steps
-    if not position and step >= tmm.TAIL_FRACTION * n_steps:
-        row[lay[LY_TN]] += 1.0
-        if not tmm.speed_in_band(y[k], cfg[CF_TARGET], tp):
-            row[lay[LY_TOK]] = 0.0
-    success = False
-    if div or trunc:
-        row[lay[LY_DONE]] = 1.0
-        if not div:
-            if position:
-                success = tmm.position_success(y[0], cfg[CF_TARGET], tp)
-            else:
-                success = row[lay[LY_TN]] > 0.0 and row[lay[LY_TOK]] != 0.0
-    _observe_env(i, S, P, lay, npr, n, cfg, sp, grid, OBS)
-    # info figures
-    inf = INFO[i]
-    active = cs[kern.CS_ACTIVE] != 0.0
-    inf[IN_TAU] = t1
-    inf[IN_REF] = xr[0]
-    inf[IN_E] = e
-    inf[IN_G] = G
-    inf[IN_U] = u
-    inf[IN_UCMD] = u_cmd
-    inf[IN_UBASE] = u_base
-    inf[IN_URES] = u_res
-    inf[IN_CONTACT] = 1.0 if active else 0.0
-    inf[IN_RATIO] = axial_ratio_state(y, u, cfg[CF_SIDE], active, cs[kern.CS_K], cs[kern.CS_MU], km, ws)
-    inf[IN_TERM] = 1.0 if div else 0.0
-    inf[IN_TRUNC] = 1.0 if trunc else 0.0
-    inf[IN_SUCCESS] = 1.0 if success else 0.0
-
-
 @njit(cache=True, nogil=True, error_model="numpy")
 def step_envs(lo, hi, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp, vec, table,
               mkm, akm, OBS, REW, TERMS, INFO, EV, TR, REC, CNT, WK,
@@ -381,44 +193,239 @@ def step_envs(lo, hi, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp,
     (measured: 2 threads gave 1.5x one thread's throughput with views of the shared tables, ~1.9x
     without).  ``WK``, ``STG``, ``KX`` are then only the shapes of the work rows."""
     ws = kern.workspace(n)  # the physics kernel's work arrays, one set for the range
-    s1 = np.empty((1, S.shape[1]))
-    p1 = np.empty((1, P.shape[1]))
-    o1 = np.empty((1, OBS.shape[1]), dtype=OBS.dtype)
-    r1 = np.empty(1)
-    t1 = np.empty((1, TERMS.shape[1]))
-    i1 = np.empty((1, INFO.shape[1]))
-    e1 = np.empty((1, EV.shape[1], EV.shape[2]))
-    tr1 = np.empty((1, TR.shape[1], TR.shape[2]))
-    c1 = np.empty((1, CNT.shape[1]), dtype=CNT.dtype)
-    w1 = np.empty((1, WK.shape[1]))
-    g1 = np.empty((1, STG.shape[1], STG.shape[2]))
-    k1 = np.empty((1, KX.shape[1], KX.shape[2]))
+    # private copies of the shared read-only arrays too: passing an array to a call counts a
+    # reference on it, and two threads counting on one array contend for its cache line
+    a = a.copy()
+    b = b.copy()
+    lay = lay.copy()
+    cfg = cfg.copy()
+    grid = grid.copy()
+    rp = rp.copy()
+    tp = tp.copy()
+    sp = sp.copy()
+    cp = cp.copy()
+    vec = vec.copy()
+    table = table.copy()
+    mkm = KernelModel(mkm[0].copy(), mkm[1].copy(), mkm[2].copy(), mkm[3].copy(), mkm[4].copy())
+    akm = KernelModel(akm[0].copy(), akm[1].copy(), akm[2].copy(), akm[3].copy(), akm[4].copy())
+    S_p = np.empty((1, S.shape[1]))
+    P_p = np.empty((1, P.shape[1]))
+    OBS_p = np.empty((1, OBS.shape[1]), dtype=OBS.dtype)
+    REW_p = np.empty(1)
+    TERMS_p = np.empty((1, TERMS.shape[1]))
+    INFO_p = np.empty((1, INFO.shape[1]))
+    EV_p = np.empty((1, EV.shape[1], EV.shape[2]))
+    TR_p = np.empty((1, TR.shape[1], TR.shape[2]))
+    CNT_p = np.empty((1, CNT.shape[1]), dtype=CNT.dtype)
+    WK_p = np.empty((1, WK.shape[1]))
+    STG_p = np.empty((1, STG.shape[1], STG.shape[2]))
+    KX_p = np.empty((1, KX.shape[1], KX.shape[2]))
+    # views of the private rows, the same for every env of the range
+    trace = TR_p[0]
+    events = EV_p[0]
+    counts = CNT_p[0]
+    rec = REC[0]  # record mode is N = 1's: REC[0] is env 0's
+    stg = STG_p[0]
+    kx = KX_p[0]
+    k = n + 1
+    ny = 2 * k + 3
+    no = lay[LY_NO]
+    y = S_p[0, lay[LY_Y]:lay[LY_Y] + ny]
+    xr = S_p[0, lay[LY_XR]:lay[LY_XR] + 4]
+    xo = S_p[0, lay[LY_XO]:lay[LY_XO] + no]
+    cs = S_p[0, lay[LY_CS]:lay[LY_CS] + kern.N_CS]
+    prm = P_p[0, :npr]
+    kmod = P_p[0, npr:npr + n]
+    cmod = P_p[0, npr + n:npr + 2 * n]
+    km = KernelModel(prm, a, b, kmod, cmod)
+    pl = P_p[0, npr + 2 * n:npr + 2 * n + N_PL]
+    position = cfg[CF_POSITION] != 0.0
+    limit = cfg[CF_LIMIT]
+    w = WK_p[0]
+    y1 = w[:ny]
+    ytmp = w[ny:2 * ny]
+    save = w[2 * ny:2 * ny + lay[LY_W]]
+    o = 2 * ny + lay[LY_W]
+    xs = w[o:o + 4 + no]
+    xcv = w[o + 4 + no:o + 8 + 2 * no]
+    dxc = w[o + 8 + 2 * no:o + 12 + 3 * no]
+    acc = w[o + 12 + 3 * no:o + 15 + 3 * no]
+    cnow = w[o + 15 + 3 * no:o + 18 + 3 * no]
+    qs = w[o + 18 + 3 * no:o + 18 + 3 * no + 2 * k]
+    xr0 = w[o + 18 + 3 * no + 2 * k:o + 22 + 3 * no + 2 * k]
+    row = S_p[0]
     for i in range(lo, hi):
         if not mask[i]:
             continue
         for j in range(S.shape[1]):
-            s1[0, j] = S[i, j]
+            S_p[0, j] = S[i, j]
         for j in range(P.shape[1]):
-            p1[0, j] = P[i, j]
-        _step_env(0, ACT[i], UB[i], s1, p1, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp, vec,
-                  table, mkm, akm, o1, r1, t1, i1, e1, tr1, REC, c1, w1, g1, k1, ws)  # REC[0]: record mode is N = 1's
+            P_p[0, j] = P[i, j]
+        # ---- env i on its private rows: the held current, the interval, reward, observation, info
+        for j in range(lay[LY_W]):
+            save[j] = row[j]
+        step = int(row[lay[LY_K]])
+        t0 = grid[step]
+        t1 = grid[step + 1]
+        dtau = t1 - t0
+        # the current held over the interval
+        if cfg[CF_RESIDUAL] != 0.0:
+            if law == LAW_EXTERNAL:
+                u_base = UB[i]
+            else:
+                _compose(xr, xo, n_shared, xcv)
+                u_base = law_current(law, t0, xcv, y[:k], y[k:2 * k], cp, vec, table, mkm, akm)
+            u_res = cfg[CF_SCALE] * ACT[i]
+            u_cmd = u_base + u_res
+        else:
+            u_base = 0.0
+            u_res = 0.0
+            u_cmd = ACT[i] * limit
+        u = min(max(u_cmd, -limit), limit)
+        cnt = CNT_p[0]
+        for j in range(cnt.shape[0]):
+            cnt[j] = 0
+        # the interval: RK4 sub-steps of the plant, the tracker's and the base's states along them
+        k = a.shape[0] + 1
+        ny = y.shape[0]
+        model = int(pl[PL_CODE])
+        side = cfg[CF_SIDE]
+        span = t1 - t0
+        h_free = cfg[CF_HFREE]
+        max_dth = cfg[CF_MAXDTH]
+        ratio = span / h_free
+        if abs(ratio - round(ratio)) > 1e-9:  # not a whole number of sub-steps: equal sub-steps of < substep
+            h_free = span / math.ceil(ratio)
+        h_U = kern.motor_substep(u, h_free, prm, cfg[CF_MAXDDTH])
+        record = cfg[CF_RECORD] != 0.0
+        v1 = cfg[CF_VERSION] >= 1.0
+        fast = prm[AXIAL_] == 0.0
+        vsc = law == LAW_VSC and n_shared == VSC_OWN_SHARED and xo.shape[0] == 1
+        kk = ws.kk
+        yt = ws.yt
+        if v1:
+            for j in range(3):
+                acc[j] = 0.0
+            _running(position, xr, y, k, rp, cnow)
+        tau = t0
+        while t1 - tau > 1e-12 * span:
+            hs = -1.0
+            if fast and cs[kern.CS_ACTIVE] == 0.0:
+                h = min(h_free, h_U, t1 - tau)
+                spin = abs(y[k])
+                if spin * h > max_dth:
+                    h = max_dth / spin
+                rk4_free(y, tau, h, u, side, False, 0.0, 0.0, prm, a, b, kmod, cmod, y1, stg, kk, yt)
+                if model == 0 or gap(y1, side, prm, k) <= 0.0:
+                    finite = True
+                    for j in range(ny):
+                        y[j] = y1[j]
+                        if not math.isfinite(y1[j]):
+                            finite = False
+                    if not finite:
+                        counts[kern.CT_STATUS] = kern.ERR_NONFINITE
+                        break
+                    hs = h
+            if hs < 0.0:
+                hs = kern.advance_step(y, tau, t1, u, h_free, h_U, max_dth, model, side, pl[PL_RE], pl[PL_CRATIO],
+                                       cfg[CF_XIM], pl[PL_MB], cs, km, trace, events, counts, y1, ytmp, stg, ws)
+                if counts[kern.CT_STATUS] != kern.OK:
+                    break
+            if xo.shape[0] > 0:
+                for j in range(4):
+                    xr0[j] = xr[j]  # the tracker's states at the sub-step's start, for the base
+            _tracker_rk4(stg, hs, xr, position, k, cfg, kx, xs, dxc)
+            if vsc:
+                _vsc_rk4(stg, hs, u, xr0, xo, kx, xcv, cp)
+            elif xo.shape[0] > 0:
+                _base_rk4(stg, hs, u, xr0, xo, k, law, n_shared, cp, vec, table, kx, xcv, dxc, qs)
+            if v1:
+                for j in range(3):
+                    acc[j] += 0.5 * hs * cnow[j]
+                _running(position, xr, y, k, rp, cnow)
+                for j in range(3):
+                    acc[j] += 0.5 * hs * cnow[j]
+            if record:
+                nrec = kern.record_stages(stg, hs, rec, counts[kern.CT_REC], rec.shape[0])
+                if nrec < 0:
+                    counts[kern.CT_STATUS] = kern.ERR_STAGE_BUFFER
+                    break
+                counts[kern.CT_REC] = nrec
+            tau = tau + hs
+        bad = cnt[kern.CT_STATUS] != kern.OK
+        if not bad:
+            for j in range(lay[LY_CS]):
+                if not math.isfinite(row[j]):
+                    bad = True
+                    break
+        if bad:  # the step failed: the state stays as it was
+            for j in range(lay[LY_W]):
+                row[j] = save[j]
+        step += 1
+        row[lay[LY_K]] = step
+        e, _ = _tracking_error(position, xr, y, k)
+        G = _g_norm(y, k)
+        div = bad or tmm.diverged(e, G, tp)
+        terms = TERMS_p[0]
+        if cfg[CF_VERSION] >= 1.0:
+            r = rwm.step_terms_v1(acc, u, row[lay[LY_UP]], dtau, rp, terms)
+            row[lay[LY_UP]] = u
+        else:
+            r = rwm.step_terms(e, G, u, dtau, rp, terms)
+        n_steps = grid.shape[0] - 1
+        terms[rwm.TERM_DIVERGENCE] = 0.0
+        if div:
+            terms[rwm.TERM_DIVERGENCE] = -(n_steps - step) * rwm.c_max(dtau, rp)
+            r += terms[rwm.TERM_DIVERGENCE]
+        REW_p[0] = r
+        trunc = (not div) and step >= n_steps
+        if not position and step >= tmm.TAIL_FRACTION * n_steps:
+            row[lay[LY_TN]] += 1.0
+            if not tmm.speed_in_band(y[k], cfg[CF_TARGET], tp):
+                row[lay[LY_TOK]] = 0.0
+        success = False
+        if div or trunc:
+            row[lay[LY_DONE]] = 1.0
+            if not div:
+                if position:
+                    success = tmm.position_success(y[0], cfg[CF_TARGET], tp)
+                else:
+                    success = row[lay[LY_TN]] > 0.0 and row[lay[LY_TOK]] != 0.0
+        _observe_env(0, S_p, P_p, lay, npr, n, cfg, sp, grid, OBS_p)
+        # info figures
+        inf = INFO_p[0]
+        active = cs[kern.CS_ACTIVE] != 0.0
+        inf[IN_TAU] = t1
+        inf[IN_REF] = xr[0]
+        inf[IN_E] = e
+        inf[IN_G] = G
+        inf[IN_U] = u
+        inf[IN_UCMD] = u_cmd
+        inf[IN_UBASE] = u_base
+        inf[IN_URES] = u_res
+        inf[IN_CONTACT] = 1.0 if active else 0.0
+        inf[IN_RATIO] = axial_ratio_state(y, u, cfg[CF_SIDE], active, cs[kern.CS_K], cs[kern.CS_MU], prm, a, b, kmod,
+                                          cmod, ws.yt)
+        inf[IN_TERM] = 1.0 if div else 0.0
+        inf[IN_TRUNC] = 1.0 if trunc else 0.0
+        inf[IN_SUCCESS] = 1.0 if success else 0.0
         for j in range(S.shape[1]):
-            S[i, j] = s1[0, j]
+            S[i, j] = S_p[0, j]
         for j in range(OBS.shape[1]):
-            OBS[i, j] = o1[0, j]
-        REW[i] = r1[0]
+            OBS[i, j] = OBS_p[0, j]
+        REW[i] = REW_p[0]
         for j in range(TERMS.shape[1]):
-            TERMS[i, j] = t1[0, j]
+            TERMS[i, j] = TERMS_p[0, j]
         for j in range(INFO.shape[1]):
-            INFO[i, j] = i1[0, j]
+            INFO[i, j] = INFO_p[0, j]
         for j in range(CNT.shape[1]):
-            CNT[i, j] = c1[0, j]
-        for r in range(min(c1[0, kern.CT_EVENTS], EV.shape[1])):
+            CNT[i, j] = CNT_p[0, j]
+        for m in range(min(CNT_p[0, kern.CT_EVENTS], EV.shape[1])):
             for j in range(EV.shape[2]):
-                EV[i, r, j] = e1[0, r, j]
-        for r in range(min(c1[0, kern.CT_TRACE], TR.shape[1])):
+                EV[i, m, j] = EV_p[0, m, j]
+        for m in range(min(CNT_p[0, kern.CT_TRACE], TR.shape[1])):
             for j in range(TR.shape[2]):
-                TR[i, r, j] = tr1[0, r, j]
+                TR[i, m, j] = TR_p[0, m, j]
 
 
 @njit(cache=True, error_model="numpy")

@@ -16,6 +16,7 @@ from .terms import (
     EI_,
     L_,
     OMEGA_,
+    KernelModel,
     axial_coeffs,
     reduced_terms,
     solve_accel,
@@ -76,19 +77,19 @@ def axial_ratio_w(y, U, F, side, km, w):
 
 
 @njit(cache=True, error_model="numpy")
-def axial_ratio_state(y, U, side, active, K, mu, km, w):
+def axial_ratio_state(y, U, side, active, K, mu, prm, a, b, kmod, cmod, dy):
     """:func:`axial_ratio` at the tau-unit state y with current U (A) and the CFM contact
-    (``active``, K, mu) as the integrator sees it; the env's per-step validity figure.  Without the
-    axial stiffening theta_tt comes from the fused right-hand side (``fused_rhs.rhs_free``; the matrix
-    form costs about 4x as much), with it from :func:`axial_ratio_w`."""
-    prm, a, b, kmod, cmod = km
+    (``active``, K, mu) as the integrator sees it; the env's per-step validity figure.  The
+    model's arrays are passed apart and ``dy`` (ny) is work: each array passed to a function
+    with branches costs a reference count here.  Without the axial stiffening theta_tt comes from
+    the fused right-hand side (``fused_rhs.rhs_free``; the matrix form costs about 4x as much),
+    with it from :func:`axial_ratio_w`."""
     k = a.shape[0] + 1
     if prm[AXIAL_] != 0.0:
         F = contact_force(y, side, K, mu, prm, k) if active else 0.0
-        return axial_ratio_w(y, U, F, side, km, w)
+        return axial_ratio(y, U, F, side, KernelModel(prm, a, b, kmod, cmod))
     om = prm[OMEGA_]
     l = prm[L_]
-    dy = w.yt
     F = rhs_free(y, U, side, active, K, mu, prm, a, b, kmod, cmod, dy)
     thdd = dy[k] * om * om
     c0, c1, c2, d0, d1 = axial_coeffs(y[0], om * y[k], -side * F, prm)

@@ -392,8 +392,8 @@ class EnvCore:
         cs = self.cs(i)
         y = self.y(i)
         km = self.plant_models[i].kernel_args
-        return float(axial_ratio_state(y, current, self.cfg[CF_SIDE], self.contact(i), cs[kern.CS_K], cs[kern.CS_MU], km,
-                                       kern.workspace(self.n)))
+        return float(axial_ratio_state(y, current, self.cfg[CF_SIDE], self.contact(i), cs[kern.CS_K], cs[kern.CS_MU], *km,
+                                       np.empty(self.ny)))
 
     def ok(self, i: int) -> bool:
         """Env i's last step ran without an integrator error."""

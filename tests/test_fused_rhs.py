@@ -78,7 +78,6 @@ def test_axial_ratio_of_the_state_equals_the_matrix_form(axial):
     model = SliderCrankModel(load_rig(overrides={"axial_stiffening": axial}))
     km = model.kernel_args
     k = model.n_modes + 1
-    w = kern.workspace(model.n_modes)
     rng = np.random.default_rng(2)
     checked = 0
     for y, U in _states(model, rng, 60):
@@ -86,7 +85,7 @@ def test_axial_ratio_of_the_state_equals_the_matrix_form(axial):
             K, mu, side = 3e7, 2e5, 1.0
             F = kern.contact_force(y, side, K, mu, km.prm, k) if active else 0.0
             ref = axial_ratio(y, U, F, side, km)
-            got = axial_ratio_state(y, U, side, active, K, mu, km, w)
+            got = axial_ratio_state(y, U, side, active, K, mu, *km, np.empty(2 * k + 3))
             assert got == pytest.approx(ref, rel=1e-10, abs=1e-14)
             checked += ref > 0
     assert checked > 10  # compressive states were met
