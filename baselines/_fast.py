@@ -45,16 +45,8 @@ def theta_terms(q, dq, nq, omega, km):
     stiffening from two evaluations of the fused right-hand side (``sc_gym.fused_rhs.rhs_free``, a
     fifth of the matrix form's time), with it from the matrix form."""
     prm, a, b, kmod, cmod = km
-    if prm[AXIAL_] == 0.0 and omega == prm[OMEGA_]:  # the fused right-hand side at U = 0, 1 A (affine in U)
-        y = np.zeros(2 * nq + 3)
-        dy = np.empty(2 * nq + 3)
-        for i in range(nq):
-            y[i] = q[i]
-            y[nq + i] = dq[i]
-        rhs_free(y, 0.0, 1.0, False, 0.0, 0.0, prm, a, b, kmod, cmod, dy)
-        cn = -dy[nq]
-        rhs_free(y, 1.0, 1.0, False, 0.0, 0.0, prm, a, b, kmod, cmod, dy)
-        return dy[nq] + cn, cn
+    if fused_theta_terms_apply(prm, omega):
+        return fused_theta_terms(q, dq, nq, prm, a, b, kmod, cmod, np.empty(2 * nq + 3), np.empty(2 * nq + 3))
     qn = np.empty(nq)
     qdn = np.empty(nq)
     for i in range(nq):
@@ -75,6 +67,28 @@ def theta_terms(q, dq, nq, omega, km):
     return x[0] * prm[KT_] / w2, a1n / w2
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def fused_theta_terms_apply(prm, omega):
+    """True when :func:`fused_theta_terms` gives :func:`theta_terms` for this design model."""
+    return prm[AXIAL_] == 0.0 and omega == prm[OMEGA_]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def fused_theta_terms(q, dq, nq, prm, a, b, kmod, cmod, y, dy):
+    """:func:`theta_terms` of a model without the axial stiffening, from the fused right-hand side
+    at U = 0 and 1 A (theta'' is affine in U): no calls and no allocation (``y``, ``dy``: work,
+    at least 2 nq + 3), so the env core can run it in its loop over envs."""
+    for i in range(2 * nq + 3):
+        y[i] = 0.0
+    for i in range(nq):
+        y[i] = q[i]
+        y[nq + i] = dq[i]
+    rhs_free(y, 0.0, 1.0, False, 0.0, 0.0, prm, a, b, kmod, cmod, dy)
+    cn = -dy[nq]
+    rhs_free(y, 1.0, 1.0, False, 0.0, 0.0, prm, a, b, kmod, cmod, dy)
+    return dy[nq] + cn, cn
+
+
 @njit(cache=True, error_model="numpy")
 def shaped_target(tau, start, target, shA, sht):
     out = start
@@ -84,7 +98,7 @@ def shaped_target(tau, start, target, shA, sht):
     return out
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def vsc_signals(tau, xc, q, dq, cp):
     """Tracking error e, its derivative e', the reference acceleration and the sliding variable s
     (eq. 22-24 position, eq. 44 speed), tau units."""
@@ -107,13 +121,17 @@ def vsc_signals(tau, xc, q, dq, cp):
 def vsc_current(tau, xc, q, dq, cp, L, gstar, km):
     """The VSC law (25)/(45) with sat(s/eps) (27), plus the stabilizer (28), (41), (43) for
     tau >= tau_t.  Returns the demanded current (A)."""
-    prm, a, b, kmod, cmod = km
+    bq, cn = theta_terms(q, dq, int(cp[CP_NQ]), cp[CP_OMEGA_REF], km)
+    return vsc_law(tau, xc, q, dq, cp, L, gstar, bq, cn)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def vsc_law(tau, xc, q, dq, cp, L, gstar, bq, cn):
+    """:func:`vsc_current` given the model terms ``theta'' = bq U - cn`` (:func:`theta_terms`)."""
     zeta = cp[CP_ZETA]
     wn = cp[CP_OMEGA_N]
     k = cp[CP_K]
     eps = cp[CP_EPS]
-    nq = int(cp[CP_NQ])
-    bq, cn = theta_terms(q, dq, nq, cp[CP_OMEGA_REF], km)
     e, de, ref_acc, s = vsc_signals(tau, xc, q, dq, cp)
     W = 2.0 * zeta * wn * de + wn * wn * e - ref_acc - cn
     x = s / eps

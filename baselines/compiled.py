@@ -43,6 +43,11 @@ __all__ = [
     "law_derivative",
     "VSC_OWN_SHARED",
     "vsc_zs_rate",
+    "vsc_law",
+    "fused_theta_terms",
+    "fused_theta_terms_apply",
+    "VSC_CP_NQ",
+    "VSC_CP_OMEGA_REF",
 ]
 
 LAW_NONE, LAW_VSC, LAW_PID, LAW_PI_SPEED, LAW_LQR = 0, 1, 2, 3, 4
@@ -50,6 +55,13 @@ LAW_NONE, LAW_VSC, LAW_PID, LAW_PI_SPEED, LAW_LQR = 0, 1, 2, 3, 4
 #: whose rate is :func:`vsc_zs_rate` (``xc``, theta (rad), the applied current (A), ``cp``)
 VSC_OWN_SHARED = 3
 vsc_zs_rate = F.vsc_zs_rate
+#: the VSC law from its model terms and those terms from the fused right-hand side, for the env
+#: core's loop (no calls, no allocation); the cp slots they need
+vsc_law = F.vsc_law
+fused_theta_terms = F.fused_theta_terms
+fused_theta_terms_apply = F.fused_theta_terms_apply
+VSC_CP_NQ = F.CP_NQ
+VSC_CP_OMEGA_REF = F.CP_OMEGA_REF
 
 # slots of the PID parameter vector
 PID_KP, PID_KI, PID_KD, PID_LIMIT, PID_TARGET, PID_A0, PID_A1, PID_A2 = range(8)

@@ -24,11 +24,16 @@ from numba import njit
 
 from baselines.compiled import (
     LAW_VSC,
+    VSC_CP_NQ,
+    VSC_CP_OMEGA_REF,
     VSC_OWN_SHARED,
+    fused_theta_terms,
+    fused_theta_terms_apply,
     law_current,
     law_derivative,
     reference2_derivative,
     reference3_derivative,
+    vsc_law,
     vsc_zs_rate,
 )
 
@@ -221,6 +226,13 @@ def step_envs(lo, hi, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp,
     STG_p = np.empty((1, STG.shape[1], STG.shape[2]))
     KX_p = np.empty((1, KX.shape[1], KX.shape[2]))
     # views of the private rows, the same for every env of the range
+    vsc_direct = law == LAW_VSC and fused_theta_terms_apply(mkm[0], cp[VSC_CP_OMEGA_REF])
+    nq_v = int(cp[VSC_CP_NQ]) if vsc_direct else 1
+    n_L = (vec.shape[0] - 3) // 3 if vsc_direct else 0
+    L_v = vec[: 2 * n_L + 3]  # the VSC's vec: L, then g*
+    gstar_v = vec[2 * n_L + 3:]
+    th_y = ws.kk[0]
+    th_dy = ws.kk[1]
     trace = TR_p[0]
     events = EV_p[0]
     counts = CNT_p[0]
@@ -254,6 +266,8 @@ def step_envs(lo, hi, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp,
     qs = w[o + 18 + 3 * no:o + 18 + 3 * no + 2 * k]
     xr0 = w[o + 18 + 3 * no + 2 * k:o + 22 + 3 * no + 2 * k]
     row = S_p[0]
+    yq = y[:k]
+    yd = y[k:2 * k]
     for i in range(lo, hi):
         if not mask[i]:
             continue
@@ -272,9 +286,13 @@ def step_envs(lo, hi, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp,
         if cfg[CF_RESIDUAL] != 0.0:
             if law == LAW_EXTERNAL:
                 u_base = UB[i]
+            elif vsc_direct:  # the VSC law in the loop: no call with arrays (see the module docstring)
+                _compose(xr, xo, n_shared, xcv)
+                bq, cn = fused_theta_terms(yq, yd, nq_v, mkm[0], mkm[1], mkm[2], mkm[3], mkm[4], th_y, th_dy)
+                u_base = vsc_law(t0, xcv, yq, yd, cp, L_v, gstar_v, bq, cn)
             else:
                 _compose(xr, xo, n_shared, xcv)
-                u_base = law_current(law, t0, xcv, y[:k], y[k:2 * k], cp, vec, table, mkm, akm)
+                u_base = law_current(law, t0, xcv, yq, yd, cp, vec, table, mkm, akm)
             u_res = cfg[CF_SCALE] * ACT[i]
             u_cmd = u_base + u_res
         else:

@@ -105,8 +105,9 @@ __all__ = ["StateLayout", "CoreSpec", "EnvCore", "LAW_EXTERNAL", "N_INFO", "INFO
 
 EVENT_ROWS = 16
 TRACE_ROWS = 2048
-#: a parallel step gives each thread at least this many envs (fewer: one thread)
-MIN_ENVS_PER_THREAD = 32
+#: a parallel step gives each thread at least this many envs (fewer: one thread); a worker thread
+#: starts ~0.1 ms late, the time of ~40 env-steps
+MIN_ENVS_PER_THREAD = 64
 
 
 @dataclass(frozen=True)
