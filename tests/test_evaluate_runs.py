@@ -75,7 +75,9 @@ def test_ctrl_c_stops_run_and_workers_and_keeps_rows(tmp_path):
     """SIGINT to the run's process group (what Ctrl-C sends): the run ends within seconds with code
     130, no process of it is left, and the finished episodes are in metrics.csv."""
     out = tmp_path / "interrupted"
-    args = [sys.executable, "-m", "agents.evaluate", "--tasks", "position", "--impacts", "none", "cfm", "--seeds", "8",
+    # 6 cells of 201 episodes: seconds of work after the first cell's rows even on the vector
+    # face (a shorter suite finished between the first rows and the signal)
+    args = [sys.executable, "-m", "agents.evaluate", "--tasks", "position", "--impacts", "none", "cfm", "--seeds", "200",
             "--controllers", "vsc", "lqr", "pid", "--agents", "--workers", "2", "--out", str(out), "--no-progress"]
     proc = subprocess.Popen(args, cwd=ROOT, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
@@ -92,5 +94,5 @@ def test_ctrl_c_stops_run_and_workers_and_keeps_rows(tmp_path):
     left = subprocess.run(["pgrep", "-s", str(proc.pid)], capture_output=True, text=True).stdout.split()
     assert not left, f"processes of the run still alive: {left}"
     kept = _data_rows(out / "metrics.csv")
-    assert kept_before <= kept < 3 * 2 * 9
+    assert kept_before <= kept < 3 * 2 * 201
     assert len(suite_run.read_rows(out / "metrics.csv")) == kept
