@@ -77,8 +77,13 @@ def test_ctrl_c_stops_run_and_workers_and_keeps_rows(tmp_path):
     out = tmp_path / "interrupted"
     # 6 cells of 201 episodes: seconds of work after the first cell's rows even on the vector
     # face (a shorter suite finished between the first rows and the signal)
-    args = [sys.executable, "-m", "agents.evaluate", "--tasks", "position", "--impacts", "none", "cfm", "--seeds", "200",
-            "--controllers", "vsc", "lqr", "pid", "--agents", "--workers", "2", "--out", str(out), "--no-progress"]
+    suite = ["--tasks", "position", "--impacts", "none", "cfm", "--controllers", "vsc", "lqr", "pid", "--agents"]
+    # the same suite with two episodes a cell first, in this process: the compiled core and laws are
+    # then in numba's cache, so the signal never waits for a compile (LLVM does not return to
+    # Python until a function is built, tens of seconds on a cold cache under CI's load)
+    assert ev.main(suite + ["--seeds", "1", "--workers", "1", "--out", str(tmp_path / "warm"), "--no-progress"]) == 0
+    args = [sys.executable, "-m", "agents.evaluate", *suite, "--seeds", "200", "--workers", "2", "--out", str(out),
+            "--no-progress"]
     proc = subprocess.Popen(args, cwd=ROOT, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     deadline = time.time() + 240
