@@ -75,10 +75,10 @@ def test_ctrl_c_stops_run_and_workers_and_keeps_rows(tmp_path):
     """SIGINT to the run's process group (what Ctrl-C sends): the run ends within seconds with code
     130, no process of it is left, and the finished episodes are in metrics.csv."""
     out = tmp_path / "interrupted"
-    # 4 cells of 41 vsc_shaped episodes, whose Python base runs on the single env's slow path (~6 s a cell):
-    # seconds of work after the first cell's rows (on the vector face the suite could end between
-    # the first rows and the signal), and results of 41 rows, not the 201 with which (
-    # the stopped pool hung in a fresh-clone CI run: a known limit, README)
+    # 4 cells of 41 vsc_shaped episodes, whose Python base runs on the single env's slow path
+    # (~6 s a cell): seconds of work after the first cell's rows (on the vector face the suite could
+    # end between the first rows and the signal).  41-row results: before agents.executor stopped
+    # its pool from a thread, such a run did not exit within 15 s in fresh-clone CI (README)
     suite = ["--tasks", "position", "--impacts", "none", "gmb", "cfm", "cfm_emc", "--controllers", "vsc_shaped",
              "--agents"]
     # the same suite with two episodes a cell first, in this process: the compiled core and laws are
