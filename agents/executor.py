@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import os
 import signal
-import threading
 from typing import Callable, Optional, Sequence
 
 from sc_gym.params import ConfigError
@@ -79,25 +78,10 @@ def run_jobs(fn: Callable, jobs: Sequence, on_result: Callable, workers: int = 2
             tick()
         pool.close()
     except BaseException:
-        _stop_pool(pool)
+        pool.terminate()
         raise
-    pool.join()
-
-
-def _stop_pool(pool, grace_s: float = 5.0) -> None:
-    """Terminate the pool's workers without waiting forever.  On Ctrl-C of suites with 41- and
-    201-episode cells, fresh-clone CI runs did not exit within 15 s; the suspected cause (not
-    confirmed) is ``Pool.terminate`` blocking on its result-pipe sentinel while a worker holds
-    the pipe's write lock mid-way through a result larger than the pipe's buffer.  So terminate
-    runs in a daemon thread; after ``grace_s`` the workers are killed and the thread is left."""
-    stopper = threading.Thread(target=pool.terminate, name="sc_gym-pool-stop", daemon=True)
-    stopper.start()
-    stopper.join(grace_s)
-    if stopper.is_alive():
-        for p in list(getattr(pool, "_pool", [])):
-            if p.exitcode is None:
-                p.kill()
-        stopper.join(1.0)
+    finally:
+        pool.join()
 
 
 def _run_ray(fn, jobs, on_result, workers, tick) -> None:

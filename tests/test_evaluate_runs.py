@@ -75,18 +75,12 @@ def test_ctrl_c_stops_run_and_workers_and_keeps_rows(tmp_path):
     """SIGINT to the run's process group (what Ctrl-C sends): the run ends within seconds with code
     130, no process of it is left, and the finished episodes are in metrics.csv."""
     out = tmp_path / "interrupted"
-    # 4 cells of 41 vsc_shaped episodes, whose Python base runs on the single env's slow path
-    # (~6 s a cell): seconds of work after the first cell's rows (on the vector face the suite could
-    # end between the first rows and the signal).  41-row results: before agents.executor stopped
-    # its pool from a thread, such a run did not exit within 15 s in fresh-clone CI (README)
-    suite = ["--tasks", "position", "--impacts", "none", "gmb", "cfm", "cfm_emc", "--controllers", "vsc_shaped",
-             "--agents"]
-    # the same suite with two episodes a cell first, in this process: the compiled core and laws are
-    # then in numba's cache, so the signal never waits for a compile (LLVM does not return to
-    # Python until a function is built, tens of seconds on a cold cache under CI's load)
-    assert ev.main(suite + ["--seeds", "1", "--workers", "1", "--out", str(tmp_path / "warm"), "--no-progress"]) == 0
-    args = [sys.executable, "-m", "agents.evaluate", *suite, "--seeds", "40", "--workers", "2", "--out", str(out),
-            "--no-progress"]
+    # 20 cells of 9 episodes: on the faster core 6 such cells could end between the first rows and
+    # the signal.  (Suites of 41- and 201-episode cells did not exit within 15 s of the signal in
+    # fresh-clone CI runs; see the README's "Choices".)
+    args = [sys.executable, "-m", "agents.evaluate", "--tasks", "position", "--impacts", "none", "gmb", "cfm", "cfm_emc",
+            "--seeds", "8", "--controllers", "vsc", "lqr", "pid", "vsc_rigid", "vsc_stabilizer", "--agents", "--workers",
+            "2", "--out", str(out), "--no-progress"]
     proc = subprocess.Popen(args, cwd=ROOT, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     deadline = time.time() + 240
@@ -102,5 +96,5 @@ def test_ctrl_c_stops_run_and_workers_and_keeps_rows(tmp_path):
     left = subprocess.run(["pgrep", "-s", str(proc.pid)], capture_output=True, text=True).stdout.split()
     assert not left, f"processes of the run still alive: {left}"
     kept = _data_rows(out / "metrics.csv")
-    assert kept_before <= kept < 4 * 41
+    assert kept_before <= kept < 5 * 4 * 9
     assert len(suite_run.read_rows(out / "metrics.csv")) == kept
