@@ -75,12 +75,8 @@ def test_ctrl_c_stops_run_and_workers_and_keeps_rows(tmp_path):
     """SIGINT to the run's process group (what Ctrl-C sends): the run ends within seconds with code
     130, no process of it is left, and the finished episodes are in metrics.csv."""
     out = tmp_path / "interrupted"
-    # 20 cells of 9 episodes: on the faster core 6 such cells could end between the first rows and
-    # the signal.  (Suites of 41- and 201-episode cells did not exit within 15 s of the signal in
-    # fresh-clone CI runs; see the README's "Choices".)
-    args = [sys.executable, "-m", "agents.evaluate", "--tasks", "position", "--impacts", "none", "gmb", "cfm", "cfm_emc",
-            "--seeds", "8", "--controllers", "vsc", "lqr", "pid", "vsc_rigid", "vsc_stabilizer", "--agents", "--workers",
-            "2", "--out", str(out), "--no-progress"]
+    args = [sys.executable, "-m", "agents.evaluate", "--tasks", "position", "--impacts", "none", "cfm", "--seeds", "8",
+            "--controllers", "vsc", "lqr", "pid", "--agents", "--workers", "2", "--out", str(out), "--no-progress"]
     proc = subprocess.Popen(args, cwd=ROOT, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     deadline = time.time() + 240
@@ -90,14 +86,11 @@ def test_ctrl_c_stops_run_and_workers_and_keeps_rows(tmp_path):
     kept_before = _data_rows(out / "metrics.csv")
     t0 = time.time()
     os.killpg(proc.pid, signal.SIGINT)
-    # In fresh-clone CI runs of this session the run took longer than 15 s to end after the signal
-    # (locally: under a second); the cause is not found (README, "Choices"), so the bound here is
-    # 90 s and the exit code, the processes and the rows are what is checked.
-    _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130 and time.time() - t0 < 90, (proc.returncode, err[-2000:])
+    _, err = proc.communicate(timeout=15)
+    assert proc.returncode == 130 and time.time() - t0 < 10, (proc.returncode, err[-2000:])
     assert "interrupted" in err and "--resume" in err
     left = subprocess.run(["pgrep", "-s", str(proc.pid)], capture_output=True, text=True).stdout.split()
     assert not left, f"processes of the run still alive: {left}"
     kept = _data_rows(out / "metrics.csv")
-    assert kept_before <= kept < 5 * 4 * 9
+    assert kept_before <= kept < 3 * 2 * 9
     assert len(suite_run.read_rows(out / "metrics.csv")) == kept
