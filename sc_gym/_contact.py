@@ -13,7 +13,7 @@ from .terms import L_, OMEGA_, R_, kinematics
 __all__ = ["gap", "cfm_force", "closing_speed", "contact_force"]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def gap(y, side, prm, k):
     """Penetration xi = side (x_B - x_P), m (x_B as ``terms.kinematics_t`` computes it)."""
     r = prm[R_]
@@ -33,7 +33,7 @@ def cfm_force(xB, xdB, xP, vP, side, K, mu):
     return F if F > 0.0 else 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def closing_speed(y, side, prm, k):
     """Rate of the penetration xi' = side (x_B' - v_P), m/tau, from a tau-unit state (dx_B/dtheta
     as ``terms.kinematics_t`` computes it)."""

@@ -43,10 +43,11 @@ from . import reward as rwm
 from . import termination as tmm
 from ._contact import gap
 from ._figures import axial_ratio_state
+from ._spin import C_DONE, C_END, C_HI, C_LO, C_POSTED, C_STOP, atomic_load, atomic_store, cycle_count, spin_pause
 from .fused_rhs import rk4_free
 from .terms import AXIAL_, KernelModel
 
-__all__ = ["step_envs", "observe_envs"]
+__all__ = ["step_envs", "serve_envs", "observe_envs"]
 
 #: law code of a base controller evaluated in Python (the slow path of a user's controller)
 LAW_EXTERNAL = -1
@@ -138,7 +139,7 @@ def _base_rk4(stg, h, u, xr0, xo, k, law, n_shared, cp, vec, table, kx, xcv, dxc
         xo[j] = xo[j] + h / 6.0 * (kx[0, 4 + j] + 2.0 * kx[1, 4 + j] + 2.0 * kx[2, 4 + j] + kx[3, 4 + j])
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _vsc_rk4(stg, h, u, xr0, xo, kx, xcv, cp):
     """:func:`_base_rk4` of the compiled VSC (its one own state z_s, ``baselines.compiled``), with
     no call in the stage loop: 4 law calls a sub-step cost ~0.25 us in the generic loop."""
@@ -160,7 +161,7 @@ def _g_norm(y, k):
     return math.sqrt(G2)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _running(position, xr, y, k, rp, out):
     """v1's running costs at the state (y, xr) into ``out`` (``reward.running_cost``)."""
     e, _ = _tracking_error(position, xr, y, k)
@@ -188,9 +189,10 @@ def _observe_env(i, S, P, lay, npr, n, cfg, sp, grid, OBS):
 def step_envs(lo, hi, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp, vec, table,
               mkm, akm, OBS, REW, TERMS, INFO, EV, TR, REC, CNT, WK,
               STG, KX):
-    """Step every env i in [lo, hi) with mask[i].  Releases the GIL: Python threads step disjoint
-    ranges of the same arrays at once (each env writes only its own rows).  Not ``parallel=True``:
-    numba's OpenMP layer spins under load and does not survive a fork (``AsyncVectorEnv``).
+    """Step every env i in [lo, hi) with mask[i].  Releases the GIL: threads step disjoint ranges
+    of the same arrays at once (each env writes only its own rows; :func:`serve_envs`).  Not
+    ``parallel=True``: numba's OpenMP layer spins without bound under load and does not survive a
+    fork (``AsyncVectorEnv``).
 
     Each env is stepped on private one-row copies of its state, plant, output and work rows,
     copied in and out element by element: an array view of a shared table counts a reference
@@ -444,6 +446,33 @@ def step_envs(lo, hi, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp,
         for m in range(min(CNT_p[0, kern.CT_TRACE], TR.shape[1])):
             for j in range(TR.shape[2]):
                 TR[i, m, j] = TR_p[0, m, j]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def serve_envs(row, spin_cycles, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp,
+               vec, table, mkm, akm, OBS, REW, TERMS, INFO, EV, TR, REC, CNT, WK, STG, KX):
+    """A worker thread's loop (``sc_gym._spin``): step each range [row[C_LO], row[C_HI]) posted
+    in its control row (a new generation in row[C_POSTED]), then report it in row[C_DONE] (and its
+    end's cycle count in row[C_END]).  Returns 0 after ``spin_cycles`` without a new range (the
+    thread then blocks in Python), -1 on a stop request.  The other arguments are
+    :func:`step_envs`' and the same arrays for every range."""
+    last = atomic_load(row, C_DONE)
+    while True:
+        t0 = cycle_count()
+        while True:
+            if atomic_load(row, C_STOP) != 0:
+                return -1
+            g = atomic_load(row, C_POSTED)
+            if g != last:
+                break
+            if cycle_count() - t0 > spin_cycles:
+                return 0
+            spin_pause()
+        step_envs(row[C_LO], row[C_HI], mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared,
+                  cp, vec, table, mkm, akm, OBS, REW, TERMS, INFO, EV, TR, REC, CNT, WK, STG, KX)
+        row[C_END] = cycle_count()
+        atomic_store(row, C_DONE, g)
+        last = g
 
 
 @njit(cache=True, error_model="numpy")

@@ -76,7 +76,7 @@ def axial_ratio_w(y, U, F, side, km, w):
     return ratio
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def axial_ratio_state(y, U, side, active, K, mu, prm, a, b, kmod, cmod, dy):
     """:func:`axial_ratio` at the tau-unit state y with current U (A) and the CFM contact
     (``active``, K, mu) as the integrator sees it; the env's per-step validity figure.  The
@@ -85,18 +85,22 @@ def axial_ratio_state(y, U, side, active, K, mu, prm, a, b, kmod, cmod, dy):
     the fused right-hand side (``fused_rhs.rhs_free``; the matrix form costs about 4x as much),
     with it from :func:`axial_ratio_w`."""
     k = a.shape[0] + 1
+    ratio = 0.0
     if prm[AXIAL_] != 0.0:
         F = contact_force(y, side, K, mu, prm, k) if active else 0.0
-        return axial_ratio(y, U, F, side, KernelModel(prm, a, b, kmod, cmod))
-    om = prm[OMEGA_]
-    l = prm[L_]
-    F = rhs_free(y, U, side, active, K, mu, prm, a, b, kmod, cmod, dy)
-    thdd = dy[k] * om * om
-    c0, c1, c2, d0, d1 = axial_coeffs(y[0], om * y[k], -side * F, prm)
-    N0 = c0 + d0 * thdd
-    Nl = c0 + c1 * l + c2 * l * l + (d0 + d1 * l) * thdd
-    Nmin = N0 if N0 < Nl else Nl
-    return -Nmin / (math.pi * math.pi * prm[EI_] / (l * l)) if Nmin < 0.0 else 0.0
+        ratio = axial_ratio(y, U, F, side, KernelModel(prm, a, b, kmod, cmod))
+    else:
+        om = prm[OMEGA_]
+        l = prm[L_]
+        F = rhs_free(y, U, side, active, K, mu, prm, a, b, kmod, cmod, dy)
+        thdd = dy[k] * om * om
+        c0, c1, c2, d0, d1 = axial_coeffs(y[0], om * y[k], -side * F, prm)
+        N0 = c0 + d0 * thdd
+        Nl = c0 + c1 * l + c2 * l * l + (d0 + d1 * l) * thdd
+        Nmin = N0 if N0 < Nl else Nl
+        if Nmin < 0.0:
+            ratio = -Nmin / (math.pi * math.pi * prm[EI_] / (l * l))
+    return ratio  # one exit: numba inlines only such functions
 
 
 @njit(cache=True, error_model="numpy")

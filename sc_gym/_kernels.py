@@ -308,15 +308,16 @@ def record_stages(stages, h, rec, nrec, cap):
     return nrec + 4
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def motor_substep(U, h_free, prm, max_ddtheta):
     """Largest sub-step (tau) for which the motor's acceleration bound K_t |U| / J turns the crank by
     at most ``max_ddtheta`` rad in one sub-step (``h_free`` when that bound allows it)."""
     w = prm[OMEGA_]
     acc_U = abs(U) * prm[KT_] / (prm[J_] * w * w)  # rad/tau^2, bound of the motor's acceleration
-    if 0.5 * acc_U * h_free * h_free <= max_ddtheta:
-        return h_free
-    return math.sqrt(2.0 * max_ddtheta / acc_U)
+    h = h_free
+    if 0.5 * acc_U * h_free * h_free > max_ddtheta:
+        h = math.sqrt(2.0 * max_ddtheta / acc_U)
+    return h
 
 
 @njit(cache=True, error_model="numpy")

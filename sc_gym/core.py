@@ -27,6 +27,7 @@ reference and error integrals, ``sc_gym.tracking``), ``xo`` (the base controller
 from __future__ import annotations
 
 import time
+import weakref
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Optional
@@ -90,8 +91,10 @@ from ._core_step import (
     PL_MB,
     PL_RE,
     observe_envs,
+    serve_envs,
     step_envs,
 )
+from . import _spin
 from ._figures import axial_ratio_state
 from .controller import PlantState
 from .dynamics import SliderCrankModel
@@ -162,7 +165,8 @@ class CoreSpec:
 
 
 def _timed_step(lo, hi, mask, actions, ub, args) -> float:
-    """A worker thread's range of :func:`step_envs`; returns when it finished (perf_counter)."""
+    """A worker thread's range of :func:`step_envs` (the blocking pool off x86-64); returns when it
+    finished (perf_counter)."""
     step_envs(lo, hi, mask, actions, ub, *args)
     return time.perf_counter()
 
@@ -180,8 +184,10 @@ class EnvCore:
     parallel : bool
         Spread envs over threads: ``numba.get_num_threads()`` of them (``NUMBA_NUM_THREADS``,
         default all cores), each stepping a contiguous range of envs in the compiled call with the
-        GIL released; the single env steps in the calling thread.  Waiting threads block (no
-        spinning), so other processes on the same cores slow it down only by their share.
+        GIL released; the calling thread steps the first range, the single env steps in it alone.
+        On x86-64 the workers wait for their next range spinning in compiled code for at most
+        ``sc_gym._spin.SPIN_S`` and then block (:class:`sc_gym._spin.SpinPool`); elsewhere they
+        block in a thread pool.
     record : bool
         Keep the stage states of each interval (the slow path of a Python base controller, N = 1).
     """
@@ -227,9 +233,13 @@ class EnvCore:
         self.counts = np.zeros((N, kern.N_CT), dtype=np.int64)
         self.stg = np.zeros((N, 4, self.ny + 1))
         self._traces = [[] for _ in range(N)]  # contact samples of each env's running contact
-        self._pool = None  # worker threads of the parallel step, made on first use
+        self._pool = None  # worker threads of the parallel step (SpinPool or ThreadPoolExecutor), made on first use
         self._pool_size = 0
         self._main_share = 0.5  # of the envs stepped in the calling thread (see _balance)
+        # the parallel step's mask, actions and base currents: the workers' arrays for every step
+        self._mask = np.zeros(N, dtype=np.bool_)
+        self._act = np.zeros(N)
+        self._ub = np.zeros(N)
         self.set_base(None)
 
     # -- base controller ---------------------------------------------------------------
@@ -276,6 +286,7 @@ class EnvCore:
         sp = self.spec
         cp, vec, table = self.law_arrays
         self._zeros = np.zeros(self.num_envs)
+        self.close()  # the workers hold the previous arrays
         self._args = (self.state, self.plant, self.lay, self.npr, self.n, self.cfg, self._a, self._b, sp.grid, sp.reward,
                       sp.termination, sp.observation, self.law, self.n_shared, cp, vec, table, *self.law_models,
                       self.obs, self.rew, self.terms, self.info, self.events, self.trace, self.rec, self.counts,
@@ -326,40 +337,65 @@ class EnvCore:
         if threads <= 1:
             step_envs(0, N, mask, actions, ub, *self._args)
             return
-        if self._pool is None or self._pool_size != threads:
-            if self._pool is not None:
-                self._pool.shutdown()
-            self._pool = ThreadPoolExecutor(max_workers=threads - 1, thread_name_prefix="sc_gym-core")
-            self._pool_size = threads
-            self._main_share = 1.0 / threads
+        np.copyto(self._mask, mask)
+        np.copyto(self._act, actions)
+        np.copyto(self._ub, ub)
         bounds = self._bounds(N, threads)
-        t0 = time.perf_counter()
-        futures = [self._pool.submit(_timed_step, int(bounds[t]), int(bounds[t + 1]), mask, actions, ub, self._args)
-                   for t in range(1, threads)]
-        step_envs(int(bounds[0]), int(bounds[1]), mask, actions, ub, *self._args)  # this thread: the first range
-        t_main = time.perf_counter()
-        t_workers = max(f.result() for f in futures)
+        if _spin.SUPPORTED:
+            pool = self._spin_pool(threads)
+            t0 = pool.post([(bounds[t], bounds[t + 1]) for t in range(1, threads)])
+            step_envs(bounds[0], bounds[1], self._mask, self._act, self._ub, *self._args)  # this thread: the first range
+            t_main = _spin.now_cycles()
+            t_workers = pool.wait()
+        else:
+            pool = self._thread_pool(threads)
+            t0 = time.perf_counter()
+            futures = [pool.submit(_timed_step, bounds[t], bounds[t + 1], self._mask, self._act, self._ub, self._args)
+                       for t in range(1, threads)]
+            step_envs(bounds[0], bounds[1], self._mask, self._act, self._ub, *self._args)
+            t_main = time.perf_counter()
+            t_workers = max(f.result() for f in futures)
         self._balance(t_main - t0, t_workers - t0)
 
-    def _bounds(self, N: int, threads: int) -> np.ndarray:
+    def _spin_pool(self, threads: int) -> "_spin.SpinPool":
+        pool = self._pool
+        if pool is None or self._pool_size != threads or not pool.alive():
+            self.close()
+            pool = _spin.SpinPool(threads - 1, serve_envs, (self._mask, self._act, self._ub, *self._args))
+            self._finalizer = weakref.finalize(self, pool.close)
+            self._pool, self._pool_size, self._main_share = pool, threads, 1.0 / threads
+        return pool
+
+    def _thread_pool(self, threads: int) -> ThreadPoolExecutor:
+        if self._pool is None or self._pool_size != threads:
+            self.close()
+            self._pool = ThreadPoolExecutor(max_workers=threads - 1, thread_name_prefix="sc_gym-core")
+            self._pool_size, self._main_share = threads, 1.0 / threads
+        return self._pool
+
+    def _bounds(self, N: int, threads: int) -> list:
         """Range bounds: this thread's share first (``self._main_share`` of the envs), the rest
         split equally among the worker threads."""
         m = int(round(self._main_share * N))
-        return np.concatenate([[0], np.linspace(m, N, threads).round().astype(int)])
+        return [0] + [m + ((N - m) * t) // (threads - 1) for t in range(threads)]
 
     def _balance(self, dt_main: float, dt_workers: float) -> None:
-        """Move this thread's share so that it and the workers finish together: a worker starts
-        only after its thread wakes (~0.1 ms here, 10 % of a 256-env step), so equal shares leave
-        this thread idle.  Which env runs where does not change any result."""
+        """Move this thread's share so that it and the workers finish together (the calling thread
+        starts its range after handing out the others, and envs in contact cost more).  Which env
+        runs where does not change any result."""
         T = max(dt_main, dt_workers)
         if T > 0:
             self._main_share = min(0.9, max(0.1, self._main_share + 0.25 * (dt_workers - dt_main) / T * self._main_share))
 
     def close(self) -> None:
         """Stop the worker threads of the parallel step (made again on the next step)."""
-        if self._pool is not None:
+        if self._pool is None:
+            return
+        if isinstance(self._pool, _spin.SpinPool):
+            self._finalizer()  # the pool's close, once (also run if the core is collected)
+        else:
             self._pool.shutdown()
-            self._pool, self._pool_size = None, 0
+        self._pool, self._pool_size = None, 0
 
     # -- views ---------------------------------------------------------------------------
     def y(self, i: int) -> np.ndarray:

@@ -116,7 +116,7 @@ def rhs_free(y, U, side, active, K, mu, prm, a, b, kmod, cmod, dy):
     return F
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def rk4_free(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, yout, stages, kk, yt):
     """:func:`rk4_step` of a model without the axial stiffening on :func:`rhs_free` (the model's
     arrays passed apart; ``kk`` (4, ny) and ``yt`` (ny) work arrays)."""

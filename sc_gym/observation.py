@@ -40,7 +40,7 @@ def observation_params(scales: dict) -> np.ndarray:
     return np.array([float(scales[k]) for k in _KEYS])
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def observe(position, tau_frac, e, de, xr, target, y, k, gap, closing, sp, out, u_prev_frac=0.0, v1=False):
     """Write the observation into ``out`` (float32).
 

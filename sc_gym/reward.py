@@ -77,7 +77,7 @@ def reward_params(reward_cfg: dict, e_max: float, g_max: float, current_limit: f
     return rp
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def step_terms(e, G, u, dtau, rp, out):
     """The three running terms of one step into ``out[0:3]`` (tracking, vibration, current);
     e (rad) and G (m) capped at e_max, g_max.  Returns their sum."""
@@ -91,7 +91,7 @@ def step_terms(e, G, u, dtau, rp, out):
     return out[TERM_TRACKING] + out[TERM_VIBRATION] + out[TERM_CURRENT]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def running_cost(e, G, verr, rp, out):
     """v1's running costs at one instant into ``out[0:3]``: (e/e_scale)^2, (||G||/G_scale)^2 and
     ((theta' - omega_rm)/v_scale)^2 (zero unless the speed term is on), each argument capped at
@@ -106,7 +106,7 @@ def running_cost(e, G, verr, rp, out):
         out[RC_V] = (va / rp[RW_V_SCALE]) ** 2
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def step_terms_v1(acc, u, u_prev, dtau, rp, out):
     """v1's terms of one step into ``out`` (tracking, vibration, current, current rate, speed):
     ``acc`` holds the running costs integrated over the interval (tau), ``u`` and ``u_prev`` the

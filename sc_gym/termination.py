@@ -29,19 +29,19 @@ def termination_params(divergence_cfg: dict, success_cfg: dict, rod_length: floa
     return tp
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def diverged(e, G, tp):
     """True when ||G|| (m) or |e| (rad) is past its bound (NaN counts as past)."""
     return not (G <= tp[TM_G_MAX]) or not (abs(e) <= tp[TM_E_MAX])
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def position_success(theta, target, tp):
     """|theta - theta*| within the position tolerance (rad)."""
     return abs(theta - target) <= tp[TM_POS_TOL]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def speed_in_band(dtheta, target, tp):
     """|theta' - theta'*| within the relative speed tolerance (rad/tau)."""
     return abs(dtheta - target) <= tp[TM_SPEED_TOL] * abs(target)

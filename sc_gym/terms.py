@@ -235,7 +235,7 @@ def reduced_terms_w(q, qd, km, Mf, Nf, Mh, Nh, JB, Qd):
     return phi, phid, xB, dxB * thd
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def axial_coeffs(theta, thd, FBx, prm):
     """Axial force of the rod from the rigid-body (g = 0) kinematics (SI; ``sc_gym.fidelity``).
 

@@ -209,37 +209,34 @@ class SliderCrankImpactVectorEnv(gym.vector.VectorEnv):
         return out
 
     def _step_info(self, stepping, resetting, term, trunc) -> dict:
-        """Info of a step: stepped envs' step info, autoreset envs' reset info (single env's keys)."""
+        """Info of a step: stepped envs' step info, autoreset envs' reset info (single env's keys).
+        The values are rows of one fresh copy of each core table; every mask is its own array."""
         core = self._core
-        inf = core.info
-        N = self.num_envs
-        ones = np.ones(N, dtype=bool)
-        cols = {"tau": cm.IN_TAU, "reference": cm.IN_REF, "tracking_error": cm.IN_E, "G_norm": cm.IN_G,
-                "current": cm.IN_U, "current_demand": cm.IN_UCMD}
-        out = {name: inf[:, c].copy() for name, c in cols.items()}
-        out["contact"] = inf[:, cm.IN_CONTACT] != 0.0
-        ratio = inf[:, cm.IN_RATIO].copy()
+        inf = core.info.T.copy()  # (N_INFO, N)
+        ones = np.ones(self.num_envs, dtype=bool)
+        out = {"tau": inf[cm.IN_TAU], "reference": inf[cm.IN_REF], "tracking_error": inf[cm.IN_E],
+               "G_norm": inf[cm.IN_G], "current": inf[cm.IN_U], "current_demand": inf[cm.IN_UCMD],
+               "contact": inf[cm.IN_CONTACT] != 0.0}
+        ratio = inf[cm.IN_RATIO]
         for i in np.flatnonzero(resetting):
-            out["reference"][i], out["tracking_error"][i], out["G_norm"][i], ratio[i] = self.spec_.start_figures(self._core, int(i))
+            out["reference"][i], out["tracking_error"][i], out["G_norm"][i], ratio[i] = self.spec_.start_figures(core, int(i))
             out["tau"][i] = out["current"][i] = out["current_demand"][i] = 0.0
             out["contact"][i] = False
         out = _masked(out, ones)
         if self._scale > 0:
-            for name, c in (("base_current", cm.IN_UBASE), ("residual_current", cm.IN_URES)):
-                out[name] = inf[:, c].copy()
-                out["_" + name] = stepping.copy()
+            out.update(_masked({"base_current": inf[cm.IN_UBASE], "residual_current": inf[cm.IN_URES]}, stepping))
         cols = self.spec_.term_columns
-        terms = _masked({name: core.terms[:, c].copy() for name, c in cols.items() if name != "divergence"}, stepping)
-        terms["divergence"] = core.terms[:, cols["divergence"]].copy()
+        tt = core.terms.T.copy()
+        terms = _masked({name: tt[c] for name, c in cols.items() if name != "divergence"}, stepping)
+        terms["divergence"] = tt[cols["divergence"]]
         terms["_divergence"] = term.copy()
         out["reward_terms"] = terms
         out["_reward_terms"] = stepping.copy()
         out["validity"] = _masked({"deflection_ratio": out["G_norm"] / self.rig.rod_length, "axial_load_ratio": ratio},
                                   ones)
         out["_validity"] = ones.copy()
-        ended = term | trunc
-        out["success"] = inf[:, cm.IN_SUCCESS] != 0.0
-        out["_success"] = ended
+        out["success"] = inf[cm.IN_SUCCESS] != 0.0
+        out["_success"] = term | trunc
         n_imp, impacts = self._gather_impacts(stepping)
         out["n_impacts"] = n_imp
         out["_n_impacts"] = ones.copy()
@@ -280,8 +277,9 @@ class SliderCrankImpactVectorEnv(gym.vector.VectorEnv):
 
 
 def _masked(values: dict, mask) -> dict:
+    """``values`` with a ``_key`` mask each, a copy of ``mask`` (a bool array)."""
     out = {}
     for k, v in values.items():
         out[k] = v
-        out["_" + k] = np.asarray(mask, dtype=bool).copy()
+        out["_" + k] = mask.copy()
     return out

@@ -258,6 +258,45 @@ def test_thread_shares_do_not_change_results_and_stay_bounded():
             np.testing.assert_array_equal(r0, r1)
 
 
+def test_thread_hand_offs_give_the_same_numbers(monkeypatch):
+    """The parallel step's three ways to run the worker's range -- the spinning hand-off
+    (``sc_gym._spin``), the same with workers that block after every range (``SPIN_S = 0``: each
+    step wakes them through the OS) and the blocking thread pool used off x86-64 -- give the
+    numbers of one thread, step for step, over episodes with impacts and autoresets."""
+    from sc_gym import _spin
+    from sc_gym import core as cm
+
+    before = numba.get_num_threads()
+    n = 2 * cm.MIN_ENVS_PER_THREAD
+    acts = random_actions(n, [1.0] * n, seed=12)
+    runs = {}
+    try:
+        for mode in ("one", "spin", "block", "pool"):
+            numba.set_num_threads(1 if mode == "one" else min(2, numba.config.NUMBA_NUM_THREADS))
+            monkeypatch.setattr(_spin, "SUPPORTED", _spin.SUPPORTED and mode != "pool")
+            monkeypatch.setattr(_spin, "SPIN_S", 0.0 if mode == "block" else 1e-3)
+            venv = make_vec(n, "vsc_stabilizer", task="position", impact="cfm", randomize=True, tau_end=13.5)
+            venv.reset(seed=21)
+            out = []
+            for k in range(145):  # 135-step episodes (impacts from tau ~ 11): one autoreset of every env
+                obs, rew, term, trunc, info = venv.step(acts(k))
+                out.append((obs.copy(), rew.copy(), term | trunc, info["n_impacts"].copy()))
+            if mode != "one" and numba.config.NUMBA_NUM_THREADS >= 2:
+                assert venv.unwrapped._core._pool_size == 2
+            venv.close()
+            runs[mode] = out
+    finally:
+        numba.set_num_threads(before)
+    assert sum(int(ni.sum()) for *_, ni in runs["one"]) >= n, "the run must contain impacts"
+    assert runs["one"][134][2].all(), "every env must end an episode at step 135"
+    for mode in ("spin", "block", "pool"):
+        for (o0, r0, e0, n0), (o1, r1, e1, n1) in zip(runs["one"], runs[mode]):
+            np.testing.assert_array_equal(o0, o1)
+            np.testing.assert_array_equal(r0, r1)
+            np.testing.assert_array_equal(e0, e1)
+            np.testing.assert_array_equal(n0, n1)
+
+
 # ------------------------------------------------------------------------------------------
 # seeding and reset
 # ------------------------------------------------------------------------------------------

@@ -1,0 +1,214 @@
+"""Spin-then-block hand-off between the env core's threads (x86-64): compiled primitives and the
+slots of a worker's control row.
+
+A worker thread of the parallel core step (:class:`sc_gym.core.EnvCore`) waits for its next
+range of envs in compiled code, polling its control row for a bounded time (``SPIN_S``) before it
+goes back to Python and blocks on a condition.  While it spins, the calling thread hands it a
+range by two stores and finds it finished by one load, with no GIL and no OS wake-up on the way:
+a ``ThreadPoolExecutor`` round trip cost about 50 us here (the worker woken by the OS, the GIL
+handed back and forth), and at N = 256 the second thread added only 3-8 % to the env-steps/s;
+the spinning hand-off's round trip is about 3 us.  Bounded spinning keeps the property that idle
+threads block: a thread spins at most ``SPIN_S`` after its last range, then sleeps until the
+next one is posted (the slow path: the OS wakes it).
+
+Memory order: the loads are acquire and the stores release (LLVM atomics), so the range and the
+envs' rows written before a release store are seen by the thread that acquires it.  The cycle
+counter is the CPU's time-stamp counter (``llvm.readcyclecounter``); ``cycles_per_second``
+calibrates it against ``time.perf_counter``.  ``SUPPORTED`` is False off x86-64, where the core
+uses its blocking thread pool instead.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import threading
+import time
+
+import numpy as np
+from llvmlite import ir
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
+
+__all__ = ["SpinPool", "SUPPORTED", "SPIN_S", "atomic_load", "atomic_store", "cycle_count", "spin_pause", "cycles_per_second",
+           "C_POSTED", "C_LO", "C_HI", "C_STOP", "C_DONE", "C_END", "C_SLEEPING", "C_WIDTH"]
+
+#: the compiled hand-off needs the x86 time-stamp counter and ``pause``
+SUPPORTED = platform.machine().lower() in ("x86_64", "amd64")
+#: seconds a waiting thread spins before it blocks (a worker between ranges; the caller for its
+#: workers): longer than an RL loop's work between two steps (a policy's forward pass)
+SPIN_S = 1e-3
+
+# slots of a worker's control row (int64); the caller writes the first cache line, the worker the
+# second, so the two threads' stores do not share a line
+C_POSTED, C_LO, C_HI, C_STOP = 0, 1, 2, 3  # generation of the range posted; its bounds; stop request
+C_DONE, C_END, C_SLEEPING = 8, 9, 10  # generation finished; cycle count at its end; blocked in Python
+C_WIDTH = 16
+
+
+@intrinsic
+def atomic_load(typingctx, arr, idx):
+    """``arr[idx]`` (int64 array) loaded with acquire order."""
+    sig = types.int64(arr, types.intp)
+
+    def codegen(context, builder, signature, args):
+        ary = context.make_array(signature.args[0])(context, builder, args[0])
+        ptr = builder.gep(ary.data, [args[1]])
+        return builder.load_atomic(ptr, "acquire", 8)
+
+    return sig, codegen
+
+
+@intrinsic
+def atomic_store(typingctx, arr, idx, val):
+    """``arr[idx] = val`` (int64 array) stored with release order."""
+    sig = types.void(arr, types.intp, types.int64)
+
+    def codegen(context, builder, signature, args):
+        ary = context.make_array(signature.args[0])(context, builder, args[0])
+        ptr = builder.gep(ary.data, [args[1]])
+        builder.store_atomic(args[2], ptr, "release", 8)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
+def cycle_count(typingctx):
+    """The CPU's time-stamp counter (cycles; ``cycles_per_second`` gives its rate)."""
+    sig = types.int64()
+
+    def codegen(context, builder, signature, args):
+        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ir.IntType(64), []),
+                                            "llvm.readcyclecounter")
+        return builder.call(fn, [])
+
+    return sig, codegen
+
+
+@intrinsic
+def spin_pause(typingctx):
+    """The x86 ``pause`` hint of a spin-wait loop."""
+    sig = types.void()
+
+    def codegen(context, builder, signature, args):
+        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ir.VoidType(), []), "llvm.x86.sse2.pause")
+        builder.call(fn, [])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@njit(cache=True, nogil=True)
+def _cycles_now():
+    return cycle_count()
+
+
+@njit(cache=True, nogil=True)
+def wait_done(ctrl, w, g, spin_cycles):
+    """Spin until worker w's row reports generation g finished (True) or ``spin_cycles`` pass
+    (False); ``ctrl`` is the (workers, C_WIDTH) control table."""
+    t0 = cycle_count()
+    row = ctrl[w]
+    while atomic_load(row, C_DONE) != g:
+        if cycle_count() - t0 > spin_cycles:
+            return False
+        spin_pause()
+    return True
+
+
+_RATE = []
+
+
+def cycles_per_second() -> float:
+    """The time-stamp counter's rate (cycles/s), measured once per process over 20 ms."""
+    if not _RATE:
+        _cycles_now()
+        t0, c0 = time.perf_counter(), _cycles_now()
+        time.sleep(0.02)
+        _RATE.append((_cycles_now() - c0) / (time.perf_counter() - t0))
+    return _RATE[0]
+
+
+def now_cycles() -> int:
+    """The time-stamp counter, from Python."""
+    return int(_cycles_now())
+
+
+def _worker(row, cond, serve, spin_cycles, args):
+    """A worker thread: ``serve`` (compiled, GIL released) until it has spun ``spin_cycles`` without
+    a range, then block on ``cond`` until the next range is posted; return on a stop request."""
+    while True:
+        if serve(row, spin_cycles, *args) < 0:
+            return
+        with cond:
+            while row[C_POSTED] == row[C_DONE] and row[C_STOP] == 0:
+                row[C_SLEEPING] = 1
+                cond.wait()
+            row[C_SLEEPING] = 0
+
+
+class SpinPool:
+    """Worker threads that step posted ranges of envs (see the module docstring).
+
+    Parameters
+    ----------
+    n_workers : int
+        Threads besides the calling one.
+    serve : numba dispatcher
+        ``serve(row, spin_cycles, *args)``, e.g. :func:`sc_gym._core_step.serve_envs`.
+    args : tuple
+        The arrays and scalars ``serve`` passes on to each range's step; the same every range.
+    spin_s : float, optional
+        Seconds a waiting thread spins before it blocks (default ``SPIN_S``; 0: block at once).
+    """
+
+    def __init__(self, n_workers: int, serve, args: tuple, spin_s: float = None):
+        self.n_workers = int(n_workers)
+        self.ctrl = np.zeros((self.n_workers, C_WIDTH), dtype=np.int64)
+        self.rate = cycles_per_second()
+        self.spin_cycles = int((SPIN_S if spin_s is None else spin_s) * self.rate)
+        self.cond = threading.Condition()
+        self.generation = 0
+        self.pid = os.getpid()
+        self.threads = [threading.Thread(target=_worker, args=(self.ctrl[w], self.cond, serve, self.spin_cycles, args),
+                                         name=f"sc_gym-core-{w}", daemon=True) for w in range(self.n_workers)]
+        for t in self.threads:
+            t.start()
+
+    def post(self, bounds) -> int:
+        """Hand worker w the range bounds[w] = (lo, hi); returns the cycle count at the post."""
+        self.generation += 1
+        for w, (lo, hi) in enumerate(bounds):
+            row = self.ctrl[w]
+            row[C_LO], row[C_HI] = lo, hi
+            row[C_POSTED] = self.generation  # after the bounds: a worker that sees it sees them
+        with self.cond:  # a worker blocks only under this lock, after it saw no new range
+            if self.ctrl[:, C_SLEEPING].any():
+                self.cond.notify_all()
+        return now_cycles()
+
+    def wait(self) -> int:
+        """Wait for every worker's posted range; returns the cycle count when the last finished."""
+        g = self.generation
+        for w in range(self.n_workers):
+            if not wait_done(self.ctrl, w, g, self.spin_cycles):
+                while self.ctrl[w, C_DONE] != g:  # a worker that was blocked or preempted
+                    time.sleep(2e-5)
+        return int(self.ctrl[:, C_END].max())
+
+    def alive(self) -> bool:
+        """False in a forked child (the threads stayed in the parent) or after :meth:`close`."""
+        return self.pid == os.getpid() and all(t.is_alive() for t in self.threads)
+
+    def close(self) -> None:
+        """Stop and join the workers."""
+        self.ctrl[:, C_STOP] = 1
+        if self.pid != os.getpid():
+            return
+        with self.cond:
+            self.cond.notify_all()
+        for t in self.threads:
+            if t is not threading.current_thread():  # a finalizer may run in any thread
+                t.join()

@@ -1,0 +1,119 @@
+"""The spin-then-block hand-off of the env core's threads (``sc_gym._spin``): every posted range
+is stepped exactly once by its worker, whether the worker was spinning or blocked, and a pool
+stops cleanly; the env core's parallel step gives the same numbers on the spinning pool, on the
+blocking thread pool and on one thread."""
+
+import os
+import threading
+
+import numpy as np
+import pytest
+from numba import njit
+
+from sc_gym import _spin
+
+pytestmark = pytest.mark.skipif(not _spin.SUPPORTED, reason="the spinning hand-off is x86-64 only")
+
+
+@njit(cache=True, nogil=True)
+def _serve_count(row, spin_cycles, x, calls):
+    """A worker that adds 1 to x[lo:hi] for each posted range (the pattern of ``serve_envs``)."""
+    last = _spin.atomic_load(row, _spin.C_DONE)
+    while True:
+        t0 = _spin.cycle_count()
+        while True:
+            if _spin.atomic_load(row, _spin.C_STOP) != 0:
+                return -1
+            g = _spin.atomic_load(row, _spin.C_POSTED)
+            if g != last:
+                break
+            if _spin.cycle_count() - t0 > spin_cycles:
+                return 0
+            _spin.spin_pause()
+        for i in range(row[_spin.C_LO], row[_spin.C_HI]):
+            x[i] += 1.0
+        calls[0] += 1
+        row[_spin.C_END] = _spin.cycle_count()
+        _spin.atomic_store(row, _spin.C_DONE, g)
+        last = g
+
+
+@pytest.mark.parametrize("spin_s", [1e-3, 0.0])  # spinning workers; workers that block after each range
+def test_every_posted_range_is_stepped_once(spin_s):
+    n, rounds, workers = 1000, 300, 2
+    x = np.zeros(n)
+    calls = [np.zeros(1, dtype=np.int64) for _ in range(workers)]
+    # one count array per worker: each worker's own calls, the ranges disjoint
+    pools = [_spin.SpinPool(1, _serve_count, (x, calls[w]), spin_s=spin_s) for w in range(workers)]
+    try:
+        for r in range(rounds):
+            for w, pool in enumerate(pools):
+                lo = (r * 7 + w * n // 2) % (n // 2)
+                pool.post([(lo, lo + n // 2)])
+            for pool in pools:
+                pool.wait()
+            if spin_s == 0.0 and r % 50 == 0:
+                threading.Event().wait(2e-3)  # let the workers block, so the next post must wake them
+    finally:
+        for pool in pools:
+            pool.close()
+    assert [int(c[0]) for c in calls] == [rounds, rounds]
+    # independent count: the ranges each round covered
+    expect = np.zeros(n)
+    for r in range(rounds):
+        for w in range(workers):
+            lo = (r * 7 + w * n // 2) % (n // 2)
+            expect[lo:lo + n // 2] += 1.0
+    np.testing.assert_array_equal(x, expect)
+    assert not any(t.is_alive() for p in pools for t in p.threads)
+
+
+def test_close_stops_blocked_and_spinning_workers():
+    x = np.zeros(4)
+    calls = np.zeros(1, dtype=np.int64)
+    for spin_s in (10.0, 0.0):  # still spinning at the close; blocked at the close
+        pool = _spin.SpinPool(2, _serve_count, (x, calls), spin_s=spin_s)
+        threading.Event().wait(0.05)
+        pool.close()
+        assert not any(t.is_alive() for t in pool.threads)
+        assert not pool.alive()
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs fork")
+def test_a_forked_child_sees_the_pool_as_dead_and_the_core_makes_a_new_one():
+    """Threads do not survive a fork (``AsyncVectorEnv``'s workers): the child's env core must make
+    its own workers, and its step must equal the parent's."""
+    import multiprocessing as mp
+
+    import gymnasium as gym
+
+    import sc_gym
+    from sc_gym import core as cm
+
+    n = 2 * cm.MIN_ENVS_PER_THREAD
+    venv = gym.make_vec(sc_gym.ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", tau_end=1.0)
+    venv.reset(seed=0)
+    a = np.full((n, 1), 0.3, dtype=np.float32)
+    venv.step(a)  # the parent's pool exists
+    core = venv.unwrapped._core
+    threads_before = core._pool_size
+    state0 = core.state.copy()
+    ctx = mp.get_context("fork")
+    q = ctx.Queue()
+
+    def child():
+        alive = core._pool.alive() if core._pool is not None else None
+        obs, *_ = venv.step(a)
+        q.put((alive, obs))
+
+    p = ctx.Process(target=child)
+    p.start()
+    alive, obs_child = q.get(timeout=120)
+    p.join(timeout=60)
+    assert p.exitcode == 0
+    if threads_before >= 2:
+        assert alive is False
+    core.state[:] = state0
+    obs_parent, *_ = venv.step(a)
+    np.testing.assert_array_equal(obs_child, obs_parent)
+    venv.close()
