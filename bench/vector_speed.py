@@ -10,8 +10,15 @@ adapter) against the sync one at n_envs = 16 and 64.  Writes a PNG of throughput
 
 Targets (issue 7): native at N = 256 >= 10x Acrobot-v1 (2 threads) and >= 10x SyncVectorEnv.
 
-Run on a quiet machine (numba's OpenMP threads spin while they wait; other processes on the same
-cores slow the parallel step down many times): ``python bench/vector_speed.py [--png PATH]``.
+Each measurement times the first ``WINDOW`` steps of the episodes from ``reset(seed=0)``, the
+same stretch for every face.  Timing noise: on a shared (virtual) machine the speed of the same code drifts by up to 2-3x over
+minutes.  So each figure is the best of ``--rounds`` rounds, and each (action, N) cell measures
+Acrobot-v1, SyncVectorEnv and the native face on 1 and 2 threads in turn within every round: the
+ratios of a cell come from baselines measured next to it (best of the same rounds), as
+``timeit`` takes the best of its repeats.  ``--load K`` adds a run of the N = 256 residual cell
+with K busy-looping processes on the same cores.
+
+Run: ``python bench/vector_speed.py [--png PATH] [--rounds 3] [--load 2]``.
 """
 
 from __future__ import annotations
@@ -27,14 +34,19 @@ import sc_gym
 from sc_gym.wrappers import ResidualVectorWrapper, ResidualWrapper
 
 SIZES = (1, 16, 64, 256, 1024)
+#: steps of the timed stretch of each episode (tau 0-15 of the lab task: the motion, the impacts
+#: from tau ~ 11, the start of the hold; the rest of the 1000-step episode is cheaper per step)
+WINDOW = 150
 
 
-def acrobot_steps_per_s(n=5000):
+def acrobot_steps_per_s(n=5000, rounds=3):
+    """Acrobot-v1's single env (``gymnasium.make``, random actions): best of ``rounds - 1`` rounds
+    after a warm-up round."""
     env = gym.make("Acrobot-v1")
     env.reset(seed=0)
     env.action_space.seed(0)
     best = 0.0
-    for r in range(3):
+    for r in range(rounds):
         t0 = time.perf_counter()
         for _ in range(n):
             _, _, term, trunc, _ = env.step(env.action_space.sample())
@@ -53,17 +65,20 @@ def make(mode, N, residual):
     return gym.make_vec(sc_gym.ENV_ID, num_envs=N, vectorization_mode="sync", wrappers=wrappers)
 
 
-def env_steps_per_s(venv, N, budget_s=1.0):
-    """Env-steps/s over about ``budget_s`` seconds of stepping (after a warm-up)."""
-    venv.reset(seed=0)
+def env_steps_per_s(venv, N, budget_s=1.0, window=WINDOW):
+    """Env-steps/s over the first ``window`` steps of an episode from ``reset(seed=0)`` (best of
+    as many such windows as fit in ``budget_s`` seconds, at least one): both faces are timed over
+    the same stretch of the lab task."""
     a = np.zeros((N, 1), np.float32)
-    for _ in range(3):
-        venv.step(a)
-    steps, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < budget_s or steps < 5:
-        venv.step(a)
-        steps += 1
-    return N * steps / (time.perf_counter() - t0)
+    best, t_start = 0.0, time.perf_counter()
+    while True:
+        venv.reset(seed=0)
+        t0 = time.perf_counter()
+        for _ in range(window):
+            venv.step(a)
+        best = max(best, N * window / (time.perf_counter() - t0))
+        if time.perf_counter() - t_start >= budget_s:
+            return best
 
 
 def ppo_steps_per_s(mode, n_envs, total=None):
@@ -84,38 +99,88 @@ def ppo_steps_per_s(mode, n_envs, total=None):
     return total / (time.perf_counter() - t0)
 
 
+def measure_cell(N, residual, budget, rounds):
+    """Best env-steps/s of one (N, action) cell over ``rounds`` interleaved rounds: Acrobot-v1,
+    SyncVectorEnv, native on 1 and 2 threads (keys "acrobot", "sync", 1, 2)."""
+    sync_env, native_env = make("sync", N, residual), make("native", N, residual)
+    for venv in (sync_env, native_env):  # compile or load the cache before any timing
+        venv.reset(seed=0)
+        venv.step(np.zeros((N, 1), np.float32))
+    best = {}
+    for _ in range(rounds):
+        figures = {"acrobot": acrobot_steps_per_s(2000, 2), "sync": env_steps_per_s(sync_env, N, budget)}
+        for threads in (1, 2):
+            numba.set_num_threads(threads)
+            figures[threads] = env_steps_per_s(native_env, N, budget)
+        for key, v in figures.items():
+            best[key] = max(best.get(key, 0.0), v)
+    numba.set_num_threads(2)
+    sync_env.close()
+    native_env.close()
+    return best
+
+
+def busy_loop():  # a process that keeps one core busy (the --load run)
+    while True:
+        pass
+
+
+def under_load(k, budget, rounds):
+    """The N = 256 residual cell on 2 threads, quiet and with k busy-looping processes."""
+    import multiprocessing as mp
+
+    venv = make("native", 256, True)
+    venv.reset(seed=0)
+    numba.set_num_threads(2)
+    quiet = max(env_steps_per_s(venv, 256, budget) for _ in range(rounds))
+    procs = [mp.get_context("spawn").Process(target=busy_loop, daemon=True) for _ in range(k)]
+    for p in procs:
+        p.start()
+    time.sleep(1.0)
+    try:
+        loaded = max(env_steps_per_s(venv, 256, budget) for _ in range(rounds))
+    finally:
+        for p in procs:
+            p.terminate()
+    venv.close()
+    return quiet, loaded
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--png", default="docs/vector_speed.png")
     ap.add_argument("--sizes", type=int, nargs="+", default=list(SIZES))
-    ap.add_argument("--budget", type=float, default=1.0, help="seconds of stepping per measurement")
+    ap.add_argument("--budget", type=float, default=0.7, help="seconds of stepping per measurement")
+    ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds per cell (best of them)")
+    ap.add_argument("--load", type=int, default=0, help="busy processes of the extra under-load run (0: none)")
     ap.add_argument("--no-ppo", action="store_true")
     args = ap.parse_args(argv)
-    acro = acrobot_steps_per_s()
-    print(f"Acrobot-v1 single env: {acro:.0f} steps/s")
     res = {}
     for residual in (False, True):
         tag = "residual" if residual else "zero"
         for N in args.sizes:
-            sync = env_steps_per_s(make("sync", N, residual), N, args.budget)
+            best = measure_cell(N, residual, args.budget, args.rounds)
+            acro, sync = best["acrobot"], best["sync"]
+            res[("acrobot", tag, N)] = acro
             res[("sync", tag, 1, N)] = sync
             for threads in (1, 2):
-                numba.set_num_threads(threads)
-                nat = env_steps_per_s(make("native", N, residual), N, args.budget)
+                nat = best[threads]
                 res[("native", tag, threads, N)] = nat
-                print(f"{tag:8s} N={N:5d} threads={threads}: native {nat:9.0f} env-steps/s = {nat / acro:6.2f}x Acrobot, "
-                      f"{nat / sync:6.1f}x SyncVectorEnv ({sync:.0f})", flush=True)
-    numba.set_num_threads(2)
+                print(f"{tag:8s} N={N:5d} threads={threads}: native {nat:9.0f} env-steps/s = {nat / acro:6.2f}x Acrobot "
+                      f"({acro:.0f}), {nat / sync:6.1f}x SyncVectorEnv ({sync:.0f})", flush=True)
     if 256 in args.sizes:
         for tag in ("zero", "residual"):
-            nat = res[("native", tag, 2, 256)]
-            sync = res[("sync", tag, 1, 256)]
+            nat, sync, acro = res[("native", tag, 2, 256)], res[("sync", tag, 1, 256)], res[("acrobot", tag, 256)]
             print(f"targets at N=256 ({tag}): {nat / acro:.1f}x Acrobot-v1 (>= 10: {'ok' if nat >= 10 * acro else 'MISSED'}), "
                   f"{nat / sync:.1f}x SyncVectorEnv (>= 10: {'ok' if nat >= 10 * sync else 'MISSED'})")
+    if args.load:
+        quiet, loaded = under_load(args.load, args.budget, args.rounds)
+        print(f"N=256 residual, 2 threads: {quiet:.0f} env-steps/s quiet, {loaded:.0f} with {args.load} busy "
+              f"processes ({loaded / quiet:.2f}x)", flush=True)
     if not args.no_ppo:
         for n_envs in (16, 64):
-            nat = ppo_steps_per_s("native", n_envs)
-            sync = ppo_steps_per_s("sync", n_envs)
+            nat = max(ppo_steps_per_s("native", n_envs) for _ in range(2))
+            sync = max(ppo_steps_per_s("sync", n_envs) for _ in range(2))
             print(f"PPO n_envs={n_envs}: native {nat:.0f} steps/s, sync {sync:.0f} steps/s ({nat / sync:.1f}x)", flush=True)
     import matplotlib
 
@@ -130,8 +195,9 @@ def main(argv=None):
         label = f"{mode} {'zero action' if tag == 'zero' else 'residual vsc_stabilizer'}" + \
             (f", {threads} thread{'s' if threads > 1 else ''}" if mode == "native" else "")
         ax.loglog(args.sizes, ys, style, label=label)
+    acro = max(v for k, v in res.items() if k[0] == "acrobot")
     ax.axhline(acro, color="k", lw=0.8)
-    ax.text(args.sizes[0], acro * 1.1, "Acrobot-v1 (single env)", fontsize=8)
+    ax.text(args.sizes[0], acro * 1.1, "Acrobot-v1 (single env, best of the run)", fontsize=8)
     ax.set_xlabel("number of envs N")
     ax.set_ylabel("env-steps / s")
     ax.set_title("SliderCrankImpact-v0 lab task: vector throughput")
