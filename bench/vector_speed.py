@@ -10,10 +10,12 @@ adapter) against the sync one at n_envs = 16 and 64.  Writes a PNG of throughput
 
 Targets (issue 7): native at N = 256 >= 10x Acrobot-v1 (2 threads) and >= 10x SyncVectorEnv.
 
-Each measurement times the first ``WINDOW`` steps of the episodes from ``reset(seed=0)``, the
-same stretch for every face.  Timing noise: on a shared (virtual) machine the speed of the same code drifts by up to 2-3x over
-minutes.  So each figure is the best of ``--rounds`` rounds, and each (action, N) cell measures
-Acrobot-v1, SyncVectorEnv and the native face on 1 and 2 threads in turn within every round: the
+The envs of each face are first staggered evenly over the 1000-step episode (env i reset after
+i 1000 / N steps), so every timed stretch averages over all parts of the episode, as a long
+training run does (the motion and impacts of its first ~150 steps cost about 1.5x the hold's
+steps).  Timing noise: on a shared (virtual) machine the speed of the same code drifts by up to 2-3x over
+minutes.  So each figure is the best of ``--rounds`` rounds; a round visits every (action, N)
+cell and times Acrobot-v1, SyncVectorEnv and the native face on 1 and 2 threads in turn, so the
 ratios of a cell come from baselines measured next to it (best of the same rounds), as
 ``timeit`` takes the best of its repeats.  ``--load K`` adds a run of the N = 256 residual cell
 with K busy-looping processes on the same cores.
@@ -34,9 +36,9 @@ import sc_gym
 from sc_gym.wrappers import ResidualVectorWrapper, ResidualWrapper
 
 SIZES = (1, 16, 64, 256, 1024)
-#: steps of the timed stretch of each episode (tau 0-15 of the lab task: the motion, the impacts
-#: from tau ~ 11, the start of the hold; the rest of the 1000-step episode is cheaper per step)
-WINDOW = 150
+#: steps of a lab episode (1000 control steps of 0.1 tau): the motion and the impacts come in its
+#: first ~150 steps, which cost about 1.5x a step of the hold that follows
+EPISODE_STEPS = 1000
 
 
 def acrobot_steps_per_s(n=5000, rounds=3):
@@ -65,20 +67,29 @@ def make(mode, N, residual):
     return gym.make_vec(sc_gym.ENV_ID, num_envs=N, vectorization_mode="sync", wrappers=wrappers)
 
 
-def env_steps_per_s(venv, N, budget_s=1.0, window=WINDOW):
-    """Env-steps/s over the first ``window`` steps of an episode from ``reset(seed=0)`` (best of
-    as many such windows as fit in ``budget_s`` seconds, at least one): both faces are timed over
-    the same stretch of the lab task."""
+def stagger(venv, N, n_steps=EPISODE_STEPS):
+    """Spread the envs' phases evenly over the episode: from ``reset(seed=0)``, env i is reset
+    again after i n_steps / N steps (``reset_mask``), so that any later stretch of steps
+    averages over every part of the episode, as a long training run does."""
     a = np.zeros((N, 1), np.float32)
-    best, t_start = 0.0, time.perf_counter()
-    while True:
-        venv.reset(seed=0)
-        t0 = time.perf_counter()
-        for _ in range(window):
-            venv.step(a)
-        best = max(best, N * window / (time.perf_counter() - t0))
-        if time.perf_counter() - t_start >= budget_s:
-            return best
+    venv.reset(seed=0)
+    offsets = (np.arange(N) * n_steps) // N
+    for j in range(1, n_steps):
+        mask = offsets == j
+        if mask.any():
+            venv.reset(options={"reset_mask": mask})
+        venv.step(a)
+
+
+def env_steps_per_s(venv, N, budget_s=1.0):
+    """Env-steps/s over about ``budget_s`` seconds of stepping on from where the (staggered)
+    envs are; autoresets included."""
+    a = np.zeros((N, 1), np.float32)
+    steps, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < budget_s or steps < 5:
+        venv.step(a)
+        steps += 1
+    return N * steps / (time.perf_counter() - t0)
 
 
 def ppo_steps_per_s(mode, n_envs, total=None):
@@ -99,24 +110,29 @@ def ppo_steps_per_s(mode, n_envs, total=None):
     return total / (time.perf_counter() - t0)
 
 
-def measure_cell(N, residual, budget, rounds):
-    """Best env-steps/s of one (N, action) cell over ``rounds`` interleaved rounds: Acrobot-v1,
-    SyncVectorEnv, native on 1 and 2 threads (keys "acrobot", "sync", 1, 2)."""
-    sync_env, native_env = make("sync", N, residual), make("native", N, residual)
-    for venv in (sync_env, native_env):  # compile or load the cache before any timing
-        venv.reset(seed=0)
-        venv.step(np.zeros((N, 1), np.float32))
-    best = {}
+def measure_cells(cells, budget, rounds):
+    """Best env-steps/s of each (N, residual) cell over ``rounds`` rounds that visit every cell in
+    turn (so each cell's rounds spread over the whole run): Acrobot-v1, SyncVectorEnv, native on
+    1 and 2 threads (keys "acrobot", "sync", 1, 2)."""
+    envs = {}
+    for N, residual in cells:
+        envs[(N, residual)] = (make("sync", N, residual), make("native", N, residual))
+        for venv in envs[(N, residual)]:  # also compiles or loads the cache before any timing
+            stagger(venv, N)
+    best = {cell: {} for cell in cells}
     for _ in range(rounds):
-        figures = {"acrobot": acrobot_steps_per_s(2000, 2), "sync": env_steps_per_s(sync_env, N, budget)}
-        for threads in (1, 2):
-            numba.set_num_threads(threads)
-            figures[threads] = env_steps_per_s(native_env, N, budget)
-        for key, v in figures.items():
-            best[key] = max(best.get(key, 0.0), v)
-    numba.set_num_threads(2)
-    sync_env.close()
-    native_env.close()
+        for (N, residual), (sync_env, native_env) in envs.items():
+            figures = {"acrobot": acrobot_steps_per_s(2000, 2), "sync": env_steps_per_s(sync_env, N, budget)}
+            for threads in (1, 2):
+                numba.set_num_threads(threads)
+                figures[threads] = env_steps_per_s(native_env, N, budget)
+            numba.set_num_threads(2)
+            b = best[(N, residual)]
+            for key, v in figures.items():
+                b[key] = max(b.get(key, 0.0), v)
+    for pair in envs.values():
+        for venv in pair:
+            venv.close()
     return best
 
 
@@ -130,8 +146,8 @@ def under_load(k, budget, rounds):
     import multiprocessing as mp
 
     venv = make("native", 256, True)
-    venv.reset(seed=0)
     numba.set_num_threads(2)
+    stagger(venv, 256)
     quiet = max(env_steps_per_s(venv, 256, budget) for _ in range(rounds))
     procs = [mp.get_context("spawn").Process(target=busy_loop, daemon=True) for _ in range(k)]
     for p in procs:
@@ -150,24 +166,25 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--png", default="docs/vector_speed.png")
     ap.add_argument("--sizes", type=int, nargs="+", default=list(SIZES))
-    ap.add_argument("--budget", type=float, default=0.7, help="seconds of stepping per measurement")
-    ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds per cell (best of them)")
+    ap.add_argument("--budget", type=float, default=0.5, help="seconds of stepping per measurement")
+    ap.add_argument("--rounds", type=int, default=5, help="interleaved rounds per cell (best of them)")
     ap.add_argument("--load", type=int, default=0, help="busy processes of the extra under-load run (0: none)")
     ap.add_argument("--no-ppo", action="store_true")
     args = ap.parse_args(argv)
     res = {}
-    for residual in (False, True):
+    cells = [(N, residual) for residual in (False, True) for N in args.sizes]
+    best = measure_cells(cells, args.budget, args.rounds)
+    for N, residual in cells:
         tag = "residual" if residual else "zero"
-        for N in args.sizes:
-            best = measure_cell(N, residual, args.budget, args.rounds)
-            acro, sync = best["acrobot"], best["sync"]
-            res[("acrobot", tag, N)] = acro
-            res[("sync", tag, 1, N)] = sync
-            for threads in (1, 2):
-                nat = best[threads]
-                res[("native", tag, threads, N)] = nat
-                print(f"{tag:8s} N={N:5d} threads={threads}: native {nat:9.0f} env-steps/s = {nat / acro:6.2f}x Acrobot "
-                      f"({acro:.0f}), {nat / sync:6.1f}x SyncVectorEnv ({sync:.0f})", flush=True)
+        b = best[(N, residual)]
+        acro, sync = b["acrobot"], b["sync"]
+        res[("acrobot", tag, N)] = acro
+        res[("sync", tag, 1, N)] = sync
+        for threads in (1, 2):
+            nat = b[threads]
+            res[("native", tag, threads, N)] = nat
+            print(f"{tag:8s} N={N:5d} threads={threads}: native {nat:9.0f} env-steps/s = {nat / acro:6.2f}x Acrobot "
+                  f"({acro:.0f}), {nat / sync:6.1f}x SyncVectorEnv ({sync:.0f})", flush=True)
     if 256 in args.sizes:
         for tag in ("zero", "residual"):
             nat, sync, acro = res[("native", tag, 2, 256)], res[("sync", tag, 1, 256)], res[("acrobot", tag, 256)]

@@ -43,7 +43,7 @@ from . import reward as rwm
 from . import termination as tmm
 from ._contact import gap
 from ._figures import axial_ratio_state
-from ._spin import C_DONE, C_END, C_HI, C_LO, C_POSTED, C_STOP, atomic_load, atomic_store, cycle_count, spin_pause
+from ._spin import C_DONE, C_END, C_HI, C_LO, C_POSTED, C_SPIN, C_STOP, atomic_load, atomic_store, cycle_count, spin_pause
 from .fused_rhs import rk4_free
 from .terms import AXIAL_, KernelModel
 
@@ -449,12 +449,12 @@ def step_envs(lo, hi, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp,
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def serve_envs(row, spin_cycles, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp,
+def serve_envs(row, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp,
                vec, table, mkm, akm, OBS, REW, TERMS, INFO, EV, TR, REC, CNT, WK, STG, KX):
     """A worker thread's loop (``sc_gym._spin``): step each range [row[C_LO], row[C_HI]) posted
     in its control row (a new generation in row[C_POSTED]), then report it in row[C_DONE] (and its
-    end's cycle count in row[C_END]).  Returns 0 after ``spin_cycles`` without a new range (the
-    thread then blocks in Python), -1 on a stop request.  The other arguments are
+    end's cycle count in row[C_END]).  Returns 0 after row[C_SPIN] cycles without a new range
+    (the thread then blocks in Python), -1 on a stop request.  The other arguments are
     :func:`step_envs`' and the same arrays for every range."""
     last = atomic_load(row, C_DONE)
     while True:
@@ -465,7 +465,7 @@ def serve_envs(row, spin_cycles, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, gr
             g = atomic_load(row, C_POSTED)
             if g != last:
                 break
-            if cycle_count() - t0 > spin_cycles:
+            if cycle_count() - t0 > atomic_load(row, C_SPIN):
                 return 0
             spin_pause()
         step_envs(row[C_LO], row[C_HI], mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared,

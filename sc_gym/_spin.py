@@ -32,7 +32,7 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 __all__ = ["SpinPool", "SUPPORTED", "SPIN_S", "atomic_load", "atomic_store", "cycle_count", "spin_pause", "cycles_per_second",
-           "C_POSTED", "C_LO", "C_HI", "C_STOP", "C_DONE", "C_END", "C_SLEEPING", "C_WIDTH"]
+           "C_POSTED", "C_LO", "C_HI", "C_STOP", "C_SPIN", "C_DONE", "C_END", "C_SLEEPING", "C_WIDTH"]
 
 #: the compiled hand-off needs the x86 time-stamp counter and ``pause``
 SUPPORTED = platform.machine().lower() in ("x86_64", "amd64")
@@ -40,9 +40,13 @@ SUPPORTED = platform.machine().lower() in ("x86_64", "amd64")
 #: workers): longer than an RL loop's work between two steps (a policy's forward pass)
 SPIN_S = 1e-3
 
+#: a pool that found its workers late in this many of the last 16 steps blocks for BLOCK_STEPS steps
+LATE_LIMIT = 3
+BLOCK_STEPS = 256
+
 # slots of a worker's control row (int64); the caller writes the first cache line, the worker the
 # second, so the two threads' stores do not share a line
-C_POSTED, C_LO, C_HI, C_STOP = 0, 1, 2, 3  # generation of the range posted; its bounds; stop request
+C_POSTED, C_LO, C_HI, C_STOP, C_SPIN = 0, 1, 2, 3, 4  # range's generation, bounds; stop; cycles to spin
 C_DONE, C_END, C_SLEEPING = 8, 9, 10  # generation finished; cycle count at its end; blocked in Python
 C_WIDTH = 16
 
@@ -136,13 +140,15 @@ def now_cycles() -> int:
     return int(_cycles_now())
 
 
-def _worker(row, cond, serve, spin_cycles, args):
-    """A worker thread: ``serve`` (compiled, GIL released) until it has spun ``spin_cycles`` without
-    a range, then block on ``cond`` until the next range is posted; return on a stop request."""
+def _worker(row, cond, serve, args):
+    """A worker thread: ``serve`` (compiled, GIL released) until it has spun row[C_SPIN] cycles
+    without a range, then block on ``cond`` until the next range is posted; return on a stop
+    request.  Each time it leaves ``serve`` it wakes a caller that gave up spinning for it."""
     while True:
-        if serve(row, spin_cycles, *args) < 0:
+        if serve(row, *args) < 0:
             return
         with cond:
+            cond.notify_all()
             while row[C_POSTED] == row[C_DONE] and row[C_STOP] == 0:
                 row[C_SLEEPING] = 1
                 cond.wait()
@@ -152,12 +158,18 @@ def _worker(row, cond, serve, spin_cycles, args):
 class SpinPool:
     """Worker threads that step posted ranges of envs (see the module docstring).
 
+    Under load (other processes on the same cores) spinning backfires: a spinning thread uses up
+    its share of the core and is then descheduled just when its range arrives, while a blocked
+    thread is woken first.  So when the calling thread found its workers late (not done within
+    its spin) in ``LATE_LIMIT`` of the last 16 steps, the pool blocks instead of spinning for the
+    next ``BLOCK_STEPS`` steps, then tries spinning again.
+
     Parameters
     ----------
     n_workers : int
         Threads besides the calling one.
     serve : numba dispatcher
-        ``serve(row, spin_cycles, *args)``, e.g. :func:`sc_gym._core_step.serve_envs`.
+        ``serve(row, *args)``, e.g. :func:`sc_gym._core_step.serve_envs`.
     args : tuple
         The arrays and scalars ``serve`` passes on to each range's step; the same every range.
     spin_s : float, optional
@@ -169,20 +181,29 @@ class SpinPool:
         self.ctrl = np.zeros((self.n_workers, C_WIDTH), dtype=np.int64)
         self.rate = cycles_per_second()
         self.spin_cycles = int((SPIN_S if spin_s is None else spin_s) * self.rate)
+        self.ctrl[:, C_SPIN] = self.spin_cycles
         self.cond = threading.Condition()
         self.generation = 0
+        self.late = 0  # bit j: the wait of j steps ago found a worker late
+        self.blocking_steps = 0  # steps left in the blocking mode
         self.pid = os.getpid()
-        self.threads = [threading.Thread(target=_worker, args=(self.ctrl[w], self.cond, serve, self.spin_cycles, args),
+        self.threads = [threading.Thread(target=_worker, args=(self.ctrl[w], self.cond, serve, args),
                                          name=f"sc_gym-core-{w}", daemon=True) for w in range(self.n_workers)]
         for t in self.threads:
             t.start()
 
+    @property
+    def blocking(self) -> bool:
+        """True while the pool blocks instead of spinning (see the class docstring)."""
+        return self.blocking_steps > 0
+
     def post(self, bounds) -> int:
         """Hand worker w the range bounds[w] = (lo, hi); returns the cycle count at the post."""
         self.generation += 1
+        spin = 0 if self.blocking else self.spin_cycles
         for w, (lo, hi) in enumerate(bounds):
             row = self.ctrl[w]
-            row[C_LO], row[C_HI] = lo, hi
+            row[C_LO], row[C_HI], row[C_SPIN] = lo, hi, spin
             row[C_POSTED] = self.generation  # after the bounds: a worker that sees it sees them
         with self.cond:  # a worker blocks only under this lock, after it saw no new range
             if self.ctrl[:, C_SLEEPING].any():
@@ -192,12 +213,21 @@ class SpinPool:
     def wait(self) -> int:
         """Wait for every worker's posted range; returns the cycle count when the last finished."""
         g = self.generation
+        late = False
+        spin = 0 if self.blocking else self.spin_cycles
         for w in range(self.n_workers):
-            if not wait_done(self.ctrl, w, g, self.spin_cycles):
-                while self.ctrl[w, C_DONE] != g:  # a worker that was blocked or preempted
-                    time.sleep(2e-5)
+            if not wait_done(self.ctrl, w, g, spin):
+                late = True
+                with self.cond:  # the worker wakes us when it leaves its compiled loop
+                    while self.ctrl[w, C_DONE] != g:
+                        self.cond.wait(1e-4)
+        if self.blocking:
+            self.blocking_steps -= 1
+        else:
+            self.late = ((self.late << 1) | late) & 0xFFFF
+            if bin(self.late).count("1") >= LATE_LIMIT:
+                self.blocking_steps, self.late = BLOCK_STEPS, 0
         return int(self.ctrl[:, C_END].max())
-
     def alive(self) -> bool:
         """False in a forked child (the threads stayed in the parent) or after :meth:`close`."""
         return self.pid == os.getpid() and all(t.is_alive() for t in self.threads)

@@ -16,7 +16,7 @@ pytestmark = pytest.mark.skipif(not _spin.SUPPORTED, reason="the spinning hand-o
 
 
 @njit(cache=True, nogil=True)
-def _serve_count(row, spin_cycles, x, calls):
+def _serve_count(row, x, calls):
     """A worker that adds 1 to x[lo:hi] for each posted range (the pattern of ``serve_envs``)."""
     last = _spin.atomic_load(row, _spin.C_DONE)
     while True:
@@ -27,7 +27,7 @@ def _serve_count(row, spin_cycles, x, calls):
             g = _spin.atomic_load(row, _spin.C_POSTED)
             if g != last:
                 break
-            if _spin.cycle_count() - t0 > spin_cycles:
+            if _spin.cycle_count() - t0 > _spin.atomic_load(row, _spin.C_SPIN):
                 return 0
             _spin.spin_pause()
         for i in range(row[_spin.C_LO], row[_spin.C_HI]):
@@ -66,6 +66,27 @@ def test_every_posted_range_is_stepped_once(spin_s):
             expect[lo:lo + n // 2] += 1.0
     np.testing.assert_array_equal(x, expect)
     assert not any(t.is_alive() for p in pools for t in p.threads)
+
+
+def test_late_workers_switch_the_pool_to_blocking_and_back(monkeypatch):
+    """A caller that finds its worker late in LATE_LIMIT of 16 steps blocks for BLOCK_STEPS steps
+    (the behaviour under load), then spins again; every range is still stepped once."""
+    monkeypatch.setattr(_spin, "BLOCK_STEPS", 5)
+    x = np.zeros(10)
+    calls = np.zeros(1, dtype=np.int64)
+    pool = _spin.SpinPool(1, _serve_count, (x, calls), spin_s=0.0)  # every wait is late
+    modes = []
+    try:
+        for _ in range(20):
+            pool.post([(0, 10)])
+            pool.wait()
+            modes.append(pool.blocking)
+    finally:
+        pool.close()
+    assert modes[:2] == [False, False] and modes[2] is True  # the third late step switches
+    assert modes[2:8] == [True] * 5 + [False]  # the next BLOCK_STEPS = 5 steps block, then it spins again
+    assert int(calls[0]) == 20
+    np.testing.assert_array_equal(x, np.full(10, 20.0))
 
 
 def test_close_stops_blocked_and_spinning_workers():
