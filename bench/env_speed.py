@@ -12,7 +12,7 @@ object without a compiled law, here ``vsc_shaped``) for reference.
 
 Targets (issue 7): raw >= 1.0x Acrobot-v1, residual >= 0.7x.
 
-Run: ``python bench/env_speed.py [--repeat 5] [--episodes 2]``.
+Run: ``python bench/env_speed.py [--repeat 8] [--episodes 2]``.
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ def steps_per_s(env, act, n_steps):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--repeat", type=int, default=8)
     ap.add_argument("--episodes", type=int, default=2, help="lab episodes (1000 steps each) per round")
     args = ap.parse_args(argv)
     n = 1000 * args.episodes
