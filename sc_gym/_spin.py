@@ -221,13 +221,18 @@ class SpinPool:
                 with self.cond:  # the worker wakes us when it leaves its compiled loop
                     while self.ctrl[w, C_DONE] != g:
                         self.cond.wait(1e-4)
+        self.record_wait(late)
+        return int(self.ctrl[:, C_END].max())
+
+    def record_wait(self, late: bool) -> None:
+        """Count one step's wait (``late``: a worker was not done within the spin) towards the
+        switch between spinning and blocking (see the class docstring)."""
         if self.blocking:
             self.blocking_steps -= 1
         else:
-            self.late = ((self.late << 1) | late) & 0xFFFF
+            self.late = ((self.late << 1) | bool(late)) & 0xFFFF
             if bin(self.late).count("1") >= LATE_LIMIT:
                 self.blocking_steps, self.late = BLOCK_STEPS, 0
-        return int(self.ctrl[:, C_END].max())
     def alive(self) -> bool:
         """False in a forked child (the threads stayed in the parent) or after :meth:`close`."""
         return self.pid == os.getpid() and all(t.is_alive() for t in self.threads)

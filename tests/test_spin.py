@@ -68,25 +68,47 @@ def test_every_posted_range_is_stepped_once(spin_s):
     assert not any(t.is_alive() for p in pools for t in p.threads)
 
 
-def test_late_workers_switch_the_pool_to_blocking_and_back(monkeypatch):
-    """A caller that finds its worker late in LATE_LIMIT of 16 steps blocks for BLOCK_STEPS steps
-    (the behaviour under load), then spins again; every range is still stepped once."""
+def test_late_waits_switch_the_pool_to_blocking_and_back(monkeypatch):
+    """LATE_LIMIT late waits among the last 16 steps switch the pool to blocking for BLOCK_STEPS
+    steps (the behaviour under load), then it spins again; waits that were on time never do."""
     monkeypatch.setattr(_spin, "BLOCK_STEPS", 5)
-    x = np.zeros(10)
-    calls = np.zeros(1, dtype=np.int64)
-    pool = _spin.SpinPool(1, _serve_count, (x, calls), spin_s=0.0)  # every wait is late
-    modes = []
+    pool = _spin.SpinPool(1, _serve_count, (np.zeros(1), np.zeros(1, dtype=np.int64)))
     try:
-        for _ in range(20):
-            pool.post([(0, 10)])
-            pool.wait()
+        modes = []
+        for late in [True, False] * 8 + [False] * 4:  # 1 late in 2: the 3rd late wait switches
+            pool.record_wait(late)
             modes.append(pool.blocking)
+        assert modes[:4] == [False] * 4 and modes[4] is True  # lates at steps 0, 2, 4
+        assert modes[4:10] == [True] * 5 + [False]  # the next 5 steps block, then it spins again
+        for _ in range(40):  # on time: no switch
+            pool.record_wait(False)
+        assert not pool.blocking
+        for _ in range(15):  # 2 late waits in 16 stay below LATE_LIMIT = 3
+            pool.record_wait(False)
+        pool.record_wait(True)
+        pool.record_wait(True)
+        assert not pool.blocking
     finally:
         pool.close()
-    assert modes[:2] == [False, False] and modes[2] is True  # the third late step switches
-    assert modes[2:8] == [True] * 5 + [False]  # the next BLOCK_STEPS = 5 steps block, then it spins again
-    assert int(calls[0]) == 20
-    np.testing.assert_array_equal(x, np.full(10, 20.0))
+
+
+def test_workers_that_block_after_every_range_switch_the_pool_to_blocking():
+    """With no spinning a wait finds its worker still asleep or waking (an OS wake-up away), so
+    the pool goes blocking; every range is still stepped once."""
+    x = np.zeros(10)
+    calls = np.zeros(1, dtype=np.int64)
+    pool = _spin.SpinPool(1, _serve_count, (x, calls), spin_s=0.0)
+    try:
+        seen = []
+        for _ in range(48):
+            pool.post([(0, 10)])
+            pool.wait()
+            seen.append(pool.blocking)
+    finally:
+        pool.close()
+    assert any(seen)
+    assert int(calls[0]) == 48
+    np.testing.assert_array_equal(x, np.full(10, 48.0))
 
 
 def test_close_stops_blocked_and_spinning_workers():
