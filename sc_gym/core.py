@@ -108,9 +108,9 @@ __all__ = ["StateLayout", "CoreSpec", "EnvCore", "LAW_EXTERNAL", "N_INFO", "INFO
 
 EVENT_ROWS = 16
 TRACE_ROWS = 2048
-#: a parallel step gives each thread at least this many envs (fewer: one thread); a worker thread
-#: starts ~0.1 ms late, the time of ~40 env-steps
-MIN_ENVS_PER_THREAD = 64
+#: a parallel step gives each thread at least this many envs (fewer: one thread): with the spinning
+#: hand-off two threads gave 1.3x one thread at N = 64 (residual), and 1.0-1.2x at N = 16-32
+MIN_ENVS_PER_THREAD = 32
 
 
 @dataclass(frozen=True)
