@@ -92,23 +92,50 @@ def test_late_waits_switch_the_pool_to_blocking_and_back(monkeypatch):
         pool.close()
 
 
-def test_workers_that_block_after_every_range_switch_the_pool_to_blocking():
-    """With no spinning a wait finds its worker still asleep or waking (an OS wake-up away), so
-    the pool goes blocking; every range is still stepped once."""
+@njit(cache=True, nogil=True)
+def _serve_slow(row, x, calls, busy_cycles):
+    """:func:`_serve_count` whose every range takes ``busy_cycles`` more (a late worker)."""
+    last = _spin.atomic_load(row, _spin.C_DONE)
+    while True:
+        t0 = _spin.cycle_count()
+        while True:
+            if _spin.atomic_load(row, _spin.C_STOP) != 0:
+                return -1
+            g = _spin.atomic_load(row, _spin.C_POSTED)
+            if g != last:
+                break
+            if _spin.cycle_count() - t0 > _spin.atomic_load(row, _spin.C_SPIN):
+                return 0
+            _spin.spin_pause()
+        t1 = _spin.cycle_count()
+        while _spin.cycle_count() - t1 < busy_cycles:
+            _spin.spin_pause()
+        for i in range(row[_spin.C_LO], row[_spin.C_HI]):
+            x[i] += 1.0
+        calls[0] += 1
+        row[_spin.C_END] = _spin.cycle_count()
+        _spin.atomic_store(row, _spin.C_DONE, g)
+        last = g
+
+
+def test_a_late_worker_switches_the_pool_to_blocking():
+    """A worker whose ranges take 20 ms, 200x the caller's 0.1 ms spin: the caller's waits are
+    late and the pool goes blocking; every range is still stepped once."""
     x = np.zeros(10)
     calls = np.zeros(1, dtype=np.int64)
-    pool = _spin.SpinPool(1, _serve_count, (x, calls), spin_s=0.0)
+    busy = int(0.02 * _spin.cycles_per_second())
+    pool = _spin.SpinPool(1, _serve_slow, (x, calls, busy), spin_s=1e-4)
     try:
         seen = []
-        for _ in range(48):
+        for _ in range(16):
             pool.post([(0, 10)])
             pool.wait()
             seen.append(pool.blocking)
     finally:
         pool.close()
     assert any(seen)
-    assert int(calls[0]) == 48
-    np.testing.assert_array_equal(x, np.full(10, 48.0))
+    assert int(calls[0]) == 16
+    np.testing.assert_array_equal(x, np.full(10, 16.0))
 
 
 def test_close_stops_blocked_and_spinning_workers():
