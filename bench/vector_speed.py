@@ -20,7 +20,7 @@ ratios of a cell come from baselines measured next to it (best of the same round
 ``timeit`` takes the best of its repeats.  ``--load K`` adds a run of the N = 256 residual cell
 with K busy-looping processes on the same cores.
 
-Run: ``python bench/vector_speed.py [--png PATH] [--rounds 3] [--load 2]``.
+Run: ``python bench/vector_speed.py [--png PATH] [--rounds 5] [--load 2]``.
 """
 
 from __future__ import annotations

@@ -43,7 +43,7 @@ from . import reward as rwm
 from . import termination as tmm
 from ._contact import gap
 from ._figures import axial_ratio_state
-from ._spin import C_DONE, C_END, C_HI, C_LO, C_POSTED, C_SPIN, C_STOP, atomic_load, atomic_store, cycle_count, spin_pause
+from ._spin import C_DONE, C_HI, C_LO, atomic_load, finish_range, next_range
 from .fused_rhs import rk4_free
 from .terms import AXIAL_, KernelModel
 
@@ -458,20 +458,12 @@ def serve_envs(row, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, s
     :func:`step_envs`' and the same arrays for every range."""
     last = atomic_load(row, C_DONE)
     while True:
-        t0 = cycle_count()
-        while True:
-            if atomic_load(row, C_STOP) != 0:
-                return -1
-            g = atomic_load(row, C_POSTED)
-            if g != last:
-                break
-            if cycle_count() - t0 > atomic_load(row, C_SPIN):
-                return 0
-            spin_pause()
+        g = next_range(row, last)
+        if g <= 0:
+            return g
         step_envs(row[C_LO], row[C_HI], mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared,
                   cp, vec, table, mkm, akm, OBS, REW, TERMS, INFO, EV, TR, REC, CNT, WK, STG, KX)
-        row[C_END] = cycle_count()
-        atomic_store(row, C_DONE, g)
+        finish_range(row, g)
         last = g
 
 

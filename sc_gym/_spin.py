@@ -32,6 +32,7 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 __all__ = ["SpinPool", "SUPPORTED", "SPIN_S", "atomic_load", "atomic_store", "cycle_count", "spin_pause", "cycles_per_second",
+           "next_range", "finish_range", "wait_done",
            "C_POSTED", "C_LO", "C_HI", "C_STOP", "C_SPIN", "C_DONE", "C_END", "C_SLEEPING", "C_WIDTH"]
 
 #: the compiled hand-off needs the x86 time-stamp counter and ``pause``
@@ -107,6 +108,31 @@ def spin_pause(typingctx):
 @njit(cache=True, nogil=True)
 def _cycles_now():
     return cycle_count()
+
+
+@njit(cache=True, nogil=True)
+def next_range(row, last):
+    """A worker's wait for the range after generation ``last`` in its control row: spin for up to
+    row[C_SPIN] cycles.  Returns the new generation (> 0; its bounds are row[C_LO], row[C_HI]),
+    0 when none came (the worker then blocks in Python) or -1 on a stop request."""
+    t0 = cycle_count()
+    while True:
+        if atomic_load(row, C_STOP) != 0:
+            return -1
+        g = atomic_load(row, C_POSTED)
+        if g != last:
+            return g
+        if cycle_count() - t0 > atomic_load(row, C_SPIN):
+            return 0
+        spin_pause()
+
+
+@njit(cache=True, nogil=True)
+def finish_range(row, g):
+    """Report generation g's range done in the worker's control row (its end's cycle count in
+    row[C_END], then g in row[C_DONE], a release store after the range's writes)."""
+    row[C_END] = cycle_count()
+    atomic_store(row, C_DONE, g)
 
 
 @njit(cache=True, nogil=True)
@@ -197,10 +223,14 @@ class SpinPool:
         """True while the pool blocks instead of spinning (see the class docstring)."""
         return self.blocking_steps > 0
 
+    def _spin_now(self) -> int:
+        """Cycles a waiting thread spins this step: none while blocking."""
+        return 0 if self.blocking else self.spin_cycles
+
     def post(self, bounds) -> int:
         """Hand worker w the range bounds[w] = (lo, hi); returns the cycle count at the post."""
         self.generation += 1
-        spin = 0 if self.blocking else self.spin_cycles
+        spin = self._spin_now()
         for w, (lo, hi) in enumerate(bounds):
             row = self.ctrl[w]
             row[C_LO], row[C_HI], row[C_SPIN] = lo, hi, spin
@@ -214,7 +244,7 @@ class SpinPool:
         """Wait for every worker's posted range; returns the cycle count when the last finished."""
         g = self.generation
         late = False
-        spin = 0 if self.blocking else self.spin_cycles
+        spin = self._spin_now()
         for w in range(self.n_workers):
             if not wait_done(self.ctrl, w, g, spin):
                 late = True
@@ -233,6 +263,7 @@ class SpinPool:
             self.late = ((self.late << 1) | bool(late)) & 0xFFFF
             if bin(self.late).count("1") >= LATE_LIMIT:
                 self.blocking_steps, self.late = BLOCK_STEPS, 0
+
     def alive(self) -> bool:
         """False in a forked child (the threads stayed in the parent) or after :meth:`close`."""
         return self.pid == os.getpid() and all(t.is_alive() for t in self.threads)

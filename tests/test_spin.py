@@ -16,25 +16,21 @@ pytestmark = pytest.mark.skipif(not _spin.SUPPORTED, reason="the spinning hand-o
 
 
 @njit(cache=True, nogil=True)
-def _serve_count(row, x, calls):
-    """A worker that adds 1 to x[lo:hi] for each posted range (the pattern of ``serve_envs``)."""
+def _serve_count(row, x, calls, busy_cycles):
+    """A worker that adds 1 to x[lo:hi] for each posted range, after ``busy_cycles`` of waiting
+    (a late worker when > 0): the pattern of ``serve_envs``."""
     last = _spin.atomic_load(row, _spin.C_DONE)
     while True:
-        t0 = _spin.cycle_count()
-        while True:
-            if _spin.atomic_load(row, _spin.C_STOP) != 0:
-                return -1
-            g = _spin.atomic_load(row, _spin.C_POSTED)
-            if g != last:
-                break
-            if _spin.cycle_count() - t0 > _spin.atomic_load(row, _spin.C_SPIN):
-                return 0
+        g = _spin.next_range(row, last)
+        if g <= 0:
+            return g
+        t1 = _spin.cycle_count()
+        while _spin.cycle_count() - t1 < busy_cycles:
             _spin.spin_pause()
         for i in range(row[_spin.C_LO], row[_spin.C_HI]):
             x[i] += 1.0
         calls[0] += 1
-        row[_spin.C_END] = _spin.cycle_count()
-        _spin.atomic_store(row, _spin.C_DONE, g)
+        _spin.finish_range(row, g)
         last = g
 
 
@@ -44,7 +40,7 @@ def test_every_posted_range_is_stepped_once(spin_s):
     x = np.zeros(n)
     calls = [np.zeros(1, dtype=np.int64) for _ in range(workers)]
     # one count array per worker: each worker's own calls, the ranges disjoint
-    pools = [_spin.SpinPool(1, _serve_count, (x, calls[w]), spin_s=spin_s) for w in range(workers)]
+    pools = [_spin.SpinPool(1, _serve_count, (x, calls[w], 0), spin_s=spin_s) for w in range(workers)]
     try:
         for r in range(rounds):
             for w, pool in enumerate(pools):
@@ -72,7 +68,7 @@ def test_late_waits_switch_the_pool_to_blocking_and_back(monkeypatch):
     """LATE_LIMIT late waits among the last 16 steps switch the pool to blocking for BLOCK_STEPS
     steps (the behaviour under load), then it spins again; waits that were on time never do."""
     monkeypatch.setattr(_spin, "BLOCK_STEPS", 5)
-    pool = _spin.SpinPool(1, _serve_count, (np.zeros(1), np.zeros(1, dtype=np.int64)))
+    pool = _spin.SpinPool(1, _serve_count, (np.zeros(1), np.zeros(1, dtype=np.int64), 0))
     try:
         modes = []
         for late in [True, False] * 8 + [False] * 4:  # 1 late in 2: the 3rd late wait switches
@@ -92,39 +88,13 @@ def test_late_waits_switch_the_pool_to_blocking_and_back(monkeypatch):
         pool.close()
 
 
-@njit(cache=True, nogil=True)
-def _serve_slow(row, x, calls, busy_cycles):
-    """:func:`_serve_count` whose every range takes ``busy_cycles`` more (a late worker)."""
-    last = _spin.atomic_load(row, _spin.C_DONE)
-    while True:
-        t0 = _spin.cycle_count()
-        while True:
-            if _spin.atomic_load(row, _spin.C_STOP) != 0:
-                return -1
-            g = _spin.atomic_load(row, _spin.C_POSTED)
-            if g != last:
-                break
-            if _spin.cycle_count() - t0 > _spin.atomic_load(row, _spin.C_SPIN):
-                return 0
-            _spin.spin_pause()
-        t1 = _spin.cycle_count()
-        while _spin.cycle_count() - t1 < busy_cycles:
-            _spin.spin_pause()
-        for i in range(row[_spin.C_LO], row[_spin.C_HI]):
-            x[i] += 1.0
-        calls[0] += 1
-        row[_spin.C_END] = _spin.cycle_count()
-        _spin.atomic_store(row, _spin.C_DONE, g)
-        last = g
-
-
 def test_a_late_worker_switches_the_pool_to_blocking():
     """A worker whose ranges take 20 ms, 200x the caller's 0.1 ms spin: the caller's waits are
     late and the pool goes blocking; every range is still stepped once."""
     x = np.zeros(10)
     calls = np.zeros(1, dtype=np.int64)
     busy = int(0.02 * _spin.cycles_per_second())
-    pool = _spin.SpinPool(1, _serve_slow, (x, calls, busy), spin_s=1e-4)
+    pool = _spin.SpinPool(1, _serve_count, (x, calls, busy), spin_s=1e-4)
     try:
         seen = []
         for _ in range(16):
@@ -142,7 +112,7 @@ def test_close_stops_blocked_and_spinning_workers():
     x = np.zeros(4)
     calls = np.zeros(1, dtype=np.int64)
     for spin_s in (10.0, 0.0):  # still spinning at the close; blocked at the close
-        pool = _spin.SpinPool(2, _serve_count, (x, calls), spin_s=spin_s)
+        pool = _spin.SpinPool(2, _serve_count, (x, calls, 0), spin_s=spin_s)
         threading.Event().wait(0.05)
         pool.close()
         assert not any(t.is_alive() for t in pool.threads)
