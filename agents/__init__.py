@@ -5,8 +5,8 @@
 * ``agents.load_agent(path)``: a trained or shipped agent with ``make_env``, ``predict``, ``name``,
   ``task``, ``config``.
 * ``sc-gym evaluate`` / ``python -m agents.evaluate``: every classical controller and every agent
-  over the suite, with statistics, tables and plots (``agents.rollout``: the evaluated entries and
-  the episode loop; ``agents.metrics``; ``agents.report``).
+  over the suite, with statistics, tables and plots (``agents.evaluation.rollout``: the evaluated entries and
+  the episode loop; ``agents.evaluation.metrics``; ``agents.evaluation.report``).
 
 The command modules (``train``, ``evaluate``) expose ``add_arguments(parser)`` and ``run(args)``
 for the ``sc-gym`` tree (``sc_gym.apps.cli``, the layer above; nothing here imports it).
@@ -14,6 +14,6 @@ for the ``sc-gym`` tree (``sc_gym.apps.cli``, the layer above; nothing here impo
 Importing this package does not import torch; loading an agent does.
 """
 
-from .agent import Agent, load_agent, shipped_agents
+from agents.agent import Agent, load_agent, shipped_agents
 
 __all__ = ["Agent", "load_agent", "shipped_agents"]

@@ -1,6 +1,6 @@
 """Trained agents: building their env from a config, and loading a saved agent (SPEC §8).
 
-A run folder (``runs/<name>/``, written by ``agents.train``) or a shipped agent's folder
+A run folder (``runs/<name>/``, written by ``agents.training.train``) or a shipped agent's folder
 (``agents/pretrained/<name>/``) holds ``model.zip`` (the SB3 model) and ``config.yaml`` (the
 resolved training config, with the seed).  ``load_agent(path)`` gives an :class:`Agent` whose
 ``make_env`` builds the env with the wrappers it was trained with and returns the raw SPEC §7
@@ -17,8 +17,8 @@ import numpy as np
 import yaml
 
 import sc_gym
-from sc_gym.params import ConfigError
-from sc_gym.wrappers import ResidualWrapper
+from sc_gym.physics.params import ConfigError
+from sc_gym.env.wrappers import ResidualWrapper
 
 __all__ = ["Agent", "ObsNormalizer", "load_agent", "make_env", "make_vec_env", "make_native_vec_env", "load_config", "algorithm_classes", "ALGOS",
            "PRETRAINED_DIR", "VECTORIZATION_MODES"]
@@ -87,7 +87,7 @@ def make_vec_env(cfg: dict, num_envs: int, vectorization_mode: str = "vector_ent
     """The Gymnasium vector env of a config (``gymnasium.make_vec``), with its wrapper.
 
     ``vector_entry_point`` (the env's native batched face): the residual wrapper is
-    ``sc_gym.wrappers.ResidualVectorWrapper`` over the vector env.  ``sync`` / ``async``
+    ``sc_gym.env.wrappers.ResidualVectorWrapper`` over the vector env.  ``sync`` / ``async``
     (Gymnasium's vectorizers of single envs): every sub-env gets the single-env
     ``ResidualWrapper``, exactly the env of :func:`make_env`.
     """
@@ -101,11 +101,11 @@ def make_vec_env(cfg: dict, num_envs: int, vectorization_mode: str = "vector_ent
         venv = gym.make_vec(env_id_of(cfg), num_envs=num_envs, vectorization_mode=vectorization_mode, **kwargs)
         if residual:
             try:
-                from sc_gym.wrappers import ResidualVectorWrapper
+                from sc_gym.env.wrappers import ResidualVectorWrapper
             except ImportError:
                 venv.close()
                 raise ConfigError("a residual config with vectorization_mode = vector_entry_point needs "
-                                  "sc_gym.wrappers.ResidualVectorWrapper; use vectorization_mode: sync") from None
+                                  "sc_gym.env.wrappers.ResidualVectorWrapper; use vectorization_mode: sync") from None
             venv = ResidualVectorWrapper(venv, base=base, scale=scale)
         return venv
     wrappers = [lambda e: ResidualWrapper(e, base=base, scale=scale)] if residual else None
@@ -115,9 +115,9 @@ def make_vec_env(cfg: dict, num_envs: int, vectorization_mode: str = "vector_ent
 
 def make_native_vec_env(cfg: dict, num_envs: int, **env_overrides):
     """The config's native vector env (:func:`make_vec_env` with ``vector_entry_point``), or None
-    where its residual base has no vector face (:class:`sc_gym.vector.NoVectorFace`: a base without
+    where its residual base has no vector face (:class:`sc_gym.env.vector.NoVectorFace`: a base without
     a compiled law such as ``vsc_shaped``, which runs on the single env)."""
-    from sc_gym.vector import NoVectorFace
+    from sc_gym.env.vector import NoVectorFace
 
     try:
         return make_vec_env(cfg, num_envs, "vector_entry_point", **env_overrides)
@@ -208,7 +208,7 @@ def load_agent(path) -> Agent:
     p = Path(path)
     if not (p / "model.zip").is_file() or not (p / "config.yaml").is_file():
         raise ConfigError(f"agent folder {p} must hold model.zip and config.yaml (a runs/<name>/ folder of "
-                          "agents.train or a shipped agent in agents/pretrained/)")
+                          "agents.training.train or a shipped agent in agents/pretrained/)")
     cfg = load_config(p / "config.yaml")
     model = algorithm_classes()[cfg["algo"]].load(str(p / "model.zip"), device="cpu")
     normalizer = ObsNormalizer.load(p)

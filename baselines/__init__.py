@@ -23,9 +23,9 @@ from functools import lru_cache
 from typing import Optional
 
 
-from sc_gym.controller import register_controller_resolver
-from sc_gym.dynamics import SliderCrankModel
-from sc_gym.params import (
+from sc_gym.simulation.controller import register_controller_resolver
+from sc_gym.physics.dynamics import SliderCrankModel
+from sc_gym.physics.params import (
     ConfigError,
     Scenario,
     config_dir,
@@ -33,7 +33,7 @@ from sc_gym.params import (
     positive_number,
     read_yaml,
 )
-from sc_gym.reference import (
+from sc_gym.physics.reference import (
     REFERENCE_PARAMETERS,
     reference_coefficients,
     reference_parameters,

@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from sc_gym.fused_rhs import rhs_free
-from sc_gym.terms import AXIAL_, KT_, OMEGA_, effective_reduced, reduced, solve_small
+from sc_gym.physics.fused_rhs import rhs_free
+from sc_gym.physics.terms import AXIAL_, KT_, OMEGA_, effective_reduced, reduced, solve_small
 
 from .antiwindup import conditional_rate
 
@@ -42,7 +42,7 @@ def theta_terms(q, dq, nq, omega, km):
     """``(bq, cn)`` with ``theta'' = bq U - cn`` for the nominal model without contact (tau units):
     ``bq = A1 Qhat / omega^2`` (rad/tau^2 per A) and ``cn = A1 Nhat / omega^2`` (rad/tau^2), with
     ``A1`` the first row of ``Mhat^-1`` and Nhat at ``qdot = omega dq``.  Without the axial
-    stiffening from two evaluations of the fused right-hand side (``sc_gym.fused_rhs.rhs_free``, a
+    stiffening from two evaluations of the fused right-hand side (``sc_gym.physics.fused_rhs.rhs_free``, a
     fifth of the matrix form's time), with it from the matrix form."""
     prm, a, b, kmod, cmod = km
     if fused_theta_terms_apply(prm, omega):

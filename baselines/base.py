@@ -8,8 +8,8 @@ controller's own.
 
 from __future__ import annotations
 
-from sc_gym.params import positive_number
-from sc_gym.reference import reference_coefficients
+from sc_gym.physics.params import positive_number
+from sc_gym.physics.reference import reference_coefficients
 
 __all__ = ["TrackingController", "check_positive"]
 

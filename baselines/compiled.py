@@ -29,6 +29,8 @@ import numpy as np
 from numba import njit
 
 from . import _fast as F
+from sc_gym.physics.reference import reference2_derivative, reference3_derivative
+
 from .antiwindup import conditional_rate, saturated
 
 __all__ = [
@@ -177,23 +179,6 @@ def compiled_law(controller) -> Optional[CompiledLaw]:
 #: the unshaped command's "shaper" (one impulse of 1 at tau = 0): compile-time constants
 _UNSHAPED_A = np.ones(1)
 _UNSHAPED_T = np.zeros(1)
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def reference3_derivative(xc, target, a0, a1, a2, out):
-    """Position reference model (47): writes d/dtau of ``xc[0:3] = [th, th', th'']`` into
-    ``out[0:3]`` (rad/tau^k), driven by ``target`` (rad)."""
-    out[0] = xc[1]
-    out[1] = xc[2]
-    out[2] = -a2 * xc[2] - a1 * xc[1] - a0 * (xc[0] - target)
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def reference2_derivative(xc, target, a0, a1, out):
-    """Speed reference model (46): writes d/dtau of ``xc[0:2] = [w, w']`` into ``out[0:2]``,
-    driven by ``target`` (rad/tau)."""
-    out[0] = xc[1]
-    out[1] = -a1 * xc[1] - a0 * (xc[0] - target)
 
 
 # ----------------------------------------------------------------------------------------

@@ -33,7 +33,7 @@ import math
 
 import numpy as np
 
-from sc_gym.params import ConfigError
+from sc_gym.physics.params import ConfigError
 
 from . import _fast as F
 from . import compiled as C

@@ -24,8 +24,8 @@ import math
 
 import numpy as np
 
-from sc_gym.dynamics import SliderCrankModel
-from sc_gym.params import ConfigError
+from sc_gym.physics.dynamics import SliderCrankModel
+from sc_gym.physics.params import ConfigError
 
 from . import _fast as F
 from . import compiled as C

@@ -20,7 +20,7 @@ from typing import Sequence, Tuple
 
 import numpy as np
 
-from sc_gym.params import ConfigError, positive_number
+from sc_gym.physics.params import ConfigError, positive_number
 
 __all__ = ["zv", "zvd", "convolve", "shaper", "shaped_step", "SHAPERS"]
 

@@ -30,8 +30,8 @@ from typing import Sequence, Tuple
 
 import numpy as np
 
-from sc_gym.dynamics import SliderCrankModel
-from sc_gym.params import ConfigError, positive_number
+from sc_gym.physics.dynamics import SliderCrankModel
+from sc_gym.physics.params import ConfigError, positive_number
 
 __all__ = ["equilibrium", "linearized_model", "stabilizer_gain", "paper_poles", "parse_poles", "zero_dynamics"]
 

@@ -16,7 +16,7 @@ The stabilizer adds, for tau >= tau_t, ``U_s = -(L X) / bq`` with
 ``X = (theta - theta*, s, g - g*, g', z_s)`` and L from ``control.place`` on the linearized model
 (38) (:mod:`baselines.stabilizer`); z_s runs on across the switch (no reset).
 
-Controller states (integrated with the plant by ``sc_gym.simulate`` and the env):
+Controller states (integrated with the plant by ``sc_gym.simulation.simulate`` and the env):
 position ``[theta_rm, theta_rm', theta_rm'', z_s]`` (+ the start angle for ``vsc_shaped``),
 speed ``[omega_rm, omega_rm', e, z_s]``.
 
@@ -32,8 +32,8 @@ from typing import Optional
 
 import numpy as np
 
-from sc_gym.dynamics import SliderCrankModel
-from sc_gym.params import ConfigError
+from sc_gym.physics.dynamics import SliderCrankModel
+from sc_gym.physics.params import ConfigError
 
 from . import _fast as F
 from .antiwindup import limit_value

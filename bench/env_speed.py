@@ -24,7 +24,7 @@ import gymnasium as gym
 import numpy as np
 
 import sc_gym
-from sc_gym.wrappers import ResidualWrapper
+from sc_gym.env.wrappers import ResidualWrapper
 
 
 def steps_per_s(env, act, n_steps):

@@ -3,7 +3,7 @@
 Every episode of ``tests/data/env_regression_v0.npz`` (40 ``lab`` episodes: both tasks x 4 impact
 models x nominal/randomized plant x raw/residual) is replayed with its recorded actions in
 ``SliderCrankImpact-v0`` at each candidate sub-step setting, and compared with
-``sc_gym.simulate(..., integrator="reference", hold="zoh")`` (SciPy DOP853, rtol 1e-10, atol 1e-12,
+``sc_gym.simulation.simulate(..., integrator="reference", hold="zoh")`` (SciPy DOP853, rtol 1e-10, atol 1e-12,
 event location) driven by exactly the same currents on the same plant:
 
 * the plant is the episode's own (``env.unwrapped.plant_model`` after ``reset(seed)``: the
@@ -20,7 +20,7 @@ terminate early), so both are compared on the grid tau = 0, dt, ..., K dt of tha
 
 A setting is ``(substep, ENV_MAX_DDTHETA, ENV_MAX_DTHETA)``: the env's largest sub-step h (tau),
 the motor-acceleration bound (rad per sub-step through K_t |U| / J; ``inf`` = off) and the
-crank-speed bound (rad per sub-step through |theta'|), monkeypatched into ``sc_gym.env`` before
+crank-speed bound (rad per sub-step through |theta'|), monkeypatched into ``sc_gym.env.single`` before
 ``gym.make`` (they are read at env construction).  The candidates are every combination of
 ``--substeps`` x ``--ddtheta`` x ``--max-dtheta`` (default: h in 0.005 ... 0.05 tau, the
 acceleration bound off, the speed bound at today's 0.01 rad); today's default (substep 0.005,
@@ -83,8 +83,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import sc_gym  # noqa: E402
-import sc_gym.env as scenv  # noqa: E402
-from sc_gym.wrappers import ResidualWrapper  # noqa: E402
+import sc_gym.env.single as scenv  # noqa: E402
+from sc_gym.env.wrappers import ResidualWrapper  # noqa: E402
 
 DATA = ROOT / "tests" / "data" / "env_regression_v0.npz"
 SCALE = 2.0  # A per unit residual action (the wrapper's default, 10 % of 20 A)
@@ -221,7 +221,7 @@ def reference_run(case, actions, ref_env):
             return float(u[_index(tau, dt, u.size)])
 
     t0 = time.perf_counter()
-    traj = sc_gym.simulate(ref_env["plant"], integrator="reference", hold="zoh", dt=dt,
+    traj = sc_gym.simulation.simulate(ref_env["plant"], integrator="reference", hold="zoh", dt=dt,
                            tau_end=float(ref_env["grid"][K]), q0=ref_env["q0"], dq0=ref_env["dq0"],
                            impact=case["impact"], x_P0=ref_env["x_P0"], side=ref_env["side"], controller=ctrl,
                            current_limit=LIMIT)
@@ -367,7 +367,7 @@ def main(argv=None):
     p.add_argument("--json", default=None, help="write every number to this file")
     args = p.parse_args(argv)
 
-    from sc_gym.fidelity import load_validity_thresholds
+    from sc_gym.physics.fidelity import load_validity_thresholds
 
     threshold = args.validity if args.validity is not None else float(load_validity_thresholds()["deflection_ratio"])
     data = np.load(DATA)

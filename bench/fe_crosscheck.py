@@ -9,7 +9,7 @@ core.
 The motions (crank prescribed, rod initially straight and at rest, no impact)
 ---------------------------------------------------------------------------
 * ``ramp``: the SPEC §11 ramp to Omega = 0.25 rad/tau with T = 5, over 20 tau
-  (``sc_gym.fidelity.ramp_profile``).
+  (``sc_gym.physics.fidelity.ramp_profile``).
 * ``lab``: the crank follows theta_rm of the ``lab`` position task over 100 tau: the 3rd-order
   reference model (47) with the printed coefficients,
   theta''' + (2 zeta w + lam) theta'' + 2 (zeta w lam + w^2) theta' + w^2 lam theta = w^2 lam theta*,
@@ -18,7 +18,7 @@ The motions (crank prescribed, rod initially straight and at rest, no impact)
   output), independent of ``baselines``.  (The lab task's impact on P is not part of this check:
   it is a check of the rod's motion-induced deflection.)
 
-Our model: ``sc_gym.simulate(model, theta_profile=f, integrator="rk4", dt=0.02)`` on the rig of
+Our model: ``sc_gym.simulation.simulate(model, theta_profile=f, integrator="rk4", dt=0.02)`` on the rig of
 ``configs/rig.yaml`` (n_modes = 2 unless stated), with ``axial_stiffening`` false (the paper's
 model) and true; its midspan deflection relative to the chord is w(l/2) = g1 - g3 + g5 - ...
 
@@ -74,7 +74,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 import sc_gym
-from sc_gym import fidelity
+from sc_gym.physics import fidelity
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -120,7 +120,7 @@ def midspan_ours(rig, f, tau_end, axial, n_modes=None, dt=0.02):
     if n_modes is not None:
         over["n_modes"] = int(n_modes)
     m = sc_gym.SliderCrankModel(rig.replace(**over))
-    tr = sc_gym.simulate(m, tau_end=tau_end, theta_profile=f, integrator="rk4", dt=dt)
+    tr = sc_gym.simulation.simulate(m, tau_end=tau_end, theta_profile=f, integrator="rk4", dt=dt)
     sgn = np.sin(np.arange(1, m.n_modes + 1) * np.pi / 2)
     return tr.tau, tr.g @ sgn, tr
 
@@ -244,7 +244,7 @@ def validity_rows(extra):
                 sc = sc_gym.load_scenario(name, task=task)
                 ctrl = baselines.make(baselines.default_for(task), m, scenario=sc)
                 t0 = time.perf_counter()
-                tr = sc_gym.simulate(m, scenario=sc, controller=ctrl)
+                tr = sc_gym.simulation.simulate(m, scenario=sc, controller=ctrl)
                 s = fidelity.validity_summary(tr)
                 rows.append({"run": f"{sc.name}", "what": f"{baselines.default_for(task)}, {sc.impact}, "
                              f"{sc.resolved_current_limit(m.rig)} A limit", **_v(s), "wall": time.perf_counter() - t0})

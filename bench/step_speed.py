@@ -47,11 +47,11 @@ def simulate_steps_per_s(model, impact, repeat=5):
     kw = dict(tau_end=STEPS * DT, dt=DT, q0=[0.0], dq0=[2.0], impact=impact, integrator="rk4")
     if impact != "none":
         kw.update(x_P0=0.30, side=-1)
-    sc_gym.simulate(model, **kw)  # warm-up (compilation is cached on disk after the first run)
+    sc_gym.simulation.simulate(model, **kw)  # warm-up (compilation is cached on disk after the first run)
     best = 0.0
     for _ in range(repeat):
         t0 = time.perf_counter()
-        traj = sc_gym.simulate(model, **kw)
+        traj = sc_gym.simulation.simulate(model, **kw)
         best = max(best, STEPS / (time.perf_counter() - t0))
     assert len(traj.tau) == STEPS + 1
     if impact != "none":
@@ -62,7 +62,7 @@ def simulate_steps_per_s(model, impact, repeat=5):
 def trajectory_memory(model):
     kw = dict(tau_end=STEPS * DT, dt=DT, q0=[0.0], dq0=[2.0], impact="cfm", integrator="rk4", x_P0=0.30, side=-1)
     tracemalloc.start()
-    traj = sc_gym.simulate(model, **kw)
+    traj = sc_gym.simulation.simulate(model, **kw)
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     arrays = sum(v.nbytes for v in vars(traj).values() if isinstance(v, np.ndarray))
@@ -86,7 +86,7 @@ def main(argv=None):
         print(f"sc_gym rk4 simulate impact={impact:5s}: {sps:10.0f} steps/s  ratio {ratio:5.2f}x  "
               f"(target >= {target:.1f}x) {'ok' if ratio >= target else 'MISSED'}")
     t0 = time.perf_counter()
-    sc_gym.simulate(model, scenario=sc_gym.load_scenario("fig3"))
+    sc_gym.simulation.simulate(model, scenario=sc_gym.load_scenario("fig3"))
     print(f"reference integrator (DOP853, rtol 1e-10), fig3 over 20 tau: {time.perf_counter() - t0:.3f} s wall")
     arrays, peak = trajectory_memory(model)
     print(f"1000-step Trajectory (cfm): arrays {arrays / 1024:.1f} KiB; peak Python allocation while simulating "

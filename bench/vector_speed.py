@@ -5,7 +5,7 @@ vectorization_mode="vector_entry_point")`` at N = 1, 16, 64, 256, 1024, with a z
 no current) and under ``ResidualVectorWrapper(base="vsc_stabilizer")`` with a zero residual (the
 lab task's full motion with its impacts), on 1 and 2 numba threads, against Acrobot-v1's single
 env and against ``SyncVectorEnv`` of the single env (``vectorization_mode="sync"``) at the same N,
-all in this process.  Then SB3 PPO training steps/s on the native face (``agents.vec_env``
+all in this process.  Then SB3 PPO training steps/s on the native face (``agents.training.vec_env``
 adapter) against the sync one at n_envs = 16 and 64.  Writes a PNG of throughput against N.
 
 Targets (issue 7): native at N = 256 >= 10x Acrobot-v1 (2 threads) and >= 10x SyncVectorEnv.
@@ -33,7 +33,7 @@ import numba
 import numpy as np
 
 import sc_gym
-from sc_gym.wrappers import ResidualVectorWrapper, ResidualWrapper
+from sc_gym.env.wrappers import ResidualVectorWrapper, ResidualWrapper
 
 SIZES = (1, 16, 64, 256, 1024)
 #: steps of a lab episode (1000 control steps of 0.1 tau): the motion and the impacts come in its
@@ -97,7 +97,7 @@ def ppo_steps_per_s(mode, n_envs, total=None):
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecMonitor
 
-    from agents.vec_env import Sb3VecEnv
+    from agents.training.vec_env import Sb3VecEnv
 
     torch.set_num_threads(1)
     venv = VecMonitor(Sb3VecEnv(make(mode, n_envs, residual=True)))

@@ -1,7 +1,7 @@
 """Make ``docs/lab_episode.gif``: one ``lab`` position episode of ``SliderCrankImpact-v0`` (impact cfm)
 under its default controller ``vsc_stabilizer`` (ResidualWrapper, zero residual), every 10th step
 drawn with ``render_mode="rgb_array"`` (rod deflection magnified 10x) and written by
-``sc_gym.render.save_gif``.
+``sc_gym.env.render.save_gif``.
 
 Run: ``python docs/make_episode_gif.py [--out docs/lab_episode.gif] [--every 10]``.
 """
@@ -18,8 +18,8 @@ import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
 import sc_gym  # noqa: E402
-from sc_gym.render import save_gif  # noqa: E402
-from sc_gym.wrappers import ResidualWrapper  # noqa: E402
+from sc_gym.env.render import save_gif  # noqa: E402
+from sc_gym.env.wrappers import ResidualWrapper  # noqa: E402
 
 
 def main(argv=None):

@@ -4,10 +4,10 @@ Layers (imports point down only): physics (``params``, ``dynamics``, ``impact``,
 controllers (the top-level ``baselines`` package), environment, agents.
 """
 
-from .dynamics import SliderCrankModel
-from .impact import ImpactEvent
-from .params import ConfigError, Rig, Scenario, load_rig, load_scenario, scenario_names
-from .simulate import PlantState, Trajectory, simulate
+from sc_gym.physics.dynamics import SliderCrankModel
+from sc_gym.physics.impact import ImpactEvent
+from sc_gym.physics.params import ConfigError, Rig, Scenario, load_rig, load_scenario, scenario_names
+from sc_gym.simulation.simulate import PlantState, Trajectory, simulate
 
 __version__ = "0.1.0"
 
@@ -25,7 +25,7 @@ def _register() -> None:
     for env_id, version in ((ENV_ID, 0), (ENV_ID_V1, 1)):
         if env_id not in registry:
             register(id=env_id, entry_point="sc_gym.env:SliderCrankImpactEnv",
-                     vector_entry_point="sc_gym.vector:SliderCrankImpactVectorEnv", max_episode_steps=None,
+                     vector_entry_point="sc_gym.env.vector:SliderCrankImpactVectorEnv", max_episode_steps=None,
                      kwargs={"version": version})
 
 

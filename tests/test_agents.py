@@ -11,15 +11,15 @@ from scipy import stats
 
 import baselines
 import sc_gym
-from sc_gym.simulate import DEFAULT_SUBSTEP
-from agents import evaluate as ev
+from sc_gym.simulation.simulate import DEFAULT_SUBSTEP
+from sc_gym.apps.commands import evaluate as ev
 from agents import load_agent
 from agents.agent import load_config, make_env, shipped_agents
-from agents.metrics import mean_ci, run_episode
-from agents.rollout import EVAL_SEED0, zero_residual
-from agents.train import main as train_main
+from agents.evaluation.metrics import mean_ci, run_episode
+from agents.evaluation.rollout import EVAL_SEED0, zero_residual
+from sc_gym.apps.commands.train import main as train_main
 from sc_gym import ConfigError
-from sc_gym.wrappers import ResidualWrapper
+from sc_gym.env.wrappers import ResidualWrapper
 
 
 @pytest.fixture(scope="module")
@@ -55,8 +55,8 @@ def test_run_model_is_its_best_validated_checkpoint(tiny_run):
     import csv
 
     from agents.agent import algorithm_classes
-    from agents.train import VALIDATION_SEED_OFFSET
-    from agents.validation import episode_cost, read_curve
+    from agents.training.train import VALIDATION_SEED_OFFSET
+    from agents.training.validation import episode_cost, read_curve
 
     curve = read_curve(tiny_run)
     assert curve[0, 0] == 0 and list(curve[1:, 0]) == [120, 240]
@@ -85,7 +85,7 @@ def test_loaded_agent_builds_its_env_and_predicts(tiny_run):
 
 @pytest.mark.parametrize("path", sorted(__import__("pathlib").Path("configs/agents").glob("*.yaml")))
 def test_every_shipped_config_builds_its_model(path, tmp_path):
-    from agents.train import build_model
+    from agents.training.train import build_model
 
     cfg = load_config(path)
     env = make_env(cfg, tau_end=1.0)
@@ -115,7 +115,7 @@ def test_episode_metrics_match_an_independent_simulate_run():
     m = run_episode(env, zero_residual, seed=EVAL_SEED0)
     core = env.unwrapped
     ctrl = baselines.make("vsc_stabilizer", core.model, scenario=core.scenario)
-    traj = sc_gym.simulate(core.model, scenario=core.scenario, controller=ctrl, integrator="rk4")
+    traj = sc_gym.simulation.simulate(core.model, scenario=core.scenario, controller=ctrl, integrator="rk4")
     e = (traj.q[:, 0] - traj.xc[:, 0])[1:]
     G = traj.G_norm[1:]
     u = traj.u[:-1]
@@ -164,7 +164,7 @@ def test_shipped_agents_are_v1_configurations_of_at_least_five_seeds():
     """agents/pretrained/<config>_seed<N>/: every shipped configuration has >= 5 training seeds, each
     a v1 agent whose config.yaml names env_id, task, algo and the wrapper (residual, base, scale),
     trained below the evaluation seeds, loadable, and predicting valid deterministic actions."""
-    from agents.statistics import configuration
+    from agents.evaluation.statistics import configuration
 
     folders = shipped_agents()
     configs = {}
@@ -188,10 +188,10 @@ def test_shipped_agents_are_v1_configurations_of_at_least_five_seeds():
 
 @pytest.mark.parametrize("algo", ["sac", "td3", "ppo"])
 def test_zero_initialised_residual_agent_reproduces_its_base(algo, tmp_path):
-    """A residual agent as built for training (actor output layer zeroed, agents.residual) acts
+    """A residual agent as built for training (actor output layer zeroed, agents.training.residual) acts
     as its base controller: its deterministic episode equals the zero-residual episode bit for bit,
     impact and all; without the zero-init the same seeds give another episode."""
-    from agents.train import build_model
+    from agents.training.train import build_model
 
     cfg = load_config(f"configs/agents/{algo}_position.yaml")
     cfg["env_kwargs"] = {**cfg["env_kwargs"], "tau_end": 14.0}  # past the impact (tau ~12-13)
@@ -217,7 +217,7 @@ def test_zero_initialised_residual_agent_reproduces_its_base(algo, tmp_path):
 
 def test_learning_curves_are_median_and_iqr_over_seeds(tmp_path, tiny_run):
     """Three synthetic runs of one configuration: the band is the per-step median and quartiles."""
-    from agents.curves import curve_bands, plot_learning_curves
+    from agents.training.curves import curve_bands, plot_learning_curves
 
     rng = np.random.default_rng(0)
     runs, values = [], []
@@ -242,7 +242,7 @@ def test_optuna_tune_runs_trials_into_sqlite_and_writes_the_summary(tmp_path):
     (a second call adds to it) and the summary names the best."""
     import optuna
 
-    from agents import tune
+    from sc_gym.apps.commands import tune
 
     cfg = load_config("configs/agents/sac_position.yaml")
     cfg["env_kwargs"] = {**cfg["env_kwargs"], "tau_end": 2.0}
@@ -256,7 +256,7 @@ def test_optuna_tune_runs_trials_into_sqlite_and_writes_the_summary(tmp_path):
     study = optuna.load_study(study_name=cfg["name"], storage=f"sqlite:///{tmp_path / (cfg['name'] + '.db')}")
     values = [t.value for t in study.trials]
     assert len(values) == 2 and all(np.isfinite(values))
-    from agents.validation import read_curve
+    from agents.training.validation import read_curve
     run0 = tmp_path / f"{cfg['name']}_trial0_seed0"
     assert values[0] == pytest.approx(read_curve(run0)[:, 1].min())
     text = (tmp_path / f"{cfg['name']}_study.md").read_text()
@@ -268,7 +268,7 @@ def test_vector_rollout_equals_single_env_episodes(impact, tiny_run):
     """The evaluation's vector face: all seeds of a cell at once give, per seed, the single env's
     episode bit for bit (return, every recorded signal, impacts, termination, success), for a
     controller and for a trained agent; a base without a compiled law has no vector face."""
-    from agents.rollout import Entry, rollout, vector_rollout
+    from agents.evaluation.rollout import Entry, rollout, vector_rollout
 
     seeds = [EVAL_SEED0 + 3, EVAL_SEED0, EVAL_SEED0 + 7]
     for entry, task in [(Entry.controller("vsc_stabilizer"), "position"), (Entry.controller("vsc_speed"), "speed"),
@@ -289,7 +289,7 @@ def test_rms_current_rate_is_what_the_v1_reward_prices():
     """v1's current-rate term is -w_du ((U_k - U_{k-1})/limit)^2 per step with U_{-1} = 0: summed over
     an episode it equals -w_du * steps * rms_current_rate^2 / limit^2 (the metric from the applied
     currents alone, the term from the env's reward_terms)."""
-    from agents.metrics import rms_current_rate
+    from agents.evaluation.metrics import rms_current_rate
 
     env = ResidualWrapper(gym.make(sc_gym.ENV_ID_V1, impact="cfm", randomize=True), base="vsc_stabilizer")
     env.reset(seed=EVAL_SEED0)
@@ -307,7 +307,7 @@ def test_rms_current_rate_is_what_the_v1_reward_prices():
 
 def test_schedule_is_constant_or_linear_to_zero():
     """rl-zoo's ``lin_<v0>``: v0 at the start (SB3's progress_remaining = 1), 0 at the end, linear between."""
-    from agents.train import schedule
+    from agents.training.train import schedule
 
     assert schedule(3e-4) == 3e-4
     lin = schedule("lin_3e-4")
@@ -322,7 +322,7 @@ def test_best_validation_prefers_checkpoints_that_succeed(monkeypatch, tmp_path)
     failing one never replaces it; before any success, the cheapest of all."""
     from types import SimpleNamespace
 
-    import agents.validation as val
+    import agents.training.validation as val
 
     saved = []
     cb = val.BestValidation(env=None, seeds=[1], freq=1, folder=tmp_path)

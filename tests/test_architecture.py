@@ -1,6 +1,6 @@
-"""The layers of SPEC §1 hold: imports point down only (import-linter's contract in pyproject.toml,
+"""The layers of docs/architecture.md hold: imports point down only (import-linter's contract in pyproject.toml,
 run here), every module has a layer, nothing the controllers import pulls in a higher layer at run
-time, no importlib back door, no private name crosses modules, no file over 600 lines."""
+time, no importlib back door, no private name crosses modules, no file over 600 lines, no import cycle."""
 
 from __future__ import annotations
 
@@ -54,7 +54,7 @@ def test_every_module_has_exactly_one_layer():
     layers = _layers()
     for pkg in PACKAGES:
         for mod in _modules(pkg):
-            if mod == "sc_gym":  # the package __init__: checked at run time below
+            if mod in PACKAGES:  # a top-level package's __init__: checked at run time below
                 continue
             hits = _layer_of(mod, layers)
             assert len(hits) == 1, f"module {mod} is in {len(hits)} layers of pyproject's import contract; put it in one"
@@ -67,8 +67,8 @@ def _loaded_after(stmt: str) -> set:
     return set(r.stdout.split())
 
 
-@pytest.mark.parametrize("stmt, top", [("import sc_gym", 3), ("import baselines", 3), ("import sc_gym.simulate", 3),
-                                       ("import sc_gym.env", 2)])
+@pytest.mark.parametrize("stmt, top", [("import sc_gym", 3), ("import baselines", 3), ("import sc_gym.simulation.simulate", 3),
+                                       ("import sc_gym.env.single", 2)])
 def test_nothing_above_is_loaded_at_run_time(stmt, top):
     """What a layer imports (package __init__ files and importlib included) loads no module of the
     layers above it: ``top`` = index of the lowest layer that may be loaded."""
@@ -129,3 +129,54 @@ def test_no_private_name_crosses_modules():
 def test_no_file_over_600_lines():
     long = {f"{f.relative_to(ROOT)}": n for f, text in _sources() if (n := text.count("\n")) > MAX_LINES}
     assert not long, f"files over {MAX_LINES} lines: {long}"
+
+
+def _import_graph() -> dict:
+    """module -> the project modules it imports (grimp, import-linter's graph: static imports,
+    function-level and TYPE_CHECKING ones included)."""
+    import grimp
+
+    graph = grimp.build_graph(*PACKAGES, include_external_packages=False)
+    return {m: set(graph.find_modules_directly_imported_by(m)) for m in graph.modules}
+
+
+def _cycles(edges: dict) -> list:
+    """The strongly connected components of more than one module (Tarjan, iterative)."""
+    index, low, on, stack, out, counter = {}, {}, set(), [], [], [0]
+    for root in sorted(edges):
+        if root in index:
+            continue
+        work = [(root, iter(sorted(edges[root])))]
+        index[root] = low[root] = counter[0]; counter[0] += 1; stack.append(root); on.add(root)
+        while work:
+            v, it = work[-1]
+            w = next(it, None)
+            if w is not None:
+                if w not in index:
+                    index[w] = low[w] = counter[0]; counter[0] += 1; stack.append(w); on.add(w)
+                    work.append((w, iter(sorted(edges.get(w, ())))))
+                elif w in on:
+                    low[v] = min(low[v], index[w])
+                continue
+            work.pop()
+            if work:
+                low[work[-1][0]] = min(low[work[-1][0]], low[v])
+            if low[v] == index[v]:
+                comp = []
+                while True:
+                    w = stack.pop(); on.discard(w); comp.append(w)
+                    if w == v:
+                        break
+                if len(comp) > 1:
+                    out.append(sorted(comp))
+    return out
+
+
+def test_cycle_finder_finds_a_known_cycle():
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert _cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_no_import_cycle():
+    cycles = _cycles(_import_graph())
+    assert not cycles, f"import cycles: {cycles}"

@@ -119,7 +119,7 @@ def test_linearized_model_predicts_the_closed_loop(model):
     g0 = np.array([2e-6, -1e-6])
     for name in ("vsc", "stabilizer_from_start"):
         ctrl = baselines.make(name, model, scenario=sc)
-        tr = sc_gym.simulate(model, scenario=sc, controller=ctrl, q0=[TWO_PI, *g0], tau_end=6.0, dt=0.05,
+        tr = sc_gym.simulation.simulate(model, scenario=sc, controller=ctrl, q0=[TWO_PI, *g0], tau_end=6.0, dt=0.05,
                              integrator="reference")
         Mb, Qb = baselines.linearized_model(model, TWO_PI, **PAPER)
         A = Mb - np.outer(Qb, ctrl.L) if name != "vsc" else Mb
@@ -164,7 +164,7 @@ def test_position_reference_states_match_scipy(model):
     """theta_rm integrated as controller states equals the step response of (47) (SciPy lsim)."""
     sc = sc_gym.load_scenario("fig8").replace(impact="none", reference_form="factored", reference_time_scale=0.5)
     ctrl = baselines.make("vsc", model, scenario=sc)
-    tr = sc_gym.simulate(model, scenario=sc, controller=ctrl, tau_end=12.0, integrator="rk4", dt=0.05)
+    tr = sc_gym.simulation.simulate(model, scenario=sc, controller=ctrl, tau_end=12.0, integrator="rk4", dt=0.05)
     c = ctrl.reference
     _, y, _ = signal.lsim(signal.lti([c.a[0]], c.denominator()), np.ones_like(tr.tau), tr.tau)
     assert np.max(np.abs(tr.xc[:, 0] - (math.pi + math.pi * y))) < 1e-7
@@ -179,7 +179,7 @@ def test_vsc_position_fig8_reference(model):
     assert ctrl.current_limit is None
     # start off the sliding surface (theta'(0) = 2: s(0) = 2 > eps) to see the reaching phase
     s0 = 2.0
-    tr = sc_gym.simulate(model, scenario=sc, controller=ctrl, impact="none", tau_end=20.0, dq0=[s0])
+    tr = sc_gym.simulation.simulate(model, scenario=sc, controller=ctrl, impact="none", tau_end=20.0, dq0=[s0])
     assert tr.integrator == "reference" and tr.hold == "continuous"
     h = ctrl.sliding_history(tr)
     assert abs(tr.q[-1, 0] - TWO_PI) < 1e-3
@@ -196,7 +196,7 @@ def test_vsc_position_fig8_reference(model):
 def test_vsc_speed_fig4_reference(model):
     sc = sc_gym.load_scenario("fig4")
     ctrl = baselines.make("vsc_speed", model, scenario=sc)
-    tr = sc_gym.simulate(model, scenario=sc)  # the scenario names vsc_speed: simulate builds it
+    tr = sc_gym.simulation.simulate(model, scenario=sc)  # the scenario names vsc_speed: simulate builds it
     assert tr.xc.shape[1] == ctrl.n_states == 4
     assert abs(tr.dq[-1, 0] - 1.0) <= 1e-3
     # omega_rm (46) from rest: step response of c1 / (s^2 + c2 s + c1)
@@ -214,7 +214,7 @@ def test_fig5_stabilizer_suppresses_vibration(model):
     assert sc.tau_switch == 10.0 and sc.tau_end == 40.0 and sc.current_limit is None
     G = {}
     for name in ("vsc", "vsc_stabilizer", "stabilizer_from_start"):
-        tr = sc_gym.simulate(model, scenario=sc, controller=baselines.make(name, model, scenario=sc),
+        tr = sc_gym.simulation.simulate(model, scenario=sc, controller=baselines.make(name, model, scenario=sc),
                              integrator="rk4", hold="zoh")
         G[name] = (tr.tau, tr.G_norm)
     tau, g_vsc = G["vsc"]
@@ -234,7 +234,7 @@ def lab_runs(model):
         sc = sc_gym.load_scenario("lab", task=task)
         for name in baselines.names(task):
             ctrl = baselines.make(name, model, scenario=sc)
-            out[name] = (sc, ctrl, sc_gym.simulate(model, scenario=sc, controller=ctrl))
+            out[name] = (sc, ctrl, sc_gym.simulation.simulate(model, scenario=sc, controller=ctrl))
     return out
 
 
@@ -384,7 +384,7 @@ def test_registry_and_simulate_resolution(model):
         assert c.name == name and c.task in ("position", "speed") and len(c.state_names) == c.n_states
         assert c.current_limit == 20.0  # the lab scenario's (the rig's rating)
     # a scenario naming its controller: simulate builds it through baselines.make
-    tr = sc_gym.simulate(model, scenario=sc_gym.load_scenario("lab"), tau_end=2.0)
+    tr = sc_gym.simulation.simulate(model, scenario=sc_gym.load_scenario("lab"), tau_end=2.0)
     assert tr.xc.shape == (len(tr.tau), 4)
     # the speed task's controller sees its own task
     assert baselines.make("vsc_speed", model, scenario="lab").target == 0.1
@@ -418,7 +418,7 @@ def test_bad_input(model):
     rigid = sc_gym.SliderCrankModel(sc_gym.load_rig(overrides={"n_modes": 0}))
     ctrl = baselines.make("vsc_stabilizer", model)
     with pytest.raises(ConfigError, match="modes"):
-        sc_gym.simulate(rigid, scenario=sc_gym.load_scenario("lab"), controller=ctrl, tau_end=1.0)
+        sc_gym.simulation.simulate(rigid, scenario=sc_gym.load_scenario("lab"), controller=ctrl, tau_end=1.0)
 
 
 @pytest.mark.parametrize("stiffened", [False, True])

@@ -20,12 +20,12 @@ def test_tree_has_the_six_commands(capsys):
         assert f"    {name} " in out
 
 
-@pytest.mark.parametrize("name, module, option", [("train", "agents.train", "--algo"),
-                                                   ("sweep", "agents.sweep", "--executor"),
-                                                   ("evaluate", "agents.evaluate", "--seeds"),
+@pytest.mark.parametrize("name, module, option", [("train", "sc_gym.apps.commands.train", "--algo"),
+                                                   ("sweep", "sc_gym.apps.commands.sweep", "--executor"),
+                                                   ("evaluate", "sc_gym.apps.commands.evaluate", "--seeds"),
                                                    ("paper", "sc_gym.apps.paper", "--out"),
                                                    ("demo", "sc_gym.apps.demo", "--fast"),
-                                                   ("oracle", "agents.oracle", "--impact")])
+                                                   ("oracle", "sc_gym.apps.commands.oracle", "--impact")])
 def test_each_command_mounts_its_module(name, module, option, capsys):
     required = {"train": ["--algo", "sac", "--config", "c.yaml"], "sweep": ["--configs", "c.yaml"],
                 "oracle": ["--task", "position", "--impact", "none"]}
@@ -76,7 +76,7 @@ def test_train_runs_through_the_tree(tmp_path):
 
 def test_a_main_only_module_mounts_as_passthrough(capsys):
     """The slot of a later ``sc-gym oracle``: a module with only main(argv) gets the argv unparsed."""
-    tree = cli.COMMANDS + (cli.Command("echo", "agents.train", "pass-through check", passthrough=True),)
+    tree = cli.COMMANDS + (cli.Command("echo", "sc_gym.apps.commands.train", "pass-through check", passthrough=True),)
     with pytest.raises(SystemExit) as exc:
         cli.main(["echo", "--help"], commands=tree)
     assert exc.value.code == 0
@@ -84,7 +84,7 @@ def test_a_main_only_module_mounts_as_passthrough(capsys):
 
 
 def test_lower_layers_do_not_import_the_applications():
-    code = ("import sys, sc_gym, agents, agents.train, agents.evaluate, agents.report; "
+    code = ("import sys, sc_gym, agents, agents.training.train, agents.evaluation.evaluate, agents.evaluation.report; "
             "print(sorted(m for m in sys.modules if m.startswith('sc_gym.apps')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"

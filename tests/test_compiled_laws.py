@@ -9,7 +9,7 @@ from numba import njit, prange
 
 import baselines
 import sc_gym
-from sc_gym.terms import KernelModel
+from sc_gym.physics.terms import KernelModel
 from baselines.compiled import (LAW_LQR, LAW_NONE, LAW_PI_SPEED, LAW_PID, LAW_VSC, PID_LIMIT, CompiledLaw,
                                 compiled_law, law_current, law_derivative, lqr_cell, lqr_gain_entry)
 

@@ -13,9 +13,9 @@ import pytest
 
 import baselines
 import sc_gym
-from sc_gym.simulate import DEFAULT_SUBSTEP
+from sc_gym.simulation.simulate import DEFAULT_SUBSTEP
 from sc_gym import ConfigError
-from sc_gym.wrappers import ResidualWrapper
+from sc_gym.env.wrappers import ResidualWrapper
 
 
 @pytest.mark.parametrize("task", ["position", "speed"])
@@ -59,7 +59,7 @@ def test_residual_zero_equals_base_controller_in_simulate(task):
     run = _rollout(env)
     sc = core.scenario
     ctrl = baselines.make(baselines.default_for(task), core.model, scenario=sc)
-    traj = sc_gym.simulate(core.model, scenario=sc, controller=ctrl, integrator="rk4")
+    traj = sc_gym.simulation.simulate(core.model, scenario=sc, controller=ctrl, integrator="rk4")
     q_env = np.array(run["theta"])
     np.testing.assert_allclose(q_env, traj.q, rtol=0, atol=1e-12)
     assert [e["tau"] for e in run["info"]] == list(traj.tau)

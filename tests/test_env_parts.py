@@ -7,11 +7,11 @@ import pytest
 
 import sc_gym
 from sc_gym import ConfigError, load_rig, load_scenario
-from sc_gym import observation as obsm
-from sc_gym import reward as rwm
-from sc_gym import termination as tmm
-from sc_gym.env import env_config
-from sc_gym.randomization import DEFAULT_RANDOMIZE_RANGES, draw_plant, resolve_ranges
+from sc_gym.env import observation as obsm
+from sc_gym.env import reward as rwm
+from sc_gym.env import termination as tmm
+from sc_gym.env.single import env_config
+from sc_gym.env.randomization import DEFAULT_RANDOMIZE_RANGES, draw_plant, resolve_ranges
 
 CFG = env_config()
 L = load_rig().rod_length

@@ -20,7 +20,7 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 import sc_gym
-from sc_gym.wrappers import ResidualWrapper
+from sc_gym.env.wrappers import ResidualWrapper
 
 ENV_ID = sc_gym.ENV_ID
 LIMIT = 20.0  # A, the lab rig's current limit

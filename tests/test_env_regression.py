@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import sc_gym
-from sc_gym.wrappers import ResidualWrapper
+from sc_gym.env.wrappers import ResidualWrapper
 
 HERE = Path(__file__).parent / "data"
 FILES = {"pre_core": (HERE / "env_regression_v0.npz", 0.005), "default": (HERE / "env_regression_v0_default.npz", None)}

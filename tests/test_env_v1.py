@@ -1,5 +1,5 @@
 """SliderCrankImpact-v1's reward and observation (SPEC §7) against an independent computation:
-``sc_gym.simulate`` (rk4 at its own 0.005 sub-step) replays the env's applied currents on a grid of
+``sc_gym.simulation.simulate`` (rk4 at its own 0.005 sub-step) replays the env's applied currents on a grid of
 the env's sub-steps, SciPy integrates the reference model, and the running costs are integrated
 by the trapezoid over that grid; the current and current-rate terms follow from the currents.
 v0 is untouched (its regression data, tests/test_env_regression.py)."""
@@ -12,10 +12,10 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import sc_gym
-from sc_gym import reward as rwm
-from sc_gym.env import env_config
-from sc_gym.reference import reference_coefficients
-from sc_gym.wrappers import ResidualWrapper
+from sc_gym.env import reward as rwm
+from sc_gym.env.single import env_config
+from sc_gym.physics.reference import reference_coefficients
+from sc_gym.env.wrappers import ResidualWrapper
 
 CFG = env_config()
 SUB = 6  # the env's sub-steps per 0.1 tau step at its default 1/60 (the trapezoid's nodes)
@@ -68,7 +68,7 @@ def test_v1_terms_equal_an_independent_integration(task, impact):
     # compared with the fine grid's (near-exact) integral to 1e-2 (the trapezoid's own error), the rest to the integration accuracy
     fine = 10
     sub = SUB * fine
-    traj = sc_gym.simulate(model, tau_end=n * dtau, q0=q0, dq0=dq0, impact=impact, controller=held,
+    traj = sc_gym.simulation.simulate(model, tau_end=n * dtau, q0=q0, dq0=dq0, impact=impact, controller=held,
                            dt=dtau / sub, x_P0=sc.x_P0, side=sc.side, integrator="rk4")
     if impact != "none":
         assert traj.impacts, "the replay must contain the impact"
@@ -146,7 +146,7 @@ def test_bad_version_is_a_clear_error():
 
 def test_v1_vector_face_equals_single_envs():
     """The vector face of v1 (residual on the base, random impact) equals the single envs per seed."""
-    from sc_gym.wrappers import ResidualVectorWrapper
+    from sc_gym.env.wrappers import ResidualVectorWrapper
 
     kw = dict(task="speed", impact="random", randomize=True, tau_end=4.0)
     venv = ResidualVectorWrapper(gym.make_vec(sc_gym.ENV_ID_V1, num_envs=3, vectorization_mode="vector_entry_point",

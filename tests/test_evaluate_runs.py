@@ -1,4 +1,4 @@
-"""A long evaluation loses nothing (SPEC §8, agents.suite_run): rows are flushed as episodes
+"""A long evaluation loses nothing (SPEC §8, agents.evaluation.suite_run): rows are flushed as episodes
 finish, ``--resume`` completes an interrupted run to the very file an uninterrupted run writes,
 Ctrl-C stops the run and its workers within seconds, and a bad argument writes nothing."""
 
@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from agents import evaluate as ev
-from agents import suite_run
+from sc_gym.apps.commands import evaluate as ev
+from agents.evaluation import suite_run
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ["--tasks", "position", "--impacts", "none", "gmb", "--seeds", "2", "--controllers", "lqr", "pid",

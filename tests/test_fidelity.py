@@ -10,8 +10,9 @@ import pytest
 from scipy.interpolate import BPoly
 
 import sc_gym
-from sc_gym import ConfigError, fidelity
-from sc_gym.fidelity import axial_force, geometric_stiffness, ramp_profile
+from sc_gym import ConfigError
+from sc_gym.physics import fidelity
+from sc_gym.physics.fidelity import axial_force, geometric_stiffness, ramp_profile
 
 import lagrange_reference as ref
 
@@ -60,8 +61,8 @@ def test_flag_false_simulate_identical_to_default_rig(rig, model):
     explicit = sc_gym.SliderCrankModel(sc_gym.load_rig(overrides={"axial_stiffening": False}))
     sc = sc_gym.load_scenario("fig6")
     for integ in ("rk4", "reference"):
-        a = sc_gym.simulate(model, scenario=sc, integrator=integ, tau_end=6.0)
-        b = sc_gym.simulate(explicit, scenario=sc, integrator=integ, tau_end=6.0)
+        a = sc_gym.simulation.simulate(model, scenario=sc, integrator=integ, tau_end=6.0)
+        b = sc_gym.simulation.simulate(explicit, scenario=sc, integrator=integ, tau_end=6.0)
         for name in ("q", "dq", "F", "x_P", "v_P", "axial_load_ratio"):
             assert np.array_equal(getattr(a, name), getattr(b, name)), name
         assert [e.impulse for e in a.impacts] == [e.impulse for e in b.impacts]
@@ -237,7 +238,7 @@ def test_axial_force_vs_newton_euler_of_rigid_segments(rig, gravity):
 def _free_motion_profile(m, tau_end, dtheta0):
     """theta(tau) of a free-motion reference run as a quintic Hermite interpolant
     (theta, theta', theta'' at fine samples; theta'' from the model's acceleration solve)."""
-    fr = sc_gym.simulate(m, tau_end=tau_end, dq0=[dtheta0], integrator="reference", dt=0.0025)
+    fr = sc_gym.simulation.simulate(m, tau_end=tau_end, dq0=[dtheta0], integrator="reference", dt=0.0025)
     w = m.omega_ref
     thpp = np.array([m.accel(q, w * dq)[0] / w**2 for q, dq in zip(fr.q, fr.dq)])
     bp = BPoly.from_derivatives(fr.tau, np.stack([fr.q[:, 0], fr.dq[:, 0], thpp], axis=1))
@@ -250,7 +251,7 @@ def test_profile_of_free_motion_needs_no_current_and_reproduces_g(rig, flag):
     m = sc_gym.SliderCrankModel(rig.replace(axial_stiffening=flag))
     fr, f = _free_motion_profile(m, 8.0, 0.4)
     for integ in ("reference", "rk4"):
-        tr = sc_gym.simulate(m, tau_end=8.0, theta_profile=f, integrator=integ, dt=0.02)
+        tr = sc_gym.simulation.simulate(m, tau_end=8.0, theta_profile=f, integrator=integ, dt=0.02)
         frs = fr.q[::8]
         assert np.allclose(tr.tau, fr.tau[::8])
         # theta follows f exactly at the samples
@@ -266,7 +267,7 @@ def test_constant_speed_profile_energy_delivered_by_motor(rig, model):
     change of the mechanism's energy, at every sample (flag false: the model conserves energy)."""
     Om = 0.5
     f = lambda t: (0.3 + Om * t, Om, 0.0)  # noqa: E731
-    tr = sc_gym.simulate(model, tau_end=10.0, theta_profile=f, integrator="reference", dt=0.005)
+    tr = sc_gym.simulation.simulate(model, tau_end=10.0, theta_profile=f, integrator="reference", dt=0.005)
     w = model.omega_ref
     E = tr.energy(model)
     # power in W = K_t U thetadot - B_m thetadot^2 per tau: divide by omega
@@ -285,8 +286,8 @@ def test_ramp_rk4_agrees_with_reference(rig, flag):
     """SPEC §5 accuracy contract for theta_profile runs (the cross-check ramp, 20 tau)."""
     m = sc_gym.SliderCrankModel(rig.replace(axial_stiffening=flag))
     f = ramp_profile(0.25, 5.0)
-    a = sc_gym.simulate(m, tau_end=20.0, theta_profile=f, integrator="rk4")
-    b = sc_gym.simulate(m, tau_end=20.0, theta_profile=f, integrator="reference")
+    a = sc_gym.simulation.simulate(m, tau_end=20.0, theta_profile=f, integrator="rk4")
+    b = sc_gym.simulation.simulate(m, tau_end=20.0, theta_profile=f, integrator="reference")
     assert np.max(np.abs(a.q[:, 0] - b.q[:, 0])) <= 1e-6
     assert np.max(np.abs(a.dq[:, 0] - b.dq[:, 0])) <= 1e-6
     assert np.max(np.abs(a.g - b.g)) <= 1e-6 * rig.rod_length
@@ -301,8 +302,8 @@ def test_profile_with_impact(rig, model, impact):
     and both integrators agree."""
     f = lambda t: (0.1 * t, 0.1, 0.0)  # noqa: E731
     kw = dict(tau_end=20.0, theta_profile=f, impact=impact, x_P0=0.30, side=-1)
-    a = sc_gym.simulate(model, integrator="rk4", **kw)
-    b = sc_gym.simulate(model, integrator="reference", **kw)
+    a = sc_gym.simulation.simulate(model, integrator="rk4", **kw)
+    b = sc_gym.simulation.simulate(model, integrator="reference", **kw)
     assert len(a.impacts) == len(b.impacts) >= 1
     for ea, eb in zip(a.impacts, b.impacts):
         assert abs(ea.tau_start - eb.tau_start) < 1e-6
@@ -318,16 +319,16 @@ def test_profile_with_impact(rig, model, impact):
 def test_profile_argument_checks(model):
     f = ramp_profile()
     with pytest.raises(ConfigError, match="controller"):
-        sc_gym.simulate(model, tau_end=1.0, theta_profile=f, controller=lambda t, p: 0.0)
+        sc_gym.simulation.simulate(model, tau_end=1.0, theta_profile=f, controller=lambda t, p: 0.0)
     with pytest.raises(ConfigError, match="q0"):
-        sc_gym.simulate(model, tau_end=1.0, theta_profile=f, q0=[0.5])
+        sc_gym.simulation.simulate(model, tau_end=1.0, theta_profile=f, q0=[0.5])
     with pytest.raises(ConfigError, match="three numbers"):
-        sc_gym.simulate(model, tau_end=1.0, theta_profile=lambda t: (t, 1.0))
+        sc_gym.simulation.simulate(model, tau_end=1.0, theta_profile=lambda t: (t, 1.0))
     with pytest.raises(ConfigError, match="callable"):
-        sc_gym.simulate(model, tau_end=1.0, theta_profile=3.0)
+        sc_gym.simulation.simulate(model, tau_end=1.0, theta_profile=3.0)
     # a scenario's controller gives way to the profile
     sc = sc_gym.load_scenario("lab")
-    tr = sc_gym.simulate(model, scenario=sc, tau_end=1.0, impact="none",
+    tr = sc_gym.simulation.simulate(model, scenario=sc, tau_end=1.0, impact="none",
                          theta_profile=lambda t: (math.pi + 0.01 * t * t, 0.02 * t, 0.02))
     assert tr.q[0, 0] == math.pi and tr.xc.shape[1] == 0
 
@@ -352,7 +353,7 @@ def test_validity_in_trajectory_static_gravity_load(rig):
     rhoA g l sin(phi) / 2; every sample of the Trajectory carries it."""
     r = rig.replace(gravity=9.81)
     m = sc_gym.SliderCrankModel(r)
-    tr = sc_gym.simulate(m, tau_end=2.0, theta_profile=lambda t: (math.pi / 2, 0.0, 0.0), integrator="rk4")
+    tr = sc_gym.simulation.simulate(m, tau_end=2.0, theta_profile=lambda t: (math.pi / 2, 0.0, 0.0), integrator="rk4")
     sphi = r.crank_length / r.rod_length
     want = r.rho_A * 9.81 * r.rod_length * sphi / 2 / r.P_cr
     assert tr.axial_load_ratio.shape == tr.tau.shape
@@ -362,7 +363,7 @@ def test_validity_in_trajectory_static_gravity_load(rig):
 
 def test_validity_summary_and_warnings(model):
     # fig6 free motion at theta' = 2: far past the Euler load (SPEC §7)
-    tr = sc_gym.simulate(model, scenario=sc_gym.load_scenario("fig6"), integrator="rk4", impact="none")
+    tr = sc_gym.simulation.simulate(model, scenario=sc_gym.load_scenario("fig6"), integrator="rk4", impact="none")
     assert np.all(np.isfinite(tr.axial_load_ratio)) and np.all(tr.axial_load_ratio >= 0)
     s = fidelity.validity_summary(tr)
     assert s["max_axial_load_ratio"] == pytest.approx(np.max(tr.axial_load_ratio))
@@ -372,7 +373,7 @@ def test_validity_summary_and_warnings(model):
     n_above = np.count_nonzero(tr.axial_load_ratio > 0.5)
     assert 0 < n_above < len(tr.tau) and s["tau_above_axial_threshold"] == pytest.approx(n_above * tr.dt)
     # the lab pace is inside both thresholds
-    lab = sc_gym.simulate(model, tau_end=100.0, theta_profile=_lab_like_profile(), integrator="rk4", dt=0.1)
+    lab = sc_gym.simulation.simulate(model, tau_end=100.0, theta_profile=_lab_like_profile(), integrator="rk4", dt=0.1)
     sl = fidelity.validity_summary(lab)
     assert sl["ok"] and sl["warnings"] == [] and sl["max_axial_load_ratio"] < 0.5
     # thresholds from the config, overridable

@@ -1,4 +1,4 @@
-"""The fused right-hand side (``sc_gym.fused_rhs``) against the matrix form it replaces in the hot
+"""The fused right-hand side (``sc_gym.physics.fused_rhs``) against the matrix form it replaces in the hot
 path: Mhat, Nhat, J_B (``terms.reduced_terms``) and the pivoted solve (``terms.solve_accel``), an
 independent formulation of the same equations (eq. 17), at random states of rigs with 0-4 modes,
 with gravity, and in a CFM contact; and the per-step figures built on it (the validity ratio, the
@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 
 from baselines import _fast as F
-from sc_gym import _kernels as kern
-from sc_gym._figures import axial_ratio, axial_ratio_state
-from sc_gym.dynamics import SliderCrankModel
-from sc_gym.fused_rhs import rhs_free, rk4_free
-from sc_gym.params import load_rig
-from sc_gym.terms import OMEGA_, accel
+from sc_gym.physics import kernels as kern
+from sc_gym.physics.validity import axial_ratio, axial_ratio_state
+from sc_gym.physics.dynamics import SliderCrankModel
+from sc_gym.physics.fused_rhs import rhs_free, rk4_free
+from sc_gym.physics.params import load_rig
+from sc_gym.physics.terms import OMEGA_, accel
 
 RIGS = [{}, {"n_modes": 0}, {"n_modes": 1}, {"n_modes": 4}, {"gravity": 9.81}]
 

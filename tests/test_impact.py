@@ -8,7 +8,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 import sc_gym
-from sc_gym.impact import cfm_coefficients, cfm_damping_ratio, cfm_force, emc_effective_mass, gmb_jump
+from sc_gym.physics.impact import cfm_coefficients, cfm_damping_ratio, cfm_force, emc_effective_mass, gmb_jump
 
 
 def _two_mass_restitution(K, mu, m_star, v0):
@@ -96,7 +96,7 @@ def test_gmb_jump_restitution_and_energy_loss(model):
 
 @pytest.mark.parametrize("integrator", ["reference", "rk4"])
 def test_gmb_event_in_simulation(model, integrator):
-    traj = sc_gym.simulate(model, tau_end=3.0, q0=[0, 0, 0], dq0=[2, 0, 0], impact="gmb", integrator=integrator,
+    traj = sc_gym.simulation.simulate(model, tau_end=3.0, q0=[0, 0, 0], dq0=[2, 0, 0], impact="gmb", integrator=integrator,
                            x_P0=0.30, side=-1, hold="zoh")
     assert len(traj.impacts) == 1
     ev = traj.impacts[0]
@@ -109,7 +109,7 @@ def test_gmb_event_in_simulation(model, integrator):
 def test_cfm_in_mechanism_restitution_and_trace(model, impact):
     """In the mechanism the contact is short, so the restitution is alpha to high accuracy, and the
     impulse equals the integral of the contact's own force trace."""
-    traj = sc_gym.simulate(model, scenario=sc_gym.load_scenario("fig6"), impact=impact, integrator="rk4",
+    traj = sc_gym.simulation.simulate(model, scenario=sc_gym.load_scenario("fig6"), impact=impact, integrator="rk4",
                            tau_end=3.0)
     assert len(traj.impacts) == 1
     ev = traj.impacts[0]
@@ -125,11 +125,11 @@ def test_cfm_in_mechanism_restitution_and_trace(model, impact):
 def test_cfm_impulse_tends_to_gmb(model):
     """As xi_m -> 0 the CFM contact becomes instantaneous and its impulse tends to GMB's H."""
     sc = sc_gym.load_scenario("fig6")
-    H = sc_gym.simulate(model, scenario=sc, impact="gmb", integrator="rk4", tau_end=2.0).impacts[0].impulse
+    H = sc_gym.simulation.simulate(model, scenario=sc, impact="gmb", integrator="rk4", tau_end=2.0).impacts[0].impulse
     errs = []
     for xi_m in (1e-4, 1e-5, 1e-6):
         m = sc_gym.SliderCrankModel(sc_gym.load_rig(overrides={"max_penetration": xi_m}))
-        I = sc_gym.simulate(m, scenario=sc, impact="cfm", integrator="rk4", tau_end=2.0).impacts[0].impulse
+        I = sc_gym.simulation.simulate(m, scenario=sc, impact="cfm", integrator="rk4", tau_end=2.0).impacts[0].impulse
         errs.append(abs(I - H) / H)
     assert errs[0] > errs[1] > errs[2]
     assert errs[2] < 1e-5
@@ -138,9 +138,9 @@ def test_cfm_impulse_tends_to_gmb(model):
 def test_emc_uses_effective_mass_of_eq19(model):
     """CFM+EMC's m_i is q_dot^T M_hat q_dot / x_dot_B^2 at contact onset, and K follows eq. (13)."""
     sc = sc_gym.load_scenario("fig6")
-    ev = sc_gym.simulate(model, scenario=sc, impact="cfm_emc", integrator="reference", tau_end=2.0).impacts[0]
+    ev = sc_gym.simulation.simulate(model, scenario=sc, impact="cfm_emc", integrator="reference", tau_end=2.0).impacts[0]
     # the motion before contact is impact-free: the state at onset from an impact-free run
-    pre = sc_gym.simulate(model, scenario=sc, impact="none", integrator="reference", tau_end=ev.tau_start,
+    pre = sc_gym.simulation.simulate(model, scenario=sc, impact="none", integrator="reference", tau_end=ev.tau_start,
                           dt=ev.tau_start)
     q, qd = pre.q[-1], pre.dq[-1] * model.omega_ref
     m_f = emc_effective_mass(model, q, qd)
@@ -150,7 +150,7 @@ def test_emc_uses_effective_mass_of_eq19(model):
     m_star = m_f * m_P / (m_f + m_P)
     assert ev.stiffness == pytest.approx(m_star * (ev.xi_dot_in / model.rig.max_penetration) ** 2, rel=1e-8)
     # EMC's larger stiffness: larger peak, shorter contact, nearly the same impulse as CFM
-    cfm = sc_gym.simulate(model, scenario=sc, impact="cfm", integrator="reference", tau_end=2.0).impacts[0]
+    cfm = sc_gym.simulation.simulate(model, scenario=sc, impact="cfm", integrator="reference", tau_end=2.0).impacts[0]
     assert ev.mass_i > model.rig.slider_mass
     assert ev.peak_force > cfm.peak_force and ev.delta_tau < cfm.delta_tau
     assert ev.impulse == pytest.approx(cfm.impulse, rel=1e-3)
@@ -162,7 +162,7 @@ def test_two_impacts_and_no_pass_through(impact, integrator):
     """A heavy P (1 kg): B bounces back off it, the free crank swings round and B catches the
     slowly drifting P again."""
     model = sc_gym.SliderCrankModel(sc_gym.load_rig(overrides={"free_slider_mass": 1.0}))
-    traj = sc_gym.simulate(model, tau_end=10.0, q0=[0, 0, 0], dq0=[2, 0, 0], impact=impact, integrator=integrator,
+    traj = sc_gym.simulation.simulate(model, tau_end=10.0, q0=[0, 0, 0], dq0=[2, 0, 0], impact=impact, integrator=integrator,
                            x_P0=0.33, side=-1, hold="zoh", dt=0.01)
     assert len(traj.impacts) >= 2
     taus = [e.tau_start for e in traj.impacts]
@@ -183,7 +183,7 @@ def test_parabolic_peak_is_exact_for_a_parabola_far_from_tau_zero():
     """Three samples of F = F_max - c (t - t_v)^2 spaced like a CFM contact's sub-steps (9e-5 tau)
     at tau ~ 7: the refined peak is the vertex value to rounding (in absolute times the Lagrange
     coefficients cancel to ~1e-4 relative here)."""
-    from sc_gym.integrate_common import parabolic_peak
+    from sc_gym.simulation.integrate_common import parabolic_peak
 
     rng = np.random.default_rng(3)
     for _ in range(50):

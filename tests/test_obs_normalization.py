@@ -7,9 +7,9 @@ import yaml
 
 from agents import load_agent
 from agents.agent import ObsNormalizer, load_config
-from agents.train import VALIDATION_SEED_OFFSET, make_validation_env, train
-from agents.validation import read_curve, validation_costs
-from agents.rollout import rollout
+from agents.training.train import VALIDATION_SEED_OFFSET, make_validation_env, train
+from agents.training.validation import read_curve, validation_costs
+from agents.evaluation.rollout import rollout
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""The optimal-control oracle (SPEC §12): its CasADi model against ``sc_gym.simulate``, a small
+"""The optimal-control oracle (SPEC §12): its CasADi model against ``sc_gym.simulation.simulate``, a small
 solve, bad input, and its layer (physics: no controller, no env)."""
 
 from __future__ import annotations
@@ -13,9 +13,9 @@ import pytest
 casadi = pytest.importorskip("casadi")
 
 import sc_gym  # noqa: E402
-from sc_gym.oracle import (SOLVED, ContactLaw, OracleProblem, OracleTask, objective_terms,  # noqa: E402
+from sc_gym.oracle.problem import (SOLVED, ContactLaw, OracleProblem, OracleTask, objective_terms,  # noqa: E402
                            reference_offsets, simulate_open_loop, solve)
-from sc_gym.oracle_model import OracleModel  # noqa: E402
+from sc_gym.oracle.model import OracleModel  # noqa: E402
 
 # the lab scenario's printed reference model (47) at kappa = 0.1: a2 = 2 zeta w + l, a1 = 2 (zeta w l + w^2),
 # a0 = w^2 l with w = 0.2828, l = 0.2 (SPEC §6)
@@ -62,7 +62,7 @@ def test_model_matches_simulate_reference():
     def current(tau, state):
         return float(u[min(int(round(tau / dt)), n - 1)])
 
-    traj = sc_gym.simulate(plant, tau_end=n * dt, q0=[1.0], dq0=[0.3], impact="none", controller=current,
+    traj = sc_gym.simulation.simulate(plant, tau_end=n * dt, q0=[1.0], dq0=[0.3], impact="none", controller=current,
                            integrator="reference", hold="zoh", dt=dt)
     task = OracleTask("position", 1.0, 0.3, 2 * math.pi, POSITION_A, 0.30, 1)
     prob = OracleProblem(OracleModel(plant), task, "none", n * dt, dt, 20.0, substep=1e-3)
@@ -111,14 +111,14 @@ def test_smoothed_contact_matches_env_law():
     simulate's exact CFM contact does (P's velocity and the crank speed after contact to 2 %)."""
     from scipy.optimize import brentq
 
-    from sc_gym.impact import cfm_damping_ratio
+    from sc_gym.physics.impact import cfm_damping_ratio
 
     rig = sc_gym.load_rig()
     plant = sc_gym.SliderCrankModel(rig)
     model = OracleModel(plant)
     x_P0 = 0.30
     th = brentq(lambda t: model.x_B(t) - (x_P0 - 2e-3), 1.2 * math.pi, 1.95 * math.pi)
-    traj = sc_gym.simulate(plant, tau_end=1.0, q0=[th], dq0=[0.08], impact="cfm", x_P0=x_P0, side=1,
+    traj = sc_gym.simulation.simulate(plant, tau_end=1.0, q0=[th], dq0=[0.08], impact="cfm", x_P0=x_P0, side=1,
                            integrator="reference", dt=0.1)
     assert len(traj.impacts) >= 1
     m_star = rig.slider_mass * rig.free_slider_mass / (rig.slider_mass + rig.free_slider_mass)
@@ -168,7 +168,7 @@ def test_bad_input_errors():
 
 
 def test_oracle_is_physics_layer():
-    """sc_gym.oracle and sc_gym.oracle_model import no controller, no env module, no private name
+    """sc_gym.oracle.problem and sc_gym.oracle.model import no controller, no env module, no private name
     of another module; CasADi only inside functions (an optional extra)."""
     root = Path(sc_gym.__file__).parent
     allowed = {"__future__", "math", "os", "time", "dataclasses", "typing", "numpy", "scipy.linalg", "casadi",
@@ -194,7 +194,7 @@ def test_oracle_is_physics_layer():
 
 def test_ipopt_failure_is_a_clear_error():
     """An unsolved problem raises OracleError carrying IPOPT's return status."""
-    from sc_gym.oracle import OracleError
+    from sc_gym.oracle.problem import OracleError
 
     prob = OracleProblem(OracleModel(sc_gym.load_rig()), _task(), "none", 1.0, 0.1, 20.0)
     with pytest.raises(OracleError, match="Maximum_Iterations_Exceeded") as info:
@@ -203,11 +203,11 @@ def test_ipopt_failure_is_a_clear_error():
 
 
 def test_oracle_cost_reads_cache(tmp_path):
-    """agents.oracle.oracle_cost: the cached cost of a cell of one reward version (default v1),
+    """agents.oracle.cells.oracle_cost: the cached cost of a cell of one reward version (default v1),
     None where nothing is cached; v0 and v1 are separate keys."""
     import json
 
-    from agents.oracle import cache_path, oracle_cost
+    from agents.oracle.cells import cache_path, oracle_cost
 
     assert oracle_cost("position", "cfm", seed=1_000_123, cache_dir=tmp_path) is None
     path = cache_path("position", "cfm", seed=1_000_123, cache_dir=tmp_path)
@@ -263,9 +263,9 @@ def test_objective_matches_env_return(task, version):
 
 
 def test_build_problem_v1_terms():
-    """agents.oracle.build_problem: v1's problem carries the env's v1 terms and reward settings."""
-    from agents.oracle import build_problem
-    from sc_gym.env import env_config
+    """agents.oracle.cells.build_problem: v1's problem carries the env's v1 terms and reward settings."""
+    from agents.oracle.cells import build_problem
+    from sc_gym.env.single import env_config
 
     cfg = env_config()
     for task, names in (("position", ["tracking", "vibration", "current", "current_rate"]),

@@ -1,4 +1,4 @@
-"""sc_gym.render.save_gif: frames of the env's rgb_array render round-trip through a GIF."""
+"""sc_gym.env.render.save_gif: frames of the env's rgb_array render round-trip through a GIF."""
 
 import os
 
@@ -10,7 +10,7 @@ import pytest
 from PIL import Image
 
 import sc_gym
-from sc_gym.render import save_gif
+from sc_gym.env.render import save_gif
 
 
 def test_env_frames_round_trip_through_a_gif(tmp_path):

@@ -64,7 +64,7 @@ def _energy(model, traj):
 def test_energy_conserved_in_free_motion(integrator, tol):
     """fig3 free motion, no friction: mechanical energy constant over 20 tau."""
     model = sc_gym.SliderCrankModel(sc_gym.load_rig(overrides={"viscous_friction": 0.0}))
-    traj = sc_gym.simulate(model, scenario=sc_gym.load_scenario("fig3"), integrator=integrator, hold="zoh")
+    traj = sc_gym.simulation.simulate(model, scenario=sc_gym.load_scenario("fig3"), integrator=integrator, hold="zoh")
     E = _energy(model, traj)
     assert np.max(np.abs(E - E[0])) / E[0] <= tol
 
@@ -73,7 +73,7 @@ def test_energy_conserved_in_free_motion(integrator, tol):
                                                    ("rk4", "zoh", 1e-6)])
 def test_energy_change_equals_work_of_input_and_friction(model, integrator, hold, tol):
     ctrl = EnergyMeter(model)
-    traj = sc_gym.simulate(model, tau_end=20.0, dq0=[1.0], controller=ctrl, integrator=integrator, hold=hold)
+    traj = sc_gym.simulation.simulate(model, tau_end=20.0, dq0=[1.0], controller=ctrl, integrator=integrator, hold=hold)
     E = _energy(model, traj)
     work = traj.xc[:, 0] + traj.xc[:, 1]
     scale = max(E.max(), np.abs(work).max())
@@ -101,8 +101,8 @@ def test_rk4_matches_reference_free_motion(model, name, impact):
     kw = dict(scenario=sc, impact=impact, hold="zoh")
     if sc.x_P0 is None:  # fig3 has no P: put it at half stroke on B's -x side
         kw.update(x_P0=0.30, side=-1)
-    ref = sc_gym.simulate(model, integrator="reference", **kw)
-    fast = sc_gym.simulate(model, integrator="rk4", **kw)
+    ref = sc_gym.simulation.simulate(model, integrator="reference", **kw)
+    fast = sc_gym.simulation.simulate(model, integrator="rk4", **kw)
     if impact != "none":
         assert len(ref.impacts) >= 1
     _compare(ref, fast, model.rig.rod_length)
@@ -111,8 +111,8 @@ def test_rk4_matches_reference_free_motion(model, name, impact):
 @pytest.mark.parametrize("impact", ["none", "gmb", "cfm"])
 def test_rk4_matches_reference_with_stateful_controller(model, impact):
     kw = dict(tau_end=20.0, q0=[0.0], controller=PDI(), hold="zoh", impact=impact, x_P0=0.33, side=-1)
-    ref = sc_gym.simulate(model, integrator="reference", **kw)
-    fast = sc_gym.simulate(model, integrator="rk4", **kw)
+    ref = sc_gym.simulation.simulate(model, integrator="reference", **kw)
+    fast = sc_gym.simulation.simulate(model, integrator="rk4", **kw)
     if impact != "none":
         assert len(ref.impacts) >= 1
     _compare(ref, fast, model.rig.rod_length)
@@ -122,45 +122,45 @@ def test_rk4_matches_reference_with_stateful_controller(model, impact):
 @pytest.mark.parametrize("integrator", ["reference", "rk4"])
 def test_controller_state_is_integrated(model, integrator):
     """A state with derivative theta - 1 equals the time integral of theta - 1 (trapezoid check)."""
-    traj = sc_gym.simulate(model, tau_end=10.0, controller=PDI(), integrator=integrator, hold="zoh", dt=0.005)
+    traj = sc_gym.simulation.simulate(model, tau_end=10.0, controller=PDI(), integrator=integrator, hold="zoh", dt=0.005)
     integral = np.concatenate([[0.0], np.cumsum(0.5 * np.diff(traj.tau) * ((traj.q[1:, 0] - 1) + (traj.q[:-1, 0] - 1)))])
     assert np.max(np.abs(traj.xc[:, 0] - integral)) < 1e-4
 
 
 def test_grid_and_padding(model):
-    traj = sc_gym.simulate(model, tau_end=1.0, q0=[0.3], dq0=[0.5], dt=0.1)
+    traj = sc_gym.simulation.simulate(model, tau_end=1.0, q0=[0.3], dq0=[0.5], dt=0.1)
     assert traj.tau[0] == 0.0 and traj.tau[-1] == 1.0 and len(traj.tau) == 11
     np.testing.assert_allclose(np.diff(traj.tau), 0.1, rtol=1e-12)
     assert traj.q.shape == (11, 3) and traj.q[0, 1] == 0.0 and traj.q[0, 0] == 0.3
     # a tau_end that is not a multiple of dt ends the grid exactly at tau_end
-    t2 = sc_gym.simulate(model, tau_end=0.25, dt=0.1)
+    t2 = sc_gym.simulation.simulate(model, tau_end=0.25, dt=0.1)
     np.testing.assert_allclose(t2.tau, [0.0, 0.1, 0.2, 0.25], rtol=0, atol=1e-15)
 
 
 def test_scenario_defaults_and_explicit_override(model):
     sc = sc_gym.load_scenario("fig6")
-    traj = sc_gym.simulate(model, scenario=sc, tau_end=2.0, integrator="rk4")
+    traj = sc_gym.simulation.simulate(model, scenario=sc, tau_end=2.0, integrator="rk4")
     assert traj.impact == "cfm" and traj.dt == sc.control_dt and traj.hold == "zoh"
     assert traj.q[0, 0] == sc.theta0 and traj.dq[0, 0] == sc.dtheta0
     assert traj.current_limit is None  # fig6 has current_limit: null
-    t2 = sc_gym.simulate(model, scenario=sc, tau_end=2.0, integrator="rk4", impact="none", dq0=[1.0], dt=0.05)
+    t2 = sc_gym.simulation.simulate(model, scenario=sc, tau_end=2.0, integrator="rk4", impact="none", dq0=[1.0], dt=0.05)
     assert t2.impact == "none" and not t2.impacts and t2.dq[0, 0] == 1.0 and t2.dt == 0.05
-    ref = sc_gym.simulate(model, scenario=sc, tau_end=0.5)
+    ref = sc_gym.simulation.simulate(model, scenario=sc, tau_end=0.5)
     assert ref.integrator == "reference" and ref.hold == "continuous"
 
 
 def test_current_limit_rules(model):
     big = lambda tau, plant: 50.0  # noqa: E731
-    bare = sc_gym.simulate(model, tau_end=0.2, controller=big)
+    bare = sc_gym.simulation.simulate(model, tau_end=0.2, controller=big)
     assert np.all(bare.u == 50.0) and bare.current_limit is None
-    lim = sc_gym.simulate(model, tau_end=0.2, controller=big, current_limit=20.0)
+    lim = sc_gym.simulation.simulate(model, tau_end=0.2, controller=big, current_limit=20.0)
     assert np.all(lim.u == 20.0) and np.all(lim.u_cmd == 50.0)
     # a scenario that leaves current_limit out gets the rig's rating
     sc = sc_gym.load_scenario("lab_position").replace(controller=None)
-    t = sc_gym.simulate(model, scenario=sc, tau_end=0.2, controller=big, impact="none")
+    t = sc_gym.simulation.simulate(model, scenario=sc, tau_end=0.2, controller=big, impact="none")
     assert t.current_limit == model.rig.current_limit and np.all(t.u == 20.0)
     # the limited current is what drives the plant
-    ref = sc_gym.simulate(model, tau_end=0.2, controller=lambda tau, p: 20.0)
+    ref = sc_gym.simulation.simulate(model, tau_end=0.2, controller=lambda tau, p: 20.0)
     np.testing.assert_array_equal(ref.q, lim.q)
 
 
@@ -168,8 +168,8 @@ def test_omega_ref_changes_only_the_time_base():
     rig = sc_gym.load_rig()
     m1 = sc_gym.SliderCrankModel(rig)
     m2 = sc_gym.SliderCrankModel(rig, omega_ref=2 * rig.omega_1)
-    a = sc_gym.simulate(m1, tau_end=2.0, dq0=[1.0], dt=0.01, integrator="reference", hold="zoh")
-    b = sc_gym.simulate(m2, tau_end=4.0, dq0=[0.5], dt=0.02, integrator="reference", hold="zoh")
+    a = sc_gym.simulation.simulate(m1, tau_end=2.0, dq0=[1.0], dt=0.01, integrator="reference", hold="zoh")
+    b = sc_gym.simulation.simulate(m2, tau_end=4.0, dq0=[0.5], dt=0.02, integrator="reference", hold="zoh")
     np.testing.assert_allclose(b.q, a.q, atol=1e-8)
 
 
@@ -214,14 +214,14 @@ def test_unknown_rig_field():
 ])
 def test_bad_simulate_arguments(model, kw, words):
     with pytest.raises(ConfigError, match=words):
-        sc_gym.simulate(model, tau_end=1.0, **kw)
+        sc_gym.simulation.simulate(model, tau_end=1.0, **kw)
 
 
 def test_non_finite_current_is_rejected_and_model_stays_usable(model):
-    good = sc_gym.simulate(model, tau_end=1.0, dq0=[1.0])
+    good = sc_gym.simulation.simulate(model, tau_end=1.0, dq0=[1.0])
     with pytest.raises(ValueError, match="current"):
-        sc_gym.simulate(model, tau_end=1.0, dq0=[1.0], controller=lambda tau, p: float("nan") if tau > 0.5 else 0.0)
-    again = sc_gym.simulate(model, tau_end=1.0, dq0=[1.0])
+        sc_gym.simulation.simulate(model, tau_end=1.0, dq0=[1.0], controller=lambda tau, p: float("nan") if tau > 0.5 else 0.0)
+    again = sc_gym.simulation.simulate(model, tau_end=1.0, dq0=[1.0])
     np.testing.assert_array_equal(good.q, again.q)
 
 
@@ -254,7 +254,7 @@ def test_rk4_matches_reference_on_controlled_figure_scenarios(model, name):
     """SPEC §5 accuracy contract over the controlled figure scenarios (their controllers from the
     scenario, hold zoh in both), including fig5/fig8's violent stabilizer switch."""
     sc = sc_gym.load_scenario(name)
-    ref = sc_gym.simulate(model, scenario=sc, hold="zoh")
-    fast = sc_gym.simulate(model, scenario=sc, integrator="rk4")
+    ref = sc_gym.simulation.simulate(model, scenario=sc, hold="zoh")
+    fast = sc_gym.simulation.simulate(model, scenario=sc, integrator="rk4")
     assert ref.integrator == "reference" and fast.hold == "zoh" and np.abs(ref.u).max() > 0
     _compare(ref, fast, model.rig.rod_length)

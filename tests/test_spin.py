@@ -1,4 +1,4 @@
-"""The spin-then-block hand-off of the env core's threads (``sc_gym._spin``): every posted range
+"""The spin-then-block hand-off of the env core's threads (``sc_gym.env.handoff``): every posted range
 is stepped exactly once by its worker, whether the worker was spinning or blocked, and a pool
 stops cleanly; the env core's parallel step gives the same numbers on the spinning pool, on the
 blocking thread pool and on one thread."""
@@ -10,27 +10,27 @@ import numpy as np
 import pytest
 from numba import njit
 
-from sc_gym import _spin
+from sc_gym.env import handoff
 
-pytestmark = pytest.mark.skipif(not _spin.SUPPORTED, reason="the spinning hand-off is x86-64 only")
+pytestmark = pytest.mark.skipif(not handoff.SUPPORTED, reason="the spinning hand-off is x86-64 only")
 
 
 @njit(cache=True, nogil=True)
 def _serve_count(row, x, calls, busy_cycles):
     """A worker that adds 1 to x[lo:hi] for each posted range, after ``busy_cycles`` of waiting
     (a late worker when > 0): the pattern of ``serve_envs``."""
-    last = _spin.atomic_load(row, _spin.C_DONE)
+    last = handoff.atomic_load(row, handoff.C_DONE)
     while True:
-        g = _spin.next_range(row, last)
+        g = handoff.next_range(row, last)
         if g <= 0:
             return g
-        t1 = _spin.cycle_count()
-        while _spin.cycle_count() - t1 < busy_cycles:
-            _spin.spin_pause()
-        for i in range(row[_spin.C_LO], row[_spin.C_HI]):
+        t1 = handoff.cycle_count()
+        while handoff.cycle_count() - t1 < busy_cycles:
+            handoff.spin_pause()
+        for i in range(row[handoff.C_LO], row[handoff.C_HI]):
             x[i] += 1.0
         calls[0] += 1
-        _spin.finish_range(row, g)
+        handoff.finish_range(row, g)
         last = g
 
 
@@ -40,7 +40,7 @@ def test_every_posted_range_is_stepped_once(spin_s):
     x = np.zeros(n)
     calls = [np.zeros(1, dtype=np.int64) for _ in range(workers)]
     # one count array per worker: each worker's own calls, the ranges disjoint
-    pools = [_spin.SpinPool(1, _serve_count, (x, calls[w], 0), spin_s=spin_s) for w in range(workers)]
+    pools = [handoff.SpinPool(1, _serve_count, (x, calls[w], 0), spin_s=spin_s) for w in range(workers)]
     try:
         for r in range(rounds):
             for w, pool in enumerate(pools):
@@ -67,8 +67,8 @@ def test_every_posted_range_is_stepped_once(spin_s):
 def test_late_waits_switch_the_pool_to_blocking_and_back(monkeypatch):
     """LATE_LIMIT late waits among the last 16 steps switch the pool to blocking for BLOCK_STEPS
     steps (the behaviour under load), then it spins again; waits that were on time never do."""
-    monkeypatch.setattr(_spin, "BLOCK_STEPS", 5)
-    pool = _spin.SpinPool(1, _serve_count, (np.zeros(1), np.zeros(1, dtype=np.int64), 0))
+    monkeypatch.setattr(handoff, "BLOCK_STEPS", 5)
+    pool = handoff.SpinPool(1, _serve_count, (np.zeros(1), np.zeros(1, dtype=np.int64), 0))
     try:
         modes = []
         for late in [True, False] * 8 + [False] * 4:  # 1 late in 2: the 3rd late wait switches
@@ -93,8 +93,8 @@ def test_a_late_worker_switches_the_pool_to_blocking():
     late and the pool goes blocking; every range is still stepped once."""
     x = np.zeros(10)
     calls = np.zeros(1, dtype=np.int64)
-    busy = int(0.02 * _spin.cycles_per_second())
-    pool = _spin.SpinPool(1, _serve_count, (x, calls, busy), spin_s=1e-4)
+    busy = int(0.02 * handoff.cycles_per_second())
+    pool = handoff.SpinPool(1, _serve_count, (x, calls, busy), spin_s=1e-4)
     try:
         seen = []
         for _ in range(16):
@@ -112,7 +112,7 @@ def test_close_stops_blocked_and_spinning_workers():
     x = np.zeros(4)
     calls = np.zeros(1, dtype=np.int64)
     for spin_s in (10.0, 0.0):  # still spinning at the close; blocked at the close
-        pool = _spin.SpinPool(2, _serve_count, (x, calls, 0), spin_s=spin_s)
+        pool = handoff.SpinPool(2, _serve_count, (x, calls, 0), spin_s=spin_s)
         threading.Event().wait(0.05)
         pool.close()
         assert not any(t.is_alive() for t in pool.threads)
@@ -128,7 +128,7 @@ def test_a_forked_child_sees_the_pool_as_dead_and_the_core_makes_a_new_one():
     import gymnasium as gym
 
     import sc_gym
-    from sc_gym import core as cm
+    from sc_gym.env import core as cm
 
     n = 2 * cm.MIN_ENVS_PER_THREAD
     venv = gym.make_vec(sc_gym.ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", tau_end=1.0)

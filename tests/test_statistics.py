@@ -1,4 +1,4 @@
-"""The evaluation's RL statistics (agents.statistics, rliable) on a tiny synthetic suite with known
+"""The evaluation's RL statistics (agents.evaluation.statistics, rliable) on a tiny synthetic suite with known
 answers: IQM = the 25 %-trimmed mean over runs x episodes, P(improvement) = the fraction of
 (agent run, episode, base run, episode) pairs the agent wins (ties half), CIs around the point."""
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from agents import statistics as st
+from agents.evaluation import statistics as st
 
 SEEDS = list(range(1_000_000, 1_000_006))
 

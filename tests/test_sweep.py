@@ -1,13 +1,13 @@
-"""agents.sweep / agents.executor: seed sweeps on a local process pool and as Ray tasks."""
+"""agents.training.sweep / agents.evaluation.executor: seed sweeps on a local process pool and as Ray tasks."""
 
 import zipfile
 
 import pytest
 
 from agents.agent import load_config
-from agents.executor import run_jobs
-from agents.sweep import main as sweep_main
-from agents.sweep import sweep, sweep_jobs
+from agents.evaluation.executor import run_jobs
+from sc_gym.apps.commands.sweep import main as sweep_main
+from agents.training.sweep import sweep, sweep_jobs
 from sc_gym import ConfigError
 
 

@@ -1,4 +1,4 @@
-"""agents.vec_env.Sb3VecEnv: SB3's same-step-autoreset VecEnv over a next-step-autoreset Gymnasium vector env."""
+"""agents.training.vec_env.Sb3VecEnv: SB3's same-step-autoreset VecEnv over a next-step-autoreset Gymnasium vector env."""
 
 import gymnasium as gym
 import numpy as np
@@ -8,8 +8,8 @@ from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 import sc_gym
 from agents.agent import load_config, make_env, make_vec_env
-from agents.train import main as train_main
-from agents.vec_env import Sb3VecEnv, unbatch_info
+from sc_gym.apps.commands.train import main as train_main
+from agents.training.vec_env import Sb3VecEnv, unbatch_info
 from sc_gym import ConfigError
 
 SEED = 11
@@ -227,7 +227,7 @@ def test_train_with_n_envs(algo, mode, tmp_path):
     # checkpoint_freq / eval.freq are env steps: 64 steps of 2 envs -> 2 of each (and validation at the start)
     assert sorted(x.name for x in (run / "checkpoints").glob("model_*_steps.zip")) == ["model_32_steps.zip",
                                                                                       "model_64_steps.zip"]
-    from agents.validation import read_curve
+    from agents.training.validation import read_curve
 
     assert list(read_curve(run)[:, 0]) == [0, 32, 64]  # the start, then every 32 env steps
     assert any((run / "tb").iterdir())

@@ -1,11 +1,11 @@
-"""The native vector face of SliderCrankImpact-v0 (SPEC §7, ``sc_gym.vector``).
+"""The native vector face of SliderCrankImpact-v0 (SPEC §7, ``sc_gym.env.vector``).
 
 Ground truth: N single envs (``gymnasium.make``, the core with N = 1) stepped in Python with the
 same seeds and actions, with Gymnasium's next-step autoreset mimicked on them (the step after an
 episode ended resets the env: reward 0, not terminated, not truncated, the reset observation).
 
 The vector face steps ranges of its envs in threads (the compiled step releases the GIL) once it
-has at least ``sc_gym.core.MIN_ENVS_PER_THREAD`` envs per thread; the small envs of most tests
+has at least ``sc_gym.env.core.MIN_ENVS_PER_THREAD`` envs per thread; the small envs of most tests
 step in one thread, ``test_parallel_threads_match_single_envs`` on every thread numba allows.
 """
 
@@ -23,7 +23,7 @@ from gymnasium.vector.utils import batch_space
 import baselines
 import sc_gym
 from sc_gym import ConfigError
-from sc_gym.wrappers import ResidualVectorWrapper, ResidualWrapper
+from sc_gym.env.wrappers import ResidualVectorWrapper, ResidualWrapper
 
 ENV_ID = sc_gym.ENV_ID
 OBS_ATOL = 2e-7
@@ -210,7 +210,7 @@ def test_sub_envs_equal_single_envs(task, base, impact, randomize):
 
 def test_parallel_threads_match_single_envs():
     """The same with the envs stepped in threads (two ranges at least, whatever the machine)."""
-    from sc_gym import core as cm
+    from sc_gym.env import core as cm
 
     before = numba.get_num_threads()
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
@@ -230,7 +230,7 @@ def test_thread_shares_do_not_change_results_and_stay_bounded():
     """The calling thread's share of the envs (balanced from the threads' finish times) moves the
     range bounds only: with shares forced to 0.1 and 0.9 every step gives the same numbers as
     with equal shares, and the balancing keeps the share inside [0.1, 0.9]."""
-    from sc_gym import core as cm
+    from sc_gym.env import core as cm
 
     before = numba.get_num_threads()
     numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
@@ -260,11 +260,11 @@ def test_thread_shares_do_not_change_results_and_stay_bounded():
 
 def test_thread_hand_offs_give_the_same_numbers(monkeypatch):
     """The parallel step's three ways to run the worker's range -- the spinning hand-off
-    (``sc_gym._spin``), the same with workers that block after every range (``SPIN_S = 0``: each
+    (``sc_gym.env.handoff``), the same with workers that block after every range (``SPIN_S = 0``: each
     step wakes them through the OS) and the blocking thread pool used off x86-64 -- give the
     numbers of one thread, step for step, over episodes with impacts and autoresets."""
-    from sc_gym import _spin
-    from sc_gym import core as cm
+    from sc_gym.env import handoff
+    from sc_gym.env import core as cm
 
     before = numba.get_num_threads()
     n = 2 * cm.MIN_ENVS_PER_THREAD
@@ -273,8 +273,8 @@ def test_thread_hand_offs_give_the_same_numbers(monkeypatch):
     try:
         for mode in ("one", "spin", "block", "pool"):
             numba.set_num_threads(1 if mode == "one" else min(2, numba.config.NUMBA_NUM_THREADS))
-            monkeypatch.setattr(_spin, "SUPPORTED", _spin.SUPPORTED and mode != "pool")
-            monkeypatch.setattr(_spin, "SPIN_S", 0.0 if mode == "block" else 1e-3)
+            monkeypatch.setattr(handoff, "SUPPORTED", handoff.SUPPORTED and mode != "pool")
+            monkeypatch.setattr(handoff, "SPIN_S", 0.0 if mode == "block" else 1e-3)
             venv = make_vec(n, "vsc_stabilizer", task="position", impact="cfm", randomize=True, tau_end=13.5)
             venv.reset(seed=21)
             out = []
@@ -676,7 +676,7 @@ def test_a_base_with_another_reference_runs_on_the_single_envs_slow_path_only():
         if term or trunc:
             break
     ctrl = baselines.make("vsc_stabilizer", core.model, scenario=core.scenario, omega_nr=3.5)
-    traj = sc_gym.simulate(core.model, scenario=core.scenario, controller=ctrl, tau_end=3.0)
+    traj = sc_gym.simulation.simulate(core.model, scenario=core.scenario, controller=ctrl, tau_end=3.0)
     np.testing.assert_allclose(np.array(qs), traj.q, rtol=0, atol=1e-12)
     venv = make_vec(2, tau_end=3.0)
     with pytest.raises(ConfigError, match="another reference"):
@@ -705,7 +705,7 @@ def test_random_impact_draws_every_model_and_matches_the_fixed_env():
     draws the same per sub-env."""
     kw = dict(randomize=True, tau_end=6.0)
     env = make_single(impact="random", **kw)
-    fixed = {m: make_single(impact=m, **kw) for m in sc_gym.params.IMPACT_MODELS}
+    fixed = {m: make_single(impact=m, **kw) for m in sc_gym.physics.params.IMPACT_MODELS}
     drawn = []
     for seed in range(12):
         got, model = _episode(env, seed, 60)
@@ -714,7 +714,7 @@ def test_random_impact_draws_every_model_and_matches_the_fixed_env():
         assert len(got) == len(want)
         for a, b in zip(got[1:], want[1:]):
             np.testing.assert_allclose(a, b, rtol=RTOL, atol=OBS_ATOL)
-    assert set(drawn) == set(sc_gym.params.IMPACT_MODELS), drawn
+    assert set(drawn) == set(sc_gym.physics.params.IMPACT_MODELS), drawn
     venv = make_vec(12, impact="random", **kw)
     venv.reset(seed=0)
     assert list(venv.unwrapped.episode_impacts) == drawn

@@ -1,19 +1,19 @@
 """The ``sc-gym`` command line: one argparse tree over the command modules.
 
-* ``sc-gym train --algo ALGO --config FILE [--seed N] ...``: train an SB3 agent (``agents.train``).
-* ``sc-gym sweep --configs FILE ... [--seeds N ...] [--executor ray]``: a seed sweep (``agents.sweep``).
+* ``sc-gym train --algo ALGO --config FILE [--seed N] ...``: train an SB3 agent (``agents.training.train``).
+* ``sc-gym sweep --configs FILE ... [--seeds N ...] [--executor ray]``: a seed sweep (``agents.training.sweep``).
 * ``sc-gym evaluate [--quick] [--out DIR] [--seeds N] [--agents PATH ...]``: the evaluation harness,
-  the main job (``agents.evaluate``): every classical controller and every trained agent over the suite.
+  the main job (``agents.evaluation.evaluate``): every classical controller and every trained agent over the suite.
 * ``sc-gym paper [--out DIR] [--fast]``: the paper's figures and REPORT.md (``sc_gym.apps.paper``).
 * ``sc-gym demo [--fast]``: the physics demo (paper Fig. 3 and Fig. 6 on our rig, every impact model).
 * ``sc-gym oracle --task T --impact I [--seed N | --seeds N]``: solve and cache an optimal-control
-  oracle cell (``agents.oracle``).
+  oracle cell (``agents.oracle.cells``).
 
 A command is a module with ``add_arguments(parser)`` and ``run(args) -> int`` (each also has a
 ``main(argv)`` on the same two functions, e.g. ``python -m agents.train``); :data:`COMMANDS` lists
 them.  A module that has only ``main(argv)`` mounts as a pass-through command (its argv goes to
 ``main`` unparsed), for commands that parse their own arguments.  A bad
-argument, or a :class:`~sc_gym.params.ConfigError` from a command, exits with one line on stderr.
+argument, or a :class:`~sc_gym.physics.params.ConfigError` from a command, exits with one line on stderr.
 """
 
 from __future__ import annotations
@@ -24,7 +24,8 @@ import sys
 from dataclasses import dataclass
 from typing import List, Optional
 
-from ..params import ConfigError
+from sc_gym.apps.commands.parser import OneLineErrorParser
+from sc_gym.physics.params import ConfigError
 
 
 @dataclass(frozen=True)
@@ -56,24 +57,17 @@ class Command:
 
 #: the command tree, in ``--help`` order
 COMMANDS = (
-    Command("train", "agents.train", "train an SB3 agent from a YAML config (configs/agents/)"),
-    Command("sweep", "agents.sweep", "train agent configs over many seeds in parallel (process pool or Ray)"),
-    Command("evaluate", "agents.evaluate", "evaluate every controller and agent over the suite (the main job)"),
+    Command("train", "sc_gym.apps.commands.train", "train an SB3 agent from a YAML config (configs/agents/)"),
+    Command("sweep", "sc_gym.apps.commands.sweep", "train agent configs over many seeds in parallel (process pool or Ray)"),
+    Command("evaluate", "sc_gym.apps.commands.evaluate", "evaluate every controller and agent over the suite (the main job)"),
     Command("paper", "sc_gym.apps.paper", "reproduce the paper's figures 3-8, §5.2 and Table 1 into DIR"),
     Command("demo", "sc_gym.apps.demo", "physics demo: fig3 / fig6 numbers for every impact model"),
-    Command("oracle", "agents.oracle", "solve one cell's optimal-control oracle (SPEC §12) into results/oracle/"),
+    Command("oracle", "sc_gym.apps.commands.oracle", "solve one cell's optimal-control oracle (SPEC §12) into results/oracle/"),
 )
 
 
 #: ``sc-gym --help``'s description
 DESCRIPTION = "Motion-control benchmark of the motor-driven flexible slider-crank mechanism under impact"
-
-
-class OneLineErrorParser(argparse.ArgumentParser):
-    """An ArgumentParser whose usage errors are one line: ``<prog>: error: <message> (see ...)``."""
-
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
 
 
 def _mount(sub, cmd: Command) -> None:

@@ -13,9 +13,9 @@ import time
 
 import numpy as np
 
-from ..dynamics import SliderCrankModel
-from ..params import load_rig, load_scenario
-from ..simulate import simulate
+from sc_gym.physics.dynamics import SliderCrankModel
+from sc_gym.physics.params import load_rig, load_scenario
+from sc_gym.simulation.simulate import simulate
 
 SAMPLE_TAUS = (5.0, 10.0, 20.0)
 #: one line for ``--help`` and the command tree

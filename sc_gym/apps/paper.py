@@ -1,7 +1,7 @@
 """Reproduction of the paper's Figures 3-8, its §5.2 poles and gain, the GMB impulses and Table 1 on
 our rig (SPEC §9): the computation and the entry point.
 
-Run ``sc-gym paper --out results/paper`` (or ``python -m sc_gym.apps.paper --out DIR``).  Writes
+FigureRun ``sc-gym paper --out results/paper`` (or ``python -m sc_gym.apps.paper --out DIR``).  Writes
 ``fig3.png`` ... ``fig8.png`` (:mod:`sc_gym.apps.paper_figures`) and ``REPORT.md``
 (:mod:`sc_gym.apps.paper_report`).  ``--fast`` runs everything with the compiled rk4 path
 (zero-order hold, the scenario's dt) and shorter runs: the test suite's reduced size; the committed
@@ -17,133 +17,22 @@ import argparse
 import math
 import sys
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Dict, List, Optional
+from typing import Dict, List
 
 import numpy as np
 
 import baselines
 
-from ..dynamics import SliderCrankModel
-from ..params import Rig, load_rig, load_scenario
-from ..simulate import simulate
-from .paper_figures import plot_all
-from .paper_report import write_report
+from sc_gym.physics.dynamics import SliderCrankModel
+from sc_gym.physics.params import load_rig, load_scenario
+from sc_gym.simulation.simulate import simulate
+from sc_gym.apps.paper_figures import plot_all
+from sc_gym.apps.paper_report import write_report
+from sc_gym.apps.paper_runs import FAST_TAU_END, FIGURES, FigureRun, PAPER_TABLE1, Reproduction, STABILIZER_FROM_START, TABLE1_RUNS
 
 #: one line for ``--help`` and the command tree
 DESCRIPTION = "Reproduce the paper's figures 3-8, §5.2 and Table 1 on our rig"
-
-# ----------------------------------------------------------------------------------------
-# the paper's printed numbers
-# ----------------------------------------------------------------------------------------
-PAPER_EIG = [-6.0, complex(-2.121, 2.121), complex(-2.121, -2.121), 1j, -1j, 4j, -4j]
-#: the printed closed-loop poles (the runs build them with ``baselines.paper_poles``)
-PAPER_POLES = [-6.0, complex(-2.121, 2.121), complex(-2.121, -2.121), complex(-1, 1), complex(-1, -1),
-               complex(-1, 4), complex(-1, -4)]
-PAPER_L = [-3.3926, 16.9836, -47.1764, -159.2069, 63.2559, 9.4521, -2.5594]
-PAPER_GMB = {"fig7": 0.4155, "fig8": 0.5996}  # N s
-#: Table 1: (row label, scenario) -> {model: (delta_tau, F_max N)}
-PAPER_TABLE1 = {
-    ("Constant angular speed", "fig6"): {"cfm": (3.64e-3, 3.1593e3), "cfm_emc": (4.02e-3, 5.1317e3)},
-    ("Constant angular speed control", "fig7"): {"cfm": (4.27e-3, 9.6203e2), "cfm_emc": (5.15e-3, 1.6886e3)},
-    ("Angular position regulation", "fig8"): {"cfm": (3.14e-3, 1.8487e3), "cfm_emc": (4.02e-3, 3.2653e3)},
-}
-
-
-@dataclass
-class Run:
-    """One simulation: a scenario plus overrides."""
-
-    key: str
-    scenario: str
-    label: str
-    controller: Optional[str] = None  # baselines name; None = the scenario's (or no input)
-    overrides: Dict = field(default_factory=dict)  # simulate keywords
-    rig: Dict = field(default_factory=dict)  # rig overrides (e.g. n_modes = 0)
-    gains: Dict = field(default_factory=dict)
-
-
-#: the figures' variants (SPEC §9): scenario plus overrides
-FIGURES: Dict[str, List[Run]] = {
-    "fig3": [Run("free", "fig3", "flexible rod, U = 0")],
-    "fig4": [
-        Run("flexible", "fig4", "flexible rod (vsc_speed)", "vsc_speed"),
-        Run("rigid", "fig4", "rigid rod, n_modes = 0 (vsc_speed on the rigid model)", "vsc_speed", rig={"n_modes": 0}),
-    ],
-    "fig5": [
-        Run("vsc", "fig5", "VSC alone", "vsc"),
-        Run("vsc_stabilizer", "fig5", "VSC + stabilizer from tau_t = 10", "vsc_stabilizer"),
-    ],
-    "fig6": [
-        Run("none", "fig6", "without impact", overrides={"impact": "none"}),
-        Run("cfm", "fig6", "CFM", overrides={"impact": "cfm"}),
-        Run("cfm_emc", "fig6", "CFM + EMC", overrides={"impact": "cfm_emc"}),
-    ],
-    "fig7": [
-        Run("none", "fig7", "without impact", "vsc_speed", overrides={"impact": "none"}),
-        Run("gmb", "fig7", "GMB impact", "vsc_speed"),
-    ],
-    "fig8": [
-        Run("vsc", "fig8", "VSC alone, GMB impact", "vsc"),
-        Run("vsc_stabilizer", "fig8", "VSC + stabilizer, GMB impact", "vsc_stabilizer"),
-    ],
-}
-
-#: Table 1's extra runs (fig6's cfm / cfm_emc come from Figure 6)
-TABLE1_RUNS = [
-    Run("cfm", "fig7", "speed VSC, CFM", "vsc_speed", overrides={"impact": "cfm"}),
-    Run("cfm_emc", "fig7", "speed VSC, CFM+EMC", "vsc_speed", overrides={"impact": "cfm_emc"}),
-    Run("cfm", "fig8", "position VSC + stabilizer, CFM", "vsc_stabilizer", overrides={"impact": "cfm"}),
-    Run("cfm_emc", "fig8", "position VSC + stabilizer, CFM+EMC", "vsc_stabilizer", overrides={"impact": "cfm_emc"}),
-]
-
-#: the run the Fig. 5 notes compare with (not drawn): the stabilizer from tau = 0
-STABILIZER_FROM_START = Run("stabilizer_from_start", "fig5", "stabilizer from tau = 0", "stabilizer_from_start")
-
-#: tau_end of the --fast runs (rk4 is fast enough for the full length; shorten here if needed)
-FAST_TAU_END: Dict[str, float] = {}
-
-
-@dataclass
-class Reproduction:
-    """Everything the figures and REPORT.md are written from.
-
-    Attributes
-    ----------
-    fast : bool
-        The reduced run (``--fast``).
-    rig : Rig
-        The nominal rig.
-    design : dict
-        The §5.2 design (:func:`stabilizer_design`).
-    figs : dict
-        ``figs[fig][key]``: the result of each figure variant (:meth:`Context.simulate`).
-    table1 : dict
-        Table 1's rows (:func:`run_table1`).
-    lab : list of dict
-        Every baseline on the lab scenarios (:func:`lab_table`).
-    refs : list of dict
-        The reference model's printed and factored forms (:func:`reference_forms`).
-    extra : dict
-        Runs the notes mention but no figure draws (``fig5_sfs``).
-    printed : dict
-        The paper's printed numbers the report compares with (``eig``, ``L``, ``gmb``).
-    wall : float
-        Seconds for the whole reproduction (set once the figures are drawn).
-    """
-
-    fast: bool
-    rig: Rig
-    design: dict
-    figs: Dict[str, Dict[str, dict]]
-    table1: Dict
-    lab: List[dict]
-    refs: List[dict]
-    extra: Dict
-    printed: Dict = field(default_factory=lambda: {"eig": PAPER_EIG, "L": PAPER_L, "gmb": PAPER_GMB})
-    wall: float = float("nan")
-
 
 # ----------------------------------------------------------------------------------------
 # running
@@ -169,7 +58,7 @@ class Context:
             self._models[key] = SliderCrankModel(load_rig(overrides=rig_overrides or None))
         return self._models[key]
 
-    def simulate(self, run: Run) -> dict:
+    def simulate(self, run: FigureRun) -> dict:
         """Simulate one run.
 
         Returns
@@ -293,7 +182,7 @@ def reference_forms() -> List[dict]:
     """Step-response settling of the position reference model (47), printed vs factored (kappa = 1)."""
     from scipy import signal
 
-    from sc_gym.reference import reference_coefficients
+    from sc_gym.physics.reference import reference_coefficients
 
     out = []
     for form in ("printed", "factored"):
@@ -310,7 +199,7 @@ def reference_forms() -> List[dict]:
 
 
 def compute(ctx: Context) -> Reproduction:
-    """Run the design, every figure run, Table 1, the lab table and the reference forms."""
+    """FigureRun the design, every figure run, Table 1, the lab table and the reference forms."""
     design = stabilizer_design(ctx)
     figs = run_figures(ctx)
     table1 = run_table1(ctx, figs)
@@ -325,7 +214,7 @@ def compute(ctx: Context) -> Reproduction:
 # entry point
 # ----------------------------------------------------------------------------------------
 def reproduce(out, fast: bool = False) -> Path:
-    """Run everything and write the PNGs and REPORT.md into ``out``.
+    """FigureRun everything and write the PNGs and REPORT.md into ``out``.
 
     Returns
     -------

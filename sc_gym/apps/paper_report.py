@@ -2,8 +2,8 @@
 
 :func:`write_report` joins one function per section, each returning its lines (a section ends
 with a blank line); the figure paragraphs are :mod:`sc_gym.apps.paper_notes`.  The input is a
-:class:`sc_gym.apps.paper.Reproduction`.  The validity thresholds come from
-``configs/validity.yaml`` (:func:`sc_gym.fidelity.load_validity_thresholds`).
+:class:`sc_gym.apps.paper_runs.Reproduction`.  The validity thresholds come from
+``configs/validity.yaml`` (:func:`sc_gym.physics.fidelity.load_validity_thresholds`).
 """
 
 from __future__ import annotations
@@ -14,11 +14,11 @@ from typing import TYPE_CHECKING, List, Tuple
 
 import numpy as np
 
-from ..fidelity import load_validity_thresholds
-from .paper_notes import figure_notes
+from sc_gym.physics.fidelity import load_validity_thresholds
+from sc_gym.apps.paper_notes import figure_notes
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .paper import Reproduction
+    from sc_gym.apps.paper_runs import Reproduction
 
 
 # ----------------------------------------------------------------------------------------
@@ -288,7 +288,7 @@ def report_lines(rep: "Reproduction") -> List[str]:
 
 
 def write_report(out: Path, rep: "Reproduction") -> Path:
-    """Write ``out/REPORT.md`` from a :class:`~sc_gym.apps.paper.Reproduction`; returns its path."""
+    """Write ``out/REPORT.md`` from a :class:`~sc_gym.apps.paper_runs.Reproduction`; returns its path."""
     path = Path(out) / "REPORT.md"
     path.write_text("\n".join(report_lines(rep)) + "\n", encoding="utf-8")
     return path

@@ -51,7 +51,7 @@ import gymnasium as gym
 import numpy as np
 
 import sc_gym
-from sc_gym.wrappers import ResidualWrapper
+from sc_gym.env.wrappers import ResidualWrapper
 
 TASKS = {"position": ("vsc_stabilizer", "lqr"), "speed": ("vsc_speed",)}
 IMPACTS = ("none", "gmb", "cfm", "cfm_emc")

@@ -1,0 +1,58 @@
+"""``sc-gym oracle``: the command over :mod:`agents.oracle.cells` (its options, ``run`` and ``main``).
+
+The optimal-control oracle of one evaluation cell (SPEC §8, §12): warm starts from classical
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import sc_gym
+from agents.oracle.cells import DEFAULT_VERSION, DESCRIPTION, ENV_IDS, WARM_STARTS, solve_cell
+from sc_gym.apps.commands.parser import command_main
+from sc_gym.oracle.problem import OracleError
+
+__all__ = ["add_arguments", "run", "main"]
+
+
+def add_arguments(ap: argparse.ArgumentParser) -> None:
+    """The options of ``sc-gym oracle``."""
+    ap.add_argument("--task", choices=["position", "speed"], required=True)
+    ap.add_argument("--impact", choices=["none", "gmb", "cfm", "cfm_emc"], required=True)
+    g = ap.add_mutually_exclusive_group()
+    g.add_argument("--seed", type=int, default=None, help="a randomized plant draw (evaluation seed); default nominal")
+    g.add_argument("--seeds", type=int, default=None, help="the first N evaluation seeds' draws (1000000 up)")
+    ap.add_argument("--reward-version", choices=sorted(ENV_IDS), default=DEFAULT_VERSION,
+                    help=f"the env whose reward is solved and replayed: v1 = {sc_gym.ENV_ID_V1} (default), v0 = {sc_gym.ENV_ID}")
+    ap.add_argument("--warm-start", action="append", default=None, metavar="NAME",
+                    help="solve only from this warm start (repeatable; default all: "
+                         + "; ".join(f"{t} {', '.join(n)}" for t, n in WARM_STARTS.items()) + ", oracle_none)")
+    ap.add_argument("--max-iter", type=int, default=150)
+    ap.add_argument("--out", type=Path, default=None, help="cache folder (default results/oracle)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """``sc-gym oracle``: solve and cache the cell(s); 1 when a cell has no solution (nothing written)."""
+    seeds = [args.seed] if args.seeds is None else [1_000_000 + i for i in range(args.seeds)]
+    status = 0
+    for seed in seeds:
+        try:
+            solve_cell(args.task, args.impact, seed, max_iter=args.max_iter, cache_dir=args.out,
+                       log=lambda s: print(s, flush=True), version=args.reward_version, warm_starts=args.warm_start)
+        except OracleError as exc:
+            print(f"[oracle] {args.task}/{args.impact}/{seed}: no solution ({exc}); nothing written", flush=True)
+            status = 1
+    return status
+
+
+def main(argv=None) -> int:
+    """``sc-gym oracle ...``: a bad argument exits with the usage and one error line."""
+    return command_main("sc-gym oracle", DESCRIPTION, add_arguments, run, argv)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
+
+

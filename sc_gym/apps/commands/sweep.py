@@ -1,0 +1,46 @@
+"""``sc-gym sweep``: the command over :mod:`agents.training.sweep` (its options, ``run`` and ``main``).
+
+Seed sweeps: train agent configs over many training seeds, in parallel.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Optional
+
+from agents.agent import load_config
+from agents.evaluation.executor import EXECUTORS
+from agents.training.sweep import DESCRIPTION, sweep
+from sc_gym.apps.commands.parser import command_main
+
+__all__ = ["add_arguments", "run", "main"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``python -m agents.sweep``."""
+    parser.add_argument("--configs", nargs="+", required=True, help="configs/agents/<file>.yaml ...")
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
+    parser.add_argument("--out", default="runs", help="parent folder of the runs (default runs/)")
+    parser.add_argument("--total-steps", type=int, default=None, help="override every config's total_timesteps")
+    parser.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
+    parser.add_argument("--executor", choices=EXECUTORS, default=EXECUTORS[0])
+
+
+def run(args: argparse.Namespace) -> int:
+    """``python -m agents.sweep``: train the sweep; returns the exit code."""
+    configs = [load_config(p) for p in args.configs]
+    if args.total_steps is not None:
+        configs = [{**c, "total_timesteps": int(args.total_steps)} for c in configs]
+    sweep(configs, args.seeds, args.out, args.workers, args.executor,
+          on_done=lambda f: print(f"finished {f}", flush=True))
+    return 0
+
+
+def main(argv: Optional[list] = None) -> int:
+    """``python -m agents.sweep ...``: a bad argument exits with the usage and one error line."""
+    return command_main("python -m agents.sweep", DESCRIPTION, add_arguments, run, argv)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,76 @@
+"""``sc-gym train``: the command over :mod:`agents.training.train` (its options, ``run`` and ``main``).
+
+Train an SB3 agent on SliderCrankImpact-v0 from a YAML config (rl-baselines3-zoo style).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from agents.agent import (
+    ALGOS,
+    load_config,
+)
+from agents.training.train import DESCRIPTION, train
+from sc_gym.apps.commands.parser import command_main
+from sc_gym.physics.params import ConfigError
+
+__all__ = ["add_arguments", "run", "main"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``sc-gym train`` / ``python -m agents.train``."""
+    parser.add_argument("--algo", choices=ALGOS, required=True)
+    parser.add_argument("--config", required=True, help="configs/agents/<file>.yaml")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", default="runs", help="parent folder of the run (default runs/)")
+    parser.add_argument("--total-steps", type=int, default=None, help="override total_timesteps")
+    parser.add_argument("--residual", dest="residual", action="store_true", default=None,
+                        help="residual policy on top of the task's default controller (the config's default)")
+    parser.add_argument("--no-residual", dest="residual", action="store_false", help="pure RL: the action is the current")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def resolve_config(args: argparse.Namespace) -> dict:
+    """The config of ``args.config`` with the command line's overrides (steps, residual).
+
+    Raises
+    ------
+    ConfigError
+        A bad config, or ``--algo`` differs from the config's ``algo``.
+    """
+    cfg = load_config(args.config)
+    if cfg["algo"] != args.algo:
+        raise ConfigError(f"--algo {args.algo} but {args.config} configures {cfg['algo']!r} (its hyperparameters are "
+                          f"{cfg['algo']}'s); pick the matching config, e.g. configs/agents/{args.algo}_{cfg['task']}.yaml")
+    if args.total_steps is not None:
+        cfg["total_timesteps"] = int(args.total_steps)
+    if args.residual is not None:
+        cfg["wrapper"] = {**(cfg.get("wrapper") or {}), "residual": bool(args.residual)}
+        if not args.residual and not cfg["name"].endswith("_pure"):
+            cfg["name"] = cfg["name"].replace("_residual", "") + "_pure"
+    return cfg
+
+
+def run(args: argparse.Namespace) -> int:
+    """``sc-gym train``: train one agent; returns the exit code.
+
+    Raises
+    ------
+    ConfigError
+        A bad argument or config (:func:`resolve_config`, the seed range).
+    """
+    run_dir = train(resolve_config(args), args.seed, Path(args.out), progress=not args.no_progress)
+    print(f"saved {run_dir / 'model.zip'}")
+    return 0
+
+
+def main(argv=None) -> int:
+    """``python -m agents.train ...``: a bad argument exits with the usage and one error line."""
+    return command_main("python -m agents.train", DESCRIPTION, add_arguments, run, argv)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

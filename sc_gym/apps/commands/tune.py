@@ -1,0 +1,48 @@
+"""``sc-gym tune``: the command over :mod:`agents.training.tune` (its options, ``run`` and ``main``).
+
+Hyperparameter search with Optuna over an agent config (rl-baselines3-zoo style).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from agents.agent import load_config
+from agents.training.tune import DESCRIPTION, objective, study_summary
+from sc_gym.apps.commands.parser import command_main
+
+__all__ = ["add_arguments", "run", "main"]
+
+
+def add_arguments(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("--config", required=True, help="configs/agents/<file>.yaml")
+    ap.add_argument("--trials", type=int, default=10)
+    ap.add_argument("--steps", type=int, default=20000, help="env steps per trial")
+    ap.add_argument("--storage", default=None, help="Optuna storage URL (default sqlite:///runs/tune/<name>.db)")
+    ap.add_argument("--out", type=Path, default=Path("runs/tune"))
+    ap.add_argument("--seed", type=int, default=0, help="training seed of every trial and the sampler's seed")
+
+
+def run(args: argparse.Namespace) -> int:
+    import optuna
+
+    cfg = load_config(args.config)
+    args.out.mkdir(parents=True, exist_ok=True)
+    storage = args.storage or f"sqlite:///{args.out / (cfg['name'] + '.db')}"
+    study = optuna.create_study(study_name=cfg["name"], storage=storage, direction="minimize", load_if_exists=True,
+                                sampler=optuna.samplers.TPESampler(seed=args.seed))
+    study.optimize(lambda t: objective(t, cfg, args.steps, args.out, args.seed), n_trials=args.trials)
+    path = args.out / f"{cfg['name']}_study.md"
+    path.write_text(study_summary(study), encoding="utf-8")
+    print(f"best validation cost {study.best_value:.5g}: {study.best_params} -> {path}")
+    return 0
+
+
+def main(argv=None) -> int:
+    return command_main("python -m agents.tune", DESCRIPTION, add_arguments, run, argv)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

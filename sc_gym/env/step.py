@@ -1,0 +1,474 @@
+"""The compiled step of the env core (``sc_gym.env.core``): :func:`step_envs` advances a range of
+envs by one control interval each; the slot constants of the arrays it works on.
+
+One call advances every env of the range with no Python inside it: the held current (raw, or a
+compiled base law + the residual), the RK4 sub-steps (the fused right-hand side of
+``fused_rhs`` in the common sub-step, the physics kernel's ``_kernels.advance_step`` around a
+contact) with the reference, error integrals and base states integrated along the same stages,
+then the reward terms, divergence, success, observation and info figures.  All arrays are the
+``EnvCore``'s (see its docstring for the layout); tau units, SI otherwise.
+
+Why :func:`step_envs` is one long function: under numba every array passed to a call with
+branches counts a reference (an atomic operation) on the way in and out, about 30 ns an array
+here, and the per-env step and its interval took 42 and 41 arrays.  Written into the loop over
+envs, on private rows whose views are made once per range, one env-step of the lab task went
+from 4.4 to 2.3 us on one core (N = 256, best of 25 runs).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from baselines.compiled import (
+    LAW_VSC,
+    VSC_CP_NQ,
+    VSC_CP_OMEGA_REF,
+    VSC_OWN_SHARED,
+    fused_theta_terms,
+    fused_theta_terms_apply,
+    law_current,
+    law_derivative,
+    vsc_law,
+    vsc_zs_rate,
+)
+
+from sc_gym.physics import kernels as kern
+from sc_gym.physics.reference import reference2_derivative, reference3_derivative
+from sc_gym.env import observation as obsm
+from sc_gym.env import reward as rwm
+from sc_gym.env import termination as tmm
+from sc_gym.physics.contact import gap
+from sc_gym.physics.validity import axial_ratio_state
+from sc_gym.env.handoff import C_DONE, C_HI, C_LO, atomic_load, finish_range, next_range
+from sc_gym.physics.fused_rhs import rk4_free
+from sc_gym.physics.terms import AXIAL_, KernelModel
+
+__all__ = ["step_envs", "serve_envs", "observe_envs"]
+
+#: law code of a base controller evaluated in Python (the slow path of a user's controller)
+LAW_EXTERNAL = -1
+
+# slots of the config vector ``cfg``
+(CF_LIMIT, CF_SCALE, CF_RESIDUAL, CF_HFREE, CF_MAXDTH, CF_MAXDDTH, CF_XIM, CF_SIDE, CF_TARGET,
+ CF_POSITION, CF_TAU_END, CF_RA0, CF_RA1, CF_RA2, CF_RECORD, CF_VERSION) = range(16)
+N_CF = 16
+# columns of the per-env info table
+(IN_TAU, IN_REF, IN_E, IN_G, IN_U, IN_UCMD, IN_UBASE, IN_URES, IN_CONTACT, IN_RATIO, IN_TERM, IN_TRUNC,
+ IN_SUCCESS) = range(13)
+N_INFO = 13
+INFO_NAMES = ("tau", "reference", "tracking_error", "G_norm", "current", "current_demand", "base_current",
+              "residual_current", "contact", "axial_load_ratio", "terminated", "truncated", "success")
+# columns of the plant table after prm, kmod, cmod
+PL_RE, PL_CRATIO, PL_MB, PL_CODE = range(4)
+N_PL = 4
+# slots of the layout vector (column offsets into a state row)
+LY_Y, LY_XR, LY_XO, LY_NO, LY_CS, LY_K, LY_TN, LY_TOK, LY_DONE, LY_UP, LY_W = range(11)
+#: work slots of v1's integrated running costs (after the step's other work arrays)
+N_RUN_WORK = 6
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _tracker_derivative(position, x, th, thp, cfg, dr):
+    """d/dtau of the tracker's states (``sc_gym.env.tracking``) into ``dr`` (4) at the plant's crank
+    angle th (rad) and speed thp (rad/tau): the reference model (47)/(46) of
+    ``baselines.compiled`` and the error integrals."""
+    if position:
+        reference3_derivative(x, cfg[CF_TARGET], cfg[CF_RA0], cfg[CF_RA1], cfg[CF_RA2], dr)
+        dr[3] = th - x[0]
+    else:
+        reference2_derivative(x, cfg[CF_TARGET], cfg[CF_RA0], cfg[CF_RA1], dr)
+        dr[2] = thp - x[0]
+        dr[3] = x[2]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _tracking_error(position, x, y, k):
+    """(e, e') of the task (rad, rad/tau)."""
+    if position:
+        return y[0] - x[0], y[k] - x[1]
+    return x[2], y[k] - x[0]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _compose(xr, xo, n_shared, xcv):
+    """The base controller's state vector: the shared reference states, then its own."""
+    for j in range(n_shared):
+        xcv[j] = xr[j]
+    for j in range(xo.shape[0]):
+        xcv[n_shared + j] = xo[j]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _tracker_rk4(stg, h, xr, position, k, cfg, kx, xs, dr):
+    """RK4 of the tracker's states (``sc_gym.env.tracking``) along the plant's four stage states of one
+    accepted sub-step (``stg`` rows [tau, y]); the plant does not depend on them inside a
+    zero-order-hold interval, so this is the coupled RK4 step.  No calls (see ``fused_rhs``)."""
+    for st in range(4):
+        c = 0.0 if st == 0 else (0.5 * h if st < 3 else h)
+        for j in range(4):
+            xs[j] = xr[j] + c * kx[st - 1, j] if st > 0 else xr[j]
+        _tracker_derivative(position, xs, stg[st, 1], stg[st, 1 + k], cfg, dr)
+        for j in range(4):
+            kx[st, j] = dr[j]
+    for j in range(4):
+        xr[j] = xr[j] + h / 6.0 * (kx[0, j] + 2.0 * kx[1, j] + 2.0 * kx[2, j] + kx[3, j])
+
+
+@njit(cache=True, error_model="numpy")
+def _base_rk4(stg, h, u, xr0, xo, k, law, n_shared, cp, vec, table, kx, xcv, dxc, qs):
+    """RK4 of the base controller's own states ``xo`` along the same four stages, its shared
+    (reference) states rebuilt from the tracker's stage slopes in ``kx`` (:func:`_tracker_rk4`) and
+    ``xr0``, the tracker's states at the sub-step's start: the same numbers as one coupled loop."""
+    no = xo.shape[0]
+    for st in range(4):
+        c = 0.0 if st == 0 else (0.5 * h if st < 3 else h)
+        for j in range(n_shared):
+            xcv[j] = xr0[j] + c * kx[st - 1, j] if st > 0 else xr0[j]
+        for j in range(no):
+            xcv[n_shared + j] = xo[j] + c * kx[st - 1, 4 + j] if st > 0 else xo[j]
+        for j in range(2 * k):
+            qs[j] = stg[st, 1 + j]
+        law_derivative(law, stg[st, 0], xcv, qs[:k], qs[k:], u, cp, vec, table, dxc)
+        for j in range(no):
+            kx[st, 4 + j] = dxc[n_shared + j]
+    for j in range(no):
+        xo[j] = xo[j] + h / 6.0 * (kx[0, 4 + j] + 2.0 * kx[1, 4 + j] + 2.0 * kx[2, 4 + j] + kx[3, 4 + j])
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _vsc_rk4(stg, h, u, xr0, xo, kx, xcv, cp):
+    """:func:`_base_rk4` of the compiled VSC (its one own state z_s, ``baselines.compiled``), with
+    no call in the stage loop: 4 law calls a sub-step cost ~0.25 us in the generic loop."""
+    for st in range(4):
+        c = 0.0 if st == 0 else (0.5 * h if st < 3 else h)
+        for j in range(VSC_OWN_SHARED):
+            xcv[j] = xr0[j] + c * kx[st - 1, j] if st > 0 else xr0[j]
+        xcv[VSC_OWN_SHARED] = xo[0] + c * kx[st - 1, 4] if st > 0 else xo[0]
+        kx[st, 4] = vsc_zs_rate(xcv, stg[st, 1], u, cp)
+    xo[0] = xo[0] + h / 6.0 * (kx[0, 4] + 2.0 * kx[1, 4] + 2.0 * kx[2, 4] + kx[3, 4])
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _g_norm(y, k):
+    """||G|| (m): the norm of the modal co-ordinates of the plant state y."""
+    G2 = 0.0
+    for j in range(1, k):
+        G2 += y[j] * y[j]
+    return math.sqrt(G2)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _running(position, xr, y, k, rp, out):
+    """v1's running costs at the state (y, xr) into ``out`` (``reward.running_cost``)."""
+    e, _ = _tracking_error(position, xr, y, k)
+    rwm.running_cost(e, _g_norm(y, k), 0.0 if position else y[k] - xr[0], rp, out)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _observe_env(i, S, P, lay, npr, n, cfg, sp, grid, OBS):
+    """The observation of env i at its current state into OBS[i]."""
+    k = n + 1
+    y = S[i, lay[LY_Y]:lay[LY_Y] + 2 * k + 3]
+    xr = S[i, lay[LY_XR]:lay[LY_XR] + 4]
+    prm = P[i, :npr]
+    position = cfg[CF_POSITION] != 0.0
+    side = cfg[CF_SIDE]
+    e, de = _tracking_error(position, xr, y, k)
+    gap = -kern.gap(y, side, prm, k)  # m, positive while B and P are apart
+    closing = kern.closing_speed(y, side, prm, k)
+    step = int(S[i, lay[LY_K]])
+    obsm.observe(position, grid[step] / cfg[CF_TAU_END], e, de, xr, cfg[CF_TARGET], y, k, gap, closing, sp, OBS[i],
+                 S[i, lay[LY_UP]] / cfg[CF_LIMIT], cfg[CF_VERSION] >= 1.0)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def step_envs(lo, hi, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp, vec, table,
+              mkm, akm, OBS, REW, TERMS, INFO, EV, TR, REC, CNT, WK,
+              STG, KX):
+    """Step every env i in [lo, hi) with mask[i].  Releases the GIL: threads step disjoint ranges
+    of the same arrays at once (each env writes only its own rows; :func:`serve_envs`).  Not
+    ``parallel=True``: numba's OpenMP layer spins without bound under load and does not survive a
+    fork (``AsyncVectorEnv``).
+
+    Each env is stepped on private one-row copies of its state, plant, output and work rows,
+    copied in and out element by element: an array view of a shared table counts a reference
+    on the table, an atomic operation that the threads stepping other rows of it contend for
+    (measured: 2 threads gave 1.5x one thread's throughput with views of the shared tables, ~1.9x
+    without).  ``WK``, ``STG``, ``KX`` are then only the shapes of the work rows."""
+    ws = kern.workspace(n)  # the physics kernel's work arrays, one set for the range
+    # private copies of the shared read-only arrays too: passing an array to a call counts a
+    # reference on it, and two threads counting on one array contend for its cache line
+    a = a.copy()
+    b = b.copy()
+    lay = lay.copy()
+    cfg = cfg.copy()
+    grid = grid.copy()
+    rp = rp.copy()
+    tp = tp.copy()
+    sp = sp.copy()
+    cp = cp.copy()
+    vec = vec.copy()
+    table = table.copy()
+    mkm = KernelModel(mkm[0].copy(), mkm[1].copy(), mkm[2].copy(), mkm[3].copy(), mkm[4].copy())
+    akm = KernelModel(akm[0].copy(), akm[1].copy(), akm[2].copy(), akm[3].copy(), akm[4].copy())
+    S_p = np.empty((1, S.shape[1]))
+    P_p = np.empty((1, P.shape[1]))
+    OBS_p = np.empty((1, OBS.shape[1]), dtype=OBS.dtype)
+    REW_p = np.empty(1)
+    TERMS_p = np.empty((1, TERMS.shape[1]))
+    INFO_p = np.empty((1, INFO.shape[1]))
+    EV_p = np.empty((1, EV.shape[1], EV.shape[2]))
+    TR_p = np.empty((1, TR.shape[1], TR.shape[2]))
+    CNT_p = np.empty((1, CNT.shape[1]), dtype=CNT.dtype)
+    WK_p = np.empty((1, WK.shape[1]))
+    STG_p = np.empty((1, STG.shape[1], STG.shape[2]))
+    KX_p = np.empty((1, KX.shape[1], KX.shape[2]))
+    # views of the private rows, the same for every env of the range
+    vsc_direct = law == LAW_VSC and fused_theta_terms_apply(mkm[0], cp[VSC_CP_OMEGA_REF])
+    nq_v = int(cp[VSC_CP_NQ]) if vsc_direct else 1
+    n_L = (vec.shape[0] - 3) // 3 if vsc_direct else 0
+    L_v = vec[: 2 * n_L + 3]  # the VSC's vec: L, then g*
+    gstar_v = vec[2 * n_L + 3:]
+    th_y = ws.kk[0]
+    th_dy = ws.kk[1]
+    trace = TR_p[0]
+    events = EV_p[0]
+    counts = CNT_p[0]
+    rec = REC[0]  # record mode is N = 1's: REC[0] is env 0's
+    stg = STG_p[0]
+    kx = KX_p[0]
+    k = n + 1
+    ny = 2 * k + 3
+    no = lay[LY_NO]
+    y = S_p[0, lay[LY_Y]:lay[LY_Y] + ny]
+    xr = S_p[0, lay[LY_XR]:lay[LY_XR] + 4]
+    xo = S_p[0, lay[LY_XO]:lay[LY_XO] + no]
+    cs = S_p[0, lay[LY_CS]:lay[LY_CS] + kern.N_CS]
+    prm = P_p[0, :npr]
+    kmod = P_p[0, npr:npr + n]
+    cmod = P_p[0, npr + n:npr + 2 * n]
+    km = KernelModel(prm, a, b, kmod, cmod)
+    pl = P_p[0, npr + 2 * n:npr + 2 * n + N_PL]
+    position = cfg[CF_POSITION] != 0.0
+    limit = cfg[CF_LIMIT]
+    w = WK_p[0]
+    y1 = w[:ny]
+    ytmp = w[ny:2 * ny]
+    save = w[2 * ny:2 * ny + lay[LY_W]]
+    o = 2 * ny + lay[LY_W]
+    xs = w[o:o + 4 + no]
+    xcv = w[o + 4 + no:o + 8 + 2 * no]
+    dxc = w[o + 8 + 2 * no:o + 12 + 3 * no]
+    acc = w[o + 12 + 3 * no:o + 15 + 3 * no]
+    cnow = w[o + 15 + 3 * no:o + 18 + 3 * no]
+    qs = w[o + 18 + 3 * no:o + 18 + 3 * no + 2 * k]
+    xr0 = w[o + 18 + 3 * no + 2 * k:o + 22 + 3 * no + 2 * k]
+    row = S_p[0]
+    yq = y[:k]
+    yd = y[k:2 * k]
+    for i in range(lo, hi):
+        if not mask[i]:
+            continue
+        for j in range(S.shape[1]):
+            S_p[0, j] = S[i, j]
+        for j in range(P.shape[1]):
+            P_p[0, j] = P[i, j]
+        # ---- env i on its private rows: the held current, the interval, reward, observation, info
+        for j in range(lay[LY_W]):
+            save[j] = row[j]
+        step = int(row[lay[LY_K]])
+        t0 = grid[step]
+        t1 = grid[step + 1]
+        dtau = t1 - t0
+        # the current held over the interval
+        if cfg[CF_RESIDUAL] != 0.0:
+            if law == LAW_EXTERNAL:
+                u_base = UB[i]
+            elif vsc_direct:  # the VSC law in the loop: no call with arrays (see the module docstring)
+                _compose(xr, xo, n_shared, xcv)
+                bq, cn = fused_theta_terms(yq, yd, nq_v, mkm[0], mkm[1], mkm[2], mkm[3], mkm[4], th_y, th_dy)
+                u_base = vsc_law(t0, xcv, yq, yd, cp, L_v, gstar_v, bq, cn)
+            else:
+                _compose(xr, xo, n_shared, xcv)
+                u_base = law_current(law, t0, xcv, yq, yd, cp, vec, table, mkm, akm)
+            u_res = cfg[CF_SCALE] * ACT[i]
+            u_cmd = u_base + u_res
+        else:
+            u_base = 0.0
+            u_res = 0.0
+            u_cmd = ACT[i] * limit
+        u = min(max(u_cmd, -limit), limit)
+        cnt = CNT_p[0]
+        for j in range(cnt.shape[0]):
+            cnt[j] = 0
+        # the interval: RK4 sub-steps of the plant, the tracker's and the base's states along them
+        k = a.shape[0] + 1
+        ny = y.shape[0]
+        model = int(pl[PL_CODE])
+        side = cfg[CF_SIDE]
+        span = t1 - t0
+        h_free = cfg[CF_HFREE]
+        max_dth = cfg[CF_MAXDTH]
+        ratio = span / h_free
+        if abs(ratio - round(ratio)) > 1e-9:  # not a whole number of sub-steps: equal sub-steps of < substep
+            h_free = span / math.ceil(ratio)
+        h_U = kern.motor_substep(u, h_free, prm, cfg[CF_MAXDDTH])
+        record = cfg[CF_RECORD] != 0.0
+        v1 = cfg[CF_VERSION] >= 1.0
+        fast = prm[AXIAL_] == 0.0
+        vsc = law == LAW_VSC and n_shared == VSC_OWN_SHARED and xo.shape[0] == 1
+        kk = ws.kk
+        yt = ws.yt
+        if v1:
+            for j in range(3):
+                acc[j] = 0.0
+            _running(position, xr, y, k, rp, cnow)
+        tau = t0
+        while t1 - tau > 1e-12 * span:
+            hs = -1.0
+            if fast and cs[kern.CS_ACTIVE] == 0.0:
+                h = min(h_free, h_U, t1 - tau)
+                spin = abs(y[k])
+                if spin * h > max_dth:
+                    h = max_dth / spin
+                rk4_free(y, tau, h, u, side, False, 0.0, 0.0, prm, a, b, kmod, cmod, y1, stg, kk, yt)
+                if model == 0 or gap(y1, side, prm, k) <= 0.0:
+                    finite = True
+                    for j in range(ny):
+                        y[j] = y1[j]
+                        if not math.isfinite(y1[j]):
+                            finite = False
+                    if not finite:
+                        counts[kern.CT_STATUS] = kern.ERR_NONFINITE
+                        break
+                    hs = h
+            if hs < 0.0:
+                hs = kern.advance_step(y, tau, t1, u, h_free, h_U, max_dth, model, side, pl[PL_RE], pl[PL_CRATIO],
+                                       cfg[CF_XIM], pl[PL_MB], cs, km, trace, events, counts, y1, ytmp, stg, ws)
+                if counts[kern.CT_STATUS] != kern.OK:
+                    break
+            if xo.shape[0] > 0:
+                for j in range(4):
+                    xr0[j] = xr[j]  # the tracker's states at the sub-step's start, for the base
+            _tracker_rk4(stg, hs, xr, position, k, cfg, kx, xs, dxc)
+            if vsc:
+                _vsc_rk4(stg, hs, u, xr0, xo, kx, xcv, cp)
+            elif xo.shape[0] > 0:
+                _base_rk4(stg, hs, u, xr0, xo, k, law, n_shared, cp, vec, table, kx, xcv, dxc, qs)
+            if v1:
+                for j in range(3):
+                    acc[j] += 0.5 * hs * cnow[j]
+                _running(position, xr, y, k, rp, cnow)
+                for j in range(3):
+                    acc[j] += 0.5 * hs * cnow[j]
+            if record:
+                nrec = kern.record_stages(stg, hs, rec, counts[kern.CT_REC], rec.shape[0])
+                if nrec < 0:
+                    counts[kern.CT_STATUS] = kern.ERR_STAGE_BUFFER
+                    break
+                counts[kern.CT_REC] = nrec
+            tau = tau + hs
+        bad = cnt[kern.CT_STATUS] != kern.OK
+        if not bad:
+            for j in range(lay[LY_CS]):
+                if not math.isfinite(row[j]):
+                    bad = True
+                    break
+        if bad:  # the step failed: the state stays as it was
+            for j in range(lay[LY_W]):
+                row[j] = save[j]
+        step += 1
+        row[lay[LY_K]] = step
+        e, _ = _tracking_error(position, xr, y, k)
+        G = _g_norm(y, k)
+        div = bad or tmm.diverged(e, G, tp)
+        terms = TERMS_p[0]
+        if cfg[CF_VERSION] >= 1.0:
+            r = rwm.step_terms_v1(acc, u, row[lay[LY_UP]], dtau, rp, terms)
+            row[lay[LY_UP]] = u
+        else:
+            r = rwm.step_terms(e, G, u, dtau, rp, terms)
+        n_steps = grid.shape[0] - 1
+        terms[rwm.TERM_DIVERGENCE] = 0.0
+        if div:
+            terms[rwm.TERM_DIVERGENCE] = -(n_steps - step) * rwm.c_max(dtau, rp)
+            r += terms[rwm.TERM_DIVERGENCE]
+        REW_p[0] = r
+        trunc = (not div) and step >= n_steps
+        if not position and step >= tmm.TAIL_FRACTION * n_steps:
+            row[lay[LY_TN]] += 1.0
+            if not tmm.speed_in_band(y[k], cfg[CF_TARGET], tp):
+                row[lay[LY_TOK]] = 0.0
+        success = False
+        if div or trunc:
+            row[lay[LY_DONE]] = 1.0
+            if not div:
+                if position:
+                    success = tmm.position_success(y[0], cfg[CF_TARGET], tp)
+                else:
+                    success = row[lay[LY_TN]] > 0.0 and row[lay[LY_TOK]] != 0.0
+        _observe_env(0, S_p, P_p, lay, npr, n, cfg, sp, grid, OBS_p)
+        # info figures
+        inf = INFO_p[0]
+        active = cs[kern.CS_ACTIVE] != 0.0
+        inf[IN_TAU] = t1
+        inf[IN_REF] = xr[0]
+        inf[IN_E] = e
+        inf[IN_G] = G
+        inf[IN_U] = u
+        inf[IN_UCMD] = u_cmd
+        inf[IN_UBASE] = u_base
+        inf[IN_URES] = u_res
+        inf[IN_CONTACT] = 1.0 if active else 0.0
+        inf[IN_RATIO] = axial_ratio_state(y, u, cfg[CF_SIDE], active, cs[kern.CS_K], cs[kern.CS_MU], prm, a, b, kmod,
+                                          cmod, ws.yt)
+        inf[IN_TERM] = 1.0 if div else 0.0
+        inf[IN_TRUNC] = 1.0 if trunc else 0.0
+        inf[IN_SUCCESS] = 1.0 if success else 0.0
+        for j in range(S.shape[1]):
+            S[i, j] = S_p[0, j]
+        for j in range(OBS.shape[1]):
+            OBS[i, j] = OBS_p[0, j]
+        REW[i] = REW_p[0]
+        for j in range(TERMS.shape[1]):
+            TERMS[i, j] = TERMS_p[0, j]
+        for j in range(INFO.shape[1]):
+            INFO[i, j] = INFO_p[0, j]
+        for j in range(CNT.shape[1]):
+            CNT[i, j] = CNT_p[0, j]
+        for m in range(min(CNT_p[0, kern.CT_EVENTS], EV.shape[1])):
+            for j in range(EV.shape[2]):
+                EV[i, m, j] = EV_p[0, m, j]
+        for m in range(min(CNT_p[0, kern.CT_TRACE], TR.shape[1])):
+            for j in range(TR.shape[2]):
+                TR[i, m, j] = TR_p[0, m, j]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def serve_envs(row, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp,
+               vec, table, mkm, akm, OBS, REW, TERMS, INFO, EV, TR, REC, CNT, WK, STG, KX):
+    """A worker thread's loop (``sc_gym.env.handoff``): step each range [row[C_LO], row[C_HI]) posted
+    in its control row (a new generation in row[C_POSTED]), then report it in row[C_DONE] (and its
+    end's cycle count in row[C_END]).  Returns 0 after row[C_SPIN] cycles without a new range
+    (the thread then blocks in Python), -1 on a stop request.  The other arguments are
+    :func:`step_envs`' and the same arrays for every range."""
+    last = atomic_load(row, C_DONE)
+    while True:
+        g = next_range(row, last)
+        if g <= 0:
+            return g
+        step_envs(row[C_LO], row[C_HI], mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared,
+                  cp, vec, table, mkm, akm, OBS, REW, TERMS, INFO, EV, TR, REC, CNT, WK, STG, KX)
+        finish_range(row, g)
+        last = g
+
+
+@njit(cache=True, error_model="numpy")
+def observe_envs(mask, S, P, lay, npr, n, cfg, sp, grid, OBS):
+    """Observations of the envs with mask[i] (after a reset)."""
+    for i in range(mask.shape[0]):
+        if mask[i]:
+            _observe_env(i, S, P, lay, npr, n, cfg, sp, grid, OBS)

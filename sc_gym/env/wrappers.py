@@ -1,0 +1,76 @@
+"""Wrappers of ``SliderCrankImpact-v0`` (SPEC §7): residual control on a classical base, for the
+single env and for the native vector env."""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import gymnasium as gym
+
+from sc_gym.physics.params import ConfigError
+
+__all__ = ["ResidualWrapper", "ResidualVectorWrapper"]
+
+
+class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """Residual control on top of a classical base controller.
+
+    The applied current is ``clip(base.current(tau, xc, plant) + scale * a, -limit, limit)`` for the
+    agent's action ``a`` in [-1, 1]; the base controller reads the exact plant state (not the
+    observation), is re-initialised at every reset, and its states are integrated with the plant
+    by the env.  With ``a = 0`` the episode is exactly the base controller's.  ``info`` gains
+    ``base_current`` and ``residual_current`` (A).
+
+    A base with a compiled law (every ``baselines`` controller but ``vsc_shaped``) runs inside the
+    env's compiled core; any other object of the controller protocol (SPEC §5: ``n_states``,
+    ``initial_state``, ``derivative``, ``current``) works too, evaluated in Python once per step
+    with its states integrated along the RK4 stages (the slow path, about 10x slower).
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        A ``SliderCrankImpact-v0`` env (possibly wrapped).
+    base : str or controller
+        ``"default"`` (``baselines.default_for(task)``: ``vsc_stabilizer`` or ``vsc_speed``), any
+        name of ``baselines.make``, or a controller object designed on ``env.unwrapped.model``.
+    scale : float, optional
+        Amperes per unit of action; default 10 % of the current limit (2 A on the rig).
+    """
+
+    def __init__(self, env: gym.Env, base="default", scale: Optional[float] = None):
+        gym.utils.RecordConstructorArgs.__init__(self, base=base, scale=scale)
+        gym.Wrapper.__init__(self, env)
+        from sc_gym.env.single import residual_base, residual_scale
+
+        core = env.unwrapped
+        if not hasattr(core, "set_residual"):
+            raise ConfigError("ResidualWrapper needs a SliderCrankImpact-v0 env")
+        self.base = residual_base(core, base)
+        self.scale = residual_scale(scale, core.current_limit)
+        core.set_residual(self.base, self.scale)
+
+
+class ResidualVectorWrapper(gym.vector.VectorWrapper):
+    """:class:`ResidualWrapper`'s contract for the native vector env
+    (``gymnasium.make_vec("SliderCrankImpact-v0", vectorization_mode="vector_entry_point")``): every
+    sub-env runs residual on its own copy of the base controller's states, inside the compiled
+    core (the base needs a compiled law).
+
+    Parameters
+    ----------
+    env : gymnasium.vector.VectorEnv
+        A ``SliderCrankImpactVectorEnv`` (possibly wrapped).
+    base, scale : as :class:`ResidualWrapper`.
+    """
+
+    def __init__(self, env, base="default", scale: Optional[float] = None):
+        super().__init__(env)
+        from sc_gym.env.single import residual_base, residual_scale
+
+        core = env.unwrapped
+        if not hasattr(core, "set_residual"):
+            raise ConfigError("ResidualVectorWrapper needs the native SliderCrankImpact-v0 vector env "
+                              "(vectorization_mode='vector_entry_point')")
+        self.base = residual_base(core, base)
+        self.scale = residual_scale(scale, core.current_limit)
+        core.set_residual(self.base, self.scale)
