@@ -5,13 +5,13 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test bench paper evaluate clean
+.PHONY: install demo test bench paper evaluate docs clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q torch==2.13.0
-	$(PY) -m pip install -q -e ".[rl,dev,oracle]"
+	$(PY) -m pip install -q -e ".[rl,dev,oracle,docs]"
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -31,5 +31,9 @@ evaluate: $(STAMP)
 paper: $(STAMP)
 	$(VENV)/bin/sc-gym paper --out results/paper
 
+# the documentation site (mkdocs.yml, docs/) into site/; --strict: any warning fails the build
+docs: $(STAMP)
+	$(VENV)/bin/mkdocs build --strict --site-dir site
+
 clean:
-	rm -rf $(VENV) build dist *.egg-info .pytest_cache
+	rm -rf $(VENV) build dist site *.egg-info .pytest_cache
