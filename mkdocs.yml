@@ -4,6 +4,12 @@ site_description: Motion-control benchmark of the motor-driven flexible slider-c
 docs_dir: docs
 site_dir: site
 strict: true
+# every broken link or anchor is a warning, so --strict fails on it
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
 
 # docs/ also holds the scripts that draw its figures; they are not pages
 exclude_docs: |
