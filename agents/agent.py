@@ -1,9 +1,9 @@
-"""Trained agents: building their env from a config, and loading a saved agent (SPEC §8).
+"""Trained agents: building their env from a config, and loading a saved agent (docs/agents.md).
 
 A run folder (``runs/<name>/``, written by ``agents.training.train``) or a shipped agent's folder
 (``agents/pretrained/<name>/``) holds ``model.zip`` (the SB3 model) and ``config.yaml`` (the
 resolved training config, with the seed).  ``load_agent(path)`` gives an :class:`Agent` whose
-``make_env`` builds the env with the wrappers it was trained with and returns the raw SPEC §7
+``make_env`` builds the env with the wrappers it was trained with and returns the raw docs/env.md
 reward; ``predict`` takes the raw observation.
 """
 

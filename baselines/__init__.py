@@ -1,5 +1,5 @@
 """Classical controllers (layer 2, on the physics): the paper's VSC and stabilizer and further
-baselines, in the controller protocol of SPEC §5.
+baselines, in the controller protocol of docs/simulation.md.
 
 Public API::
 

@@ -1,4 +1,4 @@
-"""What every classical controller shares (SPEC §5-6): its registry name and description, the
+"""What every classical controller shares (docs/simulation.md-6): its registry name and description, the
 nominal model it is designed on, the target (theta* rad or theta'* rad/tau), the current limit it
 designs for (A) and its reference model (46)/(47), and the gain check.
 

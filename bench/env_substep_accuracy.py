@@ -46,7 +46,7 @@ case where the env and the reference see a different number of impacts is flagge
 
 Every figure is given twice: over the whole episode (to its recorded end), and over the model's
 validity window, the samples before the reference's ||G||/l first exceeds the deflection
-threshold of ``configs/validity.yaml`` (0.05; SPEC §11), with the impacts inside it.  Raw
+threshold of ``configs/validity.yaml`` (0.05; docs/fidelity.md), with the impacts inside it.  Raw
 episodes drive the rod to 0.14-0.5 l (the env's divergence limit), far outside linear rod theory,
 where the buckled rod amplifies any integration error; the window separates that from the
 accuracy inside the model's range.

@@ -1,4 +1,4 @@
-"""Cross-check of the reduced model against an independent, geometrically nonlinear FE model (SPEC §11).
+"""Cross-check of the reduced model against an independent, geometrically nonlinear FE model (docs/fidelity.md).
 
 Run ``python bench/fe_crosscheck.py [--out results/fidelity] [--elements 8 16 32] [--no-validity]``
 (needs the ``bench`` extra: ``pip install -e ".[bench]"``, i.e. Exudyn).  It writes
@@ -8,7 +8,7 @@ core.
 
 The motions (crank prescribed, rod initially straight and at rest, no impact)
 ---------------------------------------------------------------------------
-* ``ramp``: the SPEC §11 ramp to Omega = 0.25 rad/tau with T = 5, over 20 tau
+* ``ramp``: the docs/fidelity.md ramp to Omega = 0.25 rad/tau with T = 5, over 20 tau
   (``sc_gym.physics.fidelity.ramp_profile``).
 * ``lab``: the crank follows theta_rm of the ``lab`` position task over 100 tau: the 3rd-order
   reference model (47) with the printed coefficients,

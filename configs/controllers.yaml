@@ -1,4 +1,4 @@
-# Default gains of the classical baselines (baselines.make, SPEC §6).
+# Default gains of the classical baselines (baselines.make, docs/controllers.md).
 # Times and frequencies in the paper's tau = omega_1 t (rad/tau), angles rad, currents A, g in m.
 # Any field is overridable by keyword: baselines.make("vsc", model, scenario=sc, k=5.0).
 # Each controller reads the sections listed for it in baselines/__init__.py (REGISTRY) and the

@@ -1,4 +1,4 @@
-# SliderCrankImpact-v0 (SPEC §7): observation scales, reward, divergence and plant-randomization settings.
+# SliderCrankImpact-v0 (docs/env.md): observation scales, reward, divergence and plant-randomization settings.
 # Every unbounded observation feature x enters as tanh(x / scale); units as stated.
 observation_scales:
   e: 0.05             # rad, tracking error (speed task: the angle error of eq. 44)
@@ -18,7 +18,7 @@ reward:
   w_e: 1.0
   w_G: 1.0
   w_u: 0.01
-reward_v1:          # SliderCrankImpact-v1 only (SPEC §7): added terms, see sc_gym/reward.py
+reward_v1:          # SliderCrankImpact-v1 only (docs/env.md): added terms, see sc_gym/reward.py
   w_du: 1.0           # weight of ((U_k - U_{k-1}) / current_limit)^2 per step
   w_v: 1.0            # speed task: weight of int ((theta' - omega_rm) / v_scale)^2 dtau
   v_scale_rel: 0.1    # v_scale = v_scale_rel * theta'* (rad/tau)

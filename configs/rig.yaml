@@ -1,4 +1,4 @@
-# sc-gym laboratory rig (SPEC §2). SI units throughout; each field's comment gives its unit.
+# sc-gym laboratory rig (docs/model.md). SI units throughout; each field's comment gives its unit.
 # The paper's own parameters (its refs [7], [21], [22]) are not printed, so this documented rig is used.
 crank_length: 0.06             # m, r: crank OA
 rod_length: 0.30               # m, l: connecting rod AB, pinned at A and B
@@ -18,4 +18,4 @@ free_slider_mass: 0.05         # kg, m_P: the free slider P that B strikes
 restitution: 0.6               # r_e = alpha (dimensionless, 0 < r_e <= 1)
 max_penetration: 1.0e-4        # m, xi_m: CFM design penetration (eq. 13)
 cfm_damping: exact             # CFM damping law: exact | lankarani_nikravesh | hunt_crossley
-axial_stiffening: false        # add the rod's axial-force geometric stiffness (SPEC §11); false = the paper's model
+axial_stiffening: false        # add the rod's axial-force geometric stiffness (docs/fidelity.md); false = the paper's model

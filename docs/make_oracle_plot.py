@@ -3,7 +3,7 @@
 ``python docs/make_oracle_plot.py`` -> ``docs/oracle_cfm.png``: crank angle theta (with the reference
 theta_rm), rod deflection ||G|| and motor current over tau, each episode run in the real env (the
 oracle's cached optimal currents replayed open-loop).  Needs the cache ``results/oracle/`` (``python -m
-agents.oracle.cells --task position --impact cfm``).
+agents.oracle --task position --impact cfm``).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from agents.oracle.cells import cache_path, replay, run_controller  # noqa: E402
+from agents.oracle import cache_path, replay, run_controller  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "oracle_cfm.png"
 

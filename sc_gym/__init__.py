@@ -12,7 +12,7 @@ from sc_gym.simulation.simulate import PlantState, Trajectory, simulate
 __version__ = "0.1.0"
 
 ENV_ID = "SliderCrankImpact-v0"
-#: v1 (SPEC §7): current-rate and speed-error terms, running costs integrated over the interval,
+#: v1 (docs/env.md): current-rate and speed-error terms, running costs integrated over the interval,
 #: the previous current in the observation; v0 stays registered, frozen
 ENV_ID_V1 = "SliderCrankImpact-v1"
 

@@ -2,7 +2,7 @@
 energy density, by symbolic differentiation (SymPy) and Gauss-Legendre quadrature along the rod.
 
 Nothing here uses sc_gym's closed-form modal integrals or its hand-derived velocity terms: only
-the kinematics R(x) = A + x e1 + w e2 of SPEC §3 and the energies.
+the kinematics R(x) = A + x e1 + w e2 of docs/model.md and the energies.
 """
 
 from __future__ import annotations

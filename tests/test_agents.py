@@ -1,4 +1,4 @@
-"""agents/: training pipeline, agent loading, and the evaluation harness (SPEC §8)."""
+"""agents/: training pipeline, agent loading, and the evaluation harness (docs/agents.md)."""
 
 import csv
 import math
@@ -268,7 +268,7 @@ def test_vector_rollout_equals_single_env_episodes(impact, tiny_run):
     """The evaluation's vector face: all seeds of a cell at once give, per seed, the single env's
     episode bit for bit (return, every recorded signal, impacts, termination, success), for a
     controller and for a trained agent; a base without a compiled law has no vector face."""
-    from agents.evaluation.rollout import Entry, rollout, vector_rollout
+    from agents.evaluation.rollout import EvalEntry as Entry, rollout, vector_rollout
 
     seeds = [EVAL_SEED0 + 3, EVAL_SEED0, EVAL_SEED0 + 7]
     for entry, task in [(Entry.controller("vsc_stabilizer"), "position"), (Entry.controller("vsc_speed"), "speed"),

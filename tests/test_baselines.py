@@ -148,7 +148,7 @@ def test_reference_model_coefficients_and_forms():
         assert np.allclose(p.denominator(), want_poly, rtol=1e-12)
         slow = p.poles()[np.argmin(np.abs(p.poles()))]
         assert abs(slow.imag) < 1e-12 and slow.real == pytest.approx(-0.81 * kappa, abs=0.01 * kappa)
-        # its step is within 2 % at ~5.1 tau/kappa and 0.1 % at ~8.8 tau/kappa (SPEC §6)
+        # its step is within 2 % at ~5.1 tau/kappa and 0.1 % at ~8.8 tau/kappa (docs/controllers.md)
         t = np.linspace(0, 20 / kappa, 200001)
         _, y = signal.step(signal.lti([p.a[0]], p.denominator()), T=t)
         for tol, when in ((0.02, 5.1), (0.001, 8.8)):

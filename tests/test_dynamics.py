@@ -1,4 +1,4 @@
-"""The reduced model against independent ground truth (SPEC §3)."""
+"""The reduced model against independent ground truth (docs/model.md)."""
 
 import math
 
@@ -58,7 +58,7 @@ def test_mass_matrix_matches_independent_lagrangian():
 
 @pytest.mark.parametrize("theta", [0.0, 2 * np.pi])
 def test_spot_values_at_dead_centre(theta):
-    """SPEC §3: at theta = 0 (or 2 pi), g = 0: M_gg = (rhoA l/2) I, M_theta,g_i = rhoA r l/(i pi)."""
+    """docs/model.md: at theta = 0 (or 2 pi), g = 0: M_gg = (rhoA l/2) I, M_theta,g_i = rhoA r l/(i pi)."""
     model = _model(n_modes=4)
     rig = model.rig
     M = model.M_hat(np.r_[theta, np.zeros(4)])
@@ -95,7 +95,7 @@ def test_rigid_limit_equals_closed_form_slider_crank():
 @pytest.mark.parametrize("n", [2, 4])
 @pytest.mark.parametrize("theta", [0.0, 1.0, np.pi, 4.0])
 def test_zero_dynamics_eigenvalues(n, theta):
-    """Crank clamped at rest: the modes oscillate at +-j i^2 in tau units (SPEC §3)."""
+    """Crank clamped at rest: the modes oscillate at +-j i^2 in tau units (docs/model.md)."""
     model = _model(n_modes=n)
     w = model.omega_ref
 

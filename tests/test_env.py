@@ -1,4 +1,4 @@
-"""SliderCrankImpact-v0 (SPEC §7): API conformance, exactness against simulate, reward, episode end."""
+"""SliderCrankImpact-v0 (docs/env.md): API conformance, exactness against simulate, reward, episode end."""
 
 import os
 import subprocess
@@ -53,7 +53,7 @@ def _rollout(env, policy=lambda obs: np.zeros(1), seed=0):
 @pytest.mark.parametrize("task", ["position", "speed"])
 def test_residual_zero_equals_base_controller_in_simulate(task):
     """ResidualWrapper with a = 0 is exactly the default controller run by simulate (rk4, zoh),
-    and every reward is the formula of SPEC §7 recomputed from that independent run."""
+    and every reward is the formula of docs/env.md recomputed from that independent run."""
     env = ResidualWrapper(gym.make(sc_gym.ENV_ID, task=task, substep=DEFAULT_SUBSTEP))  # simulate's sub-step
     core = env.unwrapped
     run = _rollout(env)

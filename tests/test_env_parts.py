@@ -1,4 +1,4 @@
-"""The env's parts, each alone (SPEC §7): reward, termination/success, observation, randomization."""
+"""The env's parts, each alone (docs/env.md): reward, termination/success, observation, randomization."""
 
 import math
 

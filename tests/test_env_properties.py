@@ -1,5 +1,5 @@
 """Properties of SliderCrankImpact-v0 over random valid arguments and action sequences (hypothesis),
-for the single env and a 2-env native vector face (SPEC §7, §10):
+for the single env and a 2-env native vector face (docs/env.md, docs/architecture.md):
 
 * no exception for valid arguments and finite actions, including the extremes +-1, 0, subnormal
   and tiny values and values outside [-1, 1] (accepted; only the current limit clips them:

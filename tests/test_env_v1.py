@@ -1,4 +1,4 @@
-"""SliderCrankImpact-v1's reward and observation (SPEC §7) against an independent computation:
+"""SliderCrankImpact-v1's reward and observation (docs/env.md) against an independent computation:
 ``sc_gym.simulation.simulate`` (rk4 at its own 0.005 sub-step) replays the env's applied currents on a grid of
 the env's sub-steps, SciPy integrates the reference model, and the running costs are integrated
 by the trapezoid over that grid; the current and current-rate terms follow from the currents.

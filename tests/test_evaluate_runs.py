@@ -1,4 +1,4 @@
-"""A long evaluation loses nothing (SPEC §8, agents.evaluation.suite_run): rows are flushed as episodes
+"""A long evaluation loses nothing (docs/agents.md, agents.evaluation.suite_run): rows are flushed as episodes
 finish, ``--resume`` completes an interrupted run to the very file an uninterrupted run writes,
 Ctrl-C stops the run and its workers within seconds, and a bad argument writes nothing."""
 

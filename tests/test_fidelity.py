@@ -1,4 +1,4 @@
-"""Model fidelity (SPEC §11): axial-force geometric stiffening, prescribed crank motion and the
+"""Model fidelity (docs/fidelity.md): axial-force geometric stiffening, prescribed crank motion and the
 validity monitor, each against an independent ground truth (closed forms, a Newton-Euler
 computation of rigid rod segments, the SymPy derivation of tests/lagrange_reference.py, energy
 and work balances)."""
@@ -96,7 +96,7 @@ def test_flag_true_changes_only_the_g_rows_by_the_geometric_stiffness(rig, model
 
 
 # ----------------------------------------------------------------------------------------
-# the axial force and its effect: ground truths of SPEC §11
+# the axial force and its effect: ground truths of docs/fidelity.md
 # ----------------------------------------------------------------------------------------
 def test_geometric_integrals_closed_form_vs_quadrature(rig):
     m = sc_gym.SliderCrankModel(rig.replace(n_modes=4))
@@ -283,7 +283,7 @@ def test_constant_speed_profile_energy_delivered_by_motor(rig, model):
 
 @pytest.mark.parametrize("flag", [False, True])
 def test_ramp_rk4_agrees_with_reference(rig, flag):
-    """SPEC §5 accuracy contract for theta_profile runs (the cross-check ramp, 20 tau)."""
+    """docs/simulation.md accuracy contract for theta_profile runs (the cross-check ramp, 20 tau)."""
     m = sc_gym.SliderCrankModel(rig.replace(axial_stiffening=flag))
     f = ramp_profile(0.25, 5.0)
     a = sc_gym.simulation.simulate(m, tau_end=20.0, theta_profile=f, integrator="rk4")
@@ -362,7 +362,7 @@ def test_validity_in_trajectory_static_gravity_load(rig):
 
 
 def test_validity_summary_and_warnings(model):
-    # fig6 free motion at theta' = 2: far past the Euler load (SPEC §7)
+    # fig6 free motion at theta' = 2: far past the Euler load (docs/env.md)
     tr = sc_gym.simulation.simulate(model, scenario=sc_gym.load_scenario("fig6"), integrator="rk4", impact="none")
     assert np.all(np.isfinite(tr.axial_load_ratio)) and np.all(tr.axial_load_ratio >= 0)
     s = fidelity.validity_summary(tr)

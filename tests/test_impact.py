@@ -1,4 +1,4 @@
-"""Impact models against their own ground truth (SPEC §4)."""
+"""Impact models against their own ground truth (docs/model.md)."""
 
 import math
 
@@ -56,7 +56,7 @@ def test_other_damping_laws_match_independent_solve(law, alpha):
 
 
 def test_lankarani_nikravesh_restitution_is_about_076_for_06():
-    """SPEC §4: restitution only approximately alpha, e.g. 0.76 for alpha = 0.6."""
+    """docs/model.md: restitution only approximately alpha, e.g. 0.76 for alpha = 0.6."""
     c = cfm_damping_ratio(0.6, "lankarani_nikravesh")
     assert _restitution_of_c(c) == pytest.approx(0.76, abs=0.005)
 
@@ -114,7 +114,7 @@ def test_cfm_in_mechanism_restitution_and_trace(model, impact):
     assert len(traj.impacts) == 1
     ev = traj.impacts[0]
     assert ev.restitution == pytest.approx(model.rig.restitution, abs=1e-4)
-    # >= 50 samples per contact half-period pi sqrt(m*/K) (SPEC §5); the contact lasts about one
+    # >= 50 samples per contact half-period pi sqrt(m*/K) (docs/simulation.md); the contact lasts about one
     assert ev.trace_tau.size >= 50 and ev.trace_F.max() > 0
     impulse_trace = np.trapezoid(ev.trace_F, ev.trace_tau) / model.omega_ref
     assert impulse_trace == pytest.approx(ev.impulse, rel=1e-3)

@@ -1,4 +1,4 @@
-"""The optimal-control oracle (SPEC §12): its CasADi model against ``sc_gym.simulation.simulate``, a small
+"""The optimal-control oracle (docs/oracle.md): its CasADi model against ``sc_gym.simulation.simulate``, a small
 solve, bad input, and its layer (physics: no controller, no env)."""
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from sc_gym.oracle.problem import (SOLVED, ContactLaw, OracleProblem, OracleTask
 from sc_gym.oracle.model import OracleModel  # noqa: E402
 
 # the lab scenario's printed reference model (47) at kappa = 0.1: a2 = 2 zeta w + l, a1 = 2 (zeta w l + w^2),
-# a0 = w^2 l with w = 0.2828, l = 0.2 (SPEC §6)
+# a0 = w^2 l with w = 0.2828, l = 0.2 (docs/controllers.md)
 _W, _L, _Z = 0.2828, 0.2, 0.707
 POSITION_A = (_W**2 * _L, 2 * (_Z * _W * _L + _W**2), 2 * _Z * _W + _L)
 
@@ -203,11 +203,11 @@ def test_ipopt_failure_is_a_clear_error():
 
 
 def test_oracle_cost_reads_cache(tmp_path):
-    """agents.oracle.cells.oracle_cost: the cached cost of a cell of one reward version (default v1),
+    """agents.oracle.oracle_cost: the cached cost of a cell of one reward version (default v1),
     None where nothing is cached; v0 and v1 are separate keys."""
     import json
 
-    from agents.oracle.cells import cache_path, oracle_cost
+    from agents.oracle import cache_path, oracle_cost
 
     assert oracle_cost("position", "cfm", seed=1_000_123, cache_dir=tmp_path) is None
     path = cache_path("position", "cfm", seed=1_000_123, cache_dir=tmp_path)
@@ -263,8 +263,8 @@ def test_objective_matches_env_return(task, version):
 
 
 def test_build_problem_v1_terms():
-    """agents.oracle.cells.build_problem: v1's problem carries the env's v1 terms and reward settings."""
-    from agents.oracle.cells import build_problem
+    """agents.oracle.build_problem: v1's problem carries the env's v1 terms and reward settings."""
+    from agents.oracle import build_problem
     from sc_gym.env.single import env_config
 
     cfg = env_config()

@@ -1,4 +1,4 @@
-"""simulate(): integrators, energy balance, controller protocol, API rules and bad input (SPEC §5, §10)."""
+"""simulate(): integrators, energy balance, controller protocol, API rules and bad input (docs/simulation.md, docs/architecture.md)."""
 
 import math
 
@@ -174,7 +174,7 @@ def test_omega_ref_changes_only_the_time_base():
 
 
 # ---------------------------------------------------------------------------------------
-# bad input (SPEC §10)
+# bad input (docs/architecture.md)
 # ---------------------------------------------------------------------------------------
 @pytest.mark.parametrize("field, value, words", [
     ("slider_mass", -0.03, "slider_mass"),
@@ -251,7 +251,7 @@ def test_configs_load_from_any_directory(tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("name", ["fig4", "fig5", "fig7", "fig8"])
 def test_rk4_matches_reference_on_controlled_figure_scenarios(model, name):
-    """SPEC §5 accuracy contract over the controlled figure scenarios (their controllers from the
+    """docs/simulation.md accuracy contract over the controlled figure scenarios (their controllers from the
     scenario, hold zoh in both), including fig5/fig8's violent stabilizer switch."""
     sc = sc_gym.load_scenario(name)
     ref = sc_gym.simulation.simulate(model, scenario=sc, hold="zoh")

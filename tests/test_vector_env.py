@@ -1,4 +1,4 @@
-"""The native vector face of SliderCrankImpact-v0 (SPEC §7, ``sc_gym.env.vector``).
+"""The native vector face of SliderCrankImpact-v0 (docs/env.md, ``sc_gym.env.vector``).
 
 Ground truth: N single envs (``gymnasium.make``, the core with N = 1) stepped in Python with the
 same seeds and actions, with Gymnasium's next-step autoreset mimicked on them (the step after an

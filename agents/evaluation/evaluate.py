@@ -3,7 +3,7 @@
     sc-gym evaluate [--quick] [--out DIR] [--seeds N] [--agents PATH ...] [--workers W] [--resume]
     python -m agents.evaluate ...
 
-The suite (SPEC §8) is impact model none / gmb / cfm / cfm_emc x nominal / randomized plant x both
+The suite (docs/agents.md) is impact model none / gmb / cfm / cfm_emc x nominal / randomized plant x both
 tasks on the ``lab`` scenario.  A nominal plant is deterministic, so it is run once (seed
 1,000,000); randomized plants are run for N seeds 1,000,000 .. 1,000,000 + N - 1 (evaluation
 seeds never overlap training/validation seeds, which are below 1,000,000), and every controller and
@@ -12,7 +12,7 @@ agent meets the same plants (the env draws them from its seeded RNG).
 This module is the orchestration (the suite's jobs, running them, the command); the parts are
 :mod:`agents.evaluation.rollout` (the evaluated entries and the episode loop), :mod:`agents.evaluation.metrics` and
 :mod:`agents.evaluation.report` (metrics.csv, summary.md, plots).  The episode cost is -return with the
-SPEC §7 defaults, the same for everybody.
+docs/env.md defaults, the same for everybody.
 
 Writes ``DIR/metrics.csv`` (one row per episode, appended as each finishes), ``DIR/summary.md``
 (mean +- 95 % CI per metric, a paired comparison of each agent with its task's default
@@ -26,7 +26,7 @@ from __future__ import annotations
 from typing import Dict, List, NamedTuple
 
 import sc_gym
-from agents.evaluation.rollout import EVAL_SEED0, IMPACTS, TASKS, Entry, rollout
+from agents.evaluation.rollout import EVAL_SEED0, IMPACTS, TASKS, EvalEntry, rollout
 
 __all__ = ["EVAL_SEED0", "IMPACTS", "TASKS", "Job", "suite_jobs", "episode_histories"]
 
@@ -41,7 +41,7 @@ class Job(NamedTuple):
     task: str
     impact: str
     randomized: bool
-    entry: Entry
+    entry: EvalEntry
     seeds: List[int]
     env_id: str = sc_gym.ENV_ID_V1
 
@@ -49,7 +49,7 @@ class Job(NamedTuple):
 # ---------------------------------------------------------------------------------------
 # the suite
 # ---------------------------------------------------------------------------------------
-def suite_jobs(tasks, impacts, n_seeds: int, agents: Dict[str, List[Entry]], controllers=None,
+def suite_jobs(tasks, impacts, n_seeds: int, agents: Dict[str, List[EvalEntry]], controllers=None,
                env_id: str = sc_gym.ENV_ID_V1) -> List[Job]:
     """Jobs of the suite.
 
@@ -73,7 +73,7 @@ def suite_jobs(tasks, impacts, n_seeds: int, agents: Dict[str, List[Entry]], con
         names = baselines.names(task)
         if controllers is not None:
             names = [c for c in names if c in controllers]
-        entries = [Entry.controller(n) for n in names] + list(agents.get(task, []))
+        entries = [EvalEntry.controller(n) for n in names] + list(agents.get(task, []))
         for impact in impacts:
             for randomized in (False, True):
                 seeds = list(range(EVAL_SEED0, EVAL_SEED0 + (n_seeds if randomized else 1)))
@@ -84,8 +84,8 @@ def suite_jobs(tasks, impacts, n_seeds: int, agents: Dict[str, List[Entry]], con
 def add_optimality_gaps(rows, env_id: str = sc_gym.ENV_ID_V1) -> None:
     """Each row's ``optimality_gap`` = cost / the oracle's cost of its cell (nominal plant, or the
     randomized draw of its seed) under the suite's reward (v1 or v0), "" where ``results/oracle/``
-    holds no solution (SPEC §12)."""
-    from agents.oracle.cells import ENV_IDS, oracle_cost
+    holds no solution (docs/oracle.md)."""
+    from agents.oracle import ENV_IDS, oracle_cost
 
     version = {eid: v for v, eid in ENV_IDS.items()}[env_id]
     costs: dict = {}
@@ -107,7 +107,7 @@ def progress_bar(total: int, on: bool):
     return (lambda: bar.update(1)), bar
 
 
-def episode_histories(agents: Dict[str, List[Entry]], impact: str = "cfm", env_id: str = sc_gym.ENV_ID_V1) -> dict:
+def episode_histories(agents: Dict[str, List[EvalEntry]], impact: str = "cfm", env_id: str = sc_gym.ENV_ID_V1) -> dict:
     """One nominal-plant episode (seed :data:`EVAL_SEED0`) of each task's default controller and of
     its agents: task -> [(label, Episode)], for the tasks with agents."""
     import baselines
@@ -117,7 +117,7 @@ def episode_histories(agents: Dict[str, List[Entry]], impact: str = "cfm", env_i
         if not agents.get(task):
             continue
         out[task] = []
-        for entry in [Entry.controller(baselines.default_for(task))] + list(agents[task]):
+        for entry in [EvalEntry.controller(baselines.default_for(task))] + list(agents[task]):
             env, policy = entry.open(task, impact, randomized=False, env_id=env_id)
             out[task].append((entry.label, rollout(env, policy, EVAL_SEED0)))
             env.close()

@@ -1,4 +1,4 @@
-"""The evaluation's metrics (SPEC §8): per episode, and their mean with a 95 % confidence interval.
+"""The evaluation's metrics (docs/agents.md): per episode, and their mean with a 95 % confidence interval.
 
 Time integrals and RMS values weight every env step by its length dtau.
 """
@@ -52,7 +52,7 @@ def rms_current_rate(current) -> float:
 
 
 def episode_metrics(ep: Episode) -> dict:
-    """The SPEC §8 metrics of one episode (the keys of :data:`METRICS`, plus ``steps``)."""
+    """The docs/agents.md metrics of one episode (the keys of :data:`METRICS`, plus ``steps``)."""
     dt, e, G, u, ax = ep.dt, ep.tracking_error, ep.G_norm, ep.current, ep.axial_load_ratio
     tail = G[int(math.floor(0.8 * ep.steps)):]
     return {

@@ -1,4 +1,4 @@
-"""The evaluation's outputs (SPEC §8): ``metrics.csv``, ``summary.md`` and the plots.
+"""The evaluation's outputs (docs/agents.md): ``metrics.csv``, ``summary.md`` and the plots.
 
 A row is one episode: ``task``, ``impact``, ``randomized`` (0/1), ``controller`` (the entry's
 label: a ``baselines`` name or ``agent:<name>``), ``kind`` (``controller`` or ``agent``, not
@@ -119,7 +119,7 @@ def _cell_validity(rs, th_ax: float, th_G: float) -> tuple:
 
 def _validity_table(validity: Dict, th_ax: float, th_G: float) -> List[str]:
     """Per (task, entry): the cells past a validity threshold and the worst ratios."""
-    lines = ["## Validity of the runs (SPEC §11)", "",
+    lines = ["## Validity of the runs (docs/fidelity.md)", "",
              f"Cells (impact × plant) in which a controller's episodes pass a validity threshold "
              f"(largest compressive N/P_cr > {th_ax:g} or ||G||/l > {th_G:g}, configs/validity.yaml): "
              "there the paper's rod model is outside its range and the numbers are the model's, not a "
@@ -137,7 +137,7 @@ def _validity_table(validity: Dict, th_ax: float, th_G: float) -> List[str]:
 def optimality_section(rows) -> List[str]:
     """summary.md lines: per task, the oracle's cost of each nominal cell and every entry's
     optimality gap (episode cost / oracle cost; "–" where the cell has no oracle solution)."""
-    lines = ["## Optimality gap (the optimal-control oracle, SPEC §12)", "",
+    lines = ["## Optimality gap (the optimal-control oracle, docs/oracle.md)", "",
              "Episode cost over the oracle's cost (its optimal currents replayed open-loop in the env, "
              "`results/oracle/`) on the nominal plant: 1 is optimal; \"–\": no oracle solution for the cell.", ""]
     for task in sorted({r["task"] for r in rows}):
@@ -182,7 +182,7 @@ def summarize(rows, n_seeds: int, thresholds: Optional[dict] = None, env_id: str
     out = ["# sc-gym evaluation", "",
            f"Suite: `{env_id}`, lab scenario, impact none/gmb/cfm/cfm_emc × nominal (1 episode: the plant is deterministic) / "
            f"randomized (N = {n_seeds} seeds from {EVAL_SEED0}). Cells: mean ± 95 % CI (Student t). Episode cost = "
-           f"−return of {env_id} with the SPEC §7 defaults, the same for every controller and agent.", ""]
+           f"−return of {env_id} with the docs/env.md defaults, the same for every controller and agent.", ""]
     validity: dict = {}
     for task in TASKS:
         trows = [r for r in rows if r["task"] == task]

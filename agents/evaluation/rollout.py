@@ -1,6 +1,6 @@
-"""What the evaluation runs (SPEC §8): the evaluated entries and the one episode loop.
+"""What the evaluation runs (docs/agents.md): the evaluated entries and the one episode loop.
 
-An :class:`Entry` is a classical controller (run through the env with
+An :class:`EvalEntry` is a classical controller (run through the env with
 :class:`sc_gym.env.wrappers.ResidualWrapper` and a zero residual, so it sees exactly the env's plant,
 limit, reward and divergence rule) or a trained agent (run through ``agents.load_agent(path)``'s
 ``make_env`` and ``predict``).  :func:`rollout` runs one episode of either and records what the
@@ -31,7 +31,7 @@ def zero_residual(obs) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class Entry:
+class EvalEntry:
     """One evaluated entry: a classical controller or a trained agent.
 
     Attributes
@@ -49,12 +49,12 @@ class Entry:
     path: Optional[str] = None
 
     @classmethod
-    def controller(cls, name: str) -> "Entry":
+    def controller(cls, name: str) -> "EvalEntry":
         """A classical controller by its ``baselines.make`` name."""
         return cls(CONTROLLER, name)
 
     @classmethod
-    def agent(cls, path) -> "Entry":
+    def agent(cls, path) -> "EvalEntry":
         """A trained agent by its folder; its name is the folder's (as ``Agent.name``)."""
         return cls(AGENT, Path(path).resolve().name, str(path))
 

@@ -1,4 +1,4 @@
-"""Running an evaluation suite so that a long one loses nothing (SPEC §8).
+"""Running an evaluation suite so that a long one loses nothing (docs/agents.md).
 
 * A job is one entry in one cell, all its seeds at once on the native vector env (an entry
   without a vector face, e.g. ``vsc_shaped``, runs them one by one on the single env); its rows

@@ -62,7 +62,7 @@ class BestValidation(_callback_base()):
     """Validate before training and every ``freq`` env steps; keep the best model.
 
     The best model is the lowest mean validation cost among the checkpoints that meet the task's
-    success criterion (SPEC §8: final angle within tolerance, or the speed band over the last
+    success criterion (docs/agents.md: final angle within tolerance, or the speed band over the last
     10 %) on every validation episode; until one does (e.g. pure RL at its start), the lowest cost
     of all.  A residual agent's start is its base, which succeeds, so a residual run never ships a
     model that fails on validation where its base does not.  ``validation/costs.csv`` has the

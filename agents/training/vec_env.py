@@ -136,6 +136,8 @@ class Sb3VecEnv(VecEnv):
         its ``metadata["autoreset_mode"]`` must be ``AutoresetMode.NEXT_STEP`` and its ``reset``
         must support ``options={"reset_mask": mask}`` (see the module docstring).
 
+    Notes
+    -----
     ``seed(s)`` makes the next ``reset()`` seed env i with ``s + i`` (SB3's convention); later
     resets (the partial resets after an episode end, and ``reset()`` without a new ``seed``)
     continue each env's RNG.

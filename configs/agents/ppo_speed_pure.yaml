@@ -3,7 +3,7 @@
 name: ppo_speed_pure
 algo: ppo
 task: speed
-env_id: SliderCrankImpact-v1   # v1: current-rate and speed terms, integrated running costs (SPEC §7)
+env_id: SliderCrankImpact-v1   # v1: current-rate and speed terms, integrated running costs (docs/env.md)
 env_kwargs: {task: speed, impact: random, scenario: lab, randomize: true}   # every impact model, randomized plants
 wrapper: {residual: false, base: null, scale: null}   # the action is the current (1 = current limit)
 # 32 sub-envs of the native vector env (one compiled call per step); env i seeded seed * 32 + i

@@ -2,7 +2,7 @@
 name: sac_position_residual
 algo: sac
 task: position
-env_id: SliderCrankImpact-v1   # v1: current-rate and speed terms, integrated running costs (SPEC §7)
+env_id: SliderCrankImpact-v1   # v1: current-rate and speed terms, integrated running costs (docs/env.md)
 env_kwargs:                 # gymnasium.make("SliderCrankImpact-v0", **env_kwargs)
   task: position
   impact: random            # none | gmb | cfm | cfm_emc drawn per episode (train on every model)

@@ -2,7 +2,7 @@
 name: td3_position_residual
 algo: td3
 task: position
-env_id: SliderCrankImpact-v1   # v1: current-rate and speed terms, integrated running costs (SPEC §7)
+env_id: SliderCrankImpact-v1   # v1: current-rate and speed terms, integrated running costs (docs/env.md)
 env_kwargs: {task: position, impact: random, scenario: lab, randomize: true}
 wrapper: {residual: true, base: default, scale: 2.0}
 total_timesteps: 30000

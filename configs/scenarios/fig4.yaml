@@ -1,4 +1,4 @@
-# One run (SPEC §7). Angles rad, speeds rad/tau, times tau = omega_1 t, x_P0 m, current_limit A.
+# One run (docs/env.md). Angles rad, speeds rad/tau, times tau = omega_1 t, x_P0 m, current_limit A.
 name: fig4
 description: "Paper Fig. 4: speed VSC to theta'* = 1 from rest (flexible vs rigid design in sc_gym.apps.paper)"
 task: speed

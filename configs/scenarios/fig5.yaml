@@ -1,4 +1,4 @@
-# One run (SPEC §7). Angles rad, speeds rad/tau, times tau = omega_1 t, x_P0 m, current_limit A.
+# One run (docs/env.md). Angles rad, speeds rad/tau, times tau = omega_1 t, x_P0 m, current_limit A.
 name: fig5
 description: "Paper Fig. 5: position VSC pi -> 2 pi with / without the stabilizer (switch at tau_t = 10)"
 task: position

@@ -1,4 +1,4 @@
-# One run (SPEC §7). Angles rad, speeds rad/tau, times tau = omega_1 t, x_P0 m, current_limit A.
+# One run (docs/env.md). Angles rad, speeds rad/tau, times tau = omega_1 t, x_P0 m, current_limit A.
 name: fig6
 description: "Paper Fig. 6: free motion with theta'(0) = 2 striking P at half stroke (none / cfm / cfm_emc)"
 task: free

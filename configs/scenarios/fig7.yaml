@@ -1,4 +1,4 @@
-# One run (SPEC §7). Angles rad, speeds rad/tau, times tau = omega_1 t, x_P0 m, current_limit A.
+# One run (docs/env.md). Angles rad, speeds rad/tau, times tau = omega_1 t, x_P0 m, current_limit A.
 name: fig7
 description: "Paper Fig. 7: speed VSC to theta'* = 2 with a GMB impact at half stroke"
 task: speed

@@ -1,4 +1,4 @@
-# One run (SPEC §7). Angles rad, speeds rad/tau, times tau = omega_1 t, x_P0 m, current_limit A.
+# One run (docs/env.md). Angles rad, speeds rad/tau, times tau = omega_1 t, x_P0 m, current_limit A.
 name: fig8
 description: "Paper Fig. 8: position VSC + stabilizer pi -> 2 pi with a GMB impact at half stroke"
 task: position

@@ -1,4 +1,4 @@
-# One run (SPEC §7). Angles rad, speeds rad/tau, times tau = omega_1 t, x_P0 m, current_limit A.
+# One run (docs/env.md). Angles rad, speeds rad/tau, times tau = omega_1 t, x_P0 m, current_limit A.
 name: lab_position
 description: "Default env task: the paper's position task (pi -> 2 pi, P at half stroke) slowed to kappa = 0.1, 20 A limit"
 task: position

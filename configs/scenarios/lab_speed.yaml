@@ -1,4 +1,4 @@
-# One run (SPEC §7). Angles rad, speeds rad/tau, times tau = omega_1 t, x_P0 m, current_limit A.
+# One run (docs/env.md). Angles rad, speeds rad/tau, times tau = omega_1 t, x_P0 m, current_limit A.
 name: lab_speed
 description: "Default env speed task: the paper's speed task slowed to kappa = 0.1 (theta'* = 0.1), 20 A limit"
 task: speed

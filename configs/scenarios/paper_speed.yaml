@@ -1,4 +1,4 @@
-# One run (SPEC §7). Angles rad, speeds rad/tau, times tau = omega_1 t, x_P0 m, current_limit A.
+# One run (docs/env.md). Angles rad, speeds rad/tau, times tau = omega_1 t, x_P0 m, current_limit A.
 name: paper_speed
 description: "The paper's speed task at its own timing (theta'* = 1) under the rig's 20 A limit"
 task: speed

@@ -1,4 +1,4 @@
-"""Applications (layer 5, SPEC §1): the ``sc-gym`` command line, the paper reproduction and the
+"""Applications (layer 5, docs/architecture.md): the ``sc-gym`` command line, the paper reproduction and the
 physics demo.
 
 * :mod:`sc_gym.apps.cli`: the ``sc-gym`` command tree (``train``, ``evaluate``, ``paper``, ``demo``).

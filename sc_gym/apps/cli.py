@@ -7,7 +7,7 @@
 * ``sc-gym paper [--out DIR] [--fast]``: the paper's figures and REPORT.md (``sc_gym.apps.paper``).
 * ``sc-gym demo [--fast]``: the physics demo (paper Fig. 3 and Fig. 6 on our rig, every impact model).
 * ``sc-gym oracle --task T --impact I [--seed N | --seeds N]``: solve and cache an optimal-control
-  oracle cell (``agents.oracle.cells``).
+  oracle cell (``agents.oracle``).
 
 A command is a module with ``add_arguments(parser)`` and ``run(args) -> int`` (each also has a
 ``main(argv)`` on the same two functions, e.g. ``python -m agents.train``); :data:`COMMANDS` lists
@@ -62,7 +62,7 @@ COMMANDS = (
     Command("evaluate", "sc_gym.apps.commands.evaluate", "evaluate every controller and agent over the suite (the main job)"),
     Command("paper", "sc_gym.apps.paper", "reproduce the paper's figures 3-8, §5.2 and Table 1 into DIR"),
     Command("demo", "sc_gym.apps.demo", "physics demo: fig3 / fig6 numbers for every impact model"),
-    Command("oracle", "sc_gym.apps.commands.oracle", "solve one cell's optimal-control oracle (SPEC §12) into results/oracle/"),
+    Command("oracle", "sc_gym.apps.commands.oracle", "solve one cell's optimal-control oracle (docs/oracle.md) into results/oracle/"),
 )
 
 

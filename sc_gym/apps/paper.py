@@ -1,5 +1,5 @@
 """Reproduction of the paper's Figures 3-8, its §5.2 poles and gain, the GMB impulses and Table 1 on
-our rig (SPEC §9): the computation and the entry point.
+our rig (docs/paper.md): the computation and the entry point.
 
 FigureRun ``sc-gym paper --out results/paper`` (or ``python -m sc_gym.apps.paper --out DIR``).  Writes
 ``fig3.png`` ... ``fig8.png`` (:mod:`sc_gym.apps.paper_figures`) and ``REPORT.md``

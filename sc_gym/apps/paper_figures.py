@@ -1,4 +1,4 @@
-"""The paper reproduction's figures: ``fig3.png`` ... ``fig8.png`` (SPEC §9).
+"""The paper reproduction's figures: ``fig3.png`` ... ``fig8.png`` (docs/paper.md).
 
 Each figure is a list of :class:`Panel` (one axis each, its curves in drawing order) built from
 the runs of :data:`sc_gym.apps.paper.FIGURES`; :func:`plot_figure` draws any such list.  A run's

@@ -1,4 +1,4 @@
-"""The paper reproduction's ``REPORT.md`` (SPEC §9): ours beside the paper's printed numbers.
+"""The paper reproduction's ``REPORT.md`` (docs/paper.md): ours beside the paper's printed numbers.
 
 :func:`write_report` joins one function per section, each returning its lines (a section ends
 with a blank line); the figure paragraphs are :mod:`sc_gym.apps.paper_notes`.  The input is a
@@ -198,7 +198,7 @@ def _table1_discussion(f: dict) -> str:
         + ("its contact is *shorter* in every row" if f["t_shorter"] else "its contact is not always shorter")
         + f", and the impulse is nearly the same for both (largest relative difference {f['imp_rel']:.1e}: the "
         "restitution depends on mu xi_dot_0 / K alone).  The paper reports EMC's contact as longer; we report that "
-        "disagreement rather than tune to it (SPEC §4).  The absolute forces (ours several times the paper's) differ "
+        "disagreement rather than tune to it (docs/model.md).  The absolute forces (ours several times the paper's) differ "
         "because the rig, its closing speeds and the design penetration xi_m differ; K = m* (xi_dot_0 / xi_m)^2, so the "
         "peak force grows with the closing speed xi_dot_0 (column xi_dot_0).")
 
@@ -269,7 +269,7 @@ def _validity(figs, table1) -> List[str]:
     axial_warn, defl_warn = validity_thresholds()
     runs = [(f"{fig}/{key}", res) for fig, d in figs.items() for key, res in d.items()]
     runs += [(f"table1/{s}/{k}", row[k]["res"]) for (_, s), row in table1.items() if s != "fig6" for k in ("cfm", "cfm_emc")]
-    lines = ["## Validity of the model along the runs (SPEC §11)", "",
+    lines = ["## Validity of the model along the runs (docs/fidelity.md)", "",
              "| run | max ‖G‖/l | max compressive N/P_cr | warning |", "|---|---|---|---|"]
     lines += [_validity_row(name, res, axial_warn, defl_warn) for name, res in runs]
     return lines + [

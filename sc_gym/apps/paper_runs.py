@@ -40,7 +40,7 @@ class FigureRun:
     gains: Dict = field(default_factory=dict)
 
 
-#: the figures' variants (SPEC §9): scenario plus overrides
+#: the figures' variants (docs/paper.md): scenario plus overrides
 FIGURES: Dict[str, List[FigureRun]] = {
     "fig3": [FigureRun("free", "fig3", "flexible rod, U = 0")],
     "fig4": [

@@ -161,7 +161,7 @@ class CoreSpec:
     substep: float  # largest RK4 sub-step, tau
     max_dtheta: float  # rad per sub-step through the crank's speed
     max_ddtheta: float  # rad per sub-step through the motor's acceleration bound
-    version: int = 0  # env version: 0 (v0's reward and observation) or 1 (SPEC §7's v1)
+    version: int = 0  # env version: 0 (v0's reward and observation) or 1 (docs/env.md's v1)
 
 
 def _timed_step(lo, hi, mask, actions, ub, args) -> float:

@@ -1,4 +1,4 @@
-"""Observation of ``SliderCrankImpact-v0`` (SPEC §7), a part of its own.
+"""Observation of ``SliderCrankImpact-v0`` (docs/env.md), a part of its own.
 
 Features, in order (``observation_names``): ``sin_theta``, ``cos_theta``, ``tau_frac``
 (tau / tau_end) as they are, and every unbounded feature x as ``tanh(x / scale)`` with its scale in

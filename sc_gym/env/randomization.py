@@ -1,4 +1,4 @@
-"""Plant randomization of ``SliderCrankImpact-v0`` (SPEC §7), a part of its own.
+"""Plant randomization of ``SliderCrankImpact-v0`` (docs/env.md), a part of its own.
 
 At every reset with ``randomize`` on, the env's RNG draws (in this order) the rod's EI factor, m_B,
 m_P, J, r_e, theta(0) and x_P0 within the scenario's ``randomize_ranges`` or
@@ -22,7 +22,7 @@ def _default_ranges() -> dict:
     return ranges
 
 
-#: SPEC §7 defaults, from ``configs/env.yaml`` (section ``randomize``): relative (+-) spreads, or
+#: docs/env.md defaults, from ``configs/env.yaml`` (section ``randomize``): relative (+-) spreads, or
 #: absolute [lo, hi] ranges
 DEFAULT_RANDOMIZE_RANGES = _default_ranges()
 

@@ -1,4 +1,4 @@
-"""Reward of ``SliderCrankImpact-v0`` (SPEC §7), a part of its own (gym-electric-motor style).
+"""Reward of ``SliderCrankImpact-v0`` (docs/env.md), a part of its own (gym-electric-motor style).
 
 Per control step of length ``dtau`` (tau), with the step's applied current ``U`` (A) and the state
 at the step's end::
@@ -10,7 +10,7 @@ diverged step's own terms use e and ||G|| capped at ``e_max`` and ``g_max``, and
 ``c_max(dtau)`` (the largest cost a non-diverged step can have) for every step left, so failing
 never pays.  The compiled functions take the parameters packed by :func:`reward_params`.
 
-Version 1 (``SliderCrankImpact-v1``, SPEC §7): the tracking and vibration terms (and, in the speed
+Version 1 (``SliderCrankImpact-v1``, docs/env.md): the tracking and vibration terms (and, in the speed
 task, a speed-error term) integrate their running cost over the interval (trapezoid over the RK4
 sub-steps, :func:`running_cost`) instead of sampling it at the step's end, and a current-rate term
 prices the change of the applied current from the previous step (``U_{-1} = 0`` at reset)::

@@ -9,7 +9,7 @@ flexible spring-steel strip (Euler-Bernoulli, ``n_modes`` assumed modes; the pap
 the crank angle from pi to 2 pi (``position``) or the crank speed to theta'* (``speed``) along the
 paper's reference model, while keeping the rod's vibration ``||G||`` small.  The default ``lab``
 scenario is the paper's task slowed to kappa = 0.1 so that the rod stays in the range of linear
-rod theory (SPEC §7): tau_end = 100, control_dt = 0.1 (1000 steps), the drive's 20 A limit.
+rod theory (docs/env.md): tau_end = 100, control_dt = 0.1 (1000 steps), the drive's 20 A limit.
 
 Time is the paper's dimensionless tau = omega_1 t (omega_1 = 79.894 rad/s on the documented rig).
 
@@ -131,7 +131,7 @@ from sc_gym.env.randomization import DEFAULT_RANDOMIZE_RANGES, draw_plant, resol
 from sc_gym.env.tracking import TrackingReference
 from sc_gym.simulation.trajectory import grid_of
 
-#: env versions: 0 = SliderCrankImpact-v0 (its reward and observation frozen), 1 = -v1 (SPEC §7)
+#: env versions: 0 = SliderCrankImpact-v0 (its reward and observation frozen), 1 = -v1 (docs/env.md)
 ENV_VERSIONS = (0, 1)
 
 __all__ = ["SliderCrankImpactEnv", "DEFAULT_RANDOMIZE_RANGES", "env_config", "EnvSpec"]
@@ -320,7 +320,7 @@ class SliderCrankImpactEnv(gym.Env):
     def set_residual(self, base, scale: float) -> None:
         """Residual control over ``base`` from the next reset on: the applied current is
         ``clip(base.current(tau, xc, plant) + scale a)``.  A controller with a compiled law
-        (``baselines.compiled``) runs inside the core; any other controller object (the SPEC §5
+        (``baselines.compiled``) runs inside the core; any other controller object (the docs/simulation.md
         protocol) is evaluated in Python at each step and its states integrated along the
         recorded RK4 stages (the slow path); so is a compiled one whose reference model differs
         from the env's (e.g. made for another scenario or with other reference gains)."""

@@ -1,4 +1,4 @@
-"""Episode end of ``SliderCrankImpact-v0`` (SPEC §7): divergence and success, a part of its own.
+"""Episode end of ``SliderCrankImpact-v0`` (docs/env.md): divergence and success, a part of its own.
 
 Divergence (termination): a non-finite state, ``||G|| > g_max`` (m) or ``|e| > e_max`` (rad).
 Success (for metrics, at the episode's end): no divergence and, position,

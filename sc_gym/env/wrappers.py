@@ -1,4 +1,4 @@
-"""Wrappers of ``SliderCrankImpact-v0`` (SPEC §7): residual control on a classical base, for the
+"""Wrappers of ``SliderCrankImpact-v0`` (docs/env.md): residual control on a classical base, for the
 single env and for the native vector env."""
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     ``base_current`` and ``residual_current`` (A).
 
     A base with a compiled law (every ``baselines`` controller but ``vsc_shaped``) runs inside the
-    env's compiled core; any other object of the controller protocol (SPEC §5: ``n_states``,
+    env's compiled core; any other object of the controller protocol (docs/simulation.md: ``n_states``,
     ``initial_state``, ``derivative``, ``current``) works too, evaluated in Python once per step
     with its states integrated along the RK4 stages (the slow path, about 10x slower).
 

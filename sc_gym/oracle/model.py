@@ -1,6 +1,6 @@
-"""CasADi model of the reduced flexible slider-crank for the optimal-control oracle (SPEC §3, §4, §12).
+"""CasADi model of the reduced flexible slider-crank for the optimal-control oracle (docs/model.md, docs/oracle.md).
 
-The model is derived here from the energies of SPEC §3, independently of the compiled kernels of
+The model is derived here from the energies of docs/model.md, independently of the compiled kernels of
 ``sc_gym.physics.dynamics`` (it shares only the equations): with ``phi(theta) = asin(r sin(theta) / l)``
 substituted, the kinetic energy ``T(q, qdot)`` of crank, rod (assumed modes, closed-form modal
 integrals) and slider B is a function of the independent co-ordinates ``q = [theta, g]`` alone,
@@ -13,7 +13,7 @@ so Lagrange's equations in q give the reduced form of eq. (5)/(17) directly::
 (eliminating the multiplier of eq. (3) by co-ordinate partitioning yields the same equations,
 since the constraint of eq. (2) is holonomic and solved explicitly for phi).
 
-Free slider P and the contact (SPEC §4) are part of the state: ``xi = side (x_B - x_P)``,
+Free slider P and the contact (docs/model.md) are part of the state: ``xi = side (x_B - x_P)``,
 ``xi_dot = side (xdot_B - v_P)`` (SI) and a smoothed CFM force, so that the problem is smooth::
 
     F = K sp(xi; w) spos(1 + c xi_dot / kappa),   K = m* (kappa / xi_m)^2   (mu = c K / kappa)
@@ -121,7 +121,7 @@ class OracleModel:
             raise TypeError(f"plant must be a Rig or a SliderCrankModel, got {type(plant).__name__}")
         if rig.axial_stiffening:
             raise NotImplementedError("OracleModel: axial_stiffening = true is not modelled by the oracle "
-                                      "(the rod's geometric stiffness, SPEC §11); use a rig with axial_stiffening false")
+                                      "(the rod's geometric stiffness, docs/fidelity.md); use a rig with axial_stiffening false")
         self.rig = rig
         self.omega_ref = float(rig.omega_1 if omega_ref is None else omega_ref)
         if not (math.isfinite(self.omega_ref) and self.omega_ref > 0):
@@ -133,7 +133,7 @@ class OracleModel:
 
     # ----------------------------------------------------------------------------------
     def _energies(self, ca, q, qd):
-        """(T, V) in J of the reduced co-ordinates (SI), from SPEC §3."""
+        """(T, V) in J of the reduced co-ordinates (SI), from docs/model.md."""
         rig = self.rig
         n = self.n_modes
         r, l, rA = rig.crank_length, rig.rod_length, rig.rho_A

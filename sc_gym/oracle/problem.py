@@ -1,4 +1,4 @@
-"""Optimal-control oracle: the env's episode as a finite-horizon optimal control problem (SPEC §12).
+"""Optimal-control oracle: the env's episode as a finite-horizon optimal control problem (docs/oracle.md).
 
 Same plant (any rig or randomized draw, ``sc_gym.oracle.model``), zero-order-hold current per
 control interval bounded by ``+-current_limit``, the reward of ``SliderCrankImpact-v0`` sampled as the
@@ -6,7 +6,7 @@ env samples it (at the end of each control interval, times the interval's length
 reward, below), the same horizon, reference trajectory and initial state.  Direct multiple
 shooting with classical RK4 sub-steps inside each interval, IPOPT through CasADi.
 
-The v0 cost (SPEC §7, ``sc_gym.env.reward``) of the currents ``U_k`` (A) held on ``[tau_k, tau_k+1]``::
+The v0 cost (docs/env.md, ``sc_gym.env.reward``) of the currents ``U_k`` (A) held on ``[tau_k, tau_k+1]``::
 
     tracking  = sum_k dtau_k w_e (e(tau_k+1) / e_scale)^2
     vibration = sum_k dtau_k w_G (||G(tau_k+1)|| / G_scale)^2

@@ -1,4 +1,4 @@
-"""The contact geometry between slider B and the free slider P (SPEC §4) in compiled form: the
+"""The contact geometry between slider B and the free slider P (docs/model.md) in compiled form: the
 penetration, its rate and the CFM force, from the integrators' tau-unit state
 ``y = [q (k), q' (k), x_P, v_P, I]``.  Re-exported by ``sc_gym.physics.kernels``."""
 

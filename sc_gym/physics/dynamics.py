@@ -1,4 +1,4 @@
-"""Reduced dynamics of the motor-driven flexible slider-crank (paper eq. 1-6, 17; SPEC §3).
+"""Reduced dynamics of the motor-driven flexible slider-crank (paper eq. 1-6, 17; docs/model.md).
 
 Co-ordinates ``Q = [phi, theta, g_1 .. g_n]``: ``p = phi`` (rod angle, dependent) and
 ``q = [theta, g]`` (independent).  The crank pin is ``A = r (cos theta, sin theta)``, the slider

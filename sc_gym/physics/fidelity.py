@@ -1,4 +1,4 @@
-"""Model fidelity: the rod's axial force, its geometric stiffness, and the validity monitor (SPEC §11).
+"""Model fidelity: the rod's axial force, its geometric stiffness, and the validity monitor (docs/fidelity.md).
 
 The paper's reduced model (eq. 1-6) describes the rod's bending by assumed modes in the frame
 of its chord, with the *linear* beam strain.  Such floating-frame models miss the coupling of
@@ -43,7 +43,7 @@ What it neglects, and why this is the standard first-order correction
   g^2 in the g-equations;
 * the matching reaction of the foreshortening on the rigid-body (theta) equation, again of order
   g^2 (and hence, with the flag on, the energy balance of eq. (5) holds only up to these terms);
-* the impulsive axial force of a GMB jump (the jump uses M-hat only, SPEC §4);
+* the impulsive axial force of a GMB jump (the jump uses M-hat only, docs/model.md);
 * axial elasticity (the chord length is l), shear deformation and rotary inertia (Euler-Bernoulli),
   and large-deflection nonlinearity of the curvature (all in the FE cross-check, which bounds
   their joint effect).
@@ -217,7 +217,7 @@ def _argmax(v: np.ndarray):
 
 
 def validity_summary(traj, thresholds: Optional[dict] = None) -> dict:
-    """Validity figures of a run (SPEC §11) as a plain dict (JSON-friendly).
+    """Validity figures of a run (docs/fidelity.md) as a plain dict (JSON-friendly).
 
     Keys: ``max_axial_load_ratio`` (largest compressive |N| / P_cr over the run) and
     ``tau_at_max_axial_load_ratio``; ``max_deflection_ratio`` (max ||G|| / l) and
@@ -272,7 +272,7 @@ def validity_warnings(traj, thresholds: Optional[dict] = None) -> list:
 # prescribed motions
 # ----------------------------------------------------------------------------------------
 def ramp_profile(Omega: float = 0.25, T: float = 5.0):
-    """The cross-check ramp of SPEC §11 as a ``theta_profile``: theta' rises as
+    """The cross-check ramp of docs/fidelity.md as a ``theta_profile``: theta' rises as
     Omega (1 - cos(pi tau / T)) / 2 for tau < T, then stays at Omega (rad/tau); theta(0) = 0.
 
     The returned f(tau) -> (theta, theta', theta'') accepts a scalar or an array.

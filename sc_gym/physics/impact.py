@@ -1,4 +1,4 @@
-"""Impact between slider B and the free slider P (paper §3; SPEC §4).
+"""Impact between slider B and the free slider P (paper §3; docs/model.md).
 
 P moves on B's line (position ``x_P``, velocity ``v_P``) with no force but contact.  With
 ``side`` = +1 P lies on B's +x side, with -1 on its -x side.  Penetration and normal velocity::
@@ -106,7 +106,7 @@ class ImpactEvent:
 # CFM
 # ----------------------------------------------------------------------------------------
 def cfm_damping_ratio(alpha: float, law: str = "exact") -> float:
-    """Dimensionless damping ``c = mu xi_dot_0 / K`` of the CFM law (SPEC §4).
+    """Dimensionless damping ``c = mu xi_dot_0 / K`` of the CFM law (docs/model.md).
 
     Parameters
     ----------

@@ -61,7 +61,7 @@ N_CT = 5
 # status codes
 OK, ERR_STAGE_BUFFER, ERR_TRACE_BUFFER, ERR_EVENT_BUFFER, ERR_ZENO, ERR_NONFINITE = range(6)
 
-#: sub-steps per contact half-period pi sqrt(m*/K) (SPEC §5 asks for >= 50)
+#: sub-steps per contact half-period pi sqrt(m*/K) (docs/simulation.md asks for >= 50)
 STEPS_PER_HALF_PERIOD = 64.0
 #: sub-step refinement for fast crank motion, so that the accuracy contract holds through the
 #: violent stabilizer switch of the paper-timing runs (hundreds of amperes): the crank may turn at

@@ -1,11 +1,11 @@
 """Rig parameters and run scenarios: loading, validation and derived quantities.
 
-The rig (``configs/rig.yaml``, SPEC §2) is the physical laboratory set-up in SI units; a
-scenario (``configs/scenarios/*.yaml``, SPEC §7) is one run: task, initial state, timing,
+The rig (``configs/rig.yaml``, docs/model.md) is the physical laboratory set-up in SI units; a
+scenario (``configs/scenarios/*.yaml``, docs/env.md) is one run: task, initial state, timing,
 impact set-up, current limit and the controller.  Both are frozen dataclasses, validated on
 load: a bad value raises :class:`ConfigError` naming the field, the value and what is allowed.
 
-Times in a scenario are in the paper's dimensionless time tau = omega_1 * t (SPEC §2).
+Times in a scenario are in the paper's dimensionless time tau = omega_1 * t (docs/model.md).
 """
 
 from __future__ import annotations
@@ -119,7 +119,7 @@ def _choice(where: str, name: str, value: Any, allowed: tuple) -> str:
 # ----------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Rig:
-    """The laboratory rig of SPEC §2 (SI units; see ``configs/rig.yaml`` for each field).
+    """The laboratory rig of docs/model.md (SI units; see ``configs/rig.yaml`` for each field).
 
     Derived quantities are properties: ``rho_A`` (kg/m), ``EI`` (N m^2), ``omega_1`` (rad/s, the
     rod's first pinned-pinned bending frequency), ``P_cr`` (N, Euler load pi^2 EI / l^2),
@@ -292,7 +292,7 @@ RIG_RATING = "rig"
 
 @dataclass(frozen=True)
 class Scenario:
-    """One run (SPEC §7). Times in tau = omega_1 t; angles in rad; speeds in rad/tau.
+    """One run (docs/env.md). Times in tau = omega_1 t; angles in rad; speeds in rad/tau.
 
     ``current_limit`` is a number (A), ``None`` (no limit) or ``"rig"`` (the rig's rating; what a
     scenario file that leaves the field out means).

@@ -1,4 +1,4 @@
-"""Reference models of the paper (eq. 46, 47; SPEC §6), in tau units.
+"""Reference models of the paper (eq. 46, 47; docs/controllers.md), in tau units.
 
 Speed (46), a second-order model driven by the desired speed ``theta'*``::
 

@@ -1,4 +1,4 @@
-"""The compiled terms of the reduced dynamics (paper eq. 1-6, 17; SPEC §3), SI units.
+"""The compiled terms of the reduced dynamics (paper eq. 1-6, 17; docs/model.md), SI units.
 
 Pure functions of arrays (numba ``cache=True``): the kinematics of the crank-rod-slider, the full
 and reduced mass matrices and force vectors, the rod's axial force and geometric stiffness, and

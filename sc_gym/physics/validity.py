@@ -1,4 +1,4 @@
-"""The validity figures of SPEC §11 in compiled form: the largest compressive axial force of the
+"""The validity figures of docs/fidelity.md in compiled form: the largest compressive axial force of the
 rod over P_cr at a state (and, for a prescribed crank, the current the motor must supply), per
 sample of a run (``simulate``) or per env step (the env core)."""
 
@@ -56,7 +56,7 @@ def _axial_figures(q, qd, U, FBx, thdd_given, prescribed, km, Mf, Nf, Mh, Nh, JB
 @njit(cache=True, error_model="numpy")
 def axial_ratio(y, U, F, side, km):
     """Largest compressive axial force over P_cr at the tau-unit state y with current U (A) and
-    contact force F (N) (the validity figure of SPEC §11)."""
+    contact force F (N) (the validity figure of docs/fidelity.md)."""
     prm, a, b, kmod, cmod = km
     return axial_ratio_w(y, U, F, side, km, workspace(a.shape[0]))
 

@@ -1,4 +1,4 @@
-"""The controller protocol of SPEC §5 (the python-control input/output-system convention) as the
+"""The controller protocol of docs/simulation.md (the python-control input/output-system convention) as the
 physics layer sees it: the plant state a controller reads, the adapter for a plain callable, the
 checked call of ``current``, the current limit, and the hook through which the controller library
 (a higher layer) resolves a scenario's named controller.

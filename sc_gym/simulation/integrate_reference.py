@@ -1,6 +1,6 @@
 """The reference path of ``simulate`` (``integrator="reference"``): SciPy ``solve_ivp`` DOP853,
 rtol 1e-10, atol 1e-12, event location for contact onset/offset and GMB jumps; independent Python
-impact code (SPEC §5)."""
+impact code (docs/simulation.md)."""
 
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ REF_ATOL = 1e-12
 
 
 class ReferenceRun(Run):
-    """SciPy DOP853 with event location (SPEC §5)."""
+    """SciPy DOP853 with event location (docs/simulation.md)."""
 
     def __init__(self, model, impact, side, ctrl, limit, continuous, profile=None):
         super().__init__(model, impact, side, ctrl)

@@ -1,4 +1,4 @@
-"""Simulation of the slider-crank under a controller and impact (SPEC §5).
+"""Simulation of the slider-crank under a controller and impact (docs/simulation.md).
 
 Two integrators sample the run on the grid tau = 0, dt, 2 dt, ..., tau_end:
 
@@ -11,12 +11,12 @@ Two integrators sample the run on the grid tau = 0, dt, 2 dt, ..., tau_end:
 Units at this boundary: ``q = [theta (rad), g (m)]``, ``dq = dq/dtau`` (rad/tau, m/tau),
 ``x_P`` (m), ``v_P = dx_P/dtau`` (m/tau), ``u`` (A), ``F`` (N), tau = omega_ref t.
 
-Controllers follow the python-control input/output convention (SPEC §5): ``n_states``,
+Controllers follow the python-control input/output convention (docs/simulation.md): ``n_states``,
 ``initial_state(plant)``, ``derivative(tau, xc, plant, u_applied)`` and
 ``current(tau, xc, plant)``; their states are integrated with the plant by both integrators.
 A plain callable ``(tau, plant) -> amperes`` is a stateless controller.
 
-Prescribed crank motion (``theta_profile=f``, ``f(tau) -> (theta, theta', theta'')``; SPEC §11):
+Prescribed crank motion (``theta_profile=f``, ``f(tau) -> (theta, theta', theta'')``; docs/fidelity.md):
 theta follows f exactly and g, x_P, v_P are integrated with it (the g-rows of eq. 17);
 ``traj.u`` is the current the motor must supply (inverse dynamics from the theta-row).  The
 reference integrator calls f at every right-hand-side and event evaluation.  The rk4 path calls
@@ -29,7 +29,7 @@ stiffness: GMB gives H = (1 + r_e) m_P xi_dot^- and no jump of the mechanism's v
 impulsive motor torque is not in ``traj.u``); CFM's force acts on B and, with
 ``axial_stiffening``, on the rod's bending through the axial force.
 
-Validity figures (SPEC §11): every Trajectory has ``deflection_ratio`` = ||G||/l and
+Validity figures (docs/fidelity.md): every Trajectory has ``deflection_ratio`` = ||G||/l and
 ``axial_load_ratio`` = the largest compressive axial force along the rod over P_cr, from the
 rigid-body axial force at each sample (``sc_gym.physics.fidelity``).
 """
@@ -60,7 +60,7 @@ from sc_gym.simulation.trajectory import Trajectory, grid_of
 __all__ = ["PlantState", "Trajectory", "simulate", "as_controller", "DEFAULT_SUBSTEP", "grid_of", "controller_rk4",
            "impact_events", "checked_current"]
 
-#: largest RK4 sub-step in tau outside contact (the accuracy contract of SPEC §5 holds with it)
+#: largest RK4 sub-step in tau outside contact (the accuracy contract of docs/simulation.md holds with it)
 DEFAULT_SUBSTEP = 0.005
 
 

@@ -1,4 +1,4 @@
-"""The result of a simulation (SPEC §5): ``Trajectory`` and its sample grid."""
+"""The result of a simulation (docs/simulation.md): ``Trajectory`` and its sample grid."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ __all__ = ["Trajectory", "grid_of"]
 
 @dataclass
 class Trajectory:
-    """A simulated run sampled on the grid ``tau`` (SPEC §5).
+    """A simulated run sampled on the grid ``tau`` (docs/simulation.md).
 
     Attributes
     ----------
@@ -29,7 +29,7 @@ class Trajectory:
     impacts : list of ImpactEvent.
     xc : (N, n_states) controller states.
     deflection_ratio : (N,) ||G|| / l.
-    axial_load_ratio : (N,) largest compressive |N| / P_cr along the rod (SPEC §11).
+    axial_load_ratio : (N,) largest compressive |N| / P_cr along the rod (docs/fidelity.md).
     """
 
     tau: np.ndarray

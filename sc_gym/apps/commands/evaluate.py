@@ -24,7 +24,7 @@ from agents.evaluation.evaluate import (
 )
 from agents.evaluation.executor import EXECUTORS
 from agents.evaluation.report import optimality_section, plot_costs, plot_episodes, summarize, write_csv
-from agents.evaluation.rollout import IMPACTS, TASKS, Entry
+from agents.evaluation.rollout import IMPACTS, TASKS, EvalEntry
 from agents.evaluation.statistics import agent_bases, plot_profiles, rliable_section
 from agents.evaluation.suite_run import RowLog, SuiteRecord, read_rows, row_key, run_episodes, write_atomic
 from agents.training.curves import plot_learning_curves
@@ -55,17 +55,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true")
 
 
-def agent_entries(paths, env_id: Optional[str] = None) -> Dict[str, List[Entry]]:
+def agent_entries(paths, env_id: Optional[str] = None) -> Dict[str, List[EvalEntry]]:
     """task -> agent entries of the folders ``paths``; refuses two folders of the same name (an
     agent is reported as ``agent:<folder name>``) and, given ``env_id``, an agent trained on
     another env (its costs would not compare with the suite's)."""
-    entries = [Entry.agent(p) for p in paths]
+    entries = [EvalEntry.agent(p) for p in paths]
     names = [e.name for e in entries]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
         raise ConfigError(f"--agents: several folders share the name(s) {dup}; each agent is reported as "
                           "agent:<folder name>")
-    agents: Dict[str, List[Entry]] = {}
+    agents: Dict[str, List[EvalEntry]] = {}
     for e in entries:
         if not (Path(e.path) / "config.yaml").is_file():
             raise ConfigError(f"--agents: {e.path} is not an agent folder (no config.yaml; a runs/<name>_seed<N>/ "

@@ -1,6 +1,6 @@
-"""``sc-gym oracle``: the command over :mod:`agents.oracle.cells` (its options, ``run`` and ``main``).
+"""``sc-gym oracle``: the command over :mod:`agents.oracle` (its options, ``run`` and ``main``).
 
-The optimal-control oracle of one evaluation cell (SPEC §8, §12): warm starts from classical
+The optimal-control oracle of one evaluation cell (docs/agents.md, docs/oracle.md): warm starts from classical
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 import sc_gym
-from agents.oracle.cells import DEFAULT_VERSION, DESCRIPTION, ENV_IDS, WARM_STARTS, solve_cell
+from agents.oracle import DEFAULT_VERSION, DESCRIPTION, ENV_IDS, WARM_STARTS, solve_cell
 from sc_gym.apps.commands.parser import command_main
 from sc_gym.oracle.problem import OracleError
 
