@@ -8,7 +8,7 @@ import pytest
 import baselines
 import sc_gym
 from sc_gym.apps.cli import main as cli_main
-from sc_gym.apps.paper import PAPER_L
+from sc_gym.apps.paper_runs import PAPER_L
 
 
 @pytest.fixture(scope="module")

@@ -10,7 +10,8 @@ import sys
 from pathlib import Path
 
 import sc_gym
-from agents.oracle import DEFAULT_VERSION, DESCRIPTION, ENV_IDS, WARM_STARTS, solve_cell
+from agents.oracle.cache import DEFAULT_VERSION, DESCRIPTION, ENV_IDS, WARM_STARTS
+from agents.oracle.solve import solve_cell
 from sc_gym.apps.commands.parser import command_main
 from sc_gym.oracle.problem import OracleError
 
