@@ -69,7 +69,10 @@ control_dt=None, tau_end=None, randomize=False, render_mode=None)``
 * ``randomize``: False, True, or a dict of ranges.
 * ``render_mode``: ``"rgb_array"`` or ``"human"``.
 * ``substep``: the largest RK4 sub-step, tau (default 1/60: six per 0.1 tau step; ``simulate`` uses
-  0.005).  An interval that is not a whole number of sub-steps is split into equal ones.
+  0.005).  An interval that is not a whole number of sub-steps is split into equal ones.  The default
+  is shortened to RK4's stability bound of the highest bending mode where that needs it (from
+  n_modes = 13 on: mode n runs at n^2 rad/tau), and a larger ``substep`` is refused
+  (``sc_gym.physics.dynamics.max_stable_substep``).
 
 The env is the compiled core of ``sc_gym.env.core`` with one env; ``gymnasium.make_vec(...,
 vectorization_mode="vector_entry_point")`` gives N of them in one compiled call
@@ -113,7 +116,7 @@ from sc_gym.env.core import (
     CoreSpec,
     EnvCore,
 )
-from sc_gym.physics.dynamics import SliderCrankModel
+from sc_gym.physics.dynamics import SliderCrankModel, resolve_substep
 from sc_gym.physics.impact import MODEL_CODES
 from sc_gym.simulation.integrate_rk4 import controller_rk4
 from sc_gym.physics.params import (
@@ -180,7 +183,7 @@ class EnvSpec:
         self.tau_end = positive_number("tau_end", sc.tau_end if tau_end is None else tau_end, "tau")
         if self.control_dt > self.tau_end:
             raise ConfigError(f"control_dt = {self.control_dt!r}: must be <= tau_end = {self.tau_end!r}")
-        self.substep = positive_number("substep", ENV_SUBSTEP if substep is None else substep, "tau")
+        self.substep = resolve_substep(self.model, substep, ENV_SUBSTEP)
         self.grid = grid_of(self.tau_end, self.control_dt)
         self.n_steps = len(self.grid) - 1
         limit = sc.resolved_current_limit(rig)

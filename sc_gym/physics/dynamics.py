@@ -35,7 +35,7 @@ from typing import Optional
 
 import numpy as np
 
-from sc_gym.physics.params import Rig, positive_number
+from sc_gym.physics.params import ConfigError, Rig, positive_number
 from sc_gym.physics.terms import (
     AXIAL_,
     BM_,
@@ -60,7 +60,44 @@ from sc_gym.physics.terms import (
     solve_accel_prescribed,
 )
 
-__all__ = ["SliderCrankModel"]
+__all__ = ["SliderCrankModel", "RK4_STABLE_HW", "max_stable_substep", "resolve_substep"]
+
+#: RK4's stability interval on the imaginary axis is |h w| <= 2 sqrt(2) = 2.83; a fixed RK4 sub-step
+#: h (tau) keeps h w_max <= 2.5 for the highest bending mode (w_n = n^2 in rad/tau), a 12 % margin
+#: that also covers the randomized plants' stiffer rods (EI + 10 %: w + 4.9 %)
+RK4_STABLE_HW = 2.5
+
+
+def max_stable_substep(model) -> float:
+    """The largest fixed RK4 sub-step (tau) that is stable for the model's highest bending mode,
+    ``RK4_STABLE_HW / (omega_n / omega_ref)``; ``inf`` for a rigid rod (n_modes = 0).
+
+    Mode n of the pinned-pinned rod runs at n^2 omega_1 (docs/model.md), so the bound falls as
+    1/n^2: 1/60 tau (the env's default) is within it up to n_modes = 12."""
+    if model.n_modes == 0:
+        return math.inf
+    return RK4_STABLE_HW / (float(model.rig.modal_frequencies[-1]) / model.omega_ref)
+
+
+def resolve_substep(model, substep, default: float) -> float:
+    """The RK4 sub-step (tau) of a run: ``default`` (``substep`` None), shortened to
+    :func:`max_stable_substep` where the highest mode needs it, or the ``substep`` given.
+
+    Raises
+    ------
+    ConfigError
+        ``substep`` not a positive number, or past the stability bound of the highest mode (RK4
+        would diverge numerically, which a run would report as physics).
+    """
+    bound = max_stable_substep(model)
+    if substep is None:
+        return min(float(default), bound)
+    h = positive_number("substep", substep, "tau")
+    if h > bound:
+        raise ConfigError(f"substep = {substep!r} tau: RK4 is unstable for mode {model.n_modes} of this rod "
+                          f"({model.rig.modal_frequencies[-1] / model.omega_ref:.4g} rad/tau); must be <= "
+                          f"{bound:.4g} tau (h omega_n <= {RK4_STABLE_HW}), or leave it at None")
+    return h
 
 # ----------------------------------------------------------------------------------------
 # the model

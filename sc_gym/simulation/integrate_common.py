@@ -12,10 +12,11 @@ from sc_gym.physics import kernels as kern
 from sc_gym.physics.validity import sample_figures
 from sc_gym.simulation.controller import PlantState, apply_limit, checked_current
 from sc_gym.physics.impact import MODEL_CODES, ImpactEvent, cfm_damping_ratio
+from sc_gym.physics.dynamics import max_stable_substep
 from sc_gym.physics.params import ConfigError
 from sc_gym.simulation.trajectory import Trajectory
 
-__all__ = ["Run", "impact_event", "parabolic_peak", "stiffening_hint", "CrankProfile", "drive"]
+__all__ = ["Run", "impact_event", "parabolic_peak", "stiffening_hint", "nonfinite_hint", "CrankProfile", "drive"]
 
 
 class Run:
@@ -93,6 +94,29 @@ def stiffening_hint(model, y) -> str:
     G = float(np.linalg.norm(np.asarray(y, float)[1 : model.n_q]))
     return (f" (axial_stiffening: ||G||/l = {G / model.rig.rod_length:.3g} here; far past the validity range "
             "the first-order geometric-stiffness model's acceleration matrix becomes singular, see sc_gym.physics.fidelity)")
+
+
+def nonfinite_hint(model, y, substep=None) -> str:
+    """Why a state became non-finite, for the error message: the last finite state's deflection and
+    crank speed, whether the RK4 sub-step (tau) was within the highest mode's stability bound
+    (:func:`sc_gym.physics.dynamics.max_stable_substep`) and, past the rod's validity range, that the
+    model itself diverged (docs/fidelity.md)."""
+    y = np.asarray(y, float)
+    k = model.n_q
+    l = model.rig.rod_length
+    parts = []
+    if np.all(np.isfinite(y[: 2 * k])):
+        G = float(np.linalg.norm(y[1:k]))
+        parts.append(f"last finite state: ||G||/l = {G / l:.3g}, theta' = {y[k]:.4g} rad/tau")
+        if G > 0.1 * l:
+            parts.append("the rod is far outside the linear rod model's range (docs/fidelity.md): the model "
+                         "itself diverges")
+    if substep is not None and model.n_modes:
+        bound = max_stable_substep(model)
+        where = "within" if substep <= bound else "past"
+        parts.append(f"the RK4 sub-step {substep:.4g} tau is {where} the stability bound {bound:.4g} tau of mode "
+                     f"{model.n_modes}")
+    return (" (" + "; ".join(parts) + ")" if parts else "") + stiffening_hint(model, y)
 
 
 class CrankProfile:
@@ -176,7 +200,8 @@ def drive(run, model, grid, q0, dq0, x_P0, ctrl, limit, impact, integrator, hold
             break
         y, xc = run.interval(tau, grid[i + 1], y, xc, U[i])
         if not np.all(np.isfinite(y)):
-            raise RuntimeError(f"the state became non-finite in tau [{tau:g}, {grid[i + 1]:g}]")
+            raise RuntimeError(f"the state became non-finite in tau [{tau:g}, {grid[i + 1]:g}]"
+                               f"{nonfinite_hint(run.model, Y[i], getattr(run, 'h', None))}")
     q = Y[:, :k]
     G = np.sqrt(np.sum(q[:, 1:] ** 2, axis=1))
     # validity figures and, for a prescribed crank, the current it takes (inverse dynamics)

@@ -8,7 +8,7 @@ import numpy as np
 
 from sc_gym.physics import kernels as kern
 from sc_gym.simulation.controller import PlantState
-from sc_gym.simulation.integrate_common import Run, impact_event, parabolic_peak, stiffening_hint
+from sc_gym.simulation.integrate_common import Run, impact_event, nonfinite_hint, parabolic_peak, stiffening_hint
 
 __all__ = ["RK4Run", "controller_rk4", "impact_events"]
 
@@ -59,7 +59,8 @@ class RK4Run(Run):
                 kern.ERR_ZENO: "more than 10000 contact onsets in one control interval (chattering contact)",
                 kern.ERR_NONFINITE: "the state became non-finite",
             }[status]
-            raise RuntimeError(f"rk4 integrator stopped in tau [{t0:g}, {t1:g}]: {msg}{stiffening_hint(self.model, y)}")
+            hint = nonfinite_hint(self.model, y, self.h) if status == kern.ERR_NONFINITE else stiffening_hint(self.model, y)
+            raise RuntimeError(f"rk4 integrator stopped in tau [{t0:g}, {t1:g}]: {msg}{hint}")
         # contact traces and finished events
         nt = int(c[1])
         if nt:

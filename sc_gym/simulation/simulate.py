@@ -43,7 +43,7 @@ from typing import Callable, Optional, Sequence
 import numpy as np
 
 from sc_gym.simulation.controller import PlantState, as_controller, checked_current, resolve_controller
-from sc_gym.physics.dynamics import SliderCrankModel
+from sc_gym.physics.dynamics import SliderCrankModel, resolve_substep
 from sc_gym.simulation.integrate_common import CrankProfile, drive
 from sc_gym.simulation.integrate_reference import ReferenceRun
 from sc_gym.simulation.integrate_rk4 import RK4Run, controller_rk4, impact_events
@@ -207,7 +207,7 @@ class RunOptions:
         profile = _profile(theta_profile, controller, q0, dq0, given) if theta_profile is not None else None
         if controller is None and sc is not None and sc.controller and profile is None:
             controller = resolve_controller(sc.controller, model, sc, current_limit)
-        substep = positive_number("substep", DEFAULT_SUBSTEP if substep is None else substep)
+        substep = resolve_substep(model, substep, DEFAULT_SUBSTEP)
         x_P0 = _impact_start(model, impact, q0, x_P0, side)
         return cls(tau_end, q0, dq0, impact, integrator, dt, hold, x_P0, side, current_limit,
                    as_controller(controller), profile, substep)
