@@ -16,7 +16,7 @@ from agents.oracle.episodes import env_state_after, replay, run_controller
 from agents.oracle.problem import build_problem
 from sc_gym.oracle.problem import OracleError, solve
 
-__all__ = ["STAGE1_FEAS_TOL", "STAGE_MARGIN", "solve_cell", "warm_starts", "warm_episode"]
+__all__ = ["STAGE1_FEAS_TOL", "STAGE_MARGIN", "solve_cell", "warm_start_names", "warm_episode"]
 
 
 #: shooting-defect tolerance (scaled states) of stage 1's best iterate with impact: stage 2 re-solves
@@ -101,7 +101,7 @@ def solve_cell(task: str, impact: str, seed: Optional[int] = None, *, max_iter: 
     """
     env_id(version)
     results, classical = [], {}
-    for name in warm_starts(task, impact, seed, cache_dir, version):
+    for name in warm_start_names(task, impact, seed, cache_dir, version):
         warm = warm_episode(task, impact, seed, name, cache_dir, version)
         if name in WARM_STARTS[task]:  # every classical episode's cost is recorded (cheap), solved from or not
             classical[name] = {"cost": warm["cost"], "terms": warm["terms"], "diverged": warm["diverged"]}
@@ -141,7 +141,7 @@ def solve_cell(task: str, impact: str, seed: Optional[int] = None, *, max_iter: 
     return record
 
 
-def warm_starts(task, impact, seed, cache_dir, version) -> list:
+def warm_start_names(task, impact, seed, cache_dir, version) -> list:
     """The warm starts of a cell: the task's classical controllers, and with an impact the cached
     oracle solution of the same cell without impact (``"oracle_none"``, same version) where there is one."""
     names = list(WARM_STARTS[task])
