@@ -32,6 +32,7 @@ from sc_gym.physics.params import (
     load_scenario,
     positive_number,
     read_yaml,
+    register_controller_names,
 )
 from sc_gym.physics.reference import (
     REFERENCE_PARAMETERS,
@@ -245,3 +246,4 @@ def _vsc(name, variant, model, target, scenario, p, common) -> VSC:
 
 # the physics layer resolves a scenario's named controller through this library (it never imports it)
 register_controller_resolver(make)
+register_controller_names(names)  # a scenario's `controller:` is checked against these when it is loaded

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Optional, Union
@@ -27,7 +28,10 @@ __all__ = [
     "positive_number",
     "load_rig",
     "load_scenario",
+    "read_yaml",
+    "register_controller_names",
     "scenario_names",
+    "UniqueKeyLoader",
     "IMPACT_MODELS",
     "CFM_DAMPING_LAWS",
 ]
@@ -237,14 +241,73 @@ class Rig:
         return dataclasses.asdict(self)
 
 
+class UniqueKeyLoader(yaml.SafeLoader):
+    """PyYAML's safe loader that refuses a mapping naming a key twice (plain PyYAML keeps the last
+    value silently); every YAML file of the project is read with it (:func:`read_yaml`)."""
+
+
+class DuplicateKeyError(yaml.constructor.ConstructorError):
+    """A mapping of a YAML file names ``key`` twice (``lines``: where, 1-based)."""
+
+    def __init__(self, key, lines, mark):
+        super().__init__(None, None, f"duplicate key {key!r}", mark)
+        self.key, self.lines = key, lines
+
+
+def _unique_mapping(loader: UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False) -> dict:
+    seen: dict = {}
+    for key_node, _ in node.value:
+        if key_node.tag == "tag:yaml.org,2002:merge":  # '<<: *base' may be overridden by the node's own keys
+            continue
+        key = loader.construct_object(key_node, deep=True)
+        try:
+            first = seen.setdefault(key, key_node)
+        except TypeError:  # an unhashable key: SafeConstructor reports it
+            break
+        if first is not key_node:
+            raise DuplicateKeyError(key, (first.start_mark.line + 1, key_node.start_mark.line + 1), key_node.start_mark)
+    return yaml.SafeLoader.construct_mapping(loader, node, deep=deep)
+
+
+UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _unique_mapping)
+
+
+def _yaml_problem(exc: yaml.YAMLError) -> str:
+    """One line of a PyYAML error: its problem and where (line, column)."""
+    if isinstance(exc, yaml.MarkedYAMLError) and exc.problem:
+        mark = exc.problem_mark
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        context = f" ({exc.context})" if exc.context else ""
+        return f"{exc.problem}{context}{where}"
+    if isinstance(exc, yaml.reader.ReaderError):
+        return f"character {exc.character!r} at position {exc.position} is not allowed in YAML (a binary file?)"
+    return " ".join(str(exc).split())
+
+
 def read_yaml(path: Path, what: str) -> dict:
-    """The mapping a YAML file holds ({} when empty), or ConfigError naming ``what`` and the path
-    (missing file, not a mapping).  The project's one reader of config files."""
+    """The mapping a YAML file holds ({} when empty), or ConfigError naming ``what``, the path and
+    the problem: missing, a directory, unreadable, not UTF-8 text, not valid YAML, a key given
+    twice, not a mapping.  The project's one reader of config files (:class:`UniqueKeyLoader`)."""
     try:
-        with open(path, "r", encoding="utf-8") as fh:
-            data = yaml.safe_load(fh)
+        raw = Path(path).read_bytes()
     except FileNotFoundError:
         raise ConfigError(f"{what} file not found: {path}") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{what} file {path} is a directory; give a YAML file") from None
+    except OSError as exc:  # permissions, a FIFO, a broken mount ...
+        raise ConfigError(f"{what} file {path} cannot be read: {exc.strerror or exc}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{what} file {path} is not UTF-8 text (byte {raw[exc.start]:#04x} at offset {exc.start}); "
+                          "give a YAML file") from None
+    try:
+        data = yaml.load(text, Loader=UniqueKeyLoader)
+    except DuplicateKeyError as exc:
+        raise ConfigError(f"{what} file {path}: key {exc.key!r} is given twice (lines {exc.lines[0]} and "
+                          f"{exc.lines[1]}); give each key once") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{what} file {path} is not valid YAML: {_yaml_problem(exc)}") from None
     if data is None:
         data = {}
     if not isinstance(data, dict):
@@ -253,7 +316,7 @@ def read_yaml(path: Path, what: str) -> dict:
 
 
 def _check_keys(where: str, data: Mapping, allowed: set) -> None:
-    unknown = sorted(set(data) - allowed)
+    unknown = sorted(set(data) - allowed, key=repr)
     if unknown:
         raise ConfigError(f"{where}: unknown field(s) {unknown}; allowed fields are {sorted(allowed)}")
 
@@ -273,6 +336,12 @@ def load_rig(path: Union[str, Path, None] = None, overrides: Optional[Mapping[st
     Rig
         Frozen and validated; raises :class:`ConfigError` on a bad or unknown field.
     """
+    if path is not None and not isinstance(path, (str, os.PathLike)):
+        raise ConfigError(f"load_rig path = {path!r}: must be a path to a rig YAML file (str or Path) or None "
+                          "(the shipped configs/rig.yaml)")
+    if overrides is not None and not isinstance(overrides, Mapping):
+        raise ConfigError(f"load_rig overrides = {overrides!r}: must be a mapping of rig fields to values, "
+                          "e.g. {'n_modes': 0}")
     p = Path(path) if path is not None else config_dir() / "rig.yaml"
     data = read_yaml(p, "rig")
     allowed = {f.name for f in dataclasses.fields(Rig)}
@@ -280,12 +349,28 @@ def load_rig(path: Union[str, Path, None] = None, overrides: Optional[Mapping[st
     if overrides:
         _check_keys("rig overrides", overrides, allowed)
         data = {**data, **dict(overrides)}
-    return Rig(**data)
+    try:
+        return Rig(**data)
+    except ConfigError as exc:  # a field's error, told with the file it came from
+        raise ConfigError(f"{exc} (in {p}{' with overrides ' + repr(dict(overrides)) if overrides else ''})") from None
 
 
 # ----------------------------------------------------------------------------------------
 # scenarios
 # ----------------------------------------------------------------------------------------
+_CONTROLLER_NAMES: list = []  # at most one callable task -> names, registered by the controller library
+
+
+def register_controller_names(names_of) -> None:
+    """Register ``names_of(task) -> list`` of the controller names a scenario's ``controller`` may
+    give.  ``baselines`` registers ``baselines.names`` when it is imported (the physics layer never
+    imports the controller layer); from then on a scenario naming an unknown controller, or one of
+    the other task, is refused when it is loaded."""
+    if not callable(names_of):
+        raise ConfigError(f"controller names = {names_of!r}: must be callable")
+    _CONTROLLER_NAMES[:] = [names_of]
+
+
 #: Sentinel for a scenario that leaves ``current_limit`` out: the rig's rating applies.
 RIG_RATING = "rig"
 
@@ -350,6 +435,15 @@ class Scenario:
             object.__setattr__(self, "current_limit", _positive(w, "current_limit", self.current_limit, "A"))
         if self.randomize_ranges is not None and not isinstance(self.randomize_ranges, dict):
             raise _bad(w, "randomize_ranges", self.randomize_ranges, "must be a mapping of ranges")
+        if self.controller is not None:
+            if not isinstance(self.controller, str):
+                raise _bad(w, "controller", self.controller, "must be a controller name or null")
+            if _CONTROLLER_NAMES:  # the controller library is loaded: the name must be one of its task's
+                allowed = _CONTROLLER_NAMES[0](self.task) if self.task != "free" else []
+                if self.controller not in allowed:
+                    raise _bad(w, "controller", self.controller,
+                               f"must be one of the {self.task} task's controllers {allowed} or null"
+                               if allowed else "the free task runs without a controller: must be null")
 
     def resolved_current_limit(self, rig: Rig) -> Optional[float]:
         """The limit in amperes this scenario applies on ``rig`` (``None``: no limit)."""
@@ -380,6 +474,9 @@ def load_scenario(name_or_path: Union[str, Path], task: str = "position") -> Sce
     task : {"position", "speed"}
         Which variant the aliases ``lab``/``paper`` pick.
     """
+    if not isinstance(name_or_path, (str, os.PathLike)):
+        raise ConfigError(f"scenario = {name_or_path!r}: must be a shipped scenario's name {scenario_names()}, "
+                          "'lab', 'paper' or a path to a .yaml file")
     s = str(name_or_path)
     if s in _ALIASES:
         _choice("load_scenario", "task", task, ("position", "speed"))
@@ -396,4 +493,7 @@ def load_scenario(name_or_path: Union[str, Path], task: str = "position") -> Sce
     allowed = {f.name for f in dataclasses.fields(Scenario)}
     _check_keys(f"scenario {p}", data, allowed)
     data.setdefault("name", p.stem)
-    return Scenario(**data)
+    try:
+        return Scenario(**data)
+    except ConfigError as exc:  # a field's error, told with the file it came from
+        raise ConfigError(f"{exc} (in {p})") from None
