@@ -9,15 +9,19 @@ reward; ``predict`` takes the raw observation.
 
 from __future__ import annotations
 
+import json
+import pickle
+import warnings
+import zipfile
+import zlib
 from pathlib import Path
 from typing import Optional
 
 import gymnasium as gym
 import numpy as np
-import yaml
 
 import sc_gym
-from sc_gym.physics.params import ConfigError
+from sc_gym.physics.params import ConfigError, read_yaml
 from sc_gym.env.wrappers import ResidualWrapper
 
 __all__ = ["Agent", "ObsNormalizer", "load_agent", "make_env", "make_vec_env", "make_native_vec_env", "load_config", "algorithm_classes", "ALGOS",
@@ -34,23 +38,27 @@ def algorithm_classes() -> dict:
 
 
 ALGOS = ("sac", "td3", "ppo")
+TASKS = ("position", "speed")
 VECTORIZATION_MODES = ("vector_entry_point", "sync", "async")
 
 
 def load_config(path) -> dict:
-    """Read a training config (YAML) and check its fields."""
+    """Read a training config (YAML) and check its fields (ConfigError naming the file and the
+    problem: not a readable YAML mapping, a key given twice, a missing or ill-typed field)."""
     p = Path(path)
-    try:
-        cfg = yaml.safe_load(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigError(f"agent config not found: {p}") from None
-    if not isinstance(cfg, dict):
-        raise ConfigError(f"agent config {p} must be a mapping")
+    cfg = read_yaml(p, "agent config")
     for key in ("name", "algo", "task", "env_kwargs"):
         if key not in cfg:
             raise ConfigError(f"agent config {p}: missing field '{key}'")
+    if not isinstance(cfg["name"], str) or not cfg["name"]:
+        raise ConfigError(f"agent config {p}: name = {cfg['name']!r}: must be a non-empty string")
     if cfg["algo"] not in ALGOS:
         raise ConfigError(f"agent config {p}: algo = {cfg['algo']!r}: must be one of {list(ALGOS)}")
+    if cfg["task"] not in TASKS:
+        raise ConfigError(f"agent config {p}: task = {cfg['task']!r}: must be one of {list(TASKS)}")
+    for key in ("env_kwargs", "wrapper", "hyperparameters", "eval"):
+        if key in cfg and not isinstance(cfg[key], dict) and not (key != "env_kwargs" and cfg[key] is None):
+            raise ConfigError(f"agent config {p}: {key} = {cfg[key]!r}: must be a mapping")
     if cfg["env_kwargs"].get("task", cfg["task"]) != cfg["task"]:
         raise ConfigError(f"agent config {p}: env_kwargs.task differs from task = {cfg['task']!r}")
     n = cfg.get("n_envs", 1)
@@ -149,13 +157,41 @@ class ObsNormalizer:
             np.savez(fh, mean=self.mean, var=self.var, clip=self.clip, eps=self.eps)
 
     @classmethod
-    def load(cls, folder) -> Optional["ObsNormalizer"]:
-        """The folder's normalizer, or None when it has none (an agent trained on raw observations)."""
+    def load(cls, folder, shape: Optional[tuple] = None) -> Optional["ObsNormalizer"]:
+        """The folder's normalizer, or None when it has none (an agent trained on raw observations).
+
+        Raises ConfigError naming the file when it is not an .npz of the four statistics, or
+        (with ``shape``, the observation's) its mean / var do not have that shape."""
         path = Path(folder) / cls.FILE
         if not path.is_file():
             return None
-        with np.load(path) as z:
-            return cls(z["mean"], z["var"], float(z["clip"]), float(z["eps"]))
+        if not zipfile.is_zipfile(path):  # np.load would try it as a pickle
+            raise ConfigError(f"{path}: not an .npz archive (truncated or corrupt); it holds the observation "
+                              "statistics of the agent's training (mean, var, clip, eps)")
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                missing = [k for k in ("mean", "var", "clip", "eps") if k not in z.files]
+                if not missing:
+                    mean, var, clip, eps = z["mean"], z["var"], z["clip"], z["eps"]
+        except (zipfile.BadZipFile, zlib.error, EOFError) as exc:  # a member cut or damaged
+            raise ConfigError(f"{path}: corrupt .npz archive ({exc})") from None
+        except ValueError as exc:  # np.load: a member that is not a .npy array (or an object array)
+            raise ConfigError(f"{path}: a member is not a plain .npy array ({exc})") from None
+        if missing:
+            raise ConfigError(f"{path}: missing array(s) {missing}; an observation normalizer holds mean, var, clip "
+                              "and eps")
+        numeric = all(np.issubdtype(a.dtype, np.number) for a in (mean, var, clip, eps))
+        if not numeric or clip.shape != () or eps.shape != () or mean.shape != var.shape:
+            raise ConfigError(f"{path}: mean {mean.shape} and var {var.shape} must be numeric arrays of one "
+                              f"shape, clip {clip.shape} and eps {eps.shape} numbers")
+        if shape is not None and mean.shape != tuple(shape):
+            raise ConfigError(f"{path}: statistics of shape {mean.shape}, but the agent's observations have "
+                              f"shape {tuple(shape)}")
+        if not (np.isfinite(mean).all() and np.isfinite(var).all() and (var >= 0).all()):
+            raise ConfigError(f"{path}: mean and var must be finite and var >= 0")
+        if not (np.isfinite(clip) and clip > 0 and np.isfinite(eps) and eps > 0):
+            raise ConfigError(f"{path}: clip = {clip} and eps = {eps} must be finite numbers > 0")
+        return cls(mean, var, float(clip), float(eps))
 
     def __call__(self, obs) -> np.ndarray:
         return np.clip((np.asarray(obs) - self.mean) / np.sqrt(self.var + self.eps), -self.clip, self.clip).astype(
@@ -200,20 +236,98 @@ class Agent:
         return f"Agent({self.name!r}, task={self.task!r}, algo={self.config['algo']!r}, path={str(self.path)!r})"
 
 
+def _saved_model_data(path: Path) -> dict:
+    """The class parameters SB3 saved in ``model.zip`` (its ``data`` member: the policy class and
+    the spaces), read the way ``BaseAlgorithm.load`` reads them; ConfigError naming the file when
+    it is not a complete, readable SB3 archive."""
+    from stable_baselines3.common.save_util import json_to_data
+
+    try:
+        with zipfile.ZipFile(path) as archive:
+            damaged = archive.testzip()  # every member's CRC: a cut or altered archive
+            names = archive.namelist()
+            missing = [m for m in ("data", "policy.pth") if m not in names]
+            if damaged is None and not missing:
+                text = archive.read("data").decode("utf-8")
+    except zipfile.BadZipFile as exc:
+        raise ConfigError(f"{path}: not a zip archive ({exc}; truncated or corrupt?); model.zip is the SB3 "
+                          "model saved by agents.training.train") from None
+    except (zlib.error, EOFError) as exc:
+        raise ConfigError(f"{path}: corrupt zip archive ({exc})") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{path}: its 'data' member is not UTF-8 JSON (corrupt?)") from None
+    if damaged is not None:
+        raise ConfigError(f"{path}: member {damaged!r} is damaged (bad CRC); the archive is corrupt")
+    if missing:
+        raise ConfigError(f"{path}: missing member(s) {missing} (truncated or incomplete?); an SB3 model.zip "
+                          "holds data and policy.pth")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # a member SB3 cannot deserialize is told below, by name
+            data = json_to_data(text)
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"{path}: its 'data' member is not valid JSON ({exc})") from None
+    unreadable = [k for k in ("policy_class", "observation_space", "action_space") if k not in data]
+    if unreadable:
+        raise ConfigError(f"{path}: {unreadable} missing or not deserializable from its 'data' member (saved by "
+                          "another Stable-Baselines3 / Python version, or corrupt?)")
+    return data
+
+
+def _check_fit(p: Path, cfg: dict, data: dict, algo_classes: dict) -> None:
+    """The saved model is of the config's algorithm, and its spaces are the config's env's."""
+    saved = data["policy_class"]
+    cls = algo_classes[cfg["algo"]]
+    if not isinstance(saved, type) or saved not in cls.policy_aliases.values():
+        of = [a for a, c in algo_classes.items() if saved in c.policy_aliases.values()]
+        what = f"a {of[0]} model" if of else "a model"
+        raise ConfigError(f"agent folder {p}: model.zip holds {what} ({getattr(saved, '__name__', saved)}) but "
+                          f"config.yaml says algo = {cfg['algo']!r}")
+    env = make_env(cfg)
+    try:
+        obs_space, act_space = env.observation_space, env.action_space
+    finally:
+        env.close()
+    env_of = (f"{env_id_of(cfg)}, task = {cfg['task']!r}, env_kwargs {cfg['env_kwargs']}")
+    if tuple(data["observation_space"].shape) != tuple(obs_space.shape):
+        raise ConfigError(f"agent folder {p}: model.zip's policy takes observations of shape "
+                          f"{tuple(data['observation_space'].shape)}, but the env of config.yaml ({env_of}) gives "
+                          f"{tuple(obs_space.shape)}: the config is not the model's (another task, env version or rig?)")
+    if data["action_space"] != act_space:
+        raise ConfigError(f"agent folder {p}: model.zip's action space {data['action_space']} is not the env's "
+                          f"{act_space} (config.yaml: {env_of})")
+
+
 def load_agent(path) -> Agent:
-    """Load an agent from a run folder or a shipped agent's folder (``model.zip`` + ``config.yaml``)."""
+    """Load an agent from a run folder or a shipped agent's folder (``model.zip`` + ``config.yaml``).
+
+    Everything is checked here, at load: the config's fields, the archive (complete, of the
+    config's algorithm), the policy's spaces against the config's env (built once), and the
+    observation normalizer (shape, values).  Each failure is a ConfigError naming the file."""
     import torch
 
-    torch.set_num_threads(1)
     p = Path(path)
+    if not p.is_dir():
+        raise ConfigError(f"agent folder {p} is not a folder" if p.exists() else f"agent folder {p} not found")
     if not (p / "model.zip").is_file() or not (p / "config.yaml").is_file():
         raise ConfigError(f"agent folder {p} must hold model.zip and config.yaml (a runs/<name>/ folder of "
                           "agents.training.train or a shipped agent in agents/pretrained/)")
     cfg = load_config(p / "config.yaml")
-    model = algorithm_classes()[cfg["algo"]].load(str(p / "model.zip"), device="cpu")
-    normalizer = ObsNormalizer.load(p)
+    torch.set_num_threads(1)
+    classes = algorithm_classes()
+    data = _saved_model_data(p / "model.zip")
+    _check_fit(p, cfg, data, classes)
+    normalizer = ObsNormalizer.load(p, shape=data["observation_space"].shape)
     if cfg.get("normalize_obs", False) and normalizer is None:
         raise ConfigError(f"agent folder {p}: its config has normalize_obs: true but {ObsNormalizer.FILE} is missing")
+    try:
+        model = classes[cfg["algo"]].load(str(p / "model.zip"), device="cpu")
+    except (pickle.UnpicklingError, EOFError) as exc:  # torch.load of a damaged .pth member
+        first = str(exc).split(". ")[0].splitlines()[0] if str(exc) else type(exc).__name__
+        raise ConfigError(f"{p / 'model.zip'}: a parameter file (.pth) cannot be unpickled (corrupt?): {first}") from None
+    except RuntimeError as exc:  # torch: a .pth that is not a torch archive, or weights of other shapes
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ConfigError(f"{p / 'model.zip'}: its parameters cannot be loaded: {first}") from None
     return Agent(model, cfg, p, normalizer)
 
 

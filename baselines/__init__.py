@@ -18,10 +18,12 @@ limit).  Default gains live in ``configs/controllers.yaml``; every gain is overr
 from __future__ import annotations
 
 import copy
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Optional
 
+import numpy as np
 
 from sc_gym.simulation.controller import register_controller_resolver
 from sc_gym.physics.dynamics import SliderCrankModel
@@ -167,6 +169,38 @@ def _check_name(name):
                           f"position {names('position')}, speed {names('speed')}")
 
 
+def _is_real(value) -> bool:
+    return (not isinstance(value, (bool, np.bool_)) and isinstance(value, (int, float, np.integer, np.floating))
+            and math.isfinite(value))
+
+
+def _check_gain(name: str, gain: str, value, default) -> None:
+    """A gain given to :func:`make` has its default's kind (a flag, a whole number, a real number;
+    None where the default is None: designed, or the reference model's own value), or ConfigError
+    naming the gain, its value and what is allowed.  Ranges are the designs' own checks; the
+    few the designs leave open are checked here (docs/controllers.md)."""
+    where = f"controller '{name}' gain {gain} = {value!r}"
+    if isinstance(default, str):  # poles ('paper' or a list), shaper ('zv' | 'zvd'): checked by the design
+        return
+    if isinstance(default, bool):
+        if not isinstance(value, (bool, np.bool_)):
+            raise ConfigError(f"{where}: must be True or False")
+        return
+    if value is None and (default is None or gain in REFERENCE_PARAMETERS):
+        return
+    none = " or None" if default is None or gain in REFERENCE_PARAMETERS else ""
+    if gain == "shaper_modes":
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise ConfigError(f"{where}: must be a whole number >= 1 (shape modes 1..shaper_modes)")
+        return
+    if not _is_real(value):
+        raise ConfigError(f"{where}: must be a finite real number{none}")
+    if gain == "mode_pole_real" and not value < 0:
+        raise ConfigError(f"{where}: must be < 0 (the real part of the stabilizer's mode poles)")
+    if gain == "shaper_zeta" and not 0 <= value < 1:
+        raise ConfigError(f"{where}: must be in [0, 1) (a damping ratio)")
+
+
 def make(name: str, model: SliderCrankModel, scenario=None, current_limit: Optional[float] = None, **gains):
     """Build a controller.
 
@@ -207,6 +241,8 @@ def make(name: str, model: SliderCrankModel, scenario=None, current_limit: Optio
     unknown = sorted(set(gains) - set(p))
     if unknown:
         raise ConfigError(f"controller '{name}': unknown gain(s) {unknown}; allowed: {sorted(p)}")
+    for g, v in gains.items():
+        _check_gain(name, g, v, p[g])
     p.update(gains)
     target = scenario.theta_star if task == "position" else scenario.dtheta_star
     reference = dict(kappa=scenario.reference_time_scale, form=scenario.reference_form,

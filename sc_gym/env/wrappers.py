@@ -12,6 +12,24 @@ from sc_gym.physics.params import ConfigError
 __all__ = ["ResidualWrapper", "ResidualVectorWrapper"]
 
 
+def _check_base(core, base, who: str) -> None:
+    """``base`` is "default", a controller name of the env's task or a controller object
+    (docs/simulation.md's protocol), or ConfigError naming it, its value and what is allowed;
+    checked when the wrapper is built, before the env is touched."""
+    import baselines
+
+    allowed = ["default"] + baselines.names(core.task)
+    if isinstance(base, str):
+        if base not in allowed:
+            raise ConfigError(f"{who} base = {base!r}: must be one of {allowed} (the {core.task} task's controllers) "
+                              "or a controller object")
+        return
+    missing = [a for a in ("n_states", "initial_state", "derivative", "current") if not hasattr(base, a)]
+    if missing:
+        raise ConfigError(f"{who} base = {base!r}: must be one of {allowed} or a controller object "
+                          f"(n_states, initial_state, derivative, current; it lacks {', '.join(missing)})")
+
+
 class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Residual control on top of a classical base controller.
 
@@ -45,6 +63,7 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         core = env.unwrapped
         if not hasattr(core, "set_residual"):
             raise ConfigError("ResidualWrapper needs a SliderCrankImpact-v0 env")
+        _check_base(core, base, "ResidualWrapper")
         self.base = residual_base(core, base)
         self.scale = residual_scale(scale, core.current_limit)
         core.set_residual(self.base, self.scale)
@@ -71,6 +90,7 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
         if not hasattr(core, "set_residual"):
             raise ConfigError("ResidualVectorWrapper needs the native SliderCrankImpact-v0 vector env "
                               "(vectorization_mode='vector_entry_point')")
+        _check_base(core, base, "ResidualVectorWrapper")
         self.base = residual_base(core, base)
         self.scale = residual_scale(scale, core.current_limit)
         core.set_residual(self.base, self.scale)
