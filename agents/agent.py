@@ -24,7 +24,7 @@ import sc_gym
 from sc_gym.physics.params import ConfigError, read_yaml
 from sc_gym.env.wrappers import ResidualWrapper
 
-__all__ = ["Agent", "ObsNormalizer", "load_agent", "make_env", "make_vec_env", "make_native_vec_env", "load_config", "algorithm_classes", "ALGOS",
+__all__ = ["Agent", "ObsNormalizer", "check_agent", "load_agent", "make_env", "make_vec_env", "make_native_vec_env", "load_config", "algorithm_classes", "ALGOS",
            "PRETRAINED_DIR", "VECTORIZATION_MODES"]
 
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
@@ -46,6 +46,8 @@ def load_config(path) -> dict:
     """Read a training config (YAML) and check its fields (ConfigError naming the file and the
     problem: not a readable YAML mapping, a key given twice, a missing or ill-typed field)."""
     p = Path(path)
+    if not p.exists():
+        raise ConfigError(f"agent config not found: {p}")
     cfg = read_yaml(p, "agent config")
     for key in ("name", "algo", "task", "env_kwargs"):
         if key not in cfg:
@@ -298,14 +300,12 @@ def _check_fit(p: Path, cfg: dict, data: dict, algo_classes: dict) -> None:
                           f"{act_space} (config.yaml: {env_of})")
 
 
-def load_agent(path) -> Agent:
-    """Load an agent from a run folder or a shipped agent's folder (``model.zip`` + ``config.yaml``).
-
-    Everything is checked here, at load: the config's fields, the archive (complete, of the
-    config's algorithm), the policy's spaces against the config's env (built once), and the
-    observation normalizer (shape, values).  Each failure is a ConfigError naming the file."""
-    import torch
-
+def check_agent(path) -> tuple:
+    """Everything :func:`load_agent` checks before it loads the weights: the folder, the config's
+    fields, the archive (complete, of the config's algorithm), the policy's spaces against the
+    config's env (built once), the observation normalizer (shape, values).  Each failure is a
+    ConfigError naming the file; returns ``(config, normalizer)``.  Cheap enough for a command to
+    run on every agent folder before it starts (no weights are read)."""
     p = Path(path)
     if not p.is_dir():
         raise ConfigError(f"agent folder {p} is not a folder" if p.exists() else f"agent folder {p} not found")
@@ -313,15 +313,26 @@ def load_agent(path) -> Agent:
         raise ConfigError(f"agent folder {p} must hold model.zip and config.yaml (a runs/<name>/ folder of "
                           "agents.training.train or a shipped agent in agents/pretrained/)")
     cfg = load_config(p / "config.yaml")
-    torch.set_num_threads(1)
-    classes = algorithm_classes()
     data = _saved_model_data(p / "model.zip")
-    _check_fit(p, cfg, data, classes)
+    _check_fit(p, cfg, data, algorithm_classes())
     normalizer = ObsNormalizer.load(p, shape=data["observation_space"].shape)
     if cfg.get("normalize_obs", False) and normalizer is None:
         raise ConfigError(f"agent folder {p}: its config has normalize_obs: true but {ObsNormalizer.FILE} is missing")
+    return cfg, normalizer
+
+
+def load_agent(path) -> Agent:
+    """Load an agent from a run folder or a shipped agent's folder (``model.zip`` + ``config.yaml``).
+
+    Everything is checked at load (:func:`check_agent`), then the weights are read; each failure
+    is a ConfigError naming the file."""
+    import torch
+
+    p = Path(path)
+    cfg, normalizer = check_agent(p)
+    torch.set_num_threads(1)
     try:
-        model = classes[cfg["algo"]].load(str(p / "model.zip"), device="cpu")
+        model = algorithm_classes()[cfg["algo"]].load(str(p / "model.zip"), device="cpu")
     except (pickle.UnpicklingError, EOFError) as exc:  # torch.load of a damaged .pth member
         first = str(exc).split(". ")[0].splitlines()[0] if str(exc) else type(exc).__name__
         raise ConfigError(f"{p / 'model.zip'}: a parameter file (.pth) cannot be unpickled (corrupt?): {first}") from None

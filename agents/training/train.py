@@ -41,7 +41,7 @@ from agents.training.validation import BestValidation
 from sc_gym.physics.params import ConfigError
 
 #: one line for ``--help`` and the command tree
-__all__ = ["CLIP_OBS", "VALIDATION_SEED_OFFSET", "schedule", "build_model", "make_training_env",
+__all__ = ["CLIP_OBS", "VALIDATION_SEED_OFFSET", "check_seed", "schedule", "build_model", "make_training_env",
            "obs_normalizer_of", "make_validation_env", "train"]
 
 DESCRIPTION = __doc__.splitlines()[0]
@@ -72,6 +72,41 @@ def schedule(value, name: str = "learning_rate"):
     return float(value)
 
 
+def check_seed(seed: int, cfg: dict) -> None:
+    """The training seed of a config: its envs' seeds ``seed * n_envs .. (seed + 1) * n_envs - 1``
+    stay below the validation seeds; and the config's ``total_timesteps`` is a whole number >= 1.
+
+    Raises
+    ------
+    ConfigError
+        Naming the seed (or the steps) and the allowed range.
+    """
+    n_envs = int(cfg.get("n_envs", 1))
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not (
+            0 <= seed and (seed + 1) * n_envs <= VALIDATION_SEED_OFFSET):
+        raise ConfigError(f"seed = {seed!r} with n_envs = {n_envs}: training env seeds (seed * n_envs .. (seed + 1) * "
+                          f"n_envs - 1) must be in [0, {VALIDATION_SEED_OFFSET}), so seed in "
+                          f"[0, {VALIDATION_SEED_OFFSET // n_envs - 1}]")
+    steps = cfg.get("total_timesteps")
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+        raise ConfigError(f"config '{cfg.get('name')}': total_timesteps = {steps!r}: must be a whole number >= 1 "
+                          "(or --total-steps N)")
+
+
+def _check_hyperparameters(cfg: dict, cls) -> None:
+    """Every hyperparameter of the config is an argument of the algorithm's constructor."""
+    import inspect
+
+    accepted = set(inspect.signature(cls.__init__).parameters) - {"self", "policy", "env", "seed", "tensorboard_log",
+                                                                   "verbose", "device", "_init_setup_model"}
+    if "action_noise" in accepted:  # off-policy algorithms: action_noise_std builds it (build_model)
+        accepted.add("action_noise_std")
+    unknown = sorted(set(cfg.get("hyperparameters") or {}) - accepted)
+    if unknown:
+        raise ConfigError(f"config '{cfg['name']}': hyperparameter(s) {unknown} are not {cls.__name__}'s; "
+                          f"allowed: {sorted(accepted)}")
+
+
 def build_model(cfg: dict, env, seed: int, tb_dir: Path):
     """The SB3 model of a config (hyperparameters passed through; TD3's action noise built).  A
     residual agent's actor output layer is zero-initialised (``wrapper.zero_init``, default true),
@@ -87,6 +122,7 @@ def build_model(cfg: dict, env, seed: int, tb_dir: Path):
         n = env.action_space.shape[0]
         hp["action_noise"] = NormalActionNoise(np.zeros(n), float(noise_std) * np.ones(n))
     cls = algorithm_classes()[cfg["algo"]]
+    _check_hyperparameters(cfg, cls)
     model = cls(cfg.get("policy", "MlpPolicy"), env, seed=seed, tensorboard_log=str(tb_dir), verbose=0, device="cpu",
                 **hp)
     wrapper = cfg.get("wrapper") or {}
@@ -150,19 +186,25 @@ def train(cfg: dict, seed: int, out_root: Path = Path("runs"), progress: bool = 
     from stable_baselines3.common.callbacks import CheckpointCallback
 
     torch.set_num_threads(1)
+    check_seed(seed, cfg)
     n_envs = int(cfg.get("n_envs", 1))
-    if not (0 <= seed and (seed + 1) * n_envs <= VALIDATION_SEED_OFFSET):
-        raise ConfigError(f"seed = {seed} with n_envs = {n_envs}: training env seeds (seed * n_envs .. (seed + 1) * n_envs - 1) must be in "
-                         f"[0, {VALIDATION_SEED_OFFSET})")
     run = Path(out_root) / f"{cfg['name']}_seed{seed}"
-    run.mkdir(parents=True, exist_ok=True)
     cfg = {**cfg, "seed": int(seed)}
-    (run / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False), encoding="utf-8")
-    env = make_training_env(cfg, seed)
     ev = cfg.get("eval") or {}
     seeds = [VALIDATION_SEED_OFFSET + i for i in range(int(ev.get("episodes", 2)))]  # one validation set for all runs
-    eval_env = make_validation_env(cfg, len(seeds))
-    model = build_model(cfg, env, seed, run / "tb")
+    # the envs and the model first: a config they refuse leaves no run folder behind
+    env = make_training_env(cfg, seed)
+    eval_env = None
+    try:
+        eval_env = make_validation_env(cfg, len(seeds))
+        model = build_model(cfg, env, seed, run / "tb")
+    except ConfigError:
+        env.close()
+        if eval_env is not None:
+            eval_env.close()
+        raise
+    run.mkdir(parents=True, exist_ok=True)
+    (run / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False), encoding="utf-8")
     per_call = lambda steps: max(int(steps) // n_envs, 1)  # noqa: E731  callbacks count vector steps
     callbacks = [
         CheckpointCallback(save_freq=per_call(cfg.get("checkpoint_freq", 10000)), save_path=str(run / "checkpoints"),

@@ -12,7 +12,8 @@ from pathlib import Path
 import sc_gym
 from agents.oracle.cache import DEFAULT_VERSION, DESCRIPTION, ENV_IDS, WARM_STARTS
 from agents.oracle.solve import solve_cell
-from sc_gym.apps.commands.parser import command_main
+from sc_gym.apps.commands.parser import command_main, int_at_least
+from sc_gym.physics.params import ConfigError
 from sc_gym.oracle.problem import OracleError
 
 __all__ = ["add_arguments", "run", "main"]
@@ -23,19 +24,23 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--task", choices=["position", "speed"], required=True)
     ap.add_argument("--impact", choices=["none", "gmb", "cfm", "cfm_emc"], required=True)
     g = ap.add_mutually_exclusive_group()
-    g.add_argument("--seed", type=int, default=None, help="a randomized plant draw (evaluation seed); default nominal")
-    g.add_argument("--seeds", type=int, default=None, help="the first N evaluation seeds' draws (1000000 up)")
+    g.add_argument("--seed", type=int_at_least(0), default=None, help="a randomized plant draw (evaluation seed); default nominal")
+    g.add_argument("--seeds", type=int_at_least(1), default=None, help="the first N evaluation seeds' draws (1000000 up)")
     ap.add_argument("--reward-version", choices=sorted(ENV_IDS), default=DEFAULT_VERSION,
                     help=f"the env whose reward is solved and replayed: v1 = {sc_gym.ENV_ID_V1} (default), v0 = {sc_gym.ENV_ID}")
     ap.add_argument("--warm-start", action="append", default=None, metavar="NAME",
                     help="solve only from this warm start (repeatable; default all: "
                          + "; ".join(f"{t} {', '.join(n)}" for t, n in WARM_STARTS.items()) + ", oracle_none)")
-    ap.add_argument("--max-iter", type=int, default=150)
+    ap.add_argument("--max-iter", type=int_at_least(1), default=150, help="solver iterations per solve (>= 1)")
     ap.add_argument("--out", type=Path, default=None, help="cache folder (default results/oracle)")
 
 
 def run(args: argparse.Namespace) -> int:
     """``sc-gym oracle``: solve and cache the cell(s); 1 when a cell has no solution (nothing written)."""
+    allowed = list(WARM_STARTS[args.task]) + ["oracle_none"]
+    unknown = [w for w in args.warm_start or [] if w not in allowed]
+    if unknown:
+        raise ConfigError(f"--warm-start {', '.join(unknown)}: the {args.task} task's warm starts are {allowed}")
     seeds = [args.seed] if args.seeds is None else [1_000_000 + i for i in range(args.seeds)]
     status = 0
     for seed in seeds:

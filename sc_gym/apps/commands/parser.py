@@ -10,7 +10,7 @@ from typing import Callable, Optional
 
 from sc_gym.physics.params import ConfigError
 
-__all__ = ["OneLineErrorParser", "command_main"]
+__all__ = ["OneLineErrorParser", "command_main", "int_at_least"]
 
 
 class OneLineErrorParser(argparse.ArgumentParser):
@@ -30,3 +30,20 @@ def command_main(prog: str, description: str, add_arguments: Callable, run: Call
         return run(args)
     except ConfigError as exc:
         parser.error(str(exc))
+
+
+def int_at_least(low: int):
+    """An argparse ``type``: a whole number >= ``low``, or the usage error
+    ``argument --x: -1: must be a whole number >= 1`` (checked at parse time, before any work)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r}: must be a whole number >= {low}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"{value}: must be a whole number >= {low}")
+        return value
+
+    parse.__name__ = f"whole number >= {low}"
+    return parse

@@ -13,8 +13,8 @@ from agents.agent import (
     ALGOS,
     load_config,
 )
-from agents.training.train import DESCRIPTION, train
-from sc_gym.apps.commands.parser import command_main
+from agents.training.train import DESCRIPTION, check_seed, train
+from sc_gym.apps.commands.parser import command_main, int_at_least
 from sc_gym.physics.params import ConfigError
 
 __all__ = ["add_arguments", "run", "main"]
@@ -24,9 +24,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``sc-gym train`` / ``python -m agents.train``."""
     parser.add_argument("--algo", choices=ALGOS, required=True)
     parser.add_argument("--config", required=True, help="configs/agents/<file>.yaml")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int_at_least(0), default=0)
     parser.add_argument("--out", default="runs", help="parent folder of the run (default runs/)")
-    parser.add_argument("--total-steps", type=int, default=None, help="override total_timesteps")
+    parser.add_argument("--total-steps", type=int_at_least(1), default=None, help="override total_timesteps")
     parser.add_argument("--residual", dest="residual", action="store_true", default=None,
                         help="residual policy on top of the task's default controller (the config's default)")
     parser.add_argument("--no-residual", dest="residual", action="store_false", help="pure RL: the action is the current")
@@ -62,7 +62,9 @@ def run(args: argparse.Namespace) -> int:
     ConfigError
         A bad argument or config (:func:`resolve_config`, the seed range).
     """
-    run_dir = train(resolve_config(args), args.seed, Path(args.out), progress=not args.no_progress)
+    cfg = resolve_config(args)
+    check_seed(args.seed, cfg)  # before torch, SB3 and the envs are loaded
+    run_dir = train(cfg, args.seed, Path(args.out), progress=not args.no_progress)
     print(f"saved {run_dir / 'model.zip'}")
     return 0
 

@@ -10,25 +10,27 @@ import sys
 from pathlib import Path
 
 from agents.agent import load_config
+from agents.training.train import check_seed
 from agents.training.tune import DESCRIPTION, objective, study_summary
-from sc_gym.apps.commands.parser import command_main
+from sc_gym.apps.commands.parser import command_main, int_at_least
 
 __all__ = ["add_arguments", "run", "main"]
 
 
 def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--config", required=True, help="configs/agents/<file>.yaml")
-    ap.add_argument("--trials", type=int, default=10)
-    ap.add_argument("--steps", type=int, default=20000, help="env steps per trial")
+    ap.add_argument("--trials", type=int_at_least(1), default=10)
+    ap.add_argument("--steps", type=int_at_least(1), default=20000, help="env steps per trial")
     ap.add_argument("--storage", default=None, help="Optuna storage URL (default sqlite:///runs/tune/<name>.db)")
     ap.add_argument("--out", type=Path, default=Path("runs/tune"))
-    ap.add_argument("--seed", type=int, default=0, help="training seed of every trial and the sampler's seed")
+    ap.add_argument("--seed", type=int_at_least(0), default=0, help="training seed of every trial and the sampler's seed")
 
 
 def run(args: argparse.Namespace) -> int:
     import optuna
 
     cfg = load_config(args.config)
+    check_seed(args.seed, cfg)  # every trial trains with it: its env seeds' range, before any output
     args.out.mkdir(parents=True, exist_ok=True)
     storage = args.storage or f"sqlite:///{args.out / (cfg['name'] + '.db')}"
     study = optuna.create_study(study_name=cfg["name"], storage=storage, direction="minimize", load_if_exists=True,
