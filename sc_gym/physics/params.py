@@ -280,7 +280,8 @@ def _yaml_problem(exc: yaml.YAMLError) -> str:
         context = f" ({exc.context})" if exc.context else ""
         return f"{exc.problem}{context}{where}"
     if isinstance(exc, yaml.reader.ReaderError):
-        return f"character {exc.character!r} at position {exc.position} is not allowed in YAML (a binary file?)"
+        ch = chr(exc.character) if isinstance(exc.character, int) else exc.character
+        return f"character {ch!r} at position {exc.position} is not allowed in YAML (a binary file?)"
     return " ".join(str(exc).split())
 
 
