@@ -28,7 +28,7 @@ from typing import Dict, List, NamedTuple
 import sc_gym
 from agents.evaluation.rollout import EVAL_SEED0, IMPACTS, TASKS, EvalEntry, rollout
 
-__all__ = ["EVAL_SEED0", "IMPACTS", "TASKS", "Job", "suite_jobs", "episode_histories"]
+__all__ = ["EVAL_SEED0", "IMPACTS", "TASKS", "Job", "suite_entries", "suite_jobs", "episode_histories"]
 
 #: one line for ``--help`` and the command tree
 DESCRIPTION = __doc__.splitlines()[0]
@@ -49,6 +49,21 @@ class Job(NamedTuple):
 # ---------------------------------------------------------------------------------------
 # the suite
 # ---------------------------------------------------------------------------------------
+def suite_entries(tasks, agents: Dict[str, List[EvalEntry]], controllers=None) -> Dict[str, List[EvalEntry]]:
+    """task -> the entries the suite runs on it (its classical controllers, limited to
+    ``controllers`` when given, then its agents), as :func:`suite_jobs` (which this sizes without
+    allocating the seeds)."""
+    import baselines
+
+    out = {}
+    for task in tasks:
+        names = baselines.names(task)
+        if controllers is not None:
+            names = [c for c in names if c in controllers]
+        out[task] = [EvalEntry.controller(n) for n in names] + list(agents.get(task, []))
+    return out
+
+
 def suite_jobs(tasks, impacts, n_seeds: int, agents: Dict[str, List[EvalEntry]], controllers=None,
                env_id: str = sc_gym.ENV_ID_V1) -> List[Job]:
     """Jobs of the suite.
@@ -66,14 +81,8 @@ def suite_jobs(tasks, impacts, n_seeds: int, agents: Dict[str, List[EvalEntry]],
     env_id : str
         The env of the suite (``SliderCrankImpact-v1`` by default).
     """
-    import baselines
-
     jobs = []
-    for task in tasks:
-        names = baselines.names(task)
-        if controllers is not None:
-            names = [c for c in names if c in controllers]
-        entries = [EvalEntry.controller(n) for n in names] + list(agents.get(task, []))
+    for task, entries in suite_entries(tasks, agents, controllers).items():
         for impact in impacts:
             for randomized in (False, True):
                 seeds = list(range(EVAL_SEED0, EVAL_SEED0 + (n_seeds if randomized else 1)))

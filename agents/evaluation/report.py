@@ -179,9 +179,10 @@ def summarize(rows, n_seeds: int, thresholds: Optional[dict] = None, env_id: str
 
     th = thresholds or load_validity_thresholds()
     th_ax, th_G = th["axial_load_ratio"], th["deflection_ratio"]
+    impacts = "/".join(i for i in IMPACTS if any(r["impact"] == i for r in rows))  # the impact models that ran
     out = ["# sc-gym evaluation", "",
-           f"Suite: `{env_id}`, lab scenario, impact none/gmb/cfm/cfm_emc × nominal (1 episode: the plant is deterministic) / "
-           f"randomized (N = {n_seeds} seeds from {EVAL_SEED0}). Cells: mean ± 95 % CI (Student t). Episode cost = "
+           f"Suite: `{env_id}`, lab scenario, impact {impacts} × nominal (1 episode: the plant is deterministic) / "
+           f"randomized (N = {n_seeds} seed{'s' if n_seeds != 1 else ''} from {EVAL_SEED0}). Cells: mean ± 95 % CI (Student t). Episode cost = "
            f"−return of {env_id} with the docs/env.md defaults, the same for every controller and agent.", ""]
     validity: dict = {}
     for task in TASKS:
@@ -215,6 +216,7 @@ def plot_costs(rows, path: Path) -> None:
     """cost.png: episode cost per impact model on the randomized plants, one bar per entry, per task."""
     plt = _pyplot()
     tasks = [t for t in TASKS if any(r["task"] == t for r in rows)]
+    impacts = [i for i in IMPACTS if any(r["impact"] == i for r in rows)]  # the impact models that ran
     fig, axes = plt.subplots(1, len(tasks), figsize=(6.5 * len(tasks), 4.5), squeeze=False)
     for ax, task in zip(axes[0], tasks):
         trows = [r for r in rows if r["task"] == task and r["randomized"] == 1]
@@ -222,11 +224,11 @@ def plot_costs(rows, path: Path) -> None:
         width = 0.8 / max(len(whos), 1)
         for j, who in enumerate(whos):
             ci = [mean_ci([r["cost"] for r in trows if r["controller"] == who and r["impact"] == impact])
-                  for impact in IMPACTS]
-            ax.bar(np.arange(len(IMPACTS)) + j * width, [m for m, _ in ci], width, yerr=[h for _, h in ci], label=who,
+                  for impact in impacts]
+            ax.bar(np.arange(len(impacts)) + j * width, [m for m, _ in ci], width, yerr=[h for _, h in ci], label=who,
                    capsize=2)
-        ax.set_xticks(np.arange(len(IMPACTS)) + 0.4 - width / 2)
-        ax.set_xticklabels(IMPACTS)
+        ax.set_xticks(np.arange(len(impacts)) + 0.4 - width / 2)
+        ax.set_xticklabels(impacts)
         ax.set_yscale("log")
         ax.set_ylabel("episode cost (−return), log scale")
         ax.set_title(f"{task} task, randomized plants (mean ± 95 % CI)")

@@ -18,7 +18,7 @@ are the matrix runs x evaluation episodes of the episode cost (lower is better):
 from __future__ import annotations
 
 import re
-from typing import Dict, List
+from typing import Dict, List, Optional
 
 import numpy as np
 
@@ -55,13 +55,14 @@ def score_matrix(rows, task: str, impact: str, randomized: int, config: str) -> 
     return np.array([[by[(run, s)] for s in seeds] for run in full]).reshape(len(full), len(seeds))
 
 
-def best_classical(rows, task: str, bases: Dict[str, str]) -> str:
-    """The classical controller of the task with the lowest mean episode cost over the rows."""
+def best_classical(rows, task: str, bases: Dict[str, str]) -> Optional[str]:
+    """The classical controller of the task with the lowest mean episode cost over the rows (None
+    when the rows hold no classical controller of the task: a run of agents only)."""
     costs: Dict[str, list] = {}
     for r in rows:
         if r["task"] == task and configuration(r["controller"]) not in bases:
             costs.setdefault(r["controller"], []).append(float(r["cost"]))
-    return min(costs, key=lambda c: np.mean(costs[c]))
+    return min(costs, key=lambda c: np.mean(costs[c])) if costs else None
 
 
 def _iqm(x):
@@ -117,7 +118,7 @@ def rliable_section(rows, bases: Dict[str, str], seed: int = 0) -> List[str]:
     for task in sorted({r["task"] for r in rows}):
         agents = sorted({configuration(r["controller"]) for r in rows if r["task"] == task
                          and configuration(r["controller"]) in bases})
-        configs = sorted(set(agents) | {bases[a] for a in agents} | {best_classical(rows, task, bases)})
+        configs = sorted((set(agents) | {bases[a] for a in agents} | {best_classical(rows, task, bases)}) - {None})
         lines += [f"### {task}", "", "| impact | plant | configuration | runs | IQM cost [95 % CI] | "
                   "IQM change vs base [95 % CI] | P(improvement over base) |", "|---|---|---|---|---|---|---|"]
         for impact, randomized in _cells(rows, task):
@@ -144,13 +145,14 @@ def rliable_section(rows, bases: Dict[str, str], seed: int = 0) -> List[str]:
 
 def plot_profiles(rows, bases: Dict[str, str], path, seed: int = 0) -> None:
     """Performance profiles of ``cost(default controller) / cost`` per task (one panel each), the
-    task's cells pooled; writes nothing when the rows hold no agent."""
+    task's cells pooled; writes nothing when the rows hold no agent (or no default controller of its task)."""
     from rliable import library as rly
 
     import baselines
 
-    tasks = sorted({r["task"] for r in rows if configuration(r["controller"]) in bases})
-    if not tasks:
+    tasks = sorted({r["task"] for r in rows if configuration(r["controller"]) in bases}
+                   & {r["task"] for r in rows if r["controller"] == baselines.default_for(r["task"])})
+    if not tasks:  # no agent, or no default controller to score it against
         return
     import matplotlib
 
@@ -162,7 +164,7 @@ def plot_profiles(rows, bases: Dict[str, str], path, seed: int = 0) -> None:
     for ax, task in zip(axes[0], tasks):
         default = baselines.default_for(task)
         agents = {configuration(r["controller"]) for r in rows if r["task"] == task} & set(bases)
-        configs = sorted(agents | {bases[a] for a in agents} | {default, best_classical(rows, task, bases)})
+        configs = sorted((agents | {bases[a] for a in agents} | {default, best_classical(rows, task, bases)}) - {None})
         blocks: Dict[str, list] = {c: [] for c in configs}
         for impact, randomized in _cells(rows, task):
             ref = score_matrix(rows, task, impact, randomized, default)

@@ -24,7 +24,7 @@ import json
 import os
 from functools import lru_cache
 from pathlib import Path
-from typing import Callable, List, Optional
+from typing import Callable, List, Optional, Tuple
 
 from agents.evaluation.executor import run_jobs
 from agents.evaluation.metrics import episode_metrics
@@ -32,9 +32,13 @@ from agents.evaluation.report import CSV_COLUMNS
 from agents.evaluation.rollout import rollout, vector_rollout
 from sc_gym.physics.params import ConfigError
 
-__all__ = ["row_key", "read_rows", "RowLog", "SuiteRecord", "run_episodes", "write_atomic"]
+__all__ = ["row_key", "read_rows", "scan_rows", "RowLog", "SuiteRecord", "run_episodes", "write_atomic"]
 
 _TEXT = ("task", "impact", "controller")
+#: the columns that hold integers (a cell of another form is damage)
+_INTS = ("randomized", "seed", "steps")
+#: the columns that may be empty (no oracle solution for the cell)
+_MAY_BE_EMPTY = ("optimality_gap",)
 
 
 def row_key(row: dict) -> tuple:
@@ -51,40 +55,134 @@ def _value(text: str):
         return float(text)
 
 
-def read_rows(path: Path) -> List[dict]:
-    """The rows of a ``metrics.csv`` (numbers parsed back: ints stay ints, so a rewrite is
-    byte-identical)."""
+def _parse_row(fields: List[str]):
+    """(row, None) for a complete, valid metrics.csv row, or (None, why) for a damaged one."""
+    if len(fields) != len(CSV_COLUMNS):
+        return None, f"{len(fields)} fields, not {len(CSV_COLUMNS)}"
+    row = {}
+    for k, v in zip(CSV_COLUMNS, fields):
+        if k in _TEXT:
+            if not v:
+                return None, f"{k!r} is empty"
+            row[k] = v
+            continue
+        if v == "" and k not in _MAY_BE_EMPTY:
+            return None, f"{k!r} is empty"
+        try:
+            row[k] = int(v) if k in _INTS else _value(v)
+        except ValueError:
+            what = "an integer" if k in _INTS else "a number"
+            return None, f"{k!r} = {v[:20]!r} is not {what}"
+    if row["randomized"] not in (0, 1):
+        return None, f"'randomized' = {row['randomized']}: must be 0 or 1"
+    return row, None
+
+
+def scan_rows(path: Path) -> Tuple[List[dict], List[Tuple[int, str]]]:
+    """The complete, valid rows of a ``metrics.csv`` and the damaged ones it skipped.
+
+    Returns
+    -------
+    rows : list of dict
+        Numbers parsed back (ints stay ints, so a rewrite is byte-identical); an episode's first
+        row only.
+    dropped : list of (int, str)
+        (line number, what is wrong) of every row left out: cut short (the file ends inside it,
+        without its line end: a hard kill while it was written), a missing or extra field, an
+        empty or non-numeric cell, a second row of the same episode; or every row when the header
+        is not metrics.csv's.
+    """
     if not path.is_file():
-        return []
-    with open(path, newline="", encoding="utf-8") as fh:
-        rows = []
-        for r in csv.DictReader(fh):
-            if None in r.values() or set(r) != set(CSV_COLUMNS):  # a row cut short by a hard kill
-                continue
-            rows.append({k: (v if k in _TEXT else _value(v)) for k, v in r.items()})
-        return rows
+        return [], []
+    # undecodable bytes and NULs become U+FFFD: they then fail the checks of their row only
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot be read ({exc.strerror})") from None
+    text = data.decode("utf-8", errors="replace").replace("\0", "\ufffd")
+    lines = text.splitlines(keepends=True)
+    cut_last = bool(text) and not text.endswith(("\n", "\r"))
+    reader = csv.reader(lines)
+    rows, dropped, seen = [], [], set()
+    try:
+        header = next(reader, None)
+    except csv.Error:
+        header = []
+    if header is None:
+        return [], []
+    bad_header = header != CSV_COLUMNS
+    while True:
+        start = reader.line_num + 1
+        try:
+            fields = next(reader)
+        except StopIteration:
+            break
+        except csv.Error as exc:  # e.g. a quoted field that never closes
+            dropped.append((start, f"not CSV ({exc})"))
+            break
+        if not fields:  # a blank line
+            continue
+        if bad_header:
+            dropped.append((start, "the header is not metrics.csv's columns"))
+            continue
+        if cut_last and reader.line_num == len(lines):
+            dropped.append((start, "cut short (the file ends inside it)"))
+            continue
+        row, why = _parse_row(fields)
+        if row is None:
+            dropped.append((start, why))
+            continue
+        key = row_key(row)
+        if key in seen:
+            dropped.append((start, "a second row of the same episode"))
+            continue
+        seen.add(key)
+        rows.append(row)
+    return rows, dropped
 
 
-def write_atomic(path: Path, write: Callable) -> None:
+def read_rows(path: Path) -> List[dict]:
+    """The complete, valid rows of a ``metrics.csv`` (:func:`scan_rows`; damaged rows are left
+    out, never raised on)."""
+    return scan_rows(path)[0]
+
+
+def write_atomic(path: Path, write: Callable) -> bool:
     """``write(tmp_path)`` then rename over ``path``: a reader never sees half a file (a writer
-    that writes nothing, e.g. a plot with nothing to draw, leaves ``path`` alone)."""
+    that writes nothing, e.g. a plot with nothing to draw, leaves ``path`` alone).  Returns
+    whether ``path`` was written; a writer that raises leaves no temporary file."""
     tmp = path.with_name(f".{path.name}.tmp{path.suffix}")
-    write(tmp)
-    if tmp.exists():
-        os.replace(tmp, path)
+    try:
+        write(tmp)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    if not tmp.exists():
+        return False
+    os.replace(tmp, path)
+    return True
 
 
 class RowLog:
-    """``metrics.csv`` opened for appending: each row written and flushed at once."""
+    """``metrics.csv`` opened for appending: each row written and flushed at once.
+
+    The file is replaced atomically by the header and ``keep`` (the rows a ``--resume`` kept), so
+    an interruption at any moment leaves either the old file or the new one, never a truncated one.
+    """
 
     def __init__(self, path: Path, keep: List[dict]):
         self.path = path
-        self.fh = open(path, "w", newline="", encoding="utf-8")
+
+        def start(tmp):
+            with open(tmp, "w", newline="", encoding="utf-8") as fh:
+                writer = csv.DictWriter(fh, fieldnames=CSV_COLUMNS, extrasaction="ignore")
+                writer.writeheader()
+                for r in keep:
+                    writer.writerow(r)
+
+        write_atomic(path, start)
+        self.fh = open(path, "a", newline="", encoding="utf-8")
         self.writer = csv.DictWriter(self.fh, fieldnames=CSV_COLUMNS, extrasaction="ignore")
-        self.writer.writeheader()
-        for r in keep:
-            self.writer.writerow(r)
-        self.fh.flush()
 
     def add(self, rows: List[dict]) -> None:
         for r in rows:
@@ -106,7 +204,13 @@ class SuiteRecord:
         path = folder / "suite.json"
         if not path.is_file():
             raise ConfigError(f"--resume: {folder} has no suite.json (no run of sc-gym evaluate to resume there)")
-        old = json.loads(path.read_text(encoding="utf-8"))
+        try:
+            old = json.loads(path.read_text(encoding="utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise ConfigError(f"--resume: {path} is damaged (not JSON: {exc}); run without --resume to start "
+                              "over") from None
+        if not isinstance(old, dict):
+            raise ConfigError(f"--resume: {path} is damaged (not a suite record); run without --resume to start over")
         if old != self.fields:
             diff = sorted(k for k in set(old) | set(self.fields) if old.get(k) != self.fields.get(k))
             raise ConfigError(f"--resume: {folder} holds another suite (differs in {diff}); resume with the same "

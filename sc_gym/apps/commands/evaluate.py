@@ -20,13 +20,14 @@ from agents.evaluation.evaluate import (
     add_optimality_gaps,
     episode_histories,
     progress_bar,
+    suite_entries,
     suite_jobs,
 )
 from agents.evaluation.executor import EXECUTORS
 from agents.evaluation.report import optimality_section, plot_costs, plot_episodes, summarize, write_csv
 from agents.evaluation.rollout import IMPACTS, TASKS, EvalEntry
 from agents.evaluation.statistics import agent_bases, plot_profiles, rliable_section
-from agents.evaluation.suite_run import RowLog, SuiteRecord, read_rows, row_key, run_episodes, write_atomic
+from agents.evaluation.suite_run import RowLog, SuiteRecord, row_key, run_episodes, scan_rows, write_atomic
 from agents.training.curves import plot_learning_curves
 from sc_gym.apps.commands.parser import command_main
 from sc_gym.physics.params import ConfigError
@@ -78,12 +79,19 @@ def agent_entries(paths, env_id: Optional[str] = None) -> Dict[str, List[EvalEnt
     return agents
 
 
-def _check_controllers(controllers) -> None:
+def _check_controllers(controllers, tasks) -> None:
+    """Known controller names, each of one of the suite's tasks (a named controller that would not
+    run is refused, not dropped)."""
     import baselines
 
     unknown = sorted(set(controllers or ()) - set(baselines.names()))
     if unknown:
         raise ConfigError(f"--controllers: unknown {unknown}; known: {baselines.names()}")
+    task_of = {c: t for t in TASKS for c in baselines.names(t)}
+    idle = [c for c in controllers or () if task_of[c] not in tasks]
+    if idle and tasks:
+        raise ConfigError("--controllers: " + ", ".join(f"{c} is a {task_of[c]}-task controller" for c in idle)
+                          + f", and --tasks is {' '.join(tasks)}: it would not run (add its task or leave it out)")
 
 
 def _key(job: Job, seed: int) -> tuple:
@@ -98,38 +106,277 @@ def _seeds(args) -> int:
     return n_seeds
 
 
+def _check_workers(args) -> None:
+    if args.workers < 1:
+        raise ConfigError(f"--workers {args.workers}: must be >= 1 (1 runs the jobs in this process)")
+    if args.executor == "ray":
+        import importlib.util
+
+        if importlib.util.find_spec("ray") is None:
+            raise ConfigError("--executor ray: Ray is not installed (pip install 'ray[default]'), or use --executor process")
+
+
+def _check_unique(option: str, values) -> None:
+    twice = sorted({v for v in values if list(values).count(v) > 1})
+    if twice:
+        raise ConfigError(f"{option}: {twice} given more than once (each runs once)")
+
+
+#: the files a run writes into --out (docs/agents.md), and its lock
+OUTPUTS = ("metrics.csv", "suite.json", "summary.md", "cost.png", "profiles.png", "learning_curves.png", "episodes.png")
+#: the outputs that describe a finished run: a run that starts removes the previous run's
+REPORTS = OUTPUTS[2:]
+LOCK = ".evaluate.lock"
+
+
+def _check_out(out: Path) -> None:
+    """--out must be a folder this process can create or write into (checked before anything is written)."""
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out}: is a file, not a folder (the run writes {', '.join(OUTPUTS[:3])} and plots "
+                          "into a folder)")
+    if out.is_dir():
+        if not os.access(out, os.W_OK | os.X_OK):
+            raise ConfigError(f"--out {out}: the folder is not writable")
+        for name in OUTPUTS + (LOCK,):
+            if (out / name).is_dir():
+                raise ConfigError(f"--out {out}: {out / name} is a folder; the run writes a file there")
+        return
+    parent = Path(os.path.abspath(out)).parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise ConfigError(f"--out {out}: cannot be created: {parent} is a file, not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ConfigError(f"--out {out}: cannot be created: {parent} is not writable")
+
+
+def _nothing_to_run(args, entries: dict) -> None:
+    """One line naming why the suite has no job."""
+    if not args.tasks:
+        raise ConfigError("nothing to run: --tasks is empty (choose from position, speed)")
+    if not args.impacts:
+        raise ConfigError("nothing to run: --impacts is empty (choose from none, gmb, cfm, cfm_emc)")
+    if any(entries.values()):
+        return
+    # here --controllers is given empty (every task has controllers, and a named one runs: _check_controllers)
+    why = "no controller (--controllers given empty)"
+    if args.agents is not None:  # a named agent runs (run checks it)
+        agents = "no agent (--agents given empty)"
+    else:
+        agents = "no shipped agent of them" if shipped_agents() else "no agent (none shipped)"
+    raise ConfigError(f"nothing to run: --tasks {' '.join(args.tasks)} has {why} and {agents}; name a controller of "
+                      "the tasks (sc-gym evaluate --help, baselines.names(task)) or an agent folder")
+
+
+#: the estimate of a run's size (measured on the lab scenario, 1000 steps an episode, docs/agents.md):
+#: a seed of a running job (its vector sub-env and the history lists of its episode), a finished
+#: episode's metrics row (with its key and the summary's copies), a worker process, and the time of
+#: an episode on the vector face on one core
+SEED_BYTES = 300 * 1024
+ROW_BYTES = 4 * 1024
+WORKER_BYTES = 200 * 1024 ** 2
+EPISODE_SECONDS = 0.1
+
+
+def _available_memory() -> int:
+    """Bytes this process can still allocate: the smaller of MemAvailable and the cgroup's room
+    (4 GiB where neither can be read)."""
+    room = []
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                room.append(int(line.split()[1]) * 1024)
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        limit = Path("/sys/fs/cgroup/memory.max").read_text().strip()
+        if limit != "max":
+            room.append(int(limit) - int(Path("/sys/fs/cgroup/memory.current").read_text()))
+    except (OSError, ValueError):
+        pass
+    return min(room) if room else 4 * 1024 ** 3
+
+
+def _size(nbytes: float) -> str:
+    for unit, scale in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6)):
+        if nbytes >= scale:
+            return f"{nbytes / scale:.3g} {unit}"
+    return f"{nbytes / 1e3:.3g} kB"
+
+
+def _duration(seconds: float) -> str:
+    for unit, scale in (("years", 3.15e7), ("days", 86400), ("h", 3600), ("min", 60)):
+        if seconds >= scale:
+            return f"{seconds / scale:.3g} {unit}"
+    return f"{seconds:.0f} s"
+
+
+def _check_size(args, n_seeds: int, entries: dict) -> None:
+    """Refuse a suite whose estimated memory exceeds what this machine has available (before the
+    jobs and their seeds are allocated), saying the estimate."""
+    cells = sum(len(e) for e in entries.values()) * len(args.impacts)  # (entry, impact) pairs: 2 jobs each
+    episodes = cells * (1 + n_seeds)
+    running = min(args.workers, cells)  # the randomized jobs running at once, n_seeds seeds each
+    pool = min(args.workers, 2 * cells) if args.workers > 1 else 0
+    need = running * n_seeds * SEED_BYTES + episodes * ROW_BYTES + pool * WORKER_BYTES
+    room = _available_memory()
+    if need <= room:
+        return
+    cores = min(args.workers, os.cpu_count() or 1)
+    time_s = episodes * EPISODE_SECONDS / cores
+    fit = (room - pool * WORKER_BYTES - cells * ROW_BYTES) // (running * SEED_BYTES + cells * ROW_BYTES)
+    procs = f", {pool} worker processes at ~{_size(WORKER_BYTES)}" if pool else ""
+    hint = f"at most --seeds {fit} fits" if fit >= 1 else f"fewer --workers ({args.workers} processes of ~{_size(WORKER_BYTES)} each)"
+    raise ConfigError(f"--seeds {n_seeds} --workers {args.workers}: the suite would need ~{_size(need)} of memory ({episodes} episodes: "
+                      f"{running} job(s) at once of {n_seeds} seeds at ~{_size(SEED_BYTES)} a seed, ~{_size(ROW_BYTES)} "
+                      f"a row{procs}) and ~{_duration(time_s)} on {cores} core(s); "
+                      f"{_size(room)} is available: {hint}")
+
+
+class _Lock:
+    """The out folder's lock: ``fcntl.flock`` on ``<out>/.evaluate.lock`` (held while the run's
+    process lives, released by the OS when it dies); a second run of the same folder is refused."""
+
+    def __init__(self, out: Path):
+        self.path = out / LOCK
+        self.fd = None
+
+    def acquire(self) -> None:
+        try:
+            import fcntl
+        except ImportError:  # no flock (Windows): runs are not serialised
+            return
+        try:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise ConfigError(f"--out {self.path.parent}: cannot open its lock {self.path} ({exc.strerror})") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = os.read(fd, 64).decode("ascii", "replace").strip()
+            os.close(fd)
+            who = f" (pid {holder})" if holder.isdigit() else ""
+            raise ConfigError(f"--out {self.path.parent}: another sc-gym evaluate run{who} is writing there; wait for "
+                              "it to end or choose another --out") from None
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        self.fd = fd
+
+    def release(self) -> None:
+        if self.fd is not None:
+            os.close(self.fd)
+            self.fd = None
+
+
+def _make_folder(out: Path) -> None:
+    """Create --out (and its missing parents); an OS error is one line and leaves none of them."""
+    missing = []
+    p = Path(os.path.abspath(out))
+    while not p.exists():
+        missing.append(p)
+        p = p.parent
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        for d in missing:
+            try:
+                d.rmdir()
+            except OSError:
+                pass
+        raise ConfigError(f"--out {out}: cannot create the folder ({exc.strerror})") from None
+
+
+def _resume_rows(out: Path, wanted: set, entries: dict) -> tuple:
+    """The rows of ``out/metrics.csv`` a --resume keeps (complete, valid, of this suite) and a
+    line saying what it drops, or None."""
+    rows, dropped = scan_rows(out / "metrics.csv")
+    kept = []
+    for r in rows:
+        if row_key(r) in wanted:
+            kept.append(dict(r, kind=entries[r["controller"]].kind))
+        else:
+            dropped.append((None, "an episode not of this suite"))
+    if not dropped:
+        return kept, None
+    why: Dict[str, int] = {}
+    for _, reason in dropped:
+        why[reason] = why.get(reason, 0) + 1
+    lines = sorted({n for n, _ in dropped if n is not None})
+    at = f" (line{'s' if len(lines) > 1 else ''} {', '.join(map(str, lines[:10]))}{', ...' if len(lines) > 10 else ''})" \
+        if lines else ""
+    return kept, (f"--resume: {out / 'metrics.csv'}: kept {len(kept)} rows, dropped {len(dropped)} to run again{at}: "
+                  + "; ".join(f"{n} x {reason}" if n > 1 else reason for reason, n in why.items()))
+
+
 def run(args: argparse.Namespace) -> int:
     """``sc-gym evaluate``: run the suite and write its outputs; returns the exit code (130 when
     interrupted: the finished episodes stay in metrics.csv, ``--resume`` continues).
 
+    Every argument is checked before anything is written (docs/architecture.md, "Bad input"); the
+    run then locks the folder, replaces ``metrics.csv`` and ``suite.json`` (atomically) and removes
+    the previous run's summary and plots (a started run owns the folder), and writes the new ones
+    atomically at the end.
+
     Raises
     ------
     ConfigError
-        A bad argument (seeds, agent folders, controller names, a --resume of another suite); nothing
-        is written then.
+        A bad argument (seeds, workers, agent folders, controller names, --out, a suite with nothing
+        to run or too big for the memory, a --resume of another suite, a folder another run holds);
+        nothing is written then.
     """
     n_seeds = _seeds(args)
+    _check_workers(args)
+    _check_unique("--tasks", args.tasks)
+    _check_unique("--impacts", args.impacts)
+    if not args.tasks:
+        raise ConfigError("nothing to run: --tasks is empty (choose from position, speed)")
+    _check_controllers(args.controllers, args.tasks)
+    out = Path(args.out or ("results/eval_quick" if args.quick else "results/eval"))
+    _check_out(out)
     paths = [Path(p) for p in args.agents] if args.agents is not None else shipped_agents()
     agents = agent_entries(paths, args.env_id)
-    _check_controllers(args.controllers)
-    out = Path(args.out or ("results/eval_quick" if args.quick else "results/eval"))
+    idle = [e for t, es in agents.items() if t not in args.tasks for e in es]
+    if idle and args.agents is not None:
+        raise ConfigError("--agents: " + ", ".join(f"{e.path} is a {t}-task agent" for t, es in agents.items()
+                                                     if t not in args.tasks for e in es)
+                          + f", and --tasks is {' '.join(args.tasks)}: it would not run (add its task or leave it out)")
+    suite = suite_entries(args.tasks, agents, args.controllers)
+    _nothing_to_run(args, suite)
+    _check_size(args, n_seeds, suite)
     jobs = suite_jobs(args.tasks, args.impacts, n_seeds, agents, args.controllers, args.env_id)
     keys = [_key(j, s) for j in jobs for s in j.seeds]
     entries = {j.entry.label: j.entry for j in jobs}
     record = SuiteRecord(tasks=list(args.tasks), impacts=list(args.impacts), seeds=n_seeds, entries=sorted(entries),
                          env_id=args.env_id)
-    kept = []
     if args.resume:
         record.check_resume(out)
-        wanted = set(keys)
-        kept = [dict(r, kind=entries[r["controller"]].kind) for r in read_rows(out / "metrics.csv")
-                if row_key(r) in wanted]
-    out.mkdir(parents=True, exist_ok=True)
+        _resume_rows(out, set(keys), entries)  # a damaged file is read without error before anything is written
+    _make_folder(out)
+    lock = _Lock(out)
+    lock.acquire()
+    try:
+        return _run_locked(args, out, n_seeds, agents, jobs, keys, entries, record)
+    finally:
+        lock.release()
+
+
+def _run_locked(args, out: Path, n_seeds: int, agents: dict, jobs: list, keys: list, entries: dict,
+                record: SuiteRecord) -> int:
+    kept = []
+    if args.resume:  # again under the lock: the folder is this run's now
+        record.check_resume(out)
+        kept, dropped = _resume_rows(out, set(keys), entries)
+        if dropped:
+            print(dropped, flush=True)
+    # the run starts: metrics.csv first (so a suite.json never describes another suite's rows), then
+    # suite.json; the previous run's summary and plots no longer describe metrics.csv
+    log = RowLog(out / "metrics.csv", kept)
     record.write(out)
+    for name in REPORTS:
+        (out / name).unlink(missing_ok=True)
     done = {row_key(r) for r in kept}
     todo = [j._replace(seeds=missing) for j in jobs if (missing := [s for s in j.seeds if _key(j, s) not in done])]
     rows = list(kept)
-    log = RowLog(out / "metrics.csv", kept)
 
     def finished(new_rows):
         log.add(new_rows)
@@ -150,20 +397,26 @@ def run(args: argparse.Namespace) -> int:
     order = {k: i for i, k in enumerate(keys)}
     rows.sort(key=lambda r: order[row_key(r)])
     add_optimality_gaps(rows, args.env_id)
-    write_atomic(out / "metrics.csv", lambda p: write_csv(rows, p))
+    written = [out / "suite.json"]
+
+    def output(name: str, write) -> None:
+        if write_atomic(out / name, write):
+            written.append(out / name)
+
+    output("metrics.csv", lambda p: write_csv(rows, p))
     bases = agent_bases(entries.values())
     text = summarize(rows, n_seeds, env_id=args.env_id) + "\n".join(["", *optimality_section(rows), *rliable_section(rows, bases)])
-    write_atomic(out / "summary.md", lambda p: p.write_text(text, encoding="utf-8"))
-    write_atomic(out / "cost.png", lambda p: plot_costs(rows, p))
-    write_atomic(out / "profiles.png", lambda p: plot_profiles(rows, bases, p))
+    output("summary.md", lambda p: p.write_text(text, encoding="utf-8"))
+    output("cost.png", lambda p: plot_costs(rows, p))
+    output("profiles.png", lambda p: plot_profiles(rows, bases, p))
     curves = [Path(e.path) for e in entries.values() if e.is_agent and (Path(e.path) / "validation" / "costs.csv").is_file()]
     if curves:  # the agents' training curves (validation cost against env steps), median and IQR over seeds
-        write_atomic(out / "learning_curves.png", lambda p: plot_learning_curves(curves, p))
+        output("learning_curves.png", lambda p: plot_learning_curves(curves, p))
     histories = episode_histories({t: a for t, a in agents.items() if t in args.tasks}, env_id=args.env_id)
-    write_atomic(out / "episodes.png", lambda p: plot_episodes(histories, p))
+    output("episodes.png", lambda p: plot_episodes(histories, p))
     resumed = f" ({len(kept)} kept from the interrupted run)" if args.resume else ""
-    print(f"{len(rows)} episodes{resumed} in {time.perf_counter() - t0:.0f} s -> {out / 'metrics.csv'}, "
-          f"{out / 'summary.md'}, {out / 'cost.png'}, {out / 'episodes.png'}")
+    print(f"{len(rows)} episodes{resumed} in {time.perf_counter() - t0:.0f} s -> "
+          + ", ".join(str(p) for p in sorted(written, key=lambda p: OUTPUTS.index(p.name))))
     return 0
 
 
