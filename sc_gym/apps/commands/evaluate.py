@@ -211,26 +211,38 @@ def _duration(seconds: float) -> str:
     return f"{seconds:.0f} s"
 
 
+def _need(cells: int, n_seeds: int, workers: int) -> int:
+    """Estimated peak bytes of a suite of ``cells`` (entry, impact) pairs (2 jobs each: the nominal
+    plant, 1 episode, and the randomized one, ``n_seeds`` episodes at once) on ``workers`` workers."""
+    running = min(workers, cells)  # randomized jobs running at once
+    pool = min(workers, 2 * cells) if workers > 1 else 0  # worker processes (1: this process)
+    return running * n_seeds * SEED_BYTES + cells * (1 + n_seeds) * ROW_BYTES + pool * WORKER_BYTES
+
+
 def _check_size(args, n_seeds: int, entries: dict) -> None:
     """Refuse a suite whose estimated memory exceeds what this machine has available (before the
-    jobs and their seeds are allocated), saying the estimate."""
-    cells = sum(len(e) for e in entries.values()) * len(args.impacts)  # (entry, impact) pairs: 2 jobs each
-    episodes = cells * (1 + n_seeds)
-    running = min(args.workers, cells)  # the randomized jobs running at once, n_seeds seeds each
-    pool = min(args.workers, 2 * cells) if args.workers > 1 else 0
-    need = running * n_seeds * SEED_BYTES + episodes * ROW_BYTES + pool * WORKER_BYTES
-    room = _available_memory()
+    jobs and their seeds are allocated), saying the estimate and what fits."""
+    cells = sum(len(e) for e in entries.values()) * len(args.impacts)
+    need, room = _need(cells, n_seeds, args.workers), _available_memory()
     if need <= room:
         return
+    episodes = cells * (1 + n_seeds)
+    running, pool = min(args.workers, cells), (min(args.workers, 2 * cells) if args.workers > 1 else 0)
     cores = min(args.workers, os.cpu_count() or 1)
-    time_s = episodes * EPISODE_SECONDS / cores
-    fit = (room - pool * WORKER_BYTES - cells * ROW_BYTES) // (running * SEED_BYTES + cells * ROW_BYTES)
+    fit_w = max((w for w in range(1, min(args.workers, 2 * cells) + 1) if _need(cells, n_seeds, w) <= room), default=0)
+    lo, hi = 0, n_seeds  # the largest --seeds that fits at these workers (need grows with the seeds)
+    while lo < hi:
+        mid = (lo + hi + 1) // 2
+        lo, hi = (mid, hi) if _need(cells, mid, args.workers) <= room else (lo, mid - 1)
+    if fit_w:
+        hint = f"at most --workers {fit_w} fits (or at most --seeds {lo})" if lo else f"at most --workers {fit_w} fits"
+    else:
+        hint = f"at most --seeds {lo} fits" if lo else "nothing of this size fits"
     procs = f", {pool} worker processes at ~{_size(WORKER_BYTES)}" if pool else ""
-    hint = f"at most --seeds {fit} fits" if fit >= 1 else f"fewer --workers ({args.workers} processes of ~{_size(WORKER_BYTES)} each)"
-    raise ConfigError(f"--seeds {n_seeds} --workers {args.workers}: the suite would need ~{_size(need)} of memory ({episodes} episodes: "
-                      f"{running} job(s) at once of {n_seeds} seeds at ~{_size(SEED_BYTES)} a seed, ~{_size(ROW_BYTES)} "
-                      f"a row{procs}) and ~{_duration(time_s)} on {cores} core(s); "
-                      f"{_size(room)} is available: {hint}")
+    raise ConfigError(f"--seeds {n_seeds} --workers {args.workers}: the suite would need ~{_size(need)} of memory "
+                      f"({episodes} episodes: {running} job(s) at once of {n_seeds} seeds at ~{_size(SEED_BYTES)} a "
+                      f"seed, ~{_size(ROW_BYTES)} a row{procs}) and ~{_duration(episodes * EPISODE_SECONDS / cores)} on "
+                      f"{cores} core(s); {_size(room)} is available: {hint}")
 
 
 class _Lock:
