@@ -88,7 +88,7 @@ def test_bad_argument_is_one_line_and_changes_nothing(extra, message, copy, tmp_
         assert "Traceback" not in err
         lines = err.strip().splitlines()
         assert message in lines[-1], lines[-1]
-        assert all(line.startswith("usage:") or line.startswith(" ") or line == lines[-1] for line in lines)
+        assert all(line.startswith(("usage:", " ")) or line == lines[-1] for line in lines)
     assert _snapshot(copy) == before
     assert not (tmp_path / "new").exists()
 
