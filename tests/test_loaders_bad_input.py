@@ -351,7 +351,8 @@ def test_the_shipped_agent_still_loads_and_acts():
     env.close()
 
 
-@pytest.mark.parametrize("name", ["broken config.yaml", "missing field"])
+@pytest.mark.parametrize("name", ["broken config.yaml", "missing field", "truncated model.zip",
+                                  "sac config over a ppo model", "obs_normalizer.npz of another shape"])
 def test_evaluate_refuses_a_broken_agent_folder_in_one_line(damaged, name, tmp_path, capsys):
     folder, message = damaged[name]
     out = tmp_path / "eval"

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Dict, List, Optional
 
 import sc_gym
-from agents.agent import env_id_of, load_config, shipped_agents
+from agents.agent import check_agent, env_id_of, shipped_agents
 from agents.evaluation.evaluate import (
     DESCRIPTION,
     Job,
@@ -71,7 +71,7 @@ def agent_entries(paths, env_id: Optional[str] = None) -> Dict[str, List[EvalEnt
         if not (Path(e.path) / "config.yaml").is_file():
             raise ConfigError(f"--agents: {e.path} is not an agent folder (no config.yaml; a runs/<name>_seed<N>/ "
                               "folder of agents.training.train or agents/pretrained/<name>/)")
-        cfg = load_config(Path(e.path) / "config.yaml")
+        cfg, _ = check_agent(e.path)  # the archive, its spaces and normalizer, before any output is touched
         if env_id is not None and env_id_of(cfg) != env_id:
             raise ConfigError(f"--agents: {e.path} was trained on {env_id_of(cfg)}, the suite runs {env_id}; "
                               f"pass --env-id {env_id_of(cfg)} or leave the agent out")
