@@ -33,7 +33,7 @@ from numba import njit
 
 from ._contact import cfm_force, closing_speed, contact_force, gap  # noqa: F401 - re-exported (kern.closing_speed)
 from ._profile import profile_eval
-from .fused_rhs import rhs_free, rk4_free
+from .fused_rhs import rhs_free, rk4_combine, rk4_free
 from .terms import (
     AXIAL_,
     J_,
@@ -196,7 +196,7 @@ def rk4_step_w(y, tau, h, U, side, active, K, mu, km, yout, stages, w):
         stages[st, 0] = tau + c
         rhs_w(yt, U, side, active, K, mu, km, kk[st], w)
     for i in range(ny):
-        yout[i] = y[i] + h / 6.0 * (kk[0, i] + 2.0 * kk[1, i] + 2.0 * kk[2, i] + kk[3, i])
+        yout[i] = y[i] + rk4_combine(h, kk[0, i], kk[1, i], kk[2, i], kk[3, i])
 
 
 @njit(cache=True, error_model="numpy")
@@ -242,7 +242,7 @@ def rk4_step_profile(y, tau, h, side, active, K, mu, km, yout, stages, prof):
     stages[3, 0] = tau + h
     stages[3, 1:] = yt
     for i in range(ny):
-        yout[i] = y0[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        yout[i] = y0[i] + rk4_combine(h, k1[i], k2[i], k3[i], k4[i])
     th, thp, thpp = profile_eval(prof, tau + h)
     yout[0] = th
     yout[k] = thp

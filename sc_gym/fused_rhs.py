@@ -17,7 +17,20 @@ from numba import njit
 
 from .terms import BM_, GRAV_, J_, KT_, L_, MB_, MP_, OMEGA_, R_, RHOA_
 
-__all__ = ["rhs_free", "rk4_free"]
+__all__ = ["rhs_free", "rk4_free", "rk4_combination", "rk4_combine"]
+
+
+def rk4_combination(h, k1, k2, k3, k4):
+    """The classical RK4 step's increment ``h/6 (k1 + 2 k2 + 2 k3 + k4)`` from the four stage
+    slopes: plain arithmetic, so it takes floats, NumPy arrays or CasADi expressions alike (the
+    oracle's interval, ``sc_gym.oracle_model``; a controller's states, ``sc_gym.integrate_rk4``).
+    Compiled code uses its inlined twin :func:`rk4_combine` on one component at a time.  Every
+    RK4 of the project sums its slopes here, in this order (the regression data depend on it)."""
+    return h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+#: :func:`rk4_combination` compiled and inlined into its callers (scalars; no call is left)
+rk4_combine = njit(cache=True, inline="always", error_model="numpy")(rk4_combination)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -133,4 +146,4 @@ def rk4_free(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, yout, sta
         stages[st, 0] = tau + c
         rhs_free(yt, U, side, active, K, mu, prm, a, b, kmod, cmod, kk[st])
     for i in range(ny):
-        yout[i] = y[i] + h / 6.0 * (kk[0, i] + 2.0 * kk[1, i] + 2.0 * kk[2, i] + kk[3, i])
+        yout[i] = y[i] + rk4_combine(h, kk[0, i], kk[1, i], kk[2, i], kk[3, i])

@@ -8,6 +8,7 @@ import numpy as np
 
 from . import _kernels as kern
 from .controller import PlantState
+from .fused_rhs import rk4_combination
 from .integrate_common import Run, impact_event, parabolic_peak, stiffening_hint
 
 __all__ = ["RK4Run", "controller_rk4", "impact_events"]
@@ -87,7 +88,7 @@ def controller_rk4(ctrl, rec: np.ndarray, xc: np.ndarray, u: float) -> np.ndarra
             elif st == 3:
                 xs = xc + h * ks[-1]
             ks.append(np.asarray(ctrl.derivative(row[0], xs, PlantState.from_vector(row[0], row[2:]), u), float))
-        xc = xc + h / 6.0 * (ks[0] + 2 * ks[1] + 2 * ks[2] + ks[3])
+        xc = xc + rk4_combination(h, ks[0], ks[1], ks[2], ks[3])
     return xc
 
 

@@ -47,6 +47,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from .dynamics import SliderCrankModel
+from .fused_rhs import rk4_combination
 from .params import Rig
 
 __all__ = ["OracleModel", "import_casadi", "reference_offsets", "reference_samples", "DAMPING_SMOOTHING"]
@@ -255,7 +256,7 @@ class OracleModel:
             k2 = self.rhs(x + 0.5 * h * k1, U, p)[0]
             k3 = self.rhs(x + 0.5 * h * k2, U, p)[0]
             k4 = self.rhs(x + h * k3, U, p)[0]
-            x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+            x = x + rk4_combination(h, k1, k2, k3, k4)
             xs.append(x)
             fs.append(k1)
         if not quadrature:
