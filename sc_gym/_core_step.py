@@ -1,23 +1,27 @@
 """The compiled step of the env core (``sc_gym.core``): :func:`step_envs` advances a range of
 envs by one control interval each; the slot constants of the arrays it works on.
 
-One call advances every env of the range with no Python inside it: the held current (raw, or a
-compiled base law + the residual), the RK4 sub-steps (the fused right-hand side of
-``fused_rhs`` in the common sub-step, the physics kernel's ``_kernels.advance_step`` around a
-contact) with the reference, error integrals and base states integrated along the same stages,
-then the reward terms, divergence, success, observation and info figures.  All arrays are the
-``EnvCore``'s (see its docstring for the layout); tau units, SI otherwise.
+One call advances every env of the range with no Python inside it, in four phases (one inlined
+helper each): :func:`_held_current` (raw, or a compiled base law + the residual),
+:func:`_interval` (the RK4 sub-steps: the fused right-hand side of ``fused_rhs`` in the common
+sub-step, the physics kernel's ``_kernels.advance_step`` around a contact, with the reference,
+error integrals and base states integrated along the same stages), :func:`_close_step` (the
+reward terms, divergence, success) and :func:`_write_back` (observation, info figures, the rows
+back into the shared tables).  All arrays are the ``EnvCore``'s (see its docstring for the
+layout), bound once in a :class:`StepArrays`; tau units, SI otherwise.
 
-Why :func:`step_envs` is one long function: under numba every array passed to a call with
-branches counts a reference (an atomic operation) on the way in and out, about 30 ns an array
-here, and the per-env step and its interval took 42 and 41 arrays.  Written into the loop over
-envs, on private rows whose views are made once per range, one env-step of the lab task went
-from 4.4 to 2.3 us on one core (N = 256, best of 25 runs).
+Why the phases are inlined (``inline="always"``: numba inlines only functions with one exit,
+so none of them returns early): under numba every array passed to a call with branches counts a
+reference (an atomic operation) on the way in and out, about 30 ns an array here, and the
+per-env step and its interval took 42 and 41 arrays.  Written into the loop over envs, on
+private rows whose views are made once per range (:class:`EnvRows`), one env-step of the lab
+task went from 4.4 to 2.3 us on one core (N = 256, best of 25 runs).
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -44,31 +48,71 @@ from . import termination as tmm
 from ._contact import gap
 from ._figures import axial_ratio_state
 from ._spin import C_DONE, C_HI, C_LO, atomic_load, finish_range, next_range
-from .fused_rhs import rk4_free
+from .fused_rhs import rk4_combine, rk4_free
+from .step_layout import (
+    CF_HFREE, CF_LIMIT, CF_MAXDDTH, CF_MAXDTH, CF_POSITION, CF_RA0, CF_RA1, CF_RA2, CF_RECORD, CF_RESIDUAL, CF_SCALE,
+    CF_SIDE, CF_TARGET, CF_TAU_END, CF_VERSION, CF_XIM, IN_CONTACT, IN_E, IN_G, IN_RATIO, IN_REF, IN_SUCCESS, IN_TAU,
+    IN_TERM, IN_TRUNC, IN_U, IN_UBASE, IN_UCMD, IN_URES, LAW_EXTERNAL, LY_CS, LY_DONE, LY_K, LY_NO, LY_TN, LY_TOK,
+    LY_UP, LY_W, LY_XO, LY_XR, LY_Y, N_PL, N_RUN, PL_CODE, PL_CRATIO, PL_MB, PL_RE, StepArrays, WK_ACC, WK_CNOW, WK_DXC,
+    WK_END, WK_QS, WK_SAVE, WK_XCV, WK_XR0, WK_XS, WK_Y1, WK_YTMP, work_offsets
+)
 from .terms import AXIAL_, KernelModel
 
 __all__ = ["step_envs", "serve_envs", "observe_envs"]
 
-#: law code of a base controller evaluated in Python (the slow path of a user's controller)
-LAW_EXTERNAL = -1
 
-# slots of the config vector ``cfg``
-(CF_LIMIT, CF_SCALE, CF_RESIDUAL, CF_HFREE, CF_MAXDTH, CF_MAXDDTH, CF_XIM, CF_SIDE, CF_TARGET,
- CF_POSITION, CF_TAU_END, CF_RA0, CF_RA1, CF_RA2, CF_RECORD, CF_VERSION) = range(16)
-N_CF = 16
-# columns of the per-env info table
-(IN_TAU, IN_REF, IN_E, IN_G, IN_U, IN_UCMD, IN_UBASE, IN_URES, IN_CONTACT, IN_RATIO, IN_TERM, IN_TRUNC,
- IN_SUCCESS) = range(13)
-N_INFO = 13
-INFO_NAMES = ("tau", "reference", "tracking_error", "G_norm", "current", "current_demand", "base_current",
-              "residual_current", "contact", "axial_load_ratio", "terminated", "truncated", "success")
-# columns of the plant table after prm, kmod, cmod
-PL_RE, PL_CRATIO, PL_MB, PL_CODE = range(4)
-N_PL = 4
-# slots of the layout vector (column offsets into a state row)
-LY_Y, LY_XR, LY_XO, LY_NO, LY_CS, LY_K, LY_TN, LY_TOK, LY_DONE, LY_UP, LY_W = range(11)
-#: work slots of v1's integrated running costs (after the step's other work arrays)
-N_RUN_WORK = 6
+class EnvRows(NamedTuple):
+    """One env's private rows (copied in from and out to the shared tables, see :func:`step_envs`)
+    and the views of them the phases work on; made once per range."""
+
+    S: np.ndarray  # (1, W) the state row
+    P: np.ndarray  # (1, ·) the plant row
+    OBS: np.ndarray
+    REW: np.ndarray
+    TERMS: np.ndarray
+    INFO: np.ndarray
+    EV: np.ndarray
+    TR: np.ndarray
+    CNT: np.ndarray
+    row: np.ndarray  # S[0]
+    y: np.ndarray  # the plant state
+    yq: np.ndarray  # its q, q'
+    yd: np.ndarray
+    xr: np.ndarray  # the tracker's states
+    xo: np.ndarray  # the base's own states
+    cs: np.ndarray  # the contact state
+    prm: np.ndarray  # the plant's model
+    km: KernelModel
+    pl: np.ndarray  # the plant's PL_* columns
+    y1: np.ndarray  # the work row's parts (WK_*)
+    ytmp: np.ndarray
+    save: np.ndarray
+    xs: np.ndarray
+    xcv: np.ndarray
+    dxc: np.ndarray
+    acc: np.ndarray
+    cnow: np.ndarray
+    qs: np.ndarray
+    xr0: np.ndarray
+    stg: np.ndarray  # (4, ny + 1) stage states
+    kx: np.ndarray  # (4, 4 + n_own) stage slopes
+    trace: np.ndarray  # TR[0]
+    events: np.ndarray  # EV[0]
+    counts: np.ndarray  # CNT[0]
+
+
+class BaseLaw(NamedTuple):
+    """The base controller's law as the step evaluates it (made once per range)."""
+
+    code: int  # ``StepArrays.law``
+    n_shared: int
+    vsc_direct: bool  # the compiled VSC written into the loop (no call with arrays)
+    vsc: bool  # the VSC's one own state integrated in the loop (:func:`_vsc_rk4`)
+    nq: int  # the VSC's modes in its theta terms
+    L: np.ndarray  # the VSC's vec: L, then g*
+    gstar: np.ndarray
+    th_y: np.ndarray  # work rows of its theta terms
+    th_dy: np.ndarray
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -115,7 +159,7 @@ def _tracker_rk4(stg, h, xr, position, k, cfg, kx, xs, dr):
         for j in range(4):
             kx[st, j] = dr[j]
     for j in range(4):
-        xr[j] = xr[j] + h / 6.0 * (kx[0, j] + 2.0 * kx[1, j] + 2.0 * kx[2, j] + kx[3, j])
+        xr[j] = xr[j] + rk4_combine(h, kx[0, j], kx[1, j], kx[2, j], kx[3, j])
 
 
 @njit(cache=True, error_model="numpy")
@@ -136,7 +180,7 @@ def _base_rk4(stg, h, u, xr0, xo, k, law, n_shared, cp, vec, table, kx, xcv, dxc
         for j in range(no):
             kx[st, 4 + j] = dxc[n_shared + j]
     for j in range(no):
-        xo[j] = xo[j] + h / 6.0 * (kx[0, 4 + j] + 2.0 * kx[1, 4 + j] + 2.0 * kx[2, 4 + j] + kx[3, 4 + j])
+        xo[j] = xo[j] + rk4_combine(h, kx[0, 4 + j], kx[1, 4 + j], kx[2, 4 + j], kx[3, 4 + j])
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -149,7 +193,7 @@ def _vsc_rk4(stg, h, u, xr0, xo, kx, xcv, cp):
             xcv[j] = xr0[j] + c * kx[st - 1, j] if st > 0 else xr0[j]
         xcv[VSC_OWN_SHARED] = xo[0] + c * kx[st - 1, 4] if st > 0 else xo[0]
         kx[st, 4] = vsc_zs_rate(xcv, stg[st, 1], u, cp)
-    xo[0] = xo[0] + h / 6.0 * (kx[0, 4] + 2.0 * kx[1, 4] + 2.0 * kx[2, 4] + kx[3, 4])
+    xo[0] = xo[0] + rk4_combine(h, kx[0, 4], kx[1, 4], kx[2, 4], kx[3, 4])
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -185,272 +229,314 @@ def _observe_env(i, S, P, lay, npr, n, cfg, sp, grid, OBS):
                  S[i, lay[LY_UP]] / cfg[CF_LIMIT], cfg[CF_VERSION] >= 1.0)
 
 
+# ------------------------------------------------------------------------------------------
+# once per range: private copies, the env's private rows and their views
+# ------------------------------------------------------------------------------------------
+@njit(cache=True, inline="always", error_model="numpy")
+def _copy_model(km):
+    return KernelModel(km[0].copy(), km[1].copy(), km[2].copy(), km[3].copy(), km[4].copy())
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _private(A):
+    """``A`` with private copies of its shared read-only arrays: passing an array to a call counts
+    a reference on it, and two threads counting on one array contend for its cache line.  The
+    tables the threads write rows of stay shared."""
+    return StepArrays(A.S, A.P, A.lay.copy(), A.npr, A.n, A.cfg.copy(), A.a.copy(), A.b.copy(), A.grid.copy(),
+                      A.rp.copy(), A.tp.copy(), A.sp.copy(), A.law, A.n_shared, A.cp.copy(), A.vec.copy(),
+                      A.table.copy(), _copy_model(A.mkm), _copy_model(A.akm), A.OBS, A.REW, A.TERMS, A.INFO, A.EV,
+                      A.TR, A.REC, A.CNT, A.WK, A.STG, A.KX)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _env_rows(A):
+    """An env's private rows (shaped like a row of each table of ``A``) and their views."""
+    S_p = np.empty((1, A.S.shape[1]))
+    P_p = np.empty((1, A.P.shape[1]))
+    EV_p = np.empty((1, A.EV.shape[1], A.EV.shape[2]))
+    TR_p = np.empty((1, A.TR.shape[1], A.TR.shape[2]))
+    CNT_p = np.empty((1, A.CNT.shape[1]), dtype=A.CNT.dtype)
+    WK_p = np.empty((1, A.WK.shape[1]))
+    STG_p = np.empty((1, A.STG.shape[1], A.STG.shape[2]))
+    KX_p = np.empty((1, A.KX.shape[1], A.KX.shape[2]))
+    lay, n, npr = A.lay, A.n, A.npr
+    k = n + 1
+    ny = 2 * k + 3
+    no = lay[LY_NO]
+    y = S_p[0, lay[LY_Y]:lay[LY_Y] + ny]
+    prm = P_p[0, :npr]
+    kmod = P_p[0, npr:npr + n]
+    cmod = P_p[0, npr + n:npr + 2 * n]
+    w = WK_p[0]
+    o = work_offsets(ny, lay[LY_W], no, k)
+    return EnvRows(S_p, P_p, np.empty((1, A.OBS.shape[1]), dtype=A.OBS.dtype), np.empty(1),
+                   np.empty((1, A.TERMS.shape[1])), np.empty((1, A.INFO.shape[1])), EV_p, TR_p, CNT_p,
+                   S_p[0], y, y[:k], y[k:2 * k], S_p[0, lay[LY_XR]:lay[LY_XR] + 4], S_p[0, lay[LY_XO]:lay[LY_XO] + no],
+                   S_p[0, lay[LY_CS]:lay[LY_CS] + kern.N_CS], prm, KernelModel(prm, A.a, A.b, kmod, cmod),
+                   P_p[0, npr + 2 * n:npr + 2 * n + N_PL],
+                   w[o[WK_Y1]:o[WK_YTMP]], w[o[WK_YTMP]:o[WK_SAVE]], w[o[WK_SAVE]:o[WK_XS]], w[o[WK_XS]:o[WK_XCV]],
+                   w[o[WK_XCV]:o[WK_DXC]], w[o[WK_DXC]:o[WK_ACC]], w[o[WK_ACC]:o[WK_CNOW]], w[o[WK_CNOW]:o[WK_QS]],
+                   w[o[WK_QS]:o[WK_XR0]], w[o[WK_XR0]:o[WK_END]],
+                   STG_p[0], KX_p[0], TR_p[0], EV_p[0], CNT_p[0])
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _base_law(A, ws):
+    """The base law of ``A`` (its VSC shortcuts decided once)."""
+    vsc_direct = A.law == LAW_VSC and fused_theta_terms_apply(A.mkm[0], A.cp[VSC_CP_OMEGA_REF])
+    n_L = (A.vec.shape[0] - 3) // 3 if vsc_direct else 0
+    vsc = A.law == LAW_VSC and A.n_shared == VSC_OWN_SHARED and A.lay[LY_NO] == 1
+    return BaseLaw(A.law, A.n_shared, vsc_direct, vsc, int(A.cp[VSC_CP_NQ]) if vsc_direct else 1, A.vec[: 2 * n_L + 3],
+                   A.vec[2 * n_L + 3:], ws.kk[0], ws.kk[1])
+
+
+# ------------------------------------------------------------------------------------------
+# the phases of one env's step (on its private rows R)
+# ------------------------------------------------------------------------------------------
+@njit(cache=True, inline="always", error_model="numpy")
+def _load(i, A, R):
+    """Env i's state and plant rows into its private rows; the state row saved (a failed step
+    restores it)."""
+    for j in range(A.S.shape[1]):
+        R.S[0, j] = A.S[i, j]
+    for j in range(A.P.shape[1]):
+        R.P[0, j] = A.P[i, j]
+    for j in range(A.lay[LY_W]):
+        R.save[j] = R.row[j]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _held_current(i, ACT, UB, A, L, R, t0):
+    """The current held over env i's interval starting at t0 (tau): (u_base, u_res, u_cmd, u) in A,
+    u = u_cmd clipped at the limit (the only clipping).  Raw: u_cmd = action x limit; residual:
+    u_cmd = base + scale x action, the base from UB (a Python base) or the compiled law."""
+    cfg = A.cfg
+    limit = cfg[CF_LIMIT]
+    if cfg[CF_RESIDUAL] != 0.0:
+        if L.code == LAW_EXTERNAL:
+            u_base = UB[i]
+        elif L.vsc_direct:  # the VSC law in the loop: no call with arrays (see the module docstring)
+            _compose(R.xr, R.xo, L.n_shared, R.xcv)
+            mkm = A.mkm
+            bq, cn = fused_theta_terms(R.yq, R.yd, L.nq, mkm[0], mkm[1], mkm[2], mkm[3], mkm[4], L.th_y, L.th_dy)
+            u_base = vsc_law(t0, R.xcv, R.yq, R.yd, A.cp, L.L, L.gstar, bq, cn)
+        else:
+            _compose(R.xr, R.xo, L.n_shared, R.xcv)
+            u_base = law_current(L.code, t0, R.xcv, R.yq, R.yd, A.cp, A.vec, A.table, A.mkm, A.akm)
+        u_res = cfg[CF_SCALE] * ACT[i]
+        u_cmd = u_base + u_res
+    else:
+        u_base = 0.0
+        u_res = 0.0
+        u_cmd = ACT[i] * limit
+    u = min(max(u_cmd, -limit), limit)
+    return u_base, u_res, u_cmd, u
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _interval(A, L, R, ws, u, t0, t1):
+    """The interval [t0, t1] (tau) under the held current u (A): RK4 sub-steps of the plant (the
+    fused free step, or the physics kernel's step around a contact), the tracker's and the base's
+    states along the same stages, v1's running-cost integrals (trapezoid per sub-step) and, in
+    record mode, the stage states.  A failure leaves its code in ``R.counts[CT_STATUS]``."""
+    cfg = A.cfg
+    y, xr, xo, cs, prm, pl = R.y, R.xr, R.xo, R.cs, R.prm, R.pl
+    stg, kx, counts, acc, cnow = R.stg, R.kx, R.counts, R.acc, R.cnow
+    a, b, kmod, cmod = R.km.a, R.km.b, R.km.kmod, R.km.cmod
+    rec = A.REC[0]  # record mode is N = 1's: REC[0] is env 0's
+    for j in range(counts.shape[0]):
+        counts[j] = 0
+    position = cfg[CF_POSITION] != 0.0
+    k = a.shape[0] + 1
+    ny = y.shape[0]
+    model = int(pl[PL_CODE])
+    side = cfg[CF_SIDE]
+    span = t1 - t0
+    h_free = cfg[CF_HFREE]
+    max_dth = cfg[CF_MAXDTH]
+    ratio = span / h_free
+    if abs(ratio - round(ratio)) > 1e-9:  # not a whole number of sub-steps: equal sub-steps of < substep
+        h_free = span / math.ceil(ratio)
+    h_U = kern.motor_substep(u, h_free, prm, cfg[CF_MAXDDTH])
+    record = cfg[CF_RECORD] != 0.0
+    v1 = cfg[CF_VERSION] >= 1.0
+    fast = prm[AXIAL_] == 0.0
+    if v1:
+        for j in range(N_RUN):
+            acc[j] = 0.0
+        _running(position, xr, y, k, A.rp, cnow)
+    tau = t0
+    while t1 - tau > 1e-12 * span:
+        hs = -1.0
+        if fast and cs[kern.CS_ACTIVE] == 0.0:
+            h = min(h_free, h_U, t1 - tau)
+            spin = abs(y[k])
+            if spin * h > max_dth:
+                h = max_dth / spin
+            rk4_free(y, tau, h, u, side, False, 0.0, 0.0, prm, a, b, kmod, cmod, R.y1, stg, ws.kk, ws.yt)
+            if model == 0 or gap(R.y1, side, prm, k) <= 0.0:
+                finite = True
+                for j in range(ny):
+                    y[j] = R.y1[j]
+                    if not math.isfinite(R.y1[j]):
+                        finite = False
+                if not finite:
+                    counts[kern.CT_STATUS] = kern.ERR_NONFINITE
+                    break
+                hs = h
+        if hs < 0.0:
+            hs = kern.advance_step(y, tau, t1, u, h_free, h_U, max_dth, model, side, pl[PL_RE], pl[PL_CRATIO],
+                                   cfg[CF_XIM], pl[PL_MB], cs, R.km, R.trace, R.events, counts, R.y1, R.ytmp, stg, ws)
+            if counts[kern.CT_STATUS] != kern.OK:
+                break
+        if xo.shape[0] > 0:
+            for j in range(4):
+                R.xr0[j] = xr[j]  # the tracker's states at the sub-step's start, for the base
+        _tracker_rk4(stg, hs, xr, position, k, cfg, kx, R.xs, R.dxc)
+        if L.vsc:
+            _vsc_rk4(stg, hs, u, R.xr0, xo, kx, R.xcv, A.cp)
+        elif xo.shape[0] > 0:
+            _base_rk4(stg, hs, u, R.xr0, xo, k, L.code, L.n_shared, A.cp, A.vec, A.table, kx, R.xcv, R.dxc, R.qs)
+        if v1:
+            for j in range(N_RUN):
+                acc[j] += 0.5 * hs * cnow[j]
+            _running(position, xr, y, k, A.rp, cnow)
+            for j in range(N_RUN):
+                acc[j] += 0.5 * hs * cnow[j]
+        if record:
+            nrec = kern.record_stages(stg, hs, rec, counts[kern.CT_REC], rec.shape[0])
+            if nrec < 0:
+                counts[kern.CT_STATUS] = kern.ERR_STAGE_BUFFER
+                break
+            counts[kern.CT_REC] = nrec
+        tau = tau + hs
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _close_step(A, R, u, dtau):
+    """After the interval (of dtau, tau) under u (A): a failed step restores the saved state; the
+    step index, the reward and its terms (v0 or v1, the divergence penalty: c_max for every step
+    left), the speed tail's counters, the end and its success.  Returns (e, G, div, trunc,
+    success): the tracking error (rad or rad/tau), ||G|| (m), diverged, truncated, succeeded."""
+    cfg, lay, tp, row, y, xr = A.cfg, A.lay, A.tp, R.row, R.y, R.xr
+    position = cfg[CF_POSITION] != 0.0
+    k = A.n + 1
+    bad = R.counts[kern.CT_STATUS] != kern.OK
+    if not bad:
+        for j in range(lay[LY_CS]):
+            if not math.isfinite(row[j]):
+                bad = True
+                break
+    if bad:  # the step failed: the state stays as it was
+        for j in range(lay[LY_W]):
+            row[j] = R.save[j]
+    step = int(row[lay[LY_K]]) + 1
+    row[lay[LY_K]] = step
+    e, _ = _tracking_error(position, xr, y, k)
+    G = _g_norm(y, k)
+    div = bad or tmm.diverged(e, G, tp)
+    terms = R.TERMS[0]
+    if cfg[CF_VERSION] >= 1.0:
+        r = rwm.step_terms_v1(R.acc, u, row[lay[LY_UP]], dtau, A.rp, terms)
+        row[lay[LY_UP]] = u
+    else:
+        r = rwm.step_terms(e, G, u, dtau, A.rp, terms)
+    n_steps = A.grid.shape[0] - 1
+    terms[rwm.TERM_DIVERGENCE] = 0.0
+    if div:
+        terms[rwm.TERM_DIVERGENCE] = -(n_steps - step) * rwm.c_max(dtau, A.rp)
+        r += terms[rwm.TERM_DIVERGENCE]
+    R.REW[0] = r
+    trunc = (not div) and step >= n_steps
+    if not position and step >= tmm.TAIL_FRACTION * n_steps:
+        row[lay[LY_TN]] += 1.0
+        if not tmm.speed_in_band(y[k], cfg[CF_TARGET], tp):
+            row[lay[LY_TOK]] = 0.0
+    success = False
+    if div or trunc:
+        row[lay[LY_DONE]] = 1.0
+        if not div:
+            if position:
+                success = tmm.position_success(y[0], cfg[CF_TARGET], tp)
+            else:
+                success = row[lay[LY_TN]] > 0.0 and row[lay[LY_TOK]] != 0.0
+    return e, G, div, trunc, success
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _write_back(i, A, R, ws, t1, e, G, u, u_cmd, u_base, u_res, div, trunc, success):
+    """The observation and the info figures (``INFO_NAMES``) of env i at t1 (tau) into its
+    private rows, then its rows back into the shared tables (the impacts and contact samples
+    up to their counts)."""
+    cs = R.cs
+    _observe_env(0, R.S, R.P, A.lay, A.npr, A.n, A.cfg, A.sp, A.grid, R.OBS)
+    inf = R.INFO[0]
+    active = cs[kern.CS_ACTIVE] != 0.0
+    inf[IN_TAU] = t1
+    inf[IN_REF] = R.xr[0]
+    inf[IN_E] = e
+    inf[IN_G] = G
+    inf[IN_U] = u
+    inf[IN_UCMD] = u_cmd
+    inf[IN_UBASE] = u_base
+    inf[IN_URES] = u_res
+    inf[IN_CONTACT] = 1.0 if active else 0.0
+    km = R.km
+    inf[IN_RATIO] = axial_ratio_state(R.y, u, A.cfg[CF_SIDE], active, cs[kern.CS_K], cs[kern.CS_MU], R.prm, km.a, km.b,
+                                      km.kmod, km.cmod, ws.yt)
+    inf[IN_TERM] = 1.0 if div else 0.0
+    inf[IN_TRUNC] = 1.0 if trunc else 0.0
+    inf[IN_SUCCESS] = 1.0 if success else 0.0
+    for j in range(A.S.shape[1]):
+        A.S[i, j] = R.S[0, j]
+    for j in range(A.OBS.shape[1]):
+        A.OBS[i, j] = R.OBS[0, j]
+    A.REW[i] = R.REW[0]
+    for j in range(A.TERMS.shape[1]):
+        A.TERMS[i, j] = R.TERMS[0, j]
+    for j in range(A.INFO.shape[1]):
+        A.INFO[i, j] = R.INFO[0, j]
+    for j in range(A.CNT.shape[1]):
+        A.CNT[i, j] = R.CNT[0, j]
+    for m in range(min(R.CNT[0, kern.CT_EVENTS], A.EV.shape[1])):
+        for j in range(A.EV.shape[2]):
+            A.EV[i, m, j] = R.EV[0, m, j]
+    for m in range(min(R.CNT[0, kern.CT_TRACE], A.TR.shape[1])):
+        for j in range(A.TR.shape[2]):
+            A.TR[i, m, j] = R.TR[0, m, j]
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
-def step_envs(lo, hi, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp, vec, table,
-              mkm, akm, OBS, REW, TERMS, INFO, EV, TR, REC, CNT, WK,
-              STG, KX):
-    """Step every env i in [lo, hi) with mask[i].  Releases the GIL: threads step disjoint ranges
-    of the same arrays at once (each env writes only its own rows; :func:`serve_envs`).  Not
-    ``parallel=True``: numba's OpenMP layer spins without bound under load and does not survive a
-    fork (``AsyncVectorEnv``).
+def step_envs(lo, hi, mask, ACT, UB, arrays):
+    """Step every env i in [lo, hi) with mask[i]; ``arrays``: ``tuple(StepArrays(...))``.
+    Releases the GIL: threads step disjoint ranges of the same arrays at once (each env writes
+    only its own rows; :func:`serve_envs`).  Not ``parallel=True``: numba's OpenMP layer spins
+    without bound under load and does not survive a fork (``AsyncVectorEnv``).
 
     Each env is stepped on private one-row copies of its state, plant, output and work rows,
     copied in and out element by element: an array view of a shared table counts a reference
     on the table, an atomic operation that the threads stepping other rows of it contend for
     (measured: 2 threads gave 1.5x one thread's throughput with views of the shared tables, ~1.9x
     without).  ``WK``, ``STG``, ``KX`` are then only the shapes of the work rows."""
-    ws = kern.workspace(n)  # the physics kernel's work arrays, one set for the range
-    # private copies of the shared read-only arrays too: passing an array to a call counts a
-    # reference on it, and two threads counting on one array contend for its cache line
-    a = a.copy()
-    b = b.copy()
-    lay = lay.copy()
-    cfg = cfg.copy()
-    grid = grid.copy()
-    rp = rp.copy()
-    tp = tp.copy()
-    sp = sp.copy()
-    cp = cp.copy()
-    vec = vec.copy()
-    table = table.copy()
-    mkm = KernelModel(mkm[0].copy(), mkm[1].copy(), mkm[2].copy(), mkm[3].copy(), mkm[4].copy())
-    akm = KernelModel(akm[0].copy(), akm[1].copy(), akm[2].copy(), akm[3].copy(), akm[4].copy())
-    S_p = np.empty((1, S.shape[1]))
-    P_p = np.empty((1, P.shape[1]))
-    OBS_p = np.empty((1, OBS.shape[1]), dtype=OBS.dtype)
-    REW_p = np.empty(1)
-    TERMS_p = np.empty((1, TERMS.shape[1]))
-    INFO_p = np.empty((1, INFO.shape[1]))
-    EV_p = np.empty((1, EV.shape[1], EV.shape[2]))
-    TR_p = np.empty((1, TR.shape[1], TR.shape[2]))
-    CNT_p = np.empty((1, CNT.shape[1]), dtype=CNT.dtype)
-    WK_p = np.empty((1, WK.shape[1]))
-    STG_p = np.empty((1, STG.shape[1], STG.shape[2]))
-    KX_p = np.empty((1, KX.shape[1], KX.shape[2]))
-    # views of the private rows, the same for every env of the range
-    vsc_direct = law == LAW_VSC and fused_theta_terms_apply(mkm[0], cp[VSC_CP_OMEGA_REF])
-    nq_v = int(cp[VSC_CP_NQ]) if vsc_direct else 1
-    n_L = (vec.shape[0] - 3) // 3 if vsc_direct else 0
-    L_v = vec[: 2 * n_L + 3]  # the VSC's vec: L, then g*
-    gstar_v = vec[2 * n_L + 3:]
-    th_y = ws.kk[0]
-    th_dy = ws.kk[1]
-    trace = TR_p[0]
-    events = EV_p[0]
-    counts = CNT_p[0]
-    rec = REC[0]  # record mode is N = 1's: REC[0] is env 0's
-    stg = STG_p[0]
-    kx = KX_p[0]
-    k = n + 1
-    ny = 2 * k + 3
-    no = lay[LY_NO]
-    y = S_p[0, lay[LY_Y]:lay[LY_Y] + ny]
-    xr = S_p[0, lay[LY_XR]:lay[LY_XR] + 4]
-    xo = S_p[0, lay[LY_XO]:lay[LY_XO] + no]
-    cs = S_p[0, lay[LY_CS]:lay[LY_CS] + kern.N_CS]
-    prm = P_p[0, :npr]
-    kmod = P_p[0, npr:npr + n]
-    cmod = P_p[0, npr + n:npr + 2 * n]
-    km = KernelModel(prm, a, b, kmod, cmod)
-    pl = P_p[0, npr + 2 * n:npr + 2 * n + N_PL]
-    position = cfg[CF_POSITION] != 0.0
-    limit = cfg[CF_LIMIT]
-    w = WK_p[0]
-    y1 = w[:ny]
-    ytmp = w[ny:2 * ny]
-    save = w[2 * ny:2 * ny + lay[LY_W]]
-    o = 2 * ny + lay[LY_W]
-    xs = w[o:o + 4 + no]
-    xcv = w[o + 4 + no:o + 8 + 2 * no]
-    dxc = w[o + 8 + 2 * no:o + 12 + 3 * no]
-    acc = w[o + 12 + 3 * no:o + 15 + 3 * no]
-    cnow = w[o + 15 + 3 * no:o + 18 + 3 * no]
-    qs = w[o + 18 + 3 * no:o + 18 + 3 * no + 2 * k]
-    xr0 = w[o + 18 + 3 * no + 2 * k:o + 22 + 3 * no + 2 * k]
-    row = S_p[0]
-    yq = y[:k]
-    yd = y[k:2 * k]
+    A = _private(StepArrays(*arrays))
+    ws = kern.workspace(A.n)  # the physics kernel's work arrays, one set for the range
+    R = _env_rows(A)
+    L = _base_law(A, ws)
     for i in range(lo, hi):
         if not mask[i]:
             continue
-        for j in range(S.shape[1]):
-            S_p[0, j] = S[i, j]
-        for j in range(P.shape[1]):
-            P_p[0, j] = P[i, j]
-        # ---- env i on its private rows: the held current, the interval, reward, observation, info
-        for j in range(lay[LY_W]):
-            save[j] = row[j]
-        step = int(row[lay[LY_K]])
-        t0 = grid[step]
-        t1 = grid[step + 1]
-        dtau = t1 - t0
-        # the current held over the interval
-        if cfg[CF_RESIDUAL] != 0.0:
-            if law == LAW_EXTERNAL:
-                u_base = UB[i]
-            elif vsc_direct:  # the VSC law in the loop: no call with arrays (see the module docstring)
-                _compose(xr, xo, n_shared, xcv)
-                bq, cn = fused_theta_terms(yq, yd, nq_v, mkm[0], mkm[1], mkm[2], mkm[3], mkm[4], th_y, th_dy)
-                u_base = vsc_law(t0, xcv, yq, yd, cp, L_v, gstar_v, bq, cn)
-            else:
-                _compose(xr, xo, n_shared, xcv)
-                u_base = law_current(law, t0, xcv, yq, yd, cp, vec, table, mkm, akm)
-            u_res = cfg[CF_SCALE] * ACT[i]
-            u_cmd = u_base + u_res
-        else:
-            u_base = 0.0
-            u_res = 0.0
-            u_cmd = ACT[i] * limit
-        u = min(max(u_cmd, -limit), limit)
-        cnt = CNT_p[0]
-        for j in range(cnt.shape[0]):
-            cnt[j] = 0
-        # the interval: RK4 sub-steps of the plant, the tracker's and the base's states along them
-        k = a.shape[0] + 1
-        ny = y.shape[0]
-        model = int(pl[PL_CODE])
-        side = cfg[CF_SIDE]
-        span = t1 - t0
-        h_free = cfg[CF_HFREE]
-        max_dth = cfg[CF_MAXDTH]
-        ratio = span / h_free
-        if abs(ratio - round(ratio)) > 1e-9:  # not a whole number of sub-steps: equal sub-steps of < substep
-            h_free = span / math.ceil(ratio)
-        h_U = kern.motor_substep(u, h_free, prm, cfg[CF_MAXDDTH])
-        record = cfg[CF_RECORD] != 0.0
-        v1 = cfg[CF_VERSION] >= 1.0
-        fast = prm[AXIAL_] == 0.0
-        vsc = law == LAW_VSC and n_shared == VSC_OWN_SHARED and xo.shape[0] == 1
-        kk = ws.kk
-        yt = ws.yt
-        if v1:
-            for j in range(3):
-                acc[j] = 0.0
-            _running(position, xr, y, k, rp, cnow)
-        tau = t0
-        while t1 - tau > 1e-12 * span:
-            hs = -1.0
-            if fast and cs[kern.CS_ACTIVE] == 0.0:
-                h = min(h_free, h_U, t1 - tau)
-                spin = abs(y[k])
-                if spin * h > max_dth:
-                    h = max_dth / spin
-                rk4_free(y, tau, h, u, side, False, 0.0, 0.0, prm, a, b, kmod, cmod, y1, stg, kk, yt)
-                if model == 0 or gap(y1, side, prm, k) <= 0.0:
-                    finite = True
-                    for j in range(ny):
-                        y[j] = y1[j]
-                        if not math.isfinite(y1[j]):
-                            finite = False
-                    if not finite:
-                        counts[kern.CT_STATUS] = kern.ERR_NONFINITE
-                        break
-                    hs = h
-            if hs < 0.0:
-                hs = kern.advance_step(y, tau, t1, u, h_free, h_U, max_dth, model, side, pl[PL_RE], pl[PL_CRATIO],
-                                       cfg[CF_XIM], pl[PL_MB], cs, km, trace, events, counts, y1, ytmp, stg, ws)
-                if counts[kern.CT_STATUS] != kern.OK:
-                    break
-            if xo.shape[0] > 0:
-                for j in range(4):
-                    xr0[j] = xr[j]  # the tracker's states at the sub-step's start, for the base
-            _tracker_rk4(stg, hs, xr, position, k, cfg, kx, xs, dxc)
-            if vsc:
-                _vsc_rk4(stg, hs, u, xr0, xo, kx, xcv, cp)
-            elif xo.shape[0] > 0:
-                _base_rk4(stg, hs, u, xr0, xo, k, law, n_shared, cp, vec, table, kx, xcv, dxc, qs)
-            if v1:
-                for j in range(3):
-                    acc[j] += 0.5 * hs * cnow[j]
-                _running(position, xr, y, k, rp, cnow)
-                for j in range(3):
-                    acc[j] += 0.5 * hs * cnow[j]
-            if record:
-                nrec = kern.record_stages(stg, hs, rec, counts[kern.CT_REC], rec.shape[0])
-                if nrec < 0:
-                    counts[kern.CT_STATUS] = kern.ERR_STAGE_BUFFER
-                    break
-                counts[kern.CT_REC] = nrec
-            tau = tau + hs
-        bad = cnt[kern.CT_STATUS] != kern.OK
-        if not bad:
-            for j in range(lay[LY_CS]):
-                if not math.isfinite(row[j]):
-                    bad = True
-                    break
-        if bad:  # the step failed: the state stays as it was
-            for j in range(lay[LY_W]):
-                row[j] = save[j]
-        step += 1
-        row[lay[LY_K]] = step
-        e, _ = _tracking_error(position, xr, y, k)
-        G = _g_norm(y, k)
-        div = bad or tmm.diverged(e, G, tp)
-        terms = TERMS_p[0]
-        if cfg[CF_VERSION] >= 1.0:
-            r = rwm.step_terms_v1(acc, u, row[lay[LY_UP]], dtau, rp, terms)
-            row[lay[LY_UP]] = u
-        else:
-            r = rwm.step_terms(e, G, u, dtau, rp, terms)
-        n_steps = grid.shape[0] - 1
-        terms[rwm.TERM_DIVERGENCE] = 0.0
-        if div:
-            terms[rwm.TERM_DIVERGENCE] = -(n_steps - step) * rwm.c_max(dtau, rp)
-            r += terms[rwm.TERM_DIVERGENCE]
-        REW_p[0] = r
-        trunc = (not div) and step >= n_steps
-        if not position and step >= tmm.TAIL_FRACTION * n_steps:
-            row[lay[LY_TN]] += 1.0
-            if not tmm.speed_in_band(y[k], cfg[CF_TARGET], tp):
-                row[lay[LY_TOK]] = 0.0
-        success = False
-        if div or trunc:
-            row[lay[LY_DONE]] = 1.0
-            if not div:
-                if position:
-                    success = tmm.position_success(y[0], cfg[CF_TARGET], tp)
-                else:
-                    success = row[lay[LY_TN]] > 0.0 and row[lay[LY_TOK]] != 0.0
-        _observe_env(0, S_p, P_p, lay, npr, n, cfg, sp, grid, OBS_p)
-        # info figures
-        inf = INFO_p[0]
-        active = cs[kern.CS_ACTIVE] != 0.0
-        inf[IN_TAU] = t1
-        inf[IN_REF] = xr[0]
-        inf[IN_E] = e
-        inf[IN_G] = G
-        inf[IN_U] = u
-        inf[IN_UCMD] = u_cmd
-        inf[IN_UBASE] = u_base
-        inf[IN_URES] = u_res
-        inf[IN_CONTACT] = 1.0 if active else 0.0
-        inf[IN_RATIO] = axial_ratio_state(y, u, cfg[CF_SIDE], active, cs[kern.CS_K], cs[kern.CS_MU], prm, a, b, kmod,
-                                          cmod, ws.yt)
-        inf[IN_TERM] = 1.0 if div else 0.0
-        inf[IN_TRUNC] = 1.0 if trunc else 0.0
-        inf[IN_SUCCESS] = 1.0 if success else 0.0
-        for j in range(S.shape[1]):
-            S[i, j] = S_p[0, j]
-        for j in range(OBS.shape[1]):
-            OBS[i, j] = OBS_p[0, j]
-        REW[i] = REW_p[0]
-        for j in range(TERMS.shape[1]):
-            TERMS[i, j] = TERMS_p[0, j]
-        for j in range(INFO.shape[1]):
-            INFO[i, j] = INFO_p[0, j]
-        for j in range(CNT.shape[1]):
-            CNT[i, j] = CNT_p[0, j]
-        for m in range(min(CNT_p[0, kern.CT_EVENTS], EV.shape[1])):
-            for j in range(EV.shape[2]):
-                EV[i, m, j] = EV_p[0, m, j]
-        for m in range(min(CNT_p[0, kern.CT_TRACE], TR.shape[1])):
-            for j in range(TR.shape[2]):
-                TR[i, m, j] = TR_p[0, m, j]
+        _load(i, A, R)
+        step = int(R.row[A.lay[LY_K]])
+        t0 = A.grid[step]
+        t1 = A.grid[step + 1]
+        u_base, u_res, u_cmd, u = _held_current(i, ACT, UB, A, L, R, t0)
+        _interval(A, L, R, ws, u, t0, t1)
+        e, G, div, trunc, success = _close_step(A, R, u, t1 - t0)
+        _write_back(i, A, R, ws, t1, e, G, u, u_cmd, u_base, u_res, div, trunc, success)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def serve_envs(row, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp,
-               vec, table, mkm, akm, OBS, REW, TERMS, INFO, EV, TR, REC, CNT, WK, STG, KX):
+def serve_envs(row, mask, ACT, UB, arrays):
     """A worker thread's loop (``sc_gym._spin``): step each range [row[C_LO], row[C_HI]) posted
     in its control row (a new generation in row[C_POSTED]), then report it in row[C_DONE] (and its
     end's cycle count in row[C_END]).  Returns 0 after row[C_SPIN] cycles without a new range
@@ -461,8 +547,7 @@ def serve_envs(row, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, s
         g = next_range(row, last)
         if g <= 0:
             return g
-        step_envs(row[C_LO], row[C_HI], mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared,
-                  cp, vec, table, mkm, akm, OBS, REW, TERMS, INFO, EV, TR, REC, CNT, WK, STG, KX)
+        step_envs(row[C_LO], row[C_HI], mask, ACT, UB, arrays)
         finish_range(row, g)
         last = g
 

@@ -30,7 +30,7 @@ import time
 import weakref
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Optional
+from typing import Callable, NamedTuple, Optional
 
 import numpy as np
 from numba import get_num_threads
@@ -40,7 +40,8 @@ from baselines.compiled import LAW_NONE, CompiledLaw
 from . import _kernels as kern
 from . import observation as obsm
 from . import reward as rwm
-from ._core_step import (
+from ._core_step import observe_envs, serve_envs, step_envs
+from .step_layout import (
     CF_HFREE,
     CF_LIMIT,
     CF_MAXDDTH,
@@ -85,14 +86,12 @@ from ._core_step import (
     N_CF,
     N_INFO,
     N_PL,
-    N_RUN_WORK,
     PL_CODE,
     PL_CRATIO,
     PL_MB,
     PL_RE,
-    observe_envs,
-    serve_envs,
-    step_envs,
+    StepArrays,
+    work_width,
 )
 from . import _spin
 from ._figures import axial_ratio_state
@@ -102,6 +101,7 @@ from .impact import cfm_damping_ratio
 from .integrate_rk4 import impact_events
 
 __all__ = ["StateLayout", "CoreSpec", "EnvCore", "LAW_EXTERNAL", "N_INFO", "INFO_NAMES", "MIN_ENVS_PER_THREAD",
+           "InfoField", "STEP_INFO", "RESIDUAL_INFO", "END_INFO", "VALIDITY_INFO", "read_info", "write_start_figures",
            # the info table's columns (sc_gym._core_step), for the faces
            "IN_TAU", "IN_REF", "IN_E", "IN_G", "IN_U", "IN_UCMD", "IN_UBASE", "IN_URES", "IN_CONTACT", "IN_RATIO",
            "IN_TERM", "IN_TRUNC", "IN_SUCCESS"]
@@ -111,6 +111,64 @@ TRACE_ROWS = 2048
 #: a parallel step gives each thread at least this many envs (fewer: one thread): with the spinning
 #: hand-off two threads gave 1.3x one thread at N = 64 (residual), and 1.0-1.2x at N = 16-32
 MIN_ENVS_PER_THREAD = 32
+
+
+# ------------------------------------------------------------------------------------------
+# the info schema of both faces: info key -> column of the info table -> transform
+# ------------------------------------------------------------------------------------------
+def _figure(v, rod_length):
+    return v
+
+
+def _flag(v, rod_length):
+    return v != 0.0
+
+
+def _per_rod_length(v, rod_length):
+    return v / rod_length
+
+
+class InfoField(NamedTuple):
+    """One info key read from a column of the core's info table (``INFO_NAMES``).  ``transform(v,
+    rod_length)`` maps the column's value to the key's: a figure as it is, a flag as ``v != 0``,
+    the deflection ratio as ``||G|| / l``.  It takes a Python float (the single env's info) or a
+    row of the transposed table (the vector env's, one value per sub-env) alike."""
+
+    key: str
+    column: int
+    transform: Callable
+
+
+#: the keys of every step's and reset's info, in order
+STEP_INFO = (InfoField("tau", IN_TAU, _figure), InfoField("reference", IN_REF, _figure),
+             InfoField("tracking_error", IN_E, _figure), InfoField("G_norm", IN_G, _figure),
+             InfoField("current", IN_U, _figure), InfoField("current_demand", IN_UCMD, _figure),
+             InfoField("contact", IN_CONTACT, _flag))
+#: the keys of a residual run's step info
+RESIDUAL_INFO = (InfoField("base_current", IN_UBASE, _figure), InfoField("residual_current", IN_URES, _figure))
+#: the key of the last step's info
+END_INFO = (InfoField("success", IN_SUCCESS, _flag),)
+#: the keys of ``info["validity"]``
+VALIDITY_INFO = (InfoField("deflection_ratio", IN_G, _per_rod_length), InfoField("axial_load_ratio", IN_RATIO, _figure))
+#: the columns a reset sets from its start figures (``EnvSpec.start_figures``, in its order), and
+#: those it sets to 0 (the time, the currents, no contact)
+START_FIGURE_COLUMNS = (IN_REF, IN_E, IN_G, IN_RATIO)
+START_ZERO_COLUMNS = (IN_TAU, IN_U, IN_UCMD, IN_CONTACT)
+
+
+def read_info(fields, values, rod_length: float) -> dict:
+    """The info keys of ``fields`` from ``values``, indexed by column: an info-table row as a list
+    (one env) or the table transposed, (N_INFO, N) (one array per key)."""
+    return {f.key: f.transform(values[f.column], rod_length) for f in fields}
+
+
+def write_start_figures(values, figures) -> None:
+    """Set a reset's columns in ``values`` (an info row, a list or an array view) from its start
+    figures (reference, tracking error, ||G||, axial load ratio)."""
+    for c in START_ZERO_COLUMNS:
+        values[c] = 0.0
+    for c, v in zip(START_FIGURE_COLUMNS, figures):
+        values[c] = v
 
 
 @dataclass(frozen=True)
@@ -167,7 +225,7 @@ class CoreSpec:
 def _timed_step(lo, hi, mask, actions, ub, args) -> float:
     """A worker thread's range of :func:`step_envs` (the blocking pool off x86-64); returns when it
     finished (perf_counter)."""
-    step_envs(lo, hi, mask, actions, ub, *args)
+    step_envs(lo, hi, mask, actions, ub, args)
     return time.perf_counter()
 
 
@@ -277,20 +335,23 @@ class EnvCore:
         self.slices = self.layout.slices()
         W = self.layout.width
         self.state = np.zeros((self.num_envs, W))
-        self.work = np.zeros((self.num_envs, 2 * self.ny + W + 12 + 3 * n_own + N_RUN_WORK + 2 * self.k + 4))
+        self.work = np.zeros((self.num_envs, work_width(self.ny, W, n_own, self.k)))
         self.kx = np.zeros((self.num_envs, 4, 4 + n_own))
         self._bind()
 
     def _bind(self) -> None:
-        """The compiled step's arguments after (mask, actions, base currents), bound once."""
+        """The compiled step's arrays (a :class:`StepArrays` as a plain tuple), bound once."""
         sp = self.spec
         cp, vec, table = self.law_arrays
+        mkm, akm = self.law_models
         self._zeros = np.zeros(self.num_envs)
         self.close()  # the workers hold the previous arrays
-        self._args = (self.state, self.plant, self.lay, self.npr, self.n, self.cfg, self._a, self._b, sp.grid, sp.reward,
-                      sp.termination, sp.observation, self.law, self.n_shared, cp, vec, table, *self.law_models,
-                      self.obs, self.rew, self.terms, self.info, self.events, self.trace, self.rec, self.counts,
-                      self.work, self.stg, self.kx)
+        self._args = tuple(StepArrays(
+            S=self.state, P=self.plant, lay=self.lay, npr=self.npr, n=self.n, cfg=self.cfg, a=self._a, b=self._b,
+            grid=sp.grid, rp=sp.reward, tp=sp.termination, sp=sp.observation, law=self.law, n_shared=self.n_shared,
+            cp=cp, vec=vec, table=table, mkm=mkm, akm=akm, OBS=self.obs, REW=self.rew, TERMS=self.terms,
+            INFO=self.info, EV=self.events, TR=self.trace, REC=self.rec, CNT=self.counts, WK=self.work, STG=self.stg,
+            KX=self.kx))
 
     # -- reset ---------------------------------------------------------------------------
     def load_plant(self, i: int, plant_model: SliderCrankModel) -> None:
@@ -335,7 +396,7 @@ class EnvCore:
         N = self.num_envs
         threads = min(get_num_threads(), N // MIN_ENVS_PER_THREAD) if self.parallel else 1
         if threads <= 1:
-            step_envs(0, N, mask, actions, ub, *self._args)
+            step_envs(0, N, mask, actions, ub, self._args)
             return
         np.copyto(self._mask, mask)
         np.copyto(self._act, actions)
@@ -344,7 +405,7 @@ class EnvCore:
         if _spin.SUPPORTED:
             pool = self._spin_pool(threads)
             t0 = pool.post([(bounds[t], bounds[t + 1]) for t in range(1, threads)])
-            step_envs(bounds[0], bounds[1], self._mask, self._act, self._ub, *self._args)  # this thread: the first range
+            step_envs(bounds[0], bounds[1], self._mask, self._act, self._ub, self._args)  # this thread: the first range
             t_main = _spin.now_cycles()
             t_workers = pool.wait()
         else:
@@ -352,7 +413,7 @@ class EnvCore:
             t0 = time.perf_counter()
             futures = [pool.submit(_timed_step, bounds[t], bounds[t + 1], self._mask, self._act, self._ub, self._args)
                        for t in range(1, threads)]
-            step_envs(bounds[0], bounds[1], self._mask, self._act, self._ub, *self._args)
+            step_envs(bounds[0], bounds[1], self._mask, self._act, self._ub, self._args)
             t_main = time.perf_counter()
             t_workers = max(f.result() for f in futures)
         self._balance(t_main - t0, t_workers - t0)
@@ -361,7 +422,7 @@ class EnvCore:
         pool = self._pool
         if pool is None or self._pool_size != threads or not pool.alive():
             self.close()
-            pool = _spin.SpinPool(threads - 1, serve_envs, (self._mask, self._act, self._ub, *self._args))
+            pool = _spin.SpinPool(threads - 1, serve_envs, (self._mask, self._act, self._ub, self._args))
             self._finalizer = weakref.finalize(self, pool.close)
             self._pool, self._pool_size, self._main_share = pool, threads, 1.0 / threads
         return pool

@@ -97,21 +97,18 @@ from . import reward as rwm
 from . import termination as tmm
 from .controller import PlantState, checked_current
 from .core import (
-    IN_CONTACT,
-    IN_E,
-    IN_G,
-    IN_RATIO,
-    IN_REF,
-    IN_SUCCESS,
-    IN_TAU,
+    END_INFO,
     IN_TERM,
     IN_TRUNC,
     IN_U,
-    IN_UBASE,
-    IN_UCMD,
-    IN_URES,
+    N_INFO,
+    RESIDUAL_INFO,
+    STEP_INFO,
+    VALIDITY_INFO,
     CoreSpec,
     EnvCore,
+    read_info,
+    write_start_figures,
 )
 from .dynamics import SliderCrankModel
 from .impact import MODEL_CODES
@@ -422,33 +419,28 @@ class SliderCrankImpactEnv(gym.Env):
 
     # ----------------------------------------------------------------------------------
     def _info_reset(self) -> dict:
-        ref, e, G, ratio = self.spec_.start_figures(self._core, 0)
-        return {"tau": 0.0, "reference": ref, "tracking_error": e, "G_norm": G, "current": 0.0, "current_demand": 0.0,
-                "contact": False, "impacts": [], "reward_terms": {},
-                "validity": {"deflection_ratio": G / self.rig.rod_length, "axial_load_ratio": ratio}}
+        values = [0.0] * N_INFO
+        write_start_figures(values, self.spec_.start_figures(self._core, 0))
+        return self._read_info(values, [], {})
 
     def _info(self, term: bool, trunc: bool) -> dict:
         core = self._core
-        inf = core.info[0].tolist()
+        values = core.info[0].tolist()
         terms = core.terms[0].tolist()
         rt = {name: terms[c] for name, c in self.spec_.term_columns.items() if name != "divergence" or term}
-        info = {
-            "tau": inf[IN_TAU],
-            "reference": inf[IN_REF],
-            "tracking_error": inf[IN_E],
-            "G_norm": inf[IN_G],
-            "current": inf[IN_U],
-            "current_demand": inf[IN_UCMD],
-            "contact": inf[IN_CONTACT] != 0.0,
-            "impacts": core.finished_impacts(0),
-            "reward_terms": rt,
-            "validity": {"deflection_ratio": inf[IN_G] / self.rig.rod_length, "axial_load_ratio": inf[IN_RATIO]},
-        }
+        info = self._read_info(values, core.finished_impacts(0), rt)
         if self._residual:
-            info["base_current"] = inf[IN_UBASE]
-            info["residual_current"] = inf[IN_URES]
+            info.update(read_info(RESIDUAL_INFO, values, self.rig.rod_length))
         if term or trunc:
-            info["success"] = inf[IN_SUCCESS] != 0.0
+            info.update(read_info(END_INFO, values, self.rig.rod_length))
+        return info
+
+    def _read_info(self, values, impacts, reward_terms) -> dict:
+        """The info keys of every step and reset (``sc_gym.core.STEP_INFO``) from an info row."""
+        info = read_info(STEP_INFO, values, self.rig.rod_length)
+        info["impacts"] = impacts
+        info["reward_terms"] = reward_terms
+        info["validity"] = read_info(VALIDITY_INFO, values, self.rig.rod_length)
         return info
 
     # ----------------------------------------------------------------------------------

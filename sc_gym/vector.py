@@ -192,19 +192,18 @@ class SliderCrankImpactVectorEnv(gym.vector.VectorEnv):
     def _reset_info(self, mask) -> dict:
         """Info of a reset: the single env's reset info of each env of ``mask``, as arrays."""
         N = self.num_envs
-        vals = np.zeros((N, 4))
+        values = np.zeros((cm.N_INFO, N))  # the info table transposed, filled with the reset's figures
         for i in np.flatnonzero(mask):
-            vals[i] = self.spec_.start_figures(self._core, int(i))
+            cm.write_start_figures(values[:, i], self.spec_.start_figures(self._core, int(i)))
         empty = np.empty(N, dtype=object)
         for i in range(N):
             empty[i] = []
-        out = {"tau": np.zeros(N), "reference": vals[:, 0], "tracking_error": vals[:, 1], "G_norm": vals[:, 2],
-               "current": np.zeros(N), "current_demand": np.zeros(N), "contact": np.zeros(N, dtype=bool),
-               "impacts": empty}
+        rod = self.rig.rod_length
+        out = cm.read_info(cm.STEP_INFO, values, rod)
+        out["impacts"] = empty
         out = _masked(out, mask)
         out["reward_terms"], out["_reward_terms"] = {}, np.asarray(mask, dtype=bool).copy()
-        out["validity"] = _masked({"deflection_ratio": vals[:, 2] / self.rig.rod_length,
-                                   "axial_load_ratio": vals[:, 3]}, mask)
+        out["validity"] = _masked(cm.read_info(cm.VALIDITY_INFO, values, rod), mask)
         out["_validity"] = np.asarray(mask, dtype=bool).copy()
         return out
 
@@ -212,19 +211,14 @@ class SliderCrankImpactVectorEnv(gym.vector.VectorEnv):
         """Info of a step: stepped envs' step info, autoreset envs' reset info (single env's keys).
         The values are rows of one fresh copy of each core table; every mask is its own array."""
         core = self._core
-        inf = core.info.T.copy()  # (N_INFO, N)
-        ones = np.ones(self.num_envs, dtype=bool)
-        out = {"tau": inf[cm.IN_TAU], "reference": inf[cm.IN_REF], "tracking_error": inf[cm.IN_E],
-               "G_norm": inf[cm.IN_G], "current": inf[cm.IN_U], "current_demand": inf[cm.IN_UCMD],
-               "contact": inf[cm.IN_CONTACT] != 0.0}
-        ratio = inf[cm.IN_RATIO]
+        values = core.info.T.copy()  # (N_INFO, N)
         for i in np.flatnonzero(resetting):
-            out["reference"][i], out["tracking_error"][i], out["G_norm"][i], ratio[i] = self.spec_.start_figures(core, int(i))
-            out["tau"][i] = out["current"][i] = out["current_demand"][i] = 0.0
-            out["contact"][i] = False
-        out = _masked(out, ones)
+            cm.write_start_figures(values[:, i], self.spec_.start_figures(core, int(i)))
+        ones = np.ones(self.num_envs, dtype=bool)
+        rod = self.rig.rod_length
+        out = _masked(cm.read_info(cm.STEP_INFO, values, rod), ones)
         if self._scale > 0:
-            out.update(_masked({"base_current": inf[cm.IN_UBASE], "residual_current": inf[cm.IN_URES]}, stepping))
+            out.update(_masked(cm.read_info(cm.RESIDUAL_INFO, values, rod), stepping))
         cols = self.spec_.term_columns
         tt = core.terms.T.copy()
         terms = _masked({name: tt[c] for name, c in cols.items() if name != "divergence"}, stepping)
@@ -232,11 +226,9 @@ class SliderCrankImpactVectorEnv(gym.vector.VectorEnv):
         terms["_divergence"] = term.copy()
         out["reward_terms"] = terms
         out["_reward_terms"] = stepping.copy()
-        out["validity"] = _masked({"deflection_ratio": out["G_norm"] / self.rig.rod_length, "axial_load_ratio": ratio},
-                                  ones)
+        out["validity"] = _masked(cm.read_info(cm.VALIDITY_INFO, values, rod), ones)
         out["_validity"] = ones.copy()
-        out["success"] = inf[cm.IN_SUCCESS] != 0.0
-        out["_success"] = term | trunc
+        out.update(_masked(cm.read_info(cm.END_INFO, values, rod), term | trunc))
         n_imp, impacts = self._gather_impacts(stepping)
         out["n_impacts"] = n_imp
         out["_n_impacts"] = ones.copy()
