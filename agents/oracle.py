@@ -31,6 +31,7 @@ import gymnasium as gym
 import numpy as np
 
 import sc_gym
+from sc_gym.episode import record_episode
 from sc_gym.impact import cfm_damping_ratio
 from sc_gym.oracle import ContactLaw, OracleError, OracleProblem, OracleTask, solve
 from sc_gym.oracle_model import OracleModel
@@ -104,25 +105,16 @@ def cache_path(task: str, impact: str, seed: Optional[int] = None, cache_dir: Op
 
 def _episode(env, actions) -> dict:
     """Step ``env`` (reset) with the actions, collecting cost (-return), its terms and the trace."""
-    terms = dict.fromkeys(env.unwrapped.spec_.term_columns, 0.0)
-    out = {"current_A": [], "theta_rad": [], "G_norm_m": [], "tau": [], "reference": [], "impacts": []}
-    ret = 0.0
-    for a in actions:
-        _, r, term, trunc, info = env.step(a)
-        ret += r
-        for k, v in info["reward_terms"].items():
-            terms[k] += v
-        out["current_A"].append(info["current"])
-        out["theta_rad"].append(float(env.unwrapped.plant_state.q[0]))
-        out["G_norm_m"].append(info["G_norm"])
-        out["tau"].append(info["tau"])
-        out["reference"].append(info["reference"])
-        out["impacts"] += info["impacts"]
-        if term or trunc:
-            break
-    out["cost"] = -ret
-    out["terms"] = {k: -v for k, v in terms.items()}
-    out["diverged"] = bool(term)
+    core = env.unwrapped
+    fields = {"current_A": lambda info: info["current"], "theta_rad": lambda info: float(core.plant_state.q[0]),
+              "G_norm_m": lambda info: info["G_norm"], "tau": lambda info: info["tau"],
+              "reference": lambda info: info["reference"]}
+    rec = record_episode(env, actions, fields, reset=False, terms=core.spec_.term_columns)
+    out = dict(rec.series)
+    out["impacts"] = rec.impacts
+    out["cost"] = -rec.ret
+    out["terms"] = {k: -v for k, v in rec.terms.items()}
+    out["diverged"] = rec.terminated
     return out
 
 

@@ -15,6 +15,8 @@ from typing import Callable, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from sc_gym.episode import EpisodeRecord, EpisodeRecorder, record_episode, sub_env_info
+
 #: the first evaluation seed: evaluation uses seeds from 1,000,000 up (training and validation below)
 EVAL_SEED0 = 1_000_000
 #: the suite's impact models and tasks, in report order
@@ -154,26 +156,27 @@ class Episode:
         return len(self.G_norm)
 
 
+#: what an evaluation episode records of each step's info (``sc_gym.episode``): tau also at the reset
+_FIELDS = {"tau": lambda info: float(info["tau"]), "e": lambda info: float(info["tracking_error"]),
+           "G": lambda info: float(info["G_norm"]), "u": lambda info: float(info["current"]),
+           "axial": lambda info: float(info["validity"].get("axial_load_ratio", float("nan")))}
+
+
+def _recorder() -> EpisodeRecorder:
+    return EpisodeRecorder(_FIELDS, at_reset=("tau",))
+
+
+def _episode(rec: EpisodeRecord, rod_length: float) -> Episode:
+    s = rec.series
+    return Episode(ret=rec.ret, tau=np.asarray(s["tau"]), tracking_error=np.asarray(s["e"]), G_norm=np.asarray(s["G"]),
+                   current=np.asarray(s["u"]), axial_load_ratio=np.asarray(s["axial"], float), impacts=rec.impacts,
+                   terminated=rec.terminated, success=rec.success, rod_length=rod_length)
+
+
 def rollout(env, policy, seed: int) -> Episode:
     """Run one episode of ``policy(obs) -> action`` on ``env`` from ``env.reset(seed=seed)``."""
-    obs, info = env.reset(seed=seed)
-    tau, e, G, u, axial, events = [info["tau"]], [], [], [], [], []
-    ret = 0.0
-    while True:
-        obs, r, term, trunc, info = env.step(policy(obs))
-        ret += r
-        tau.append(info["tau"])
-        e.append(info["tracking_error"])
-        G.append(info["G_norm"])
-        u.append(info["current"])
-        axial.append(info["validity"].get("axial_load_ratio", float("nan")))
-        events.extend(info["impacts"])
-        if term or trunc:
-            break
-    return Episode(ret=ret, tau=np.asarray(tau), tracking_error=np.asarray(e), G_norm=np.asarray(G),
-                   current=np.asarray(u), axial_load_ratio=np.asarray(axial, float), impacts=events,
-                   terminated=bool(term), success=bool(info.get("success", False)),
-                   rod_length=env.unwrapped.rig.rod_length)
+    rec = record_episode(env, policy, _FIELDS, seed=seed, at_reset=("tau",))
+    return _episode(rec, env.unwrapped.rig.rod_length)
 
 
 def vector_rollout(venv, policy, seeds: Sequence[int]) -> List[Episode]:
@@ -188,31 +191,15 @@ def vector_rollout(venv, policy, seeds: Sequence[int]) -> List[Episode]:
     if venv.num_envs != n:
         raise ValueError(f"vector_rollout: {venv.num_envs} sub-envs for {n} seeds")
     obs, info = venv.reset(seed=[int(s) for s in seeds])
-    rec = {k: [[] for _ in range(n)] for k in ("tau", "e", "G", "u", "axial", "events")}
-    for i in range(n):
-        rec["tau"][i].append(float(info["tau"][i]))
-    ret = np.zeros(n)
+    recorders = [_recorder() for _ in range(n)]
+    for i, recorder in enumerate(recorders):
+        recorder.reset(sub_env_info(info, i))
     running = np.ones(n, dtype=bool)
-    term_at = np.zeros(n, dtype=bool)
-    success = np.zeros(n, dtype=bool)
-    rod = venv.unwrapped.rig.rod_length
     while running.any():
         obs, r, term, trunc, info = venv.step(policy(obs))
-        axial = info["validity"]["axial_load_ratio"]
         for i in np.flatnonzero(running):
-            ret[i] += float(r[i])
-            rec["tau"][i].append(float(info["tau"][i]))
-            rec["e"][i].append(float(info["tracking_error"][i]))
-            rec["G"][i].append(float(info["G_norm"][i]))
-            rec["u"][i].append(float(info["current"][i]))
-            rec["axial"][i].append(float(axial[i]))
-            if info["_impacts"][i]:
-                rec["events"][i].extend(info["impacts"][i])
-            if term[i] or trunc[i]:
-                running[i] = False
-                term_at[i] = bool(term[i])
-                success[i] = bool(info["success"][i])
-    return [Episode(ret=float(ret[i]), tau=np.asarray(rec["tau"][i]), tracking_error=np.asarray(rec["e"][i]),
-                    G_norm=np.asarray(rec["G"][i]), current=np.asarray(rec["u"][i]),
-                    axial_load_ratio=np.asarray(rec["axial"][i], float), impacts=rec["events"][i],
-                    terminated=bool(term_at[i]), success=bool(success[i]), rod_length=rod) for i in range(n)]
+            recorder = recorders[i]
+            recorder.step(float(r[i]), term[i], trunc[i], sub_env_info(info, i))
+            running[i] = not recorder.record.done
+    rod = venv.unwrapped.rig.rod_length
+    return [_episode(recorder.record, rod) for recorder in recorders]

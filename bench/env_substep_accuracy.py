@@ -84,6 +84,7 @@ sys.path.insert(0, str(ROOT))
 
 import sc_gym  # noqa: E402
 import sc_gym.env as scenv  # noqa: E402
+from sc_gym.episode import record_episode  # noqa: E402
 from sc_gym.wrappers import ResidualWrapper  # noqa: E402
 
 DATA = ROOT / "tests" / "data" / "env_regression_v0.npz"
@@ -177,19 +178,15 @@ def env_replay(case, actions, setting, repeat):
     env = _make_env(case, h, dd, dth)
     core = env.unwrapped
     k = core.model.n_q
-    obs, info = env.reset(seed=case["seed"])
-    ys = [core._core.y(0).copy()]
-    cur, imps, steps, ended = [], [], 0, None
+    env.reset(seed=case["seed"])
+    y_reset = core._core.y(0).copy()
     t0 = time.perf_counter()
-    for a in actions:
-        obs, r, term, trunc, info = env.step(a)
-        steps += 1
-        ys.append(core._core.y(0).copy())
-        cur.append(info["current"])
-        imps += [(ev.tau_start, ev.impulse) for ev in info["impacts"]]
-        if term or trunc:
-            ended = "term" if term else "trunc"
-            break
+    rec = record_episode(env, actions, {"y": lambda info: core._core.y(0).copy(), "u": lambda info: info["current"]},
+                         reset=False)
+    steps = rec.steps
+    ended = "term" if rec.terminated else ("trunc" if rec.truncated else None)
+    ys, cur = [y_reset] + rec.series["y"], rec.series["u"]
+    imps = [(ev.tau_start, ev.impulse) for ev in rec.impacts]
     best = time.perf_counter() - t0
     for _ in range(repeat - 1):  # timing only: the step calls
         env.reset(seed=case["seed"])

@@ -18,6 +18,7 @@ import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
 import sc_gym  # noqa: E402
+from sc_gym.episode import record_episode  # noqa: E402
 from sc_gym.render import save_gif  # noqa: E402
 from sc_gym.wrappers import ResidualWrapper  # noqa: E402
 
@@ -30,13 +31,14 @@ def main(argv=None):
     env = ResidualWrapper(gym.make(sc_gym.ENV_ID, render_mode="rgb_array"), base="vsc_stabilizer")
     env.reset(seed=0)
     frames = [env.render()]
-    k, done = 0, False
-    while not done:
-        _, _, term, trunc, info = env.step(np.zeros(1, np.float32))
-        done = term or trunc
-        k += 1
+    steps = iter(range(1, 1 << 30))  # the step's number, counted by the frame field
+
+    def frame(info):
+        k = next(steps)
         if k % args.every == 0 or info["contact"] or info["impacts"]:
             frames.append(env.render())
+
+    record_episode(env, lambda obs: np.zeros(1, np.float32), {"frame": frame}, reset=False)
     env.close()
     save_gif(frames, args.out, fps=15)
     print(f"{len(frames)} frames -> {args.out} ({args.out.stat().st_size / 1e6:.2f} MB)")
