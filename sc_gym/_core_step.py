@@ -1,28 +1,27 @@
 """The compiled step of the env core (``sc_gym.core``): :func:`step_envs` advances a range of
-envs by one control interval each; the slot constants of the arrays it works on.
+envs by one control interval each (the slot layouts of its arrays: ``sc_gym.step_layout``).
 
-One call advances every env of the range with no Python inside it, in four phases (one inlined
-helper each): :func:`_held_current` (raw, or a compiled base law + the residual),
+One call advances every env of the range with no Python inside it, the loop over envs calling
+one inlined helper per phase: :func:`_held_current` (raw, or a compiled base law + the residual),
 :func:`_interval` (the RK4 sub-steps: the fused right-hand side of ``fused_rhs`` in the common
 sub-step, the physics kernel's ``_kernels.advance_step`` around a contact, with the reference,
 error integrals and base states integrated along the same stages), :func:`_close_step` (the
-reward terms, divergence, success) and :func:`_write_back` (observation, info figures, the rows
-back into the shared tables).  All arrays are the ``EnvCore``'s (see its docstring for the
-layout), bound once in a :class:`StepArrays`; tau units, SI otherwise.
+reward terms, divergence, success), then the observation, :func:`_info_figures` and
+:func:`_write_back` (the env's rows back into the shared tables).  All arrays are the
+``EnvCore``'s (see its docstring for the layout), bound once as a
+:class:`~sc_gym.step_layout.StepArrays`; tau units, SI otherwise.
 
-Why the phases are inlined (``inline="always"``: numba inlines only functions with one exit,
-so none of them returns early): under numba every array passed to a call with branches counts a
-reference (an atomic operation) on the way in and out, about 30 ns an array here, and the
-per-env step and its interval took 42 and 41 arrays.  Written into the loop over envs, on
-private rows whose views are made once per range (:class:`EnvRows`), one env-step of the lab
-task went from 4.4 to 2.3 us on one core (N = 256, best of 25 runs).
+Why the phases are inlined (``inline="always"``; numba inlines only functions with one exit, so
+none of them returns early) and take their arrays one by one, made once per range: under numba
+every array passed to a call with branches counts a reference (an atomic operation) on the way
+in and out, about 30 ns an array here, and the per-env step and its interval took 42 and 41
+arrays.  Written into the loop over envs, on private rows whose views are made once per range,
+one env-step of the lab task went from 4.4 to 2.3 us on one core (N = 256, best of 25 runs).
 """
 
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
-
 import numpy as np
 from numba import njit
 
@@ -59,60 +58,6 @@ from .step_layout import (
 from .terms import AXIAL_, KernelModel
 
 __all__ = ["step_envs", "serve_envs", "observe_envs"]
-
-
-class EnvRows(NamedTuple):
-    """One env's private rows (copied in from and out to the shared tables, see :func:`step_envs`)
-    and the views of them the phases work on; made once per range."""
-
-    S: np.ndarray  # (1, W) the state row
-    P: np.ndarray  # (1, ·) the plant row
-    OBS: np.ndarray
-    REW: np.ndarray
-    TERMS: np.ndarray
-    INFO: np.ndarray
-    EV: np.ndarray
-    TR: np.ndarray
-    CNT: np.ndarray
-    row: np.ndarray  # S[0]
-    y: np.ndarray  # the plant state
-    yq: np.ndarray  # its q, q'
-    yd: np.ndarray
-    xr: np.ndarray  # the tracker's states
-    xo: np.ndarray  # the base's own states
-    cs: np.ndarray  # the contact state
-    prm: np.ndarray  # the plant's model
-    km: KernelModel
-    pl: np.ndarray  # the plant's PL_* columns
-    y1: np.ndarray  # the work row's parts (WK_*)
-    ytmp: np.ndarray
-    save: np.ndarray
-    xs: np.ndarray
-    xcv: np.ndarray
-    dxc: np.ndarray
-    acc: np.ndarray
-    cnow: np.ndarray
-    qs: np.ndarray
-    xr0: np.ndarray
-    stg: np.ndarray  # (4, ny + 1) stage states
-    kx: np.ndarray  # (4, 4 + n_own) stage slopes
-    trace: np.ndarray  # TR[0]
-    events: np.ndarray  # EV[0]
-    counts: np.ndarray  # CNT[0]
-
-
-class BaseLaw(NamedTuple):
-    """The base controller's law as the step evaluates it (made once per range)."""
-
-    code: int  # ``StepArrays.law``
-    n_shared: int
-    vsc_direct: bool  # the compiled VSC written into the loop (no call with arrays)
-    vsc: bool  # the VSC's one own state integrated in the loop (:func:`_vsc_rk4`)
-    nq: int  # the VSC's modes in its theta terms
-    L: np.ndarray  # the VSC's vec: L, then g*
-    gstar: np.ndarray
-    th_y: np.ndarray  # work rows of its theta terms
-    th_dy: np.ndarray
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -230,7 +175,10 @@ def _observe_env(i, S, P, lay, npr, n, cfg, sp, grid, OBS):
 
 
 # ------------------------------------------------------------------------------------------
-# once per range: private copies, the env's private rows and their views
+# the phases of one env's step, on its private rows (see step_envs).  Each takes the arrays it
+# works on one by one: an array handed to an inlined function counts one reference, a tuple
+# counts one for each of its arrays (handing the whole StepArrays to each phase made a step
+# 1.4-2x slower).
 # ------------------------------------------------------------------------------------------
 @njit(cache=True, inline="always", error_model="numpy")
 def _copy_model(km):
@@ -238,112 +186,52 @@ def _copy_model(km):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _private(A):
-    """``A`` with private copies of its shared read-only arrays: passing an array to a call counts
-    a reference on it, and two threads counting on one array contend for its cache line.  The
-    tables the threads write rows of stay shared."""
-    return StepArrays(A.S, A.P, A.lay.copy(), A.npr, A.n, A.cfg.copy(), A.a.copy(), A.b.copy(), A.grid.copy(),
-                      A.rp.copy(), A.tp.copy(), A.sp.copy(), A.law, A.n_shared, A.cp.copy(), A.vec.copy(),
-                      A.table.copy(), _copy_model(A.mkm), _copy_model(A.akm), A.OBS, A.REW, A.TERMS, A.INFO, A.EV,
-                      A.TR, A.REC, A.CNT, A.WK, A.STG, A.KX)
+def _copy_row(src, i, dst):
+    """Row i of the table ``src`` into the one-row table ``dst`` (element by element)."""
+    for j in range(src.shape[1]):
+        dst[0, j] = src[i, j]
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _env_rows(A):
-    """An env's private rows (shaped like a row of each table of ``A``) and their views."""
-    S_p = np.empty((1, A.S.shape[1]))
-    P_p = np.empty((1, A.P.shape[1]))
-    EV_p = np.empty((1, A.EV.shape[1], A.EV.shape[2]))
-    TR_p = np.empty((1, A.TR.shape[1], A.TR.shape[2]))
-    CNT_p = np.empty((1, A.CNT.shape[1]), dtype=A.CNT.dtype)
-    WK_p = np.empty((1, A.WK.shape[1]))
-    STG_p = np.empty((1, A.STG.shape[1], A.STG.shape[2]))
-    KX_p = np.empty((1, A.KX.shape[1], A.KX.shape[2]))
-    lay, n, npr = A.lay, A.n, A.npr
-    k = n + 1
-    ny = 2 * k + 3
-    no = lay[LY_NO]
-    y = S_p[0, lay[LY_Y]:lay[LY_Y] + ny]
-    prm = P_p[0, :npr]
-    kmod = P_p[0, npr:npr + n]
-    cmod = P_p[0, npr + n:npr + 2 * n]
-    w = WK_p[0]
-    o = work_offsets(ny, lay[LY_W], no, k)
-    return EnvRows(S_p, P_p, np.empty((1, A.OBS.shape[1]), dtype=A.OBS.dtype), np.empty(1),
-                   np.empty((1, A.TERMS.shape[1])), np.empty((1, A.INFO.shape[1])), EV_p, TR_p, CNT_p,
-                   S_p[0], y, y[:k], y[k:2 * k], S_p[0, lay[LY_XR]:lay[LY_XR] + 4], S_p[0, lay[LY_XO]:lay[LY_XO] + no],
-                   S_p[0, lay[LY_CS]:lay[LY_CS] + kern.N_CS], prm, KernelModel(prm, A.a, A.b, kmod, cmod),
-                   P_p[0, npr + 2 * n:npr + 2 * n + N_PL],
-                   w[o[WK_Y1]:o[WK_YTMP]], w[o[WK_YTMP]:o[WK_SAVE]], w[o[WK_SAVE]:o[WK_XS]], w[o[WK_XS]:o[WK_XCV]],
-                   w[o[WK_XCV]:o[WK_DXC]], w[o[WK_DXC]:o[WK_ACC]], w[o[WK_ACC]:o[WK_CNOW]], w[o[WK_CNOW]:o[WK_QS]],
-                   w[o[WK_QS]:o[WK_XR0]], w[o[WK_XR0]:o[WK_END]],
-                   STG_p[0], KX_p[0], TR_p[0], EV_p[0], CNT_p[0])
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _base_law(A, ws):
-    """The base law of ``A`` (its VSC shortcuts decided once)."""
-    vsc_direct = A.law == LAW_VSC and fused_theta_terms_apply(A.mkm[0], A.cp[VSC_CP_OMEGA_REF])
-    n_L = (A.vec.shape[0] - 3) // 3 if vsc_direct else 0
-    vsc = A.law == LAW_VSC and A.n_shared == VSC_OWN_SHARED and A.lay[LY_NO] == 1
-    return BaseLaw(A.law, A.n_shared, vsc_direct, vsc, int(A.cp[VSC_CP_NQ]) if vsc_direct else 1, A.vec[: 2 * n_L + 3],
-                   A.vec[2 * n_L + 3:], ws.kk[0], ws.kk[1])
-
-
-# ------------------------------------------------------------------------------------------
-# the phases of one env's step (on its private rows R)
-# ------------------------------------------------------------------------------------------
-@njit(cache=True, inline="always", error_model="numpy")
-def _load(i, A, R):
-    """Env i's state and plant rows into its private rows; the state row saved (a failed step
-    restores it)."""
-    for j in range(A.S.shape[1]):
-        R.S[0, j] = A.S[i, j]
-    for j in range(A.P.shape[1]):
-        R.P[0, j] = A.P[i, j]
-    for j in range(A.lay[LY_W]):
-        R.save[j] = R.row[j]
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _held_current(i, ACT, UB, A, L, R, t0):
-    """The current held over env i's interval starting at t0 (tau): (u_base, u_res, u_cmd, u) in A,
-    u = u_cmd clipped at the limit (the only clipping).  Raw: u_cmd = action x limit; residual:
-    u_cmd = base + scale x action, the base from UB (a Python base) or the compiled law."""
-    cfg = A.cfg
+def _held_current(a_i, ub_i, cfg, law, vsc_direct, n_shared, xr, xo, yq, yd, xcv, t0, cp, vec, table, mkm, akm, nq,
+                  L, gstar, th_y, th_dy):
+    """The current held over the interval starting at t0 (tau) for the action a_i: (u_base, u_res,
+    u_cmd, u) in A, u = u_cmd clipped at the limit (the only clipping).  Raw: u_cmd = a_i x limit;
+    residual: u_cmd = base + scale x a_i, the base ub_i (a Python base) or the compiled law's at the
+    base's state (the tracker's shared states xr, its own xo; assembled in xcv) and the plant's
+    (yq, yd)."""
     limit = cfg[CF_LIMIT]
     if cfg[CF_RESIDUAL] != 0.0:
-        if L.code == LAW_EXTERNAL:
-            u_base = UB[i]
-        elif L.vsc_direct:  # the VSC law in the loop: no call with arrays (see the module docstring)
-            _compose(R.xr, R.xo, L.n_shared, R.xcv)
-            mkm = A.mkm
-            bq, cn = fused_theta_terms(R.yq, R.yd, L.nq, mkm[0], mkm[1], mkm[2], mkm[3], mkm[4], L.th_y, L.th_dy)
-            u_base = vsc_law(t0, R.xcv, R.yq, R.yd, A.cp, L.L, L.gstar, bq, cn)
+        if law == LAW_EXTERNAL:
+            u_base = ub_i
+        elif vsc_direct:  # the VSC law in the loop: no call with arrays (see the module docstring)
+            _compose(xr, xo, n_shared, xcv)
+            bq, cn = fused_theta_terms(yq, yd, nq, mkm[0], mkm[1], mkm[2], mkm[3], mkm[4], th_y, th_dy)
+            u_base = vsc_law(t0, xcv, yq, yd, cp, L, gstar, bq, cn)
         else:
-            _compose(R.xr, R.xo, L.n_shared, R.xcv)
-            u_base = law_current(L.code, t0, R.xcv, R.yq, R.yd, A.cp, A.vec, A.table, A.mkm, A.akm)
-        u_res = cfg[CF_SCALE] * ACT[i]
+            _compose(xr, xo, n_shared, xcv)
+            u_base = law_current(law, t0, xcv, yq, yd, cp, vec, table, mkm, akm)
+        u_res = cfg[CF_SCALE] * a_i
         u_cmd = u_base + u_res
     else:
         u_base = 0.0
         u_res = 0.0
-        u_cmd = ACT[i] * limit
+        u_cmd = a_i * limit
     u = min(max(u_cmd, -limit), limit)
     return u_base, u_res, u_cmd, u
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _interval(A, L, R, ws, u, t0, t1):
-    """The interval [t0, t1] (tau) under the held current u (A): RK4 sub-steps of the plant (the
-    fused free step, or the physics kernel's step around a contact), the tracker's and the base's
-    states along the same stages, v1's running-cost integrals (trapezoid per sub-step) and, in
-    record mode, the stage states.  A failure leaves its code in ``R.counts[CT_STATUS]``."""
-    cfg = A.cfg
-    y, xr, xo, cs, prm, pl = R.y, R.xr, R.xo, R.cs, R.prm, R.pl
-    stg, kx, counts, acc, cnow = R.stg, R.kx, R.counts, R.acc, R.cnow
-    a, b, kmod, cmod = R.km.a, R.km.b, R.km.kmod, R.km.cmod
-    rec = A.REC[0]  # record mode is N = 1's: REC[0] is env 0's
+def _interval(u, t0, t1, cfg, rp, y, xr, xo, cs, km, pl, stg, kx, trace, events, counts, rec, work, ws, law, n_shared,
+              vsc, cp, vec, table):
+    """The interval [t0, t1] (tau) under the held current u (A): RK4 sub-steps of the plant y (the
+    fused free step, or the physics kernel's step around a contact; contact state cs, plant model
+    km and columns pl), the tracker's (xr) and the base's (xo) states along the same stages, v1's
+    running-cost integrals (trapezoid per sub-step) and, in record mode, the stage states into
+    rec.  ``work``: the work row's views (y1, ytmp, xs, xcv, dxc, acc, cnow, qs, xr0).  A failure
+    leaves its code in ``counts[CT_STATUS]``."""
+    y1, ytmp, xs, xcv, dxc, acc, cnow, qs, xr0 = work
+    prm, a, b, kmod, cmod = km
     for j in range(counts.shape[0]):
         counts[j] = 0
     position = cfg[CF_POSITION] != 0.0
@@ -361,10 +249,12 @@ def _interval(A, L, R, ws, u, t0, t1):
     record = cfg[CF_RECORD] != 0.0
     v1 = cfg[CF_VERSION] >= 1.0
     fast = prm[AXIAL_] == 0.0
+    kk = ws.kk
+    yt = ws.yt
     if v1:
         for j in range(N_RUN):
             acc[j] = 0.0
-        _running(position, xr, y, k, A.rp, cnow)
+        _running(position, xr, y, k, rp, cnow)
     tau = t0
     while t1 - tau > 1e-12 * span:
         hs = -1.0
@@ -373,12 +263,12 @@ def _interval(A, L, R, ws, u, t0, t1):
             spin = abs(y[k])
             if spin * h > max_dth:
                 h = max_dth / spin
-            rk4_free(y, tau, h, u, side, False, 0.0, 0.0, prm, a, b, kmod, cmod, R.y1, stg, ws.kk, ws.yt)
-            if model == 0 or gap(R.y1, side, prm, k) <= 0.0:
+            rk4_free(y, tau, h, u, side, False, 0.0, 0.0, prm, a, b, kmod, cmod, y1, stg, kk, yt)
+            if model == 0 or gap(y1, side, prm, k) <= 0.0:
                 finite = True
                 for j in range(ny):
-                    y[j] = R.y1[j]
-                    if not math.isfinite(R.y1[j]):
+                    y[j] = y1[j]
+                    if not math.isfinite(y1[j]):
                         finite = False
                 if not finite:
                     counts[kern.CT_STATUS] = kern.ERR_NONFINITE
@@ -386,21 +276,21 @@ def _interval(A, L, R, ws, u, t0, t1):
                 hs = h
         if hs < 0.0:
             hs = kern.advance_step(y, tau, t1, u, h_free, h_U, max_dth, model, side, pl[PL_RE], pl[PL_CRATIO],
-                                   cfg[CF_XIM], pl[PL_MB], cs, R.km, R.trace, R.events, counts, R.y1, R.ytmp, stg, ws)
+                                   cfg[CF_XIM], pl[PL_MB], cs, km, trace, events, counts, y1, ytmp, stg, ws)
             if counts[kern.CT_STATUS] != kern.OK:
                 break
         if xo.shape[0] > 0:
             for j in range(4):
-                R.xr0[j] = xr[j]  # the tracker's states at the sub-step's start, for the base
-        _tracker_rk4(stg, hs, xr, position, k, cfg, kx, R.xs, R.dxc)
-        if L.vsc:
-            _vsc_rk4(stg, hs, u, R.xr0, xo, kx, R.xcv, A.cp)
+                xr0[j] = xr[j]  # the tracker's states at the sub-step's start, for the base
+        _tracker_rk4(stg, hs, xr, position, k, cfg, kx, xs, dxc)
+        if vsc:
+            _vsc_rk4(stg, hs, u, xr0, xo, kx, xcv, cp)
         elif xo.shape[0] > 0:
-            _base_rk4(stg, hs, u, R.xr0, xo, k, L.code, L.n_shared, A.cp, A.vec, A.table, kx, R.xcv, R.dxc, R.qs)
+            _base_rk4(stg, hs, u, xr0, xo, k, law, n_shared, cp, vec, table, kx, xcv, dxc, qs)
         if v1:
             for j in range(N_RUN):
                 acc[j] += 0.5 * hs * cnow[j]
-            _running(position, xr, y, k, A.rp, cnow)
+            _running(position, xr, y, k, rp, cnow)
             for j in range(N_RUN):
                 acc[j] += 0.5 * hs * cnow[j]
         if record:
@@ -413,15 +303,16 @@ def _interval(A, L, R, ws, u, t0, t1):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _close_step(A, R, u, dtau):
-    """After the interval (of dtau, tau) under u (A): a failed step restores the saved state; the
-    step index, the reward and its terms (v0 or v1, the divergence penalty: c_max for every step
-    left), the speed tail's counters, the end and its success.  Returns (e, G, div, trunc,
-    success): the tracking error (rad or rad/tau), ||G|| (m), diverged, truncated, succeeded."""
-    cfg, lay, tp, row, y, xr = A.cfg, A.lay, A.tp, R.row, R.y, R.xr
+def _close_step(u, dtau, cfg, lay, rp, tp, n_steps, row, save, y, xr, acc, status, terms, rew):
+    """After the interval (of dtau, tau) under u (A), on the state row ``row`` (plant y, tracker
+    xr; ``save`` the row before it; ``status`` the interval's error code): a failed step restores
+    the row; the step index, the reward into rew[0] and its terms (v0 or v1; the divergence
+    penalty: c_max for every step left), the speed tail's counters, the end and its success.
+    Returns (e, G, div, trunc, success): the tracking error (rad or rad/tau), ||G|| (m), diverged,
+    truncated, succeeded."""
     position = cfg[CF_POSITION] != 0.0
-    k = A.n + 1
-    bad = R.counts[kern.CT_STATUS] != kern.OK
+    k = (y.shape[0] - 3) // 2
+    bad = status != kern.OK
     if not bad:
         for j in range(lay[LY_CS]):
             if not math.isfinite(row[j]):
@@ -429,24 +320,22 @@ def _close_step(A, R, u, dtau):
                 break
     if bad:  # the step failed: the state stays as it was
         for j in range(lay[LY_W]):
-            row[j] = R.save[j]
+            row[j] = save[j]
     step = int(row[lay[LY_K]]) + 1
     row[lay[LY_K]] = step
     e, _ = _tracking_error(position, xr, y, k)
     G = _g_norm(y, k)
     div = bad or tmm.diverged(e, G, tp)
-    terms = R.TERMS[0]
     if cfg[CF_VERSION] >= 1.0:
-        r = rwm.step_terms_v1(R.acc, u, row[lay[LY_UP]], dtau, A.rp, terms)
+        r = rwm.step_terms_v1(acc, u, row[lay[LY_UP]], dtau, rp, terms)
         row[lay[LY_UP]] = u
     else:
-        r = rwm.step_terms(e, G, u, dtau, A.rp, terms)
-    n_steps = A.grid.shape[0] - 1
+        r = rwm.step_terms(e, G, u, dtau, rp, terms)
     terms[rwm.TERM_DIVERGENCE] = 0.0
     if div:
-        terms[rwm.TERM_DIVERGENCE] = -(n_steps - step) * rwm.c_max(dtau, A.rp)
+        terms[rwm.TERM_DIVERGENCE] = -(n_steps - step) * rwm.c_max(dtau, rp)
         r += terms[rwm.TERM_DIVERGENCE]
-    R.REW[0] = r
+    rew[0] = r
     trunc = (not div) and step >= n_steps
     if not position and step >= tmm.TAIL_FRACTION * n_steps:
         row[lay[LY_TN]] += 1.0
@@ -464,16 +353,11 @@ def _close_step(A, R, u, dtau):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _write_back(i, A, R, ws, t1, e, G, u, u_cmd, u_base, u_res, div, trunc, success):
-    """The observation and the info figures (``INFO_NAMES``) of env i at t1 (tau) into its
-    private rows, then its rows back into the shared tables (the impacts and contact samples
-    up to their counts)."""
-    cs = R.cs
-    _observe_env(0, R.S, R.P, A.lay, A.npr, A.n, A.cfg, A.sp, A.grid, R.OBS)
-    inf = R.INFO[0]
+def _info_figures(inf, t1, e, G, u, u_cmd, u_base, u_res, div, trunc, success, y, xr, cs, side, km, yt):
+    """The info figures (columns ``INFO_NAMES``) of a step ending at t1 (tau) into ``inf``."""
     active = cs[kern.CS_ACTIVE] != 0.0
     inf[IN_TAU] = t1
-    inf[IN_REF] = R.xr[0]
+    inf[IN_REF] = xr[0]
     inf[IN_E] = e
     inf[IN_G] = G
     inf[IN_U] = u
@@ -481,29 +365,34 @@ def _write_back(i, A, R, ws, t1, e, G, u, u_cmd, u_base, u_res, div, trunc, succ
     inf[IN_UBASE] = u_base
     inf[IN_URES] = u_res
     inf[IN_CONTACT] = 1.0 if active else 0.0
-    km = R.km
-    inf[IN_RATIO] = axial_ratio_state(R.y, u, A.cfg[CF_SIDE], active, cs[kern.CS_K], cs[kern.CS_MU], R.prm, km.a, km.b,
-                                      km.kmod, km.cmod, ws.yt)
+    inf[IN_RATIO] = axial_ratio_state(y, u, side, active, cs[kern.CS_K], cs[kern.CS_MU], km[0], km[1], km[2], km[3],
+                                      km[4], yt)
     inf[IN_TERM] = 1.0 if div else 0.0
     inf[IN_TRUNC] = 1.0 if trunc else 0.0
     inf[IN_SUCCESS] = 1.0 if success else 0.0
-    for j in range(A.S.shape[1]):
-        A.S[i, j] = R.S[0, j]
-    for j in range(A.OBS.shape[1]):
-        A.OBS[i, j] = R.OBS[0, j]
-    A.REW[i] = R.REW[0]
-    for j in range(A.TERMS.shape[1]):
-        A.TERMS[i, j] = R.TERMS[0, j]
-    for j in range(A.INFO.shape[1]):
-        A.INFO[i, j] = R.INFO[0, j]
-    for j in range(A.CNT.shape[1]):
-        A.CNT[i, j] = R.CNT[0, j]
-    for m in range(min(R.CNT[0, kern.CT_EVENTS], A.EV.shape[1])):
-        for j in range(A.EV.shape[2]):
-            A.EV[i, m, j] = R.EV[0, m, j]
-    for m in range(min(R.CNT[0, kern.CT_TRACE], A.TR.shape[1])):
-        for j in range(A.TR.shape[2]):
-            A.TR[i, m, j] = R.TR[0, m, j]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _write_back(i, S, OBS, REW, TERMS, INFO, CNT, EV, TR, S_p, OBS_p, REW_p, TERMS_p, INFO_p, CNT_p, EV_p, TR_p):
+    """Env i's private rows (``*_p``) back into the shared tables (its impacts and contact samples
+    up to their counts)."""
+    for j in range(S.shape[1]):
+        S[i, j] = S_p[0, j]
+    for j in range(OBS.shape[1]):
+        OBS[i, j] = OBS_p[0, j]
+    REW[i] = REW_p[0]
+    for j in range(TERMS.shape[1]):
+        TERMS[i, j] = TERMS_p[0, j]
+    for j in range(INFO.shape[1]):
+        INFO[i, j] = INFO_p[0, j]
+    for j in range(CNT.shape[1]):
+        CNT[i, j] = CNT_p[0, j]
+    for m in range(min(CNT_p[0, kern.CT_EVENTS], EV.shape[1])):
+        for j in range(EV.shape[2]):
+            EV[i, m, j] = EV_p[0, m, j]
+    for m in range(min(CNT_p[0, kern.CT_TRACE], TR.shape[1])):
+        for j in range(TR.shape[2]):
+            TR[i, m, j] = TR_p[0, m, j]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -518,21 +407,82 @@ def step_envs(lo, hi, mask, ACT, UB, arrays):
     on the table, an atomic operation that the threads stepping other rows of it contend for
     (measured: 2 threads gave 1.5x one thread's throughput with views of the shared tables, ~1.9x
     without).  ``WK``, ``STG``, ``KX`` are then only the shapes of the work rows."""
-    A = _private(StepArrays(*arrays))
-    ws = kern.workspace(A.n)  # the physics kernel's work arrays, one set for the range
-    R = _env_rows(A)
-    L = _base_law(A, ws)
+    A = StepArrays(*arrays)
+    S, P, OBS, REW, TERMS, INFO, EV, TR, CNT = A.S, A.P, A.OBS, A.REW, A.TERMS, A.INFO, A.EV, A.TR, A.CNT
+    n, npr, law, n_shared = A.n, A.npr, A.law, A.n_shared
+    ws = kern.workspace(n)  # the physics kernel's work arrays, one set for the range
+    # private copies of the shared read-only arrays too: passing an array to a call counts a
+    # reference on it, and two threads counting on one array contend for its cache line
+    a, b, lay, cfg, grid = A.a.copy(), A.b.copy(), A.lay.copy(), A.cfg.copy(), A.grid.copy()
+    rp, tp, sp, cp, vec, table = A.rp.copy(), A.tp.copy(), A.sp.copy(), A.cp.copy(), A.vec.copy(), A.table.copy()
+    mkm = _copy_model(A.mkm)
+    akm = _copy_model(A.akm)
+    # the env's private rows, the same for every env of the range, and their views
+    S_p = np.empty((1, S.shape[1]))
+    P_p = np.empty((1, P.shape[1]))
+    OBS_p = np.empty((1, OBS.shape[1]), dtype=OBS.dtype)
+    REW_p = np.empty(1)
+    TERMS_p = np.empty((1, TERMS.shape[1]))
+    INFO_p = np.empty((1, INFO.shape[1]))
+    EV_p = np.empty((1, EV.shape[1], EV.shape[2]))
+    TR_p = np.empty((1, TR.shape[1], TR.shape[2]))
+    CNT_p = np.empty((1, CNT.shape[1]), dtype=CNT.dtype)
+    WK_p = np.empty((1, A.WK.shape[1]))
+    STG_p = np.empty((1, A.STG.shape[1], A.STG.shape[2]))
+    KX_p = np.empty((1, A.KX.shape[1], A.KX.shape[2]))
+    rec = A.REC[0]  # record mode is N = 1's: REC[0] is env 0's
+    k = n + 1
+    ny = 2 * k + 3
+    no = lay[LY_NO]
+    row = S_p[0]
+    y = row[lay[LY_Y]:lay[LY_Y] + ny]
+    yq = y[:k]
+    yd = y[k:2 * k]
+    xr = row[lay[LY_XR]:lay[LY_XR] + 4]
+    xo = row[lay[LY_XO]:lay[LY_XO] + no]
+    cs = row[lay[LY_CS]:lay[LY_CS] + kern.N_CS]
+    prm = P_p[0, :npr]
+    km = KernelModel(prm, a, b, P_p[0, npr:npr + n], P_p[0, npr + n:npr + 2 * n])
+    pl = P_p[0, npr + 2 * n:npr + 2 * n + N_PL]
+    w = WK_p[0]
+    o = work_offsets(ny, lay[LY_W], no, k)
+    save = w[o[WK_SAVE]:o[WK_XS]]
+    xcv = w[o[WK_XCV]:o[WK_DXC]]
+    acc = w[o[WK_ACC]:o[WK_CNOW]]
+    work = (w[o[WK_Y1]:o[WK_YTMP]], w[o[WK_YTMP]:o[WK_SAVE]], w[o[WK_XS]:o[WK_XCV]], xcv, w[o[WK_DXC]:o[WK_ACC]], acc,
+            w[o[WK_CNOW]:o[WK_QS]], w[o[WK_QS]:o[WK_XR0]], w[o[WK_XR0]:o[WK_END]])
+    stg, kx, counts, terms, inf = STG_p[0], KX_p[0], CNT_p[0], TERMS_p[0], INFO_p[0]
+    trace, events = TR_p[0], EV_p[0]
+    # the base law: the VSC's shortcuts decided once
+    vsc_direct = law == LAW_VSC and fused_theta_terms_apply(mkm[0], cp[VSC_CP_OMEGA_REF])
+    vsc = law == LAW_VSC and n_shared == VSC_OWN_SHARED and no == 1
+    nq = int(cp[VSC_CP_NQ]) if vsc_direct else 1
+    n_L = (vec.shape[0] - 3) // 3 if vsc_direct else 0
+    L = vec[: 2 * n_L + 3]  # the VSC's vec: L, then g*
+    gstar = vec[2 * n_L + 3:]
+    th_y = ws.kk[0]
+    th_dy = ws.kk[1]
+    side = cfg[CF_SIDE]
+    n_steps = grid.shape[0] - 1
     for i in range(lo, hi):
         if not mask[i]:
             continue
-        _load(i, A, R)
-        step = int(R.row[A.lay[LY_K]])
-        t0 = A.grid[step]
-        t1 = A.grid[step + 1]
-        u_base, u_res, u_cmd, u = _held_current(i, ACT, UB, A, L, R, t0)
-        _interval(A, L, R, ws, u, t0, t1)
-        e, G, div, trunc, success = _close_step(A, R, u, t1 - t0)
-        _write_back(i, A, R, ws, t1, e, G, u, u_cmd, u_base, u_res, div, trunc, success)
+        _copy_row(S, i, S_p)
+        _copy_row(P, i, P_p)
+        for j in range(lay[LY_W]):
+            save[j] = row[j]
+        step = int(row[lay[LY_K]])
+        t0 = grid[step]
+        t1 = grid[step + 1]
+        u_base, u_res, u_cmd, u = _held_current(ACT[i], UB[i], cfg, law, vsc_direct, n_shared, xr, xo, yq, yd, xcv, t0,
+                                                cp, vec, table, mkm, akm, nq, L, gstar, th_y, th_dy)
+        _interval(u, t0, t1, cfg, rp, y, xr, xo, cs, km, pl, stg, kx, trace, events, counts, rec, work, ws, law,
+                  n_shared, vsc, cp, vec, table)
+        e, G, div, trunc, success = _close_step(u, t1 - t0, cfg, lay, rp, tp, n_steps, row, save, y, xr, acc,
+                                                counts[kern.CT_STATUS], terms, REW_p)
+        _observe_env(0, S_p, P_p, lay, npr, n, cfg, sp, grid, OBS_p)
+        _info_figures(inf, t1, e, G, u, u_cmd, u_base, u_res, div, trunc, success, y, xr, cs, side, km, ws.yt)
+        _write_back(i, S, OBS, REW, TERMS, INFO, CNT, EV, TR, S_p, OBS_p, REW_p, TERMS_p, INFO_p, CNT_p, EV_p, TR_p)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
