@@ -30,7 +30,7 @@ import time
 import weakref
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Callable, NamedTuple, Optional
+from typing import NamedTuple, Optional
 
 import numpy as np
 from numba import get_num_threads
@@ -101,7 +101,7 @@ from .impact import cfm_damping_ratio
 from .integrate_rk4 import impact_events
 
 __all__ = ["StateLayout", "CoreSpec", "EnvCore", "LAW_EXTERNAL", "N_INFO", "INFO_NAMES", "MIN_ENVS_PER_THREAD",
-           "InfoField", "STEP_INFO", "RESIDUAL_INFO", "END_INFO", "VALIDITY_INFO", "read_info", "write_start_figures",
+           "InfoField", "InfoGroup", "STEP_INFO", "RESIDUAL_INFO", "END_INFO", "VALIDITY_INFO", "write_start_figures",
            # the info table's columns (sc_gym._core_step), for the faces
            "IN_TAU", "IN_REF", "IN_E", "IN_G", "IN_U", "IN_UCMD", "IN_UBASE", "IN_URES", "IN_CONTACT", "IN_RATIO",
            "IN_TERM", "IN_TRUNC", "IN_SUCCESS"]
@@ -116,50 +116,56 @@ MIN_ENVS_PER_THREAD = 32
 # ------------------------------------------------------------------------------------------
 # the info schema of both faces: info key -> column of the info table -> transform
 # ------------------------------------------------------------------------------------------
-def _figure(v, rod_length):
-    return v
-
-
-def _flag(v, rod_length):
-    return v != 0.0
-
-
-def _per_rod_length(v, rod_length):
-    return v / rod_length
+#: an info key's transform of its column's value ``{v}`` (an expression; ``rod_length``: l, m)
+FIGURE = "{v}"
+FLAG = "{v} != 0.0"
+PER_ROD_LENGTH = "{v} / rod_length"
 
 
 class InfoField(NamedTuple):
-    """One info key read from a column of the core's info table (``INFO_NAMES``).  ``transform(v,
-    rod_length)`` maps the column's value to the key's: a figure as it is, a flag as ``v != 0``,
-    the deflection ratio as ``||G|| / l``.  It takes a Python float (the single env's info) or a
-    row of the transposed table (the vector env's, one value per sub-env) alike."""
+    """One info key read from a column of the core's info table (``INFO_NAMES``) through its
+    transform: ``FIGURE`` (the value as it is), ``FLAG`` (``v != 0``) or ``PER_ROD_LENGTH`` (the
+    deflection ratio ||G|| / l).  The value is a Python float (the single env's info) or a row of
+    the transposed table (the vector env's, one value per sub-env) alike."""
 
     key: str
     column: int
-    transform: Callable
+    transform: str = FIGURE
+
+
+class InfoGroup:
+    """Info fields read together into one dict: ``group.read(values, rod_length)`` gives the
+    group's keys from ``values`` indexed by column, an info-table row as a list (one env) or the
+    table transposed, (N_INFO, N) (one array per key).  ``read`` is a function made from the
+    fields, a dict display of ``transform(values[column])``: as fast as a hand-written one (the
+    single env builds one per step)."""
+
+    def __init__(self, *fields: InfoField):
+        self.fields = fields
+        items = ", ".join(f"{f.key!r}: " + f.transform.format(v=f"values[{int(f.column)}]") for f in fields)
+        scope: dict = {}
+        exec(f"def read(values, rod_length):\n    return {{{items}}}\n", scope)  # noqa: S102 - our own fields
+        self.read = scope["read"]
+        self.read.__doc__ = "The info keys " + ", ".join(f.key for f in fields) + " from an info row."
 
 
 #: the keys of every step's and reset's info, in order
-STEP_INFO = (InfoField("tau", IN_TAU, _figure), InfoField("reference", IN_REF, _figure),
-             InfoField("tracking_error", IN_E, _figure), InfoField("G_norm", IN_G, _figure),
-             InfoField("current", IN_U, _figure), InfoField("current_demand", IN_UCMD, _figure),
-             InfoField("contact", IN_CONTACT, _flag))
+STEP_INFO = InfoGroup(InfoField("tau", IN_TAU), InfoField("reference", IN_REF),
+                      InfoField("tracking_error", IN_E), InfoField("G_norm", IN_G),
+                      InfoField("current", IN_U), InfoField("current_demand", IN_UCMD),
+                      InfoField("contact", IN_CONTACT, FLAG))
 #: the keys of a residual run's step info
-RESIDUAL_INFO = (InfoField("base_current", IN_UBASE, _figure), InfoField("residual_current", IN_URES, _figure))
+RESIDUAL_INFO = InfoGroup(InfoField("base_current", IN_UBASE),
+                          InfoField("residual_current", IN_URES))
 #: the key of the last step's info
-END_INFO = (InfoField("success", IN_SUCCESS, _flag),)
+END_INFO = InfoGroup(InfoField("success", IN_SUCCESS, FLAG))
 #: the keys of ``info["validity"]``
-VALIDITY_INFO = (InfoField("deflection_ratio", IN_G, _per_rod_length), InfoField("axial_load_ratio", IN_RATIO, _figure))
+VALIDITY_INFO = InfoGroup(InfoField("deflection_ratio", IN_G, PER_ROD_LENGTH),
+                          InfoField("axial_load_ratio", IN_RATIO))
 #: the columns a reset sets from its start figures (``EnvSpec.start_figures``, in its order), and
 #: those it sets to 0 (the time, the currents, no contact)
 START_FIGURE_COLUMNS = (IN_REF, IN_E, IN_G, IN_RATIO)
 START_ZERO_COLUMNS = (IN_TAU, IN_U, IN_UCMD, IN_CONTACT)
-
-
-def read_info(fields, values, rod_length: float) -> dict:
-    """The info keys of ``fields`` from ``values``, indexed by column: an info-table row as a list
-    (one env) or the table transposed, (N_INFO, N) (one array per key)."""
-    return {f.key: f.transform(values[f.column], rod_length) for f in fields}
 
 
 def write_start_figures(values, figures) -> None:

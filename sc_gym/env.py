@@ -107,7 +107,6 @@ from .core import (
     VALIDITY_INFO,
     CoreSpec,
     EnvCore,
-    read_info,
     write_start_figures,
 )
 from .dynamics import SliderCrankModel
@@ -421,26 +420,28 @@ class SliderCrankImpactEnv(gym.Env):
     def _info_reset(self) -> dict:
         values = [0.0] * N_INFO
         write_start_figures(values, self.spec_.start_figures(self._core, 0))
-        return self._read_info(values, [], {})
+        return self._read_info(values, [], {}, self.rig.rod_length)
 
     def _info(self, term: bool, trunc: bool) -> dict:
         core = self._core
         values = core.info[0].tolist()
         terms = core.terms[0].tolist()
         rt = {name: terms[c] for name, c in self.spec_.term_columns.items() if name != "divergence" or term}
-        info = self._read_info(values, core.finished_impacts(0), rt)
+        rod = self.rig.rod_length
+        info = self._read_info(values, core.finished_impacts(0), rt, rod)
         if self._residual:
-            info.update(read_info(RESIDUAL_INFO, values, self.rig.rod_length))
+            info.update(RESIDUAL_INFO.read(values, rod))
         if term or trunc:
-            info.update(read_info(END_INFO, values, self.rig.rod_length))
+            info.update(END_INFO.read(values, rod))
         return info
 
-    def _read_info(self, values, impacts, reward_terms) -> dict:
+    @staticmethod
+    def _read_info(values, impacts, reward_terms, rod_length) -> dict:
         """The info keys of every step and reset (``sc_gym.core.STEP_INFO``) from an info row."""
-        info = read_info(STEP_INFO, values, self.rig.rod_length)
+        info = STEP_INFO.read(values, rod_length)
         info["impacts"] = impacts
         info["reward_terms"] = reward_terms
-        info["validity"] = read_info(VALIDITY_INFO, values, self.rig.rod_length)
+        info["validity"] = VALIDITY_INFO.read(values, rod_length)
         return info
 
     # ----------------------------------------------------------------------------------

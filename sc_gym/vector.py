@@ -199,11 +199,11 @@ class SliderCrankImpactVectorEnv(gym.vector.VectorEnv):
         for i in range(N):
             empty[i] = []
         rod = self.rig.rod_length
-        out = cm.read_info(cm.STEP_INFO, values, rod)
+        out = cm.STEP_INFO.read(values, rod)
         out["impacts"] = empty
         out = _masked(out, mask)
         out["reward_terms"], out["_reward_terms"] = {}, np.asarray(mask, dtype=bool).copy()
-        out["validity"] = _masked(cm.read_info(cm.VALIDITY_INFO, values, rod), mask)
+        out["validity"] = _masked(cm.VALIDITY_INFO.read(values, rod), mask)
         out["_validity"] = np.asarray(mask, dtype=bool).copy()
         return out
 
@@ -216,9 +216,9 @@ class SliderCrankImpactVectorEnv(gym.vector.VectorEnv):
             cm.write_start_figures(values[:, i], self.spec_.start_figures(core, int(i)))
         ones = np.ones(self.num_envs, dtype=bool)
         rod = self.rig.rod_length
-        out = _masked(cm.read_info(cm.STEP_INFO, values, rod), ones)
+        out = _masked(cm.STEP_INFO.read(values, rod), ones)
         if self._scale > 0:
-            out.update(_masked(cm.read_info(cm.RESIDUAL_INFO, values, rod), stepping))
+            out.update(_masked(cm.RESIDUAL_INFO.read(values, rod), stepping))
         cols = self.spec_.term_columns
         tt = core.terms.T.copy()
         terms = _masked({name: tt[c] for name, c in cols.items() if name != "divergence"}, stepping)
@@ -226,9 +226,9 @@ class SliderCrankImpactVectorEnv(gym.vector.VectorEnv):
         terms["_divergence"] = term.copy()
         out["reward_terms"] = terms
         out["_reward_terms"] = stepping.copy()
-        out["validity"] = _masked(cm.read_info(cm.VALIDITY_INFO, values, rod), ones)
+        out["validity"] = _masked(cm.VALIDITY_INFO.read(values, rod), ones)
         out["_validity"] = ones.copy()
-        out.update(_masked(cm.read_info(cm.END_INFO, values, rod), term | trunc))
+        out.update(_masked(cm.END_INFO.read(values, rod), term | trunc))
         n_imp, impacts = self._gather_impacts(stepping)
         out["n_impacts"] = n_imp
         out["_n_impacts"] = ones.copy()
