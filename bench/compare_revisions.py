@@ -20,8 +20,12 @@ Figures:
   and under ``ResidualVectorWrapper(base="vsc_stabilizer")``, on 1 and 2 numba threads
   (``bench/vector_speed.py``).
 
+``--clock cpu`` times by each worker's CPU time instead of the wall clock: on a machine that
+other jobs load, the time they hold the cores is then left out (a 2-thread figure counts both
+threads' time, spinning included, so it reads as throughput per CPU second).
+
 Run: ``python bench/compare_revisions.py [--against REV] [--rounds 7] [--budget 0.3]
-[--out results/bench/compare_revisions.txt]``.
+[--clock wall|cpu] [--only TEXT] [--out results/bench/compare_revisions.txt]``.
 """
 
 from __future__ import annotations
@@ -53,19 +57,23 @@ def _workloads():
     from sc_gym.wrappers import ResidualVectorWrapper, ResidualWrapper
 
     budget = float(os.environ.get("SC_BENCH_BUDGET", "0.3"))
+    # "cpu": this process's CPU time (time.process_time), not the wall clock: the time other
+    # processes hold the cores is left out (on a loaded machine); a 2-thread figure then counts
+    # both threads' time, spinning included
+    clock = time.process_time if os.environ.get("SC_BENCH_CLOCK") == "cpu" else time.perf_counter
     out = {}
 
     def single(env, act, steps_min):
         env.reset(seed=0)
 
         def run():
-            n, t0 = 0, time.perf_counter()
+            n, t0, c0 = 0, time.perf_counter(), clock()
             while time.perf_counter() - t0 < budget or n < steps_min:
                 _, _, term, trunc, _ = env.step(act())
                 n += 1
                 if term or trunc:
                     env.reset()
-            return n / (time.perf_counter() - t0)
+            return n / (clock() - c0)
 
         run()  # warm-up (compiles or loads the cache)
         return run
@@ -92,11 +100,11 @@ def _workloads():
 
         def run():
             numba.set_num_threads(threads)
-            steps, t0 = 0, time.perf_counter()
+            steps, t0, c0 = 0, time.perf_counter(), clock()
             while time.perf_counter() - t0 < budget or steps < 5:
                 venv.step(a)
                 steps += 1
-            r = N * steps / (time.perf_counter() - t0)
+            r = N * steps / (clock() - c0)
             numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
             return r
 
@@ -134,8 +142,8 @@ def worker() -> int:
 class Tree:
     """A worker process running in ``path``."""
 
-    def __init__(self, label: str, path: str, budget: float):
-        env = dict(os.environ, PYTHONPATH=path, SC_BENCH_BUDGET=str(budget))
+    def __init__(self, label: str, path: str, budget: float, clock: str = "wall"):
+        env = dict(os.environ, PYTHONPATH=path, SC_BENCH_BUDGET=str(budget), SC_BENCH_CLOCK=clock)
         self.label = label
         self.proc = subprocess.Popen([sys.executable, os.path.abspath(__file__), "--worker"], cwd=path, env=env,
                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
@@ -178,6 +186,8 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=7)
     ap.add_argument("--budget", type=float, default=0.3, help="seconds of stepping per timing")
     ap.add_argument("--only", default=None, help="only figures whose name contains this")
+    ap.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                    help="time steps by the wall clock or by the worker's CPU time (robust to other load)")
     ap.add_argument("--out", default=None, help="append the table to this file")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -193,7 +203,7 @@ def main(argv=None) -> int:
                            text=True).stdout.strip()
     new_label = head.strip() + ("+dirty" if dirty else "")
     t_start = time.time()
-    trees = [Tree("old", old_path, args.budget), Tree("new", ROOT, args.budget)]
+    trees = [Tree("old", old_path, args.budget, args.clock), Tree("new", ROOT, args.budget, args.clock)]
     try:
         for t in trees:  # one at a time: the compiles do not fight for the cores
             t.ready()
@@ -214,7 +224,7 @@ def main(argv=None) -> int:
             tmp.cleanup()
     load = os.getloadavg()
     lines = [f"# compare_revisions: new = {new_label} vs old = {args.against}; {args.rounds} interleaved rounds, "
-             f"best of each, {args.budget:g} s a timing; {time.strftime('%Y-%m-%d %H:%M')}, "
+             f"best of each, {args.budget:g} s a timing, {args.clock} clock; {time.strftime('%Y-%m-%d %H:%M')}, "
              f"{time.time() - t_start:.0f} s, load average at the end {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}",
              f"{'figure':28s} {'old /s':>11s} {'new /s':>11s} {'new/old':>8s}"]
     ratios = []
