@@ -185,7 +185,7 @@ def main(argv=None) -> int:
     ap.add_argument("--old-tree", default=None, help="an exported old tree to reuse (its numba cache stays warm)")
     ap.add_argument("--rounds", type=int, default=7)
     ap.add_argument("--budget", type=float, default=0.3, help="seconds of stepping per timing")
-    ap.add_argument("--only", default=None, help="only figures whose name contains this")
+    ap.add_argument("--only", default=None, help="only figures whose name contains this (comma-separated: any of them)")
     ap.add_argument("--clock", choices=("wall", "cpu"), default="wall",
                     help="time steps by the wall clock or by the worker's CPU time (robust to other load)")
     ap.add_argument("--out", default=None, help="append the table to this file")
@@ -209,7 +209,7 @@ def main(argv=None) -> int:
             t.ready()
         names = trees[1].ask("names").split("\t")
         if args.only:
-            names = [n for n in names if args.only in n]
+            names = [n for n in names if any(part in n for part in args.only.split(","))]
         best = {t.label: {} for t in trees}
         for r in range(args.rounds):
             order = trees if r % 2 == 0 else trees[::-1]

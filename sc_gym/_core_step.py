@@ -1,22 +1,23 @@
 """The compiled step of the env core (``sc_gym.core``): :func:`step_envs` advances a range of
 envs by one control interval each (the slot layouts of its arrays: ``sc_gym.step_layout``).
 
-One call advances every env of the range with no Python inside it, the loop over envs calling
-one inlined helper per phase: :func:`_held_current` (raw, or a compiled base law + the residual),
-:func:`_interval` (the RK4 sub-steps: the fused right-hand side of ``fused_rhs`` in the common
-sub-step, the physics kernel's ``_kernels.advance_step`` around a contact, with the reference,
-error integrals and base states integrated along the same stages), :func:`_close_step` (the
-reward terms, divergence, success), then the observation, :func:`_info_figures` and
-:func:`_write_back` (the env's rows back into the shared tables).  All arrays are the
-``EnvCore``'s (see its docstring for the layout), bound once as a
+One call advances every env of the range with no Python inside it, in five phases marked in
+the loop over envs: the held current (raw, or a compiled base law + the residual), the interval
+(the RK4 sub-steps: the fused right-hand side of ``fused_rhs`` in the common sub-step, the physics
+kernel's ``_kernels.advance_step`` around a contact, with the reference, error integrals and base
+states integrated along the same stages), reward and end (the reward terms, divergence,
+success), the observation and info figures, and the write-back into the shared tables.  All
+arrays are the ``EnvCore``'s (see its docstring for the layout), bound once as a
 :class:`~sc_gym.step_layout.StepArrays`; tau units, SI otherwise.
 
-Why the phases are inlined (``inline="always"``; numba inlines only functions with one exit, so
-none of them returns early) and take their arrays one by one, made once per range: under numba
-every array passed to a call with branches counts a reference (an atomic operation) on the way
-in and out, about 30 ns an array here, and the per-env step and its interval took 42 and 41
-arrays.  Written into the loop over envs, on private rows whose views are made once per range,
-one env-step of the lab task went from 4.4 to 2.3 us on one core (N = 256, best of 25 runs).
+Why the phases are written into one loop and not split into helpers: under numba every array
+passed to a call with branches counts a reference (an atomic operation) on the way in and out,
+about 30 ns an array here, and the per-env step and its interval took 42 and 41 arrays.
+Written into the loop over envs, on private rows whose views are made once per range, one
+env-step of the lab task went from 4.4 to 2.3 us on one core (N = 256, best of 25 runs).  Split
+into inlined phase helpers (``inline="always"``, the arrays passed one by one, commit 5d8ea9e)
+the step was still 10-14% slower (``bench/compare_revisions.py --clock cpu``, 30 rounds:
+new/old 0.86-0.94 on the N = 256, N = 16 and single-env figures), the loop as written 0.96-1.03.
 """
 
 from __future__ import annotations
@@ -174,250 +175,41 @@ def _observe_env(i, S, P, lay, npr, n, cfg, sp, grid, OBS):
                  S[i, lay[LY_UP]] / cfg[CF_LIMIT], cfg[CF_VERSION] >= 1.0)
 
 
-# ------------------------------------------------------------------------------------------
-# the phases of one env's step, on its private rows (see step_envs).  Each takes the arrays it
-# works on one by one: an array handed to an inlined function counts one reference, a tuple
-# counts one for each of its arrays (handing the whole StepArrays to each phase made a step
-# 1.4-2x slower).
-# ------------------------------------------------------------------------------------------
 @njit(cache=True, inline="always", error_model="numpy")
 def _copy_model(km):
     return KernelModel(km[0].copy(), km[1].copy(), km[2].copy(), km[3].copy(), km[4].copy())
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def _copy_row(src, i, dst):
-    """Row i of the table ``src`` into the one-row table ``dst`` (element by element)."""
-    for j in range(src.shape[1]):
-        dst[0, j] = src[i, j]
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _held_current(a_i, ub_i, cfg, law, vsc_direct, n_shared, xr, xo, yq, yd, xcv, t0, cp, vec, table, mkm, akm, nq,
-                  L, gstar, th_y, th_dy):
-    """The current held over the interval starting at t0 (tau) for the action a_i: (u_base, u_res,
-    u_cmd, u) in A, u = u_cmd clipped at the limit (the only clipping).  Raw: u_cmd = a_i x limit;
-    residual: u_cmd = base + scale x a_i, the base ub_i (a Python base) or the compiled law's at the
-    base's state (the tracker's shared states xr, its own xo; assembled in xcv) and the plant's
-    (yq, yd)."""
-    limit = cfg[CF_LIMIT]
-    if cfg[CF_RESIDUAL] != 0.0:
-        if law == LAW_EXTERNAL:
-            u_base = ub_i
-        elif vsc_direct:  # the VSC law in the loop: no call with arrays (see the module docstring)
-            _compose(xr, xo, n_shared, xcv)
-            bq, cn = fused_theta_terms(yq, yd, nq, mkm[0], mkm[1], mkm[2], mkm[3], mkm[4], th_y, th_dy)
-            u_base = vsc_law(t0, xcv, yq, yd, cp, L, gstar, bq, cn)
-        else:
-            _compose(xr, xo, n_shared, xcv)
-            u_base = law_current(law, t0, xcv, yq, yd, cp, vec, table, mkm, akm)
-        u_res = cfg[CF_SCALE] * a_i
-        u_cmd = u_base + u_res
-    else:
-        u_base = 0.0
-        u_res = 0.0
-        u_cmd = a_i * limit
-    u = min(max(u_cmd, -limit), limit)
-    return u_base, u_res, u_cmd, u
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _interval(u, t0, t1, cfg, rp, y, xr, xo, cs, km, pl, stg, kx, trace, events, counts, rec, work, ws, law, n_shared,
-              vsc, cp, vec, table):
-    """The interval [t0, t1] (tau) under the held current u (A): RK4 sub-steps of the plant y (the
-    fused free step, or the physics kernel's step around a contact; contact state cs, plant model
-    km and columns pl), the tracker's (xr) and the base's (xo) states along the same stages, v1's
-    running-cost integrals (trapezoid per sub-step) and, in record mode, the stage states into
-    rec.  ``work``: the work row's views (y1, ytmp, xs, xcv, dxc, acc, cnow, qs, xr0).  A failure
-    leaves its code in ``counts[CT_STATUS]``."""
-    y1, ytmp, xs, xcv, dxc, acc, cnow, qs, xr0 = work
-    prm, a, b, kmod, cmod = km
-    for j in range(counts.shape[0]):
-        counts[j] = 0
-    position = cfg[CF_POSITION] != 0.0
-    k = a.shape[0] + 1
-    ny = y.shape[0]
-    model = int(pl[PL_CODE])
-    side = cfg[CF_SIDE]
-    span = t1 - t0
-    h_free = cfg[CF_HFREE]
-    max_dth = cfg[CF_MAXDTH]
-    ratio = span / h_free
-    if abs(ratio - round(ratio)) > 1e-9:  # not a whole number of sub-steps: equal sub-steps of < substep
-        h_free = span / math.ceil(ratio)
-    h_U = kern.motor_substep(u, h_free, prm, cfg[CF_MAXDDTH])
-    record = cfg[CF_RECORD] != 0.0
-    v1 = cfg[CF_VERSION] >= 1.0
-    fast = prm[AXIAL_] == 0.0
-    kk = ws.kk
-    yt = ws.yt
-    if v1:
-        for j in range(N_RUN):
-            acc[j] = 0.0
-        _running(position, xr, y, k, rp, cnow)
-    tau = t0
-    while t1 - tau > 1e-12 * span:
-        hs = -1.0
-        if fast and cs[kern.CS_ACTIVE] == 0.0:
-            h = min(h_free, h_U, t1 - tau)
-            spin = abs(y[k])
-            if spin * h > max_dth:
-                h = max_dth / spin
-            rk4_free(y, tau, h, u, side, False, 0.0, 0.0, prm, a, b, kmod, cmod, y1, stg, kk, yt)
-            if model == 0 or gap(y1, side, prm, k) <= 0.0:
-                finite = True
-                for j in range(ny):
-                    y[j] = y1[j]
-                    if not math.isfinite(y1[j]):
-                        finite = False
-                if not finite:
-                    counts[kern.CT_STATUS] = kern.ERR_NONFINITE
-                    break
-                hs = h
-        if hs < 0.0:
-            hs = kern.advance_step(y, tau, t1, u, h_free, h_U, max_dth, model, side, pl[PL_RE], pl[PL_CRATIO],
-                                   cfg[CF_XIM], pl[PL_MB], cs, km, trace, events, counts, y1, ytmp, stg, ws)
-            if counts[kern.CT_STATUS] != kern.OK:
-                break
-        if xo.shape[0] > 0:
-            for j in range(4):
-                xr0[j] = xr[j]  # the tracker's states at the sub-step's start, for the base
-        _tracker_rk4(stg, hs, xr, position, k, cfg, kx, xs, dxc)
-        if vsc:
-            _vsc_rk4(stg, hs, u, xr0, xo, kx, xcv, cp)
-        elif xo.shape[0] > 0:
-            _base_rk4(stg, hs, u, xr0, xo, k, law, n_shared, cp, vec, table, kx, xcv, dxc, qs)
-        if v1:
-            for j in range(N_RUN):
-                acc[j] += 0.5 * hs * cnow[j]
-            _running(position, xr, y, k, rp, cnow)
-            for j in range(N_RUN):
-                acc[j] += 0.5 * hs * cnow[j]
-        if record:
-            nrec = kern.record_stages(stg, hs, rec, counts[kern.CT_REC], rec.shape[0])
-            if nrec < 0:
-                counts[kern.CT_STATUS] = kern.ERR_STAGE_BUFFER
-                break
-            counts[kern.CT_REC] = nrec
-        tau = tau + hs
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _close_step(u, dtau, cfg, lay, rp, tp, n_steps, row, save, y, xr, acc, status, terms, rew):
-    """After the interval (of dtau, tau) under u (A), on the state row ``row`` (plant y, tracker
-    xr; ``save`` the row before it; ``status`` the interval's error code): a failed step restores
-    the row; the step index, the reward into rew[0] and its terms (v0 or v1; the divergence
-    penalty: c_max for every step left), the speed tail's counters, the end and its success.
-    Returns (e, G, div, trunc, success): the tracking error (rad or rad/tau), ||G|| (m), diverged,
-    truncated, succeeded."""
-    position = cfg[CF_POSITION] != 0.0
-    k = (y.shape[0] - 3) // 2
-    bad = status != kern.OK
-    if not bad:
-        for j in range(lay[LY_CS]):
-            if not math.isfinite(row[j]):
-                bad = True
-                break
-    if bad:  # the step failed: the state stays as it was
-        for j in range(lay[LY_W]):
-            row[j] = save[j]
-    step = int(row[lay[LY_K]]) + 1
-    row[lay[LY_K]] = step
-    e, _ = _tracking_error(position, xr, y, k)
-    G = _g_norm(y, k)
-    div = bad or tmm.diverged(e, G, tp)
-    if cfg[CF_VERSION] >= 1.0:
-        r = rwm.step_terms_v1(acc, u, row[lay[LY_UP]], dtau, rp, terms)
-        row[lay[LY_UP]] = u
-    else:
-        r = rwm.step_terms(e, G, u, dtau, rp, terms)
-    terms[rwm.TERM_DIVERGENCE] = 0.0
-    if div:
-        terms[rwm.TERM_DIVERGENCE] = -(n_steps - step) * rwm.c_max(dtau, rp)
-        r += terms[rwm.TERM_DIVERGENCE]
-    rew[0] = r
-    trunc = (not div) and step >= n_steps
-    if not position and step >= tmm.TAIL_FRACTION * n_steps:
-        row[lay[LY_TN]] += 1.0
-        if not tmm.speed_in_band(y[k], cfg[CF_TARGET], tp):
-            row[lay[LY_TOK]] = 0.0
-    success = False
-    if div or trunc:
-        row[lay[LY_DONE]] = 1.0
-        if not div:
-            if position:
-                success = tmm.position_success(y[0], cfg[CF_TARGET], tp)
-            else:
-                success = row[lay[LY_TN]] > 0.0 and row[lay[LY_TOK]] != 0.0
-    return e, G, div, trunc, success
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _info_figures(inf, t1, e, G, u, u_cmd, u_base, u_res, div, trunc, success, y, xr, cs, side, km, yt):
-    """The info figures (columns ``INFO_NAMES``) of a step ending at t1 (tau) into ``inf``."""
-    active = cs[kern.CS_ACTIVE] != 0.0
-    inf[IN_TAU] = t1
-    inf[IN_REF] = xr[0]
-    inf[IN_E] = e
-    inf[IN_G] = G
-    inf[IN_U] = u
-    inf[IN_UCMD] = u_cmd
-    inf[IN_UBASE] = u_base
-    inf[IN_URES] = u_res
-    inf[IN_CONTACT] = 1.0 if active else 0.0
-    inf[IN_RATIO] = axial_ratio_state(y, u, side, active, cs[kern.CS_K], cs[kern.CS_MU], km[0], km[1], km[2], km[3],
-                                      km[4], yt)
-    inf[IN_TERM] = 1.0 if div else 0.0
-    inf[IN_TRUNC] = 1.0 if trunc else 0.0
-    inf[IN_SUCCESS] = 1.0 if success else 0.0
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _write_back(i, S, OBS, REW, TERMS, INFO, CNT, EV, TR, S_p, OBS_p, REW_p, TERMS_p, INFO_p, CNT_p, EV_p, TR_p):
-    """Env i's private rows (``*_p``) back into the shared tables (its impacts and contact samples
-    up to their counts)."""
-    for j in range(S.shape[1]):
-        S[i, j] = S_p[0, j]
-    for j in range(OBS.shape[1]):
-        OBS[i, j] = OBS_p[0, j]
-    REW[i] = REW_p[0]
-    for j in range(TERMS.shape[1]):
-        TERMS[i, j] = TERMS_p[0, j]
-    for j in range(INFO.shape[1]):
-        INFO[i, j] = INFO_p[0, j]
-    for j in range(CNT.shape[1]):
-        CNT[i, j] = CNT_p[0, j]
-    for m in range(min(CNT_p[0, kern.CT_EVENTS], EV.shape[1])):
-        for j in range(EV.shape[2]):
-            EV[i, m, j] = EV_p[0, m, j]
-    for m in range(min(CNT_p[0, kern.CT_TRACE], TR.shape[1])):
-        for j in range(TR.shape[2]):
-            TR[i, m, j] = TR_p[0, m, j]
-
-
 @njit(cache=True, nogil=True, error_model="numpy")
 def step_envs(lo, hi, mask, ACT, UB, arrays):
-    """Step every env i in [lo, hi) with mask[i]; ``arrays``: ``tuple(StepArrays(...))``.
-    Releases the GIL: threads step disjoint ranges of the same arrays at once (each env writes
-    only its own rows; :func:`serve_envs`).  Not ``parallel=True``: numba's OpenMP layer spins
-    without bound under load and does not survive a fork (``AsyncVectorEnv``).
+    """Step every env i in [lo, hi) with mask[i].  Releases the GIL: threads step disjoint ranges
+    of the same arrays at once (each env writes only its own rows; :func:`serve_envs`).  Not
+    ``parallel=True``: numba's OpenMP layer spins without bound under load and does not survive a
+    fork (``AsyncVectorEnv``).
 
     Each env is stepped on private one-row copies of its state, plant, output and work rows,
     copied in and out element by element: an array view of a shared table counts a reference
     on the table, an atomic operation that the threads stepping other rows of it contend for
     (measured: 2 threads gave 1.5x one thread's throughput with views of the shared tables, ~1.9x
     without).  ``WK``, ``STG``, ``KX`` are then only the shapes of the work rows."""
-    A = StepArrays(*arrays)
-    S, P, OBS, REW, TERMS, INFO, EV, TR, CNT = A.S, A.P, A.OBS, A.REW, A.TERMS, A.INFO, A.EV, A.TR, A.CNT
-    n, npr, law, n_shared = A.n, A.npr, A.law, A.n_shared
+    (S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp, vec, table, mkm, akm, OBS, REW, TERMS, INFO, EV, TR,
+     REC, CNT, WK, STG, KX) = arrays
     ws = kern.workspace(n)  # the physics kernel's work arrays, one set for the range
     # private copies of the shared read-only arrays too: passing an array to a call counts a
     # reference on it, and two threads counting on one array contend for its cache line
-    a, b, lay, cfg, grid = A.a.copy(), A.b.copy(), A.lay.copy(), A.cfg.copy(), A.grid.copy()
-    rp, tp, sp, cp, vec, table = A.rp.copy(), A.tp.copy(), A.sp.copy(), A.cp.copy(), A.vec.copy(), A.table.copy()
-    mkm = _copy_model(A.mkm)
-    akm = _copy_model(A.akm)
-    # the env's private rows, the same for every env of the range, and their views
+    a = a.copy()
+    b = b.copy()
+    lay = lay.copy()
+    cfg = cfg.copy()
+    grid = grid.copy()
+    rp = rp.copy()
+    tp = tp.copy()
+    sp = sp.copy()
+    cp = cp.copy()
+    vec = vec.copy()
+    table = table.copy()
+    mkm = _copy_model(mkm)
+    akm = _copy_model(akm)
     S_p = np.empty((1, S.shape[1]))
     P_p = np.empty((1, P.shape[1]))
     OBS_p = np.empty((1, OBS.shape[1]), dtype=OBS.dtype)
@@ -427,62 +219,233 @@ def step_envs(lo, hi, mask, ACT, UB, arrays):
     EV_p = np.empty((1, EV.shape[1], EV.shape[2]))
     TR_p = np.empty((1, TR.shape[1], TR.shape[2]))
     CNT_p = np.empty((1, CNT.shape[1]), dtype=CNT.dtype)
-    WK_p = np.empty((1, A.WK.shape[1]))
-    STG_p = np.empty((1, A.STG.shape[1], A.STG.shape[2]))
-    KX_p = np.empty((1, A.KX.shape[1], A.KX.shape[2]))
-    rec = A.REC[0]  # record mode is N = 1's: REC[0] is env 0's
+    WK_p = np.empty((1, WK.shape[1]))
+    STG_p = np.empty((1, STG.shape[1], STG.shape[2]))
+    KX_p = np.empty((1, KX.shape[1], KX.shape[2]))
+    # views of the private rows, the same for every env of the range
+    vsc_direct = law == LAW_VSC and fused_theta_terms_apply(mkm[0], cp[VSC_CP_OMEGA_REF])
+    nq_v = int(cp[VSC_CP_NQ]) if vsc_direct else 1
+    n_L = (vec.shape[0] - 3) // 3 if vsc_direct else 0
+    L_v = vec[: 2 * n_L + 3]  # the VSC's vec: L, then g*
+    gstar_v = vec[2 * n_L + 3:]
+    th_y = ws.kk[0]
+    th_dy = ws.kk[1]
+    trace = TR_p[0]
+    events = EV_p[0]
+    counts = CNT_p[0]
+    rec = REC[0]  # record mode is N = 1's: REC[0] is env 0's
+    stg = STG_p[0]
+    kx = KX_p[0]
     k = n + 1
     ny = 2 * k + 3
     no = lay[LY_NO]
+    y = S_p[0, lay[LY_Y]:lay[LY_Y] + ny]
+    xr = S_p[0, lay[LY_XR]:lay[LY_XR] + 4]
+    xo = S_p[0, lay[LY_XO]:lay[LY_XO] + no]
+    cs = S_p[0, lay[LY_CS]:lay[LY_CS] + kern.N_CS]
+    prm = P_p[0, :npr]
+    kmod = P_p[0, npr:npr + n]
+    cmod = P_p[0, npr + n:npr + 2 * n]
+    km = KernelModel(prm, a, b, kmod, cmod)
+    pl = P_p[0, npr + 2 * n:npr + 2 * n + N_PL]
+    position = cfg[CF_POSITION] != 0.0
+    limit = cfg[CF_LIMIT]
+    w = WK_p[0]  # the work row's parts (``step_layout.WK_*``)
+    o = work_offsets(ny, lay[LY_W], no, k)
+    y1 = w[o[WK_Y1]:o[WK_YTMP]]
+    ytmp = w[o[WK_YTMP]:o[WK_SAVE]]
+    save = w[o[WK_SAVE]:o[WK_XS]]
+    xs = w[o[WK_XS]:o[WK_XCV]]
+    xcv = w[o[WK_XCV]:o[WK_DXC]]
+    dxc = w[o[WK_DXC]:o[WK_ACC]]
+    acc = w[o[WK_ACC]:o[WK_CNOW]]
+    cnow = w[o[WK_CNOW]:o[WK_QS]]
+    qs = w[o[WK_QS]:o[WK_XR0]]
+    xr0 = w[o[WK_XR0]:o[WK_END]]
     row = S_p[0]
-    y = row[lay[LY_Y]:lay[LY_Y] + ny]
     yq = y[:k]
     yd = y[k:2 * k]
-    xr = row[lay[LY_XR]:lay[LY_XR] + 4]
-    xo = row[lay[LY_XO]:lay[LY_XO] + no]
-    cs = row[lay[LY_CS]:lay[LY_CS] + kern.N_CS]
-    prm = P_p[0, :npr]
-    km = KernelModel(prm, a, b, P_p[0, npr:npr + n], P_p[0, npr + n:npr + 2 * n])
-    pl = P_p[0, npr + 2 * n:npr + 2 * n + N_PL]
-    w = WK_p[0]
-    o = work_offsets(ny, lay[LY_W], no, k)
-    save = w[o[WK_SAVE]:o[WK_XS]]
-    xcv = w[o[WK_XCV]:o[WK_DXC]]
-    acc = w[o[WK_ACC]:o[WK_CNOW]]
-    work = (w[o[WK_Y1]:o[WK_YTMP]], w[o[WK_YTMP]:o[WK_SAVE]], w[o[WK_XS]:o[WK_XCV]], xcv, w[o[WK_DXC]:o[WK_ACC]], acc,
-            w[o[WK_CNOW]:o[WK_QS]], w[o[WK_QS]:o[WK_XR0]], w[o[WK_XR0]:o[WK_END]])
-    stg, kx, counts, terms, inf = STG_p[0], KX_p[0], CNT_p[0], TERMS_p[0], INFO_p[0]
-    trace, events = TR_p[0], EV_p[0]
-    # the base law: the VSC's shortcuts decided once
-    vsc_direct = law == LAW_VSC and fused_theta_terms_apply(mkm[0], cp[VSC_CP_OMEGA_REF])
-    vsc = law == LAW_VSC and n_shared == VSC_OWN_SHARED and no == 1
-    nq = int(cp[VSC_CP_NQ]) if vsc_direct else 1
-    n_L = (vec.shape[0] - 3) // 3 if vsc_direct else 0
-    L = vec[: 2 * n_L + 3]  # the VSC's vec: L, then g*
-    gstar = vec[2 * n_L + 3:]
-    th_y = ws.kk[0]
-    th_dy = ws.kk[1]
-    side = cfg[CF_SIDE]
-    n_steps = grid.shape[0] - 1
     for i in range(lo, hi):
         if not mask[i]:
             continue
-        _copy_row(S, i, S_p)
-        _copy_row(P, i, P_p)
+        for j in range(S.shape[1]):
+            S_p[0, j] = S[i, j]
+        for j in range(P.shape[1]):
+            P_p[0, j] = P[i, j]
+        # ---- env i on its private rows; the phases: the held current, the interval, reward and
+        # end, observation and info, write-back
         for j in range(lay[LY_W]):
             save[j] = row[j]
         step = int(row[lay[LY_K]])
         t0 = grid[step]
         t1 = grid[step + 1]
-        u_base, u_res, u_cmd, u = _held_current(ACT[i], UB[i], cfg, law, vsc_direct, n_shared, xr, xo, yq, yd, xcv, t0,
-                                                cp, vec, table, mkm, akm, nq, L, gstar, th_y, th_dy)
-        _interval(u, t0, t1, cfg, rp, y, xr, xo, cs, km, pl, stg, kx, trace, events, counts, rec, work, ws, law,
-                  n_shared, vsc, cp, vec, table)
-        e, G, div, trunc, success = _close_step(u, t1 - t0, cfg, lay, rp, tp, n_steps, row, save, y, xr, acc,
-                                                counts[kern.CT_STATUS], terms, REW_p)
+        dtau = t1 - t0
+        # ---- phase 1, the current held over the interval (clipped at the limit: the only clipping)
+        if cfg[CF_RESIDUAL] != 0.0:
+            if law == LAW_EXTERNAL:
+                u_base = UB[i]
+            elif vsc_direct:  # the VSC law in the loop: no call with arrays (see the module docstring)
+                _compose(xr, xo, n_shared, xcv)
+                bq, cn = fused_theta_terms(yq, yd, nq_v, mkm[0], mkm[1], mkm[2], mkm[3], mkm[4], th_y, th_dy)
+                u_base = vsc_law(t0, xcv, yq, yd, cp, L_v, gstar_v, bq, cn)
+            else:
+                _compose(xr, xo, n_shared, xcv)
+                u_base = law_current(law, t0, xcv, yq, yd, cp, vec, table, mkm, akm)
+            u_res = cfg[CF_SCALE] * ACT[i]
+            u_cmd = u_base + u_res
+        else:
+            u_base = 0.0
+            u_res = 0.0
+            u_cmd = ACT[i] * limit
+        u = min(max(u_cmd, -limit), limit)
+        cnt = CNT_p[0]
+        for j in range(cnt.shape[0]):
+            cnt[j] = 0
+        # ---- phase 2, the interval: RK4 sub-steps of the plant, the tracker's and the base's states
+        # along the same stages, v1's running-cost integrals, the recorded stages
+        k = a.shape[0] + 1
+        ny = y.shape[0]
+        model = int(pl[PL_CODE])
+        side = cfg[CF_SIDE]
+        span = t1 - t0
+        h_free = cfg[CF_HFREE]
+        max_dth = cfg[CF_MAXDTH]
+        ratio = span / h_free
+        if abs(ratio - round(ratio)) > 1e-9:  # not a whole number of sub-steps: equal sub-steps of < substep
+            h_free = span / math.ceil(ratio)
+        h_U = kern.motor_substep(u, h_free, prm, cfg[CF_MAXDDTH])
+        record = cfg[CF_RECORD] != 0.0
+        v1 = cfg[CF_VERSION] >= 1.0
+        fast = prm[AXIAL_] == 0.0
+        vsc = law == LAW_VSC and n_shared == VSC_OWN_SHARED and xo.shape[0] == 1
+        kk = ws.kk
+        yt = ws.yt
+        if v1:
+            for j in range(N_RUN):
+                acc[j] = 0.0
+            _running(position, xr, y, k, rp, cnow)
+        tau = t0
+        while t1 - tau > 1e-12 * span:
+            hs = -1.0
+            if fast and cs[kern.CS_ACTIVE] == 0.0:
+                h = min(h_free, h_U, t1 - tau)
+                spin = abs(y[k])
+                if spin * h > max_dth:
+                    h = max_dth / spin
+                rk4_free(y, tau, h, u, side, False, 0.0, 0.0, prm, a, b, kmod, cmod, y1, stg, kk, yt)
+                if model == 0 or gap(y1, side, prm, k) <= 0.0:
+                    finite = True
+                    for j in range(ny):
+                        y[j] = y1[j]
+                        if not math.isfinite(y1[j]):
+                            finite = False
+                    if not finite:
+                        counts[kern.CT_STATUS] = kern.ERR_NONFINITE
+                        break
+                    hs = h
+            if hs < 0.0:
+                hs = kern.advance_step(y, tau, t1, u, h_free, h_U, max_dth, model, side, pl[PL_RE], pl[PL_CRATIO],
+                                       cfg[CF_XIM], pl[PL_MB], cs, km, trace, events, counts, y1, ytmp, stg, ws)
+                if counts[kern.CT_STATUS] != kern.OK:
+                    break
+            if xo.shape[0] > 0:
+                for j in range(4):
+                    xr0[j] = xr[j]  # the tracker's states at the sub-step's start, for the base
+            _tracker_rk4(stg, hs, xr, position, k, cfg, kx, xs, dxc)
+            if vsc:
+                _vsc_rk4(stg, hs, u, xr0, xo, kx, xcv, cp)
+            elif xo.shape[0] > 0:
+                _base_rk4(stg, hs, u, xr0, xo, k, law, n_shared, cp, vec, table, kx, xcv, dxc, qs)
+            if v1:
+                for j in range(N_RUN):
+                    acc[j] += 0.5 * hs * cnow[j]
+                _running(position, xr, y, k, rp, cnow)
+                for j in range(N_RUN):
+                    acc[j] += 0.5 * hs * cnow[j]
+            if record:
+                nrec = kern.record_stages(stg, hs, rec, counts[kern.CT_REC], rec.shape[0])
+                if nrec < 0:
+                    counts[kern.CT_STATUS] = kern.ERR_STAGE_BUFFER
+                    break
+                counts[kern.CT_REC] = nrec
+            tau = tau + hs
+        # ---- phase 3, reward and end: a failed step restores the state; step index, reward terms,
+        # divergence (c_max for every step left), the speed tail, success
+        bad = cnt[kern.CT_STATUS] != kern.OK
+        if not bad:
+            for j in range(lay[LY_CS]):
+                if not math.isfinite(row[j]):
+                    bad = True
+                    break
+        if bad:  # the step failed: the state stays as it was
+            for j in range(lay[LY_W]):
+                row[j] = save[j]
+        step += 1
+        row[lay[LY_K]] = step
+        e, _ = _tracking_error(position, xr, y, k)
+        G = _g_norm(y, k)
+        div = bad or tmm.diverged(e, G, tp)
+        terms = TERMS_p[0]
+        if cfg[CF_VERSION] >= 1.0:
+            r = rwm.step_terms_v1(acc, u, row[lay[LY_UP]], dtau, rp, terms)
+            row[lay[LY_UP]] = u
+        else:
+            r = rwm.step_terms(e, G, u, dtau, rp, terms)
+        n_steps = grid.shape[0] - 1
+        terms[rwm.TERM_DIVERGENCE] = 0.0
+        if div:
+            terms[rwm.TERM_DIVERGENCE] = -(n_steps - step) * rwm.c_max(dtau, rp)
+            r += terms[rwm.TERM_DIVERGENCE]
+        REW_p[0] = r
+        trunc = (not div) and step >= n_steps
+        if not position and step >= tmm.TAIL_FRACTION * n_steps:
+            row[lay[LY_TN]] += 1.0
+            if not tmm.speed_in_band(y[k], cfg[CF_TARGET], tp):
+                row[lay[LY_TOK]] = 0.0
+        success = False
+        if div or trunc:
+            row[lay[LY_DONE]] = 1.0
+            if not div:
+                if position:
+                    success = tmm.position_success(y[0], cfg[CF_TARGET], tp)
+                else:
+                    success = row[lay[LY_TN]] > 0.0 and row[lay[LY_TOK]] != 0.0
+        # ---- phase 4, the observation and the info figures (columns ``INFO_NAMES``)
         _observe_env(0, S_p, P_p, lay, npr, n, cfg, sp, grid, OBS_p)
-        _info_figures(inf, t1, e, G, u, u_cmd, u_base, u_res, div, trunc, success, y, xr, cs, side, km, ws.yt)
-        _write_back(i, S, OBS, REW, TERMS, INFO, CNT, EV, TR, S_p, OBS_p, REW_p, TERMS_p, INFO_p, CNT_p, EV_p, TR_p)
+        inf = INFO_p[0]
+        active = cs[kern.CS_ACTIVE] != 0.0
+        inf[IN_TAU] = t1
+        inf[IN_REF] = xr[0]
+        inf[IN_E] = e
+        inf[IN_G] = G
+        inf[IN_U] = u
+        inf[IN_UCMD] = u_cmd
+        inf[IN_UBASE] = u_base
+        inf[IN_URES] = u_res
+        inf[IN_CONTACT] = 1.0 if active else 0.0
+        inf[IN_RATIO] = axial_ratio_state(y, u, cfg[CF_SIDE], active, cs[kern.CS_K], cs[kern.CS_MU], prm, a, b, kmod,
+                                          cmod, ws.yt)
+        inf[IN_TERM] = 1.0 if div else 0.0
+        inf[IN_TRUNC] = 1.0 if trunc else 0.0
+        inf[IN_SUCCESS] = 1.0 if success else 0.0
+        # ---- phase 5, write-back: the private rows into the shared tables
+        for j in range(S.shape[1]):
+            S[i, j] = S_p[0, j]
+        for j in range(OBS.shape[1]):
+            OBS[i, j] = OBS_p[0, j]
+        REW[i] = REW_p[0]
+        for j in range(TERMS.shape[1]):
+            TERMS[i, j] = TERMS_p[0, j]
+        for j in range(INFO.shape[1]):
+            INFO[i, j] = INFO_p[0, j]
+        for j in range(CNT.shape[1]):
+            CNT[i, j] = CNT_p[0, j]
+        for m in range(min(CNT_p[0, kern.CT_EVENTS], EV.shape[1])):
+            for j in range(EV.shape[2]):
+                EV[i, m, j] = EV_p[0, m, j]
+        for m in range(min(CNT_p[0, kern.CT_TRACE], TR.shape[1])):
+            for j in range(TR.shape[2]):
+                TR[i, m, j] = TR_p[0, m, j]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
