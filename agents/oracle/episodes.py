@@ -8,33 +8,25 @@ import gymnasium as gym
 import numpy as np
 
 from agents.oracle.cache import DEFAULT_VERSION, SCENARIO, cell_env, env_id, reset_seed
+from sc_gym.env.episode import record_episode
 from sc_gym.env.wrappers import ResidualWrapper
 from sc_gym.oracle.problem import OracleError
 
-__all__ = ["record_episode", "run_controller", "replay", "env_state_after"]
+__all__ = ["cell_episode", "run_controller", "replay", "env_state_after"]
 
 
-def record_episode(env, actions) -> dict:
+def cell_episode(env, actions) -> dict:
     """Step ``env`` (reset) with the actions, collecting cost (-return), its terms and the trace."""
-    terms = dict.fromkeys(env.unwrapped.spec_.term_columns, 0.0)
-    out = {"current_A": [], "theta_rad": [], "G_norm_m": [], "tau": [], "reference": [], "impacts": []}
-    ret = 0.0
-    for a in actions:
-        _, r, term, trunc, info = env.step(a)
-        ret += r
-        for k, v in info["reward_terms"].items():
-            terms[k] += v
-        out["current_A"].append(info["current"])
-        out["theta_rad"].append(float(env.unwrapped.plant_state.q[0]))
-        out["G_norm_m"].append(info["G_norm"])
-        out["tau"].append(info["tau"])
-        out["reference"].append(info["reference"])
-        out["impacts"] += info["impacts"]
-        if term or trunc:
-            break
-    out["cost"] = -ret
-    out["terms"] = {k: -v for k, v in terms.items()}
-    out["diverged"] = bool(term)
+    core = env.unwrapped
+    fields = {"current_A": lambda info: info["current"], "theta_rad": lambda info: float(core.plant_state.q[0]),
+              "G_norm_m": lambda info: info["G_norm"], "tau": lambda info: info["tau"],
+              "reference": lambda info: info["reference"]}
+    rec = record_episode(env, actions, fields, reset=False, terms=core.spec_.term_columns)
+    out = dict(rec.series)
+    out["impacts"] = rec.impacts
+    out["cost"] = -rec.ret
+    out["terms"] = {k: -v for k, v in rec.terms.items()}
+    out["diverged"] = rec.terminated
     return out
 
 
@@ -44,14 +36,14 @@ def run_controller(task: str, impact: str, seed: Optional[int], name: str, versi
                                    randomize=seed is not None, disable_env_checker=True), base=name)
     env.reset(seed=reset_seed(seed))
     zero = np.zeros(1)
-    return record_episode(env, (zero for _ in range(env.unwrapped.n_steps)))
+    return cell_episode(env, (zero for _ in range(env.unwrapped.n_steps)))
 
 
 def replay(task: str, impact: str, seed: Optional[int], u, version: str = DEFAULT_VERSION) -> dict:
     """Replay the currents ``u`` (A) open-loop in the raw env (action = U / current_limit)."""
     env = cell_env(task, impact, seed, version)
     limit = env.unwrapped.current_limit
-    return record_episode(env, (np.array([float(x) / limit]) for x in u))
+    return cell_episode(env, (np.array([float(x) / limit]) for x in u))
 
 
 def env_state_after(task, impact, seed, u, n_steps, version: str = DEFAULT_VERSION) -> np.ndarray:

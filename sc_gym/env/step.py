@@ -1,24 +1,28 @@
 """The compiled step of the env core (``sc_gym.env.core``): :func:`step_envs` advances a range of
-envs by one control interval each; the slot constants of the arrays it works on.
+envs by one control interval each (the slot layouts of its arrays: ``sc_gym.env.step_layout``).
 
-One call advances every env of the range with no Python inside it: the held current (raw, or a
-compiled base law + the residual), the RK4 sub-steps (the fused right-hand side of
-``fused_rhs`` in the common sub-step, the physics kernel's ``_kernels.advance_step`` around a
-contact) with the reference, error integrals and base states integrated along the same stages,
-then the reward terms, divergence, success, observation and info figures.  All arrays are the
-``EnvCore``'s (see its docstring for the layout); tau units, SI otherwise.
+One call advances every env of the range with no Python inside it, in five phases marked in
+the loop over envs: the held current (raw, or a compiled base law + the residual), the interval
+(the RK4 sub-steps: the fused right-hand side of ``fused_rhs`` in the common sub-step, the physics
+kernel's ``_kernels.advance_step`` around a contact, with the reference, error integrals and base
+states integrated along the same stages), reward and end (the reward terms, divergence,
+success), the observation and info figures, and the write-back into the shared tables.  All
+arrays are the ``EnvCore``'s (see its docstring for the layout), bound once as a
+:class:`~sc_gym.env.step_layout.StepArrays`; tau units, SI otherwise.
 
-Why :func:`step_envs` is one long function: under numba every array passed to a call with
-branches counts a reference (an atomic operation) on the way in and out, about 30 ns an array
-here, and the per-env step and its interval took 42 and 41 arrays.  Written into the loop over
-envs, on private rows whose views are made once per range, one env-step of the lab task went
-from 4.4 to 2.3 us on one core (N = 256, best of 25 runs).
+Why the phases are written into one loop and not split into helpers: under numba every array
+passed to a call with branches counts a reference (an atomic operation) on the way in and out,
+about 30 ns an array here, and the per-env step and its interval took 42 and 41 arrays.
+Written into the loop over envs, on private rows whose views are made once per range, one
+env-step of the lab task went from 4.4 to 2.3 us on one core (N = 256, best of 25 runs).  Split
+into inlined phase helpers (``inline="always"``, the arrays passed one by one, commit 5d8ea9e)
+the step was still 10-14% slower (``bench/compare_revisions.py --clock cpu``, 30 rounds:
+new/old 0.86-0.94 on the N = 256, N = 16 and single-env figures), the loop as written 0.96-1.03.
 """
 
 from __future__ import annotations
 
 import math
-
 import numpy as np
 from numba import njit
 
@@ -43,31 +47,17 @@ from sc_gym.env import termination as tmm
 from sc_gym.physics.contact import gap
 from sc_gym.physics.validity import axial_ratio_state
 from sc_gym.env.handoff import C_DONE, C_HI, C_LO, atomic_load, finish_range, next_range
-from sc_gym.physics.fused_rhs import rk4_free
+from sc_gym.physics.fused_rhs import rk4_combine, rk4_free
+from sc_gym.env.step_layout import (
+    CF_HFREE, CF_LIMIT, CF_MAXDDTH, CF_MAXDTH, CF_POSITION, CF_RA0, CF_RA1, CF_RA2, CF_RECORD, CF_RESIDUAL, CF_SCALE,
+    CF_SIDE, CF_TARGET, CF_TAU_END, CF_VERSION, CF_XIM, IN_CONTACT, IN_E, IN_G, IN_RATIO, IN_REF, IN_SUCCESS, IN_TAU,
+    IN_TERM, IN_TRUNC, IN_U, IN_UBASE, IN_UCMD, IN_URES, LAW_EXTERNAL, LY_CS, LY_DONE, LY_K, LY_NO, LY_TN, LY_TOK,
+    LY_UP, LY_W, LY_XO, LY_XR, LY_Y, N_PL, N_RUN, PL_CODE, PL_CRATIO, PL_MB, PL_RE, WK_ACC, WK_CNOW, WK_DXC,
+    WK_END, WK_QS, WK_SAVE, WK_XCV, WK_XR0, WK_XS, WK_Y1, WK_YTMP, work_offsets
+)
 from sc_gym.physics.terms import AXIAL_, KernelModel
 
 __all__ = ["step_envs", "serve_envs", "observe_envs"]
-
-#: law code of a base controller evaluated in Python (the slow path of a user's controller)
-LAW_EXTERNAL = -1
-
-# slots of the config vector ``cfg``
-(CF_LIMIT, CF_SCALE, CF_RESIDUAL, CF_HFREE, CF_MAXDTH, CF_MAXDDTH, CF_XIM, CF_SIDE, CF_TARGET,
- CF_POSITION, CF_TAU_END, CF_RA0, CF_RA1, CF_RA2, CF_RECORD, CF_VERSION) = range(16)
-N_CF = 16
-# columns of the per-env info table
-(IN_TAU, IN_REF, IN_E, IN_G, IN_U, IN_UCMD, IN_UBASE, IN_URES, IN_CONTACT, IN_RATIO, IN_TERM, IN_TRUNC,
- IN_SUCCESS) = range(13)
-N_INFO = 13
-INFO_NAMES = ("tau", "reference", "tracking_error", "G_norm", "current", "current_demand", "base_current",
-              "residual_current", "contact", "axial_load_ratio", "terminated", "truncated", "success")
-# columns of the plant table after prm, kmod, cmod
-PL_RE, PL_CRATIO, PL_MB, PL_CODE = range(4)
-N_PL = 4
-# slots of the layout vector (column offsets into a state row)
-LY_Y, LY_XR, LY_XO, LY_NO, LY_CS, LY_K, LY_TN, LY_TOK, LY_DONE, LY_UP, LY_W = range(11)
-#: work slots of v1's integrated running costs (after the step's other work arrays)
-N_RUN_WORK = 6
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -114,7 +104,7 @@ def _tracker_rk4(stg, h, xr, position, k, cfg, kx, xs, dr):
         for j in range(4):
             kx[st, j] = dr[j]
     for j in range(4):
-        xr[j] = xr[j] + h / 6.0 * (kx[0, j] + 2.0 * kx[1, j] + 2.0 * kx[2, j] + kx[3, j])
+        xr[j] = xr[j] + rk4_combine(h, kx[0, j], kx[1, j], kx[2, j], kx[3, j])
 
 
 @njit(cache=True, error_model="numpy")
@@ -135,7 +125,7 @@ def _base_rk4(stg, h, u, xr0, xo, k, law, n_shared, cp, vec, table, kx, xcv, dxc
         for j in range(no):
             kx[st, 4 + j] = dxc[n_shared + j]
     for j in range(no):
-        xo[j] = xo[j] + h / 6.0 * (kx[0, 4 + j] + 2.0 * kx[1, 4 + j] + 2.0 * kx[2, 4 + j] + kx[3, 4 + j])
+        xo[j] = xo[j] + rk4_combine(h, kx[0, 4 + j], kx[1, 4 + j], kx[2, 4 + j], kx[3, 4 + j])
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -148,7 +138,7 @@ def _vsc_rk4(stg, h, u, xr0, xo, kx, xcv, cp):
             xcv[j] = xr0[j] + c * kx[st - 1, j] if st > 0 else xr0[j]
         xcv[VSC_OWN_SHARED] = xo[0] + c * kx[st - 1, 4] if st > 0 else xo[0]
         kx[st, 4] = vsc_zs_rate(xcv, stg[st, 1], u, cp)
-    xo[0] = xo[0] + h / 6.0 * (kx[0, 4] + 2.0 * kx[1, 4] + 2.0 * kx[2, 4] + kx[3, 4])
+    xo[0] = xo[0] + rk4_combine(h, kx[0, 4], kx[1, 4], kx[2, 4], kx[3, 4])
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -184,10 +174,13 @@ def _observe_env(i, S, P, lay, npr, n, cfg, sp, grid, OBS):
                  S[i, lay[LY_UP]] / cfg[CF_LIMIT], cfg[CF_VERSION] >= 1.0)
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _copy_model(km):
+    return KernelModel(km[0].copy(), km[1].copy(), km[2].copy(), km[3].copy(), km[4].copy())
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
-def step_envs(lo, hi, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp, vec, table,
-              mkm, akm, OBS, REW, TERMS, INFO, EV, TR, REC, CNT, WK,
-              STG, KX):
+def step_envs(lo, hi, mask, ACT, UB, arrays):
     """Step every env i in [lo, hi) with mask[i].  Releases the GIL: threads step disjoint ranges
     of the same arrays at once (each env writes only its own rows; :func:`serve_envs`).  Not
     ``parallel=True``: numba's OpenMP layer spins without bound under load and does not survive a
@@ -198,6 +191,8 @@ def step_envs(lo, hi, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp,
     on the table, an atomic operation that the threads stepping other rows of it contend for
     (measured: 2 threads gave 1.5x one thread's throughput with views of the shared tables, ~1.9x
     without).  ``WK``, ``STG``, ``KX`` are then only the shapes of the work rows."""
+    (S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp, vec, table, mkm, akm, OBS, REW, TERMS, INFO, EV, TR,
+     REC, CNT, WK, STG, KX) = arrays
     ws = kern.workspace(n)  # the physics kernel's work arrays, one set for the range
     # private copies of the shared read-only arrays too: passing an array to a call counts a
     # reference on it, and two threads counting on one array contend for its cache line
@@ -212,8 +207,8 @@ def step_envs(lo, hi, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp,
     cp = cp.copy()
     vec = vec.copy()
     table = table.copy()
-    mkm = KernelModel(mkm[0].copy(), mkm[1].copy(), mkm[2].copy(), mkm[3].copy(), mkm[4].copy())
-    akm = KernelModel(akm[0].copy(), akm[1].copy(), akm[2].copy(), akm[3].copy(), akm[4].copy())
+    mkm = _copy_model(mkm)
+    akm = _copy_model(akm)
     S_p = np.empty((1, S.shape[1]))
     P_p = np.empty((1, P.shape[1]))
     OBS_p = np.empty((1, OBS.shape[1]), dtype=OBS.dtype)
@@ -254,18 +249,18 @@ def step_envs(lo, hi, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp,
     pl = P_p[0, npr + 2 * n:npr + 2 * n + N_PL]
     position = cfg[CF_POSITION] != 0.0
     limit = cfg[CF_LIMIT]
-    w = WK_p[0]
-    y1 = w[:ny]
-    ytmp = w[ny:2 * ny]
-    save = w[2 * ny:2 * ny + lay[LY_W]]
-    o = 2 * ny + lay[LY_W]
-    xs = w[o:o + 4 + no]
-    xcv = w[o + 4 + no:o + 8 + 2 * no]
-    dxc = w[o + 8 + 2 * no:o + 12 + 3 * no]
-    acc = w[o + 12 + 3 * no:o + 15 + 3 * no]
-    cnow = w[o + 15 + 3 * no:o + 18 + 3 * no]
-    qs = w[o + 18 + 3 * no:o + 18 + 3 * no + 2 * k]
-    xr0 = w[o + 18 + 3 * no + 2 * k:o + 22 + 3 * no + 2 * k]
+    w = WK_p[0]  # the work row's parts (``step_layout.WK_*``)
+    o = work_offsets(ny, lay[LY_W], no, k)
+    y1 = w[o[WK_Y1]:o[WK_YTMP]]
+    ytmp = w[o[WK_YTMP]:o[WK_SAVE]]
+    save = w[o[WK_SAVE]:o[WK_XS]]
+    xs = w[o[WK_XS]:o[WK_XCV]]
+    xcv = w[o[WK_XCV]:o[WK_DXC]]
+    dxc = w[o[WK_DXC]:o[WK_ACC]]
+    acc = w[o[WK_ACC]:o[WK_CNOW]]
+    cnow = w[o[WK_CNOW]:o[WK_QS]]
+    qs = w[o[WK_QS]:o[WK_XR0]]
+    xr0 = w[o[WK_XR0]:o[WK_END]]
     row = S_p[0]
     yq = y[:k]
     yd = y[k:2 * k]
@@ -276,14 +271,15 @@ def step_envs(lo, hi, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp,
             S_p[0, j] = S[i, j]
         for j in range(P.shape[1]):
             P_p[0, j] = P[i, j]
-        # ---- env i on its private rows: the held current, the interval, reward, observation, info
+        # ---- env i on its private rows; the phases: the held current, the interval, reward and
+        # end, observation and info, write-back
         for j in range(lay[LY_W]):
             save[j] = row[j]
         step = int(row[lay[LY_K]])
         t0 = grid[step]
         t1 = grid[step + 1]
         dtau = t1 - t0
-        # the current held over the interval
+        # ---- phase 1, the current held over the interval (clipped at the limit: the only clipping)
         if cfg[CF_RESIDUAL] != 0.0:
             if law == LAW_EXTERNAL:
                 u_base = UB[i]
@@ -304,7 +300,8 @@ def step_envs(lo, hi, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp,
         cnt = CNT_p[0]
         for j in range(cnt.shape[0]):
             cnt[j] = 0
-        # the interval: RK4 sub-steps of the plant, the tracker's and the base's states along them
+        # ---- phase 2, the interval: RK4 sub-steps of the plant, the tracker's and the base's states
+        # along the same stages, v1's running-cost integrals, the recorded stages
         k = a.shape[0] + 1
         ny = y.shape[0]
         model = int(pl[PL_CODE])
@@ -323,7 +320,7 @@ def step_envs(lo, hi, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp,
         kk = ws.kk
         yt = ws.yt
         if v1:
-            for j in range(3):
+            for j in range(N_RUN):
                 acc[j] = 0.0
             _running(position, xr, y, k, rp, cnow)
         tau = t0
@@ -359,10 +356,10 @@ def step_envs(lo, hi, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp,
             elif xo.shape[0] > 0:
                 _base_rk4(stg, hs, u, xr0, xo, k, law, n_shared, cp, vec, table, kx, xcv, dxc, qs)
             if v1:
-                for j in range(3):
+                for j in range(N_RUN):
                     acc[j] += 0.5 * hs * cnow[j]
                 _running(position, xr, y, k, rp, cnow)
-                for j in range(3):
+                for j in range(N_RUN):
                     acc[j] += 0.5 * hs * cnow[j]
             if record:
                 nrec = kern.record_stages(stg, hs, rec, counts[kern.CT_REC], rec.shape[0])
@@ -371,6 +368,8 @@ def step_envs(lo, hi, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp,
                     break
                 counts[kern.CT_REC] = nrec
             tau = tau + hs
+        # ---- phase 3, reward and end: a failed step restores the state; step index, reward terms,
+        # divergence (c_max for every step left), the speed tail, success
         bad = cnt[kern.CT_STATUS] != kern.OK
         if not bad:
             for j in range(lay[LY_CS]):
@@ -410,8 +409,8 @@ def step_envs(lo, hi, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp,
                     success = tmm.position_success(y[0], cfg[CF_TARGET], tp)
                 else:
                     success = row[lay[LY_TN]] > 0.0 and row[lay[LY_TOK]] != 0.0
+        # ---- phase 4, the observation and the info figures (columns ``INFO_NAMES``)
         _observe_env(0, S_p, P_p, lay, npr, n, cfg, sp, grid, OBS_p)
-        # info figures
         inf = INFO_p[0]
         active = cs[kern.CS_ACTIVE] != 0.0
         inf[IN_TAU] = t1
@@ -428,6 +427,7 @@ def step_envs(lo, hi, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp,
         inf[IN_TERM] = 1.0 if div else 0.0
         inf[IN_TRUNC] = 1.0 if trunc else 0.0
         inf[IN_SUCCESS] = 1.0 if success else 0.0
+        # ---- phase 5, write-back: the private rows into the shared tables
         for j in range(S.shape[1]):
             S[i, j] = S_p[0, j]
         for j in range(OBS.shape[1]):
@@ -448,8 +448,7 @@ def step_envs(lo, hi, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp,
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def serve_envs(row, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp,
-               vec, table, mkm, akm, OBS, REW, TERMS, INFO, EV, TR, REC, CNT, WK, STG, KX):
+def serve_envs(row, mask, ACT, UB, arrays):
     """A worker thread's loop (``sc_gym.env.handoff``): step each range [row[C_LO], row[C_HI]) posted
     in its control row (a new generation in row[C_POSTED]), then report it in row[C_DONE] (and its
     end's cycle count in row[C_END]).  Returns 0 after row[C_SPIN] cycles without a new range
@@ -460,8 +459,7 @@ def serve_envs(row, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, s
         g = next_range(row, last)
         if g <= 0:
             return g
-        step_envs(row[C_LO], row[C_HI], mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared,
-                  cp, vec, table, mkm, akm, OBS, REW, TERMS, INFO, EV, TR, REC, CNT, WK, STG, KX)
+        step_envs(row[C_LO], row[C_HI], mask, ACT, UB, arrays)
         finish_range(row, g)
         last = g
 

@@ -8,6 +8,7 @@ import numpy as np
 
 from sc_gym.physics import kernels as kern
 from sc_gym.simulation.controller import PlantState
+from sc_gym.physics.fused_rhs import rk4_combination
 from sc_gym.simulation.integrate_common import Run, impact_event, nonfinite_hint, parabolic_peak, stiffening_hint
 
 __all__ = ["RK4Run", "controller_rk4", "impact_events"]
@@ -88,7 +89,7 @@ def controller_rk4(ctrl, rec: np.ndarray, xc: np.ndarray, u: float) -> np.ndarra
             elif st == 3:
                 xs = xc + h * ks[-1]
             ks.append(np.asarray(ctrl.derivative(row[0], xs, PlantState.from_vector(row[0], row[2:]), u), float))
-        xc = xc + h / 6.0 * (ks[0] + 2 * ks[1] + 2 * ks[2] + ks[3])
+        xc = xc + rk4_combination(h, ks[0], ks[1], ks[2], ks[3])
     return xc
 
 
