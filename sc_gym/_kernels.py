@@ -259,9 +259,14 @@ def _step(y, tau, h, U, side, active, K, mu, km, yout, stages, prof, w):
 
 
 @njit(cache=True, error_model="numpy")
-def _locate(y, tau, h, U, side, active, K, mu, km, k, upward, ytmp, stg, prof, w):
-    """Step length h* in (0, h] at which the gap crosses 0 (Illinois regula falsi on the RK4
-    step length).  Returns the bracket end on the non-penetrating side (xi <= 0)."""
+def _locate(y, tau, h, U, side, active, K, mu, km, k, ytmp, stg, prof, w):
+    """Step lengths (lo, hi) in [0, h] that bracket the gap's crossing of 0 (Illinois regula falsi
+    on the RK4 step length) to 1e-13: ``lo`` is on the non-penetrating side (xi <= 0) of an onset,
+    ``hi`` on the non-penetrating side of a contact's end.
+
+    Every caller passes ``active`` as a run-time bool: a literal True or False (as in
+    ``_locate(..., False, ...)``) makes numba compile one more specialization of the stepping chain
+    below it (``_step``, ``rk4_step_w``, ``rhs_w``), about a fifth of the env core's cold compile."""
     prm, a, b, kmod, cmod = km
     lo = 0.0
     hi = h
@@ -293,7 +298,7 @@ def _locate(y, tau, h, U, side, active, K, mu, km, k, upward, ytmp, stg, prof, w
             if side_lo == 1:
                 g_hi *= 0.5
             side_lo = 1
-    return lo if upward else hi
+    return lo, hi
 
 
 @njit(cache=True, error_model="numpy")
@@ -414,8 +419,9 @@ def _contact_onset(y, tau, h, U, model, side, r_e, c_ratio, xi_m, m_B, cs, km,
     n = a.shape[0]
     k = n + 1
     om = prm[OMEGA_]
-    hs = _locate(y, tau, h, U, side, False, 0.0, 0.0, km, k, True, ytmp, stg, prof, w)
-    _step(y, tau, hs, U, side, False, 0.0, 0.0, km, y1, stg, prof, w)
+    active = cs[CS_ACTIVE] != 0.0  # False (no contact yet), as a run-time bool: see _locate
+    hs, _ = _locate(y, tau, h, U, side, active, 0.0, 0.0, km, k, ytmp, stg, prof, w)
+    _step(y, tau, hs, U, side, active, 0.0, 0.0, km, y1, stg, prof, w)
     y[:] = y1
     t = tau + hs
     qd = w.qd  # the step is done: its work arrays are free
@@ -457,8 +463,9 @@ def _contact_end(y, tau, h, U, model, side, cs, km, trace, events, counts, y1, y
     om = prm[OMEGA_]
     K = cs[CS_K]
     mu = cs[CS_MU]
-    hs = _locate(y, tau, h, U, side, True, K, mu, km, k, False, ytmp, stg, prof, w)
-    _step(y, tau, hs, U, side, True, K, mu, km, y1, stg, prof, w)
+    active = cs[CS_ACTIVE] != 0.0  # True (the contact lasts), as a run-time bool: see _locate
+    _, hs = _locate(y, tau, h, U, side, active, K, mu, km, k, ytmp, stg, prof, w)
+    _step(y, tau, hs, U, side, active, K, mu, km, y1, stg, prof, w)
     y[:] = y1
     t = tau + hs
     ne = counts[CT_EVENTS]
