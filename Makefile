@@ -1,5 +1,6 @@
 # Each target creates .venv and installs what it needs (the CPU torch wheel first, so that no
-# dependency pulls a CUDA build), then runs.
+# dependency pulls a CUDA build), then runs.  install ends by compiling the env core into numba's
+# cache (python -m sc_gym.warmup: about a minute once), so that the first env a user makes starts at once.
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
@@ -12,6 +13,7 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q torch==2.13.0
 	$(PY) -m pip install -q -e ".[rl,dev,oracle]"
+	$(PY) -m sc_gym.warmup
 	touch $(STAMP)
 
 install: $(STAMP)

@@ -99,10 +99,11 @@ def build_model(cfg: dict, env, seed: int, tb_dir: Path):
 
 
 def make_training_env(cfg: dict, seed: int):
-    """The training env of a config: a Monitor-ed env, or for ``n_envs > 1`` a VecMonitor-ed
-    :class:`~agents.vec_env.Sb3VecEnv` over ``make_vec_env`` (env i seeded ``seed * n_envs + i``)."""
+    """The training env of a config: a Monitor-ed env, or for ``n_envs > 1`` the SB3 vector env with
+    episode statistics of :func:`agents.vec_env.make_sb3_vec_env` over ``make_vec_env`` (env i seeded
+    ``seed * n_envs + i``)."""
     from stable_baselines3.common.monitor import Monitor
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor, VecNormalize
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     n_envs = int(cfg.get("n_envs", 1))
     norm_obs, norm_reward = bool(cfg.get("normalize_obs", False)), bool(cfg.get("normalize_reward", False))
@@ -114,10 +115,10 @@ def make_training_env(cfg: dict, seed: int):
             return env
         env = DummyVecEnv([lambda: env])
     else:
-        from .vec_env import Sb3VecEnv
+        from .vec_env import make_sb3_vec_env
 
         mode = cfg.get("vectorization_mode", VECTORIZATION_MODES[0])
-        env = VecMonitor(Sb3VecEnv(make_vec_env(cfg, n_envs, mode)))
+        env = make_sb3_vec_env(make_vec_env(cfg, n_envs, mode))  # VecMonitor(Sb3VecEnv(...))
         env.seed(seed * n_envs)  # env i: seed * n_envs + i, used at the first reset (model.learn)
         env.action_space.seed(seed)
     if norm_obs or norm_reward:

@@ -49,7 +49,51 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvStepReturn,
 )
 
-__all__ = ["Sb3VecEnv", "unbatch_info"]
+__all__ = ["Sb3VecEnv", "make_sb3_vec_env", "unbatch_info"]
+
+
+def make_sb3_vec_env(env="SliderCrankImpact-v1", num_envs: Optional[int] = None, monitor_kwargs: Optional[dict] = None,
+                     **env_kwargs):
+    """A Stable-Baselines3 ``VecEnv`` with episode statistics over a Gymnasium vector env:
+    ``VecMonitor(Sb3VecEnv(venv))``.
+
+    SB3 logs episode returns and lengths (``rollout/ep_rew_mean``, ``model.ep_info_buffer``) from
+    the ``info["episode"]`` entries a ``Monitor`` or ``VecMonitor`` writes; :class:`Sb3VecEnv` alone
+    writes none, so without the monitor SB3 logs no episode at all.
+
+    Parameters
+    ----------
+    env : str or gymnasium.vector.VectorEnv
+        An env id (default ``"SliderCrankImpact-v1"``): its native vector env,
+        ``gymnasium.make_vec(env, num_envs, vectorization_mode="vector_entry_point", **env_kwargs)``
+        (N envs in one compiled call); or a vector env made already (then no ``num_envs`` nor
+        ``env_kwargs``), e.g. ``agents.agent.make_vec_env``'s.
+    num_envs : int, optional
+        The number of envs for an env id (default 1).
+    monitor_kwargs : dict, optional
+        Passed to ``VecMonitor`` (``filename``, ``info_keywords``).
+    **env_kwargs
+        The env's arguments for an env id (``task``, ``impact``, ``tau_end``, ...).
+
+    Examples
+    --------
+    >>> from stable_baselines3 import PPO
+    >>> venv = make_sb3_vec_env("SliderCrankImpact-v1", num_envs=8, impact="cfm")  # doctest: +SKIP
+    >>> PPO("MlpPolicy", venv).learn(10_000)  # doctest: +SKIP
+    """
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    if isinstance(env, str):
+        import sc_gym  # noqa: F401 - registers the env ids
+
+        venv = gym.make_vec(env, num_envs=1 if num_envs is None else int(num_envs),
+                            vectorization_mode="vector_entry_point", **env_kwargs)
+    else:
+        if num_envs is not None or env_kwargs:
+            raise TypeError("make_sb3_vec_env: num_envs and env arguments go with an env id, not with a vector env "
+                            f"made already ({env!r})")
+        venv = env
+    return VecMonitor(Sb3VecEnv(venv), **(monitor_kwargs or {}))
 
 
 def _is_next_step(mode) -> bool:

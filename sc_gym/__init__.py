@@ -21,7 +21,8 @@ def _register() -> None:
     """Register the env with Gymnasium (by entry point: nothing heavy is imported here)."""
     from gymnasium.envs.registration import register, registry
 
-    # the env truncates itself at tau_end, so make-time overrides of tau_end/control_dt work
+    # the env truncates itself at tau_end, so make-time overrides of tau_end/control_dt work; with no
+    # TimeLimit here the made env's spec reports its own step count (SliderCrankImpactEnv.spec)
     for env_id, version in ((ENV_ID, 0), (ENV_ID_V1, 1)):
         if env_id not in registry:
             register(id=env_id, entry_point="sc_gym.env:SliderCrankImpactEnv",

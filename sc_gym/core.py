@@ -94,7 +94,7 @@ from ._core_step import (
     serve_envs,
     step_envs,
 )
-from . import _spin
+from . import _spin, warmup
 from ._figures import axial_ratio_state
 from .controller import PlantState
 from .dynamics import SliderCrankModel
@@ -193,6 +193,7 @@ class EnvCore:
     """
 
     def __init__(self, spec: CoreSpec, num_envs: int, parallel: bool = False, record: bool = False):
+        warmup.notice_if_cold()  # one line through logging when the compiled step is not cached yet
         self.spec = spec
         self.num_envs = N = int(num_envs)
         if record and N != 1:

@@ -85,6 +85,7 @@ the agent's residual (its compiled law inside the core).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any, Optional
 
@@ -340,6 +341,24 @@ class SliderCrankImpactEnv(gym.Env):
         self._started = False
 
     # ----------------------------------------------------------------------------------
+    @property
+    def spec(self):
+        """The ``gymnasium.envs.registration.EnvSpec`` that ``gymnasium.make`` gave the env (None when
+        the class is made directly).  Its ``max_episode_steps`` is the env's own episode length,
+        ``n_steps`` (tau_end / control_dt, with the make-time overrides of either), where the
+        registration leaves it None (``sc_gym._register``): tools that read it (rl_zoo3, SB3's
+        callbacks) see the true length, and ``gymnasium.make`` adds no ``TimeLimit`` of its own,
+        since the env truncates itself at tau_end.  A spec made from this one (``gymnasium.make(
+        env.spec)``) gets a ``TimeLimit`` of the same length, which ends the episode at the step
+        the env does.  A ``max_episode_steps`` given to ``gymnasium.make`` is left as it is."""
+        return self.__dict__.get("_registration_spec")
+
+    @spec.setter
+    def spec(self, value) -> None:
+        if value is not None and value.max_episode_steps is None:
+            value = dataclasses.replace(value, max_episode_steps=int(self.n_steps))
+        self.__dict__["_registration_spec"] = value
+
     @property
     def tau(self) -> float:
         return float(self.grid[self._core.step_index(0)]) if self._started else 0.0

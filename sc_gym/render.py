@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-__all__ = ["Renderer", "rod_shape", "save_gif"]
+__all__ = ["Renderer", "rod_shape", "save_gif", "view_limits"]
 
 
 def rod_shape(model, q, magnification: float = 10.0, n_points: int = 41):
@@ -24,6 +24,28 @@ def rod_shape(model, q, magnification: float = 10.0, n_points: int = 41):
     for i, g in enumerate(q[1:], start=1):
         w += g * np.sin(i * np.pi * x / l)
     return A[None, :] + x[:, None] * e1[None, :] + magnification * w[:, None] * e2[None, :]
+
+
+#: margins of the view around the mechanism and the sliders, m
+VIEW_MARGIN = 0.03
+VIEW_MARGIN_RIGHT = 0.08
+VIEW_HALF_HEIGHT = 0.09
+
+
+def view_limits(r: float, l: float, x_B: float, x_P) -> tuple:
+    """((x_min, x_max), (y_min, y_max)) of the drawn view, m: the crank's and the rod's reach
+    ``[-r, l + r]`` with margins, widened to contain sliders B (at ``x_B``) and P (at ``x_P``, where
+    finite) when either is past it (P, struck, slides on: on the lab task it leaves the fixed view
+    by tau ~ 30); the height grows with the width, so the drawing zooms out as a whole."""
+    x0 = -r - VIEW_MARGIN
+    x1 = l + r + VIEW_MARGIN_RIGHT
+    width = x1 - x0
+    for x in (x_B, x_P):
+        if x is not None and np.isfinite(x):
+            x0 = min(x0, float(x) - VIEW_MARGIN)
+            x1 = max(x1, float(x) + VIEW_MARGIN)
+    h = VIEW_HALF_HEIGHT * (x1 - x0) / width
+    return (x0, x1), (-h, h)
 
 
 class Renderer:
@@ -53,8 +75,10 @@ class Renderer:
         r, l = rig.crank_length, rig.rod_length
         ax = self.ax
         ax.clear()
-        ax.set_xlim(-r - 0.03, l + r + 0.08)
-        ax.set_ylim(-0.09, 0.09)
+        xB = self.model.x_B(q)
+        (x0, x1), (y0, y1) = view_limits(r, l, xB, x_P)
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(y0, y1)
         ax.set_aspect("equal")
         ax.axis("off")
         ax.axhline(0.0, color="0.8", lw=1)
@@ -64,7 +88,6 @@ class Renderer:
         ax.plot(0, 0, "ko", ms=6)
         pts = rod_shape(self.model, q, self.magnification)
         ax.plot(pts[:, 0], pts[:, 1], color="tab:orange", lw=2.5)
-        xB = self.model.x_B(q)
         ax.add_patch(_box(xB, 0.012, 0.016, "tab:green"))
         if x_P is not None and np.isfinite(x_P):
             ax.add_patch(_box(x_P, 0.012, 0.016, "tab:red"))
