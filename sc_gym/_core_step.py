@@ -212,7 +212,12 @@ def step_envs(lo, hi, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp,
     sp = sp.copy()
     cp = cp.copy()
     vec = vec.copy()
-    table = table.copy()
+    # ``table`` is None without a compiled base law (raw, or a Python base's current in UB): numba
+    # then prunes every ``table is not None`` branch at compile time, so the law code (the laws of
+    # ``baselines.compiled``, the base's RK4) is compiled only for an env that runs one (its own
+    # specialization); never reassigned, for the pruning
+    if table is not None:
+        tab = table.copy()
     mkm = KernelModel(mkm[0].copy(), mkm[1].copy(), mkm[2].copy(), mkm[3].copy(), mkm[4].copy())
     akm = KernelModel(akm[0].copy(), akm[1].copy(), akm[2].copy(), akm[3].copy(), akm[4].copy())
     S_p = np.empty((1, S.shape[1]))
@@ -286,7 +291,7 @@ def step_envs(lo, hi, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp,
         dtau = t1 - t0
         # the current held over the interval
         if cfg[CF_RESIDUAL] != 0.0:
-            if law == LAW_EXTERNAL:
+            if table is None:  # LAW_EXTERNAL: a Python base's current
                 u_base = UB[i]
             elif vsc_direct:  # the VSC law in the loop: no call with arrays (see the module docstring)
                 _compose(xr, xo, n_shared, xcv)
@@ -294,7 +299,7 @@ def step_envs(lo, hi, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp,
                 u_base = vsc_law(t0, xcv, yq, yd, cp, L_v, gstar_v, bq, cn)
             else:
                 _compose(xr, xo, n_shared, xcv)
-                u_base = law_current(law, t0, xcv, yq, yd, cp, vec, table, mkm, akm)
+                u_base = law_current(law, t0, xcv, yq, yd, cp, vec, tab, mkm, akm)
             u_res = cfg[CF_SCALE] * ACT[i]
             u_cmd = u_base + u_res
         else:
@@ -355,10 +360,11 @@ def step_envs(lo, hi, mask, ACT, UB, S, P, lay, npr, n, cfg, a, b, grid, rp, tp,
                 for j in range(4):
                     xr0[j] = xr[j]  # the tracker's states at the sub-step's start, for the base
             _tracker_rk4(stg, hs, xr, position, k, cfg, kx, xs, dxc)
-            if vsc:
-                _vsc_rk4(stg, hs, u, xr0, xo, kx, xcv, cp)
-            elif xo.shape[0] > 0:
-                _base_rk4(stg, hs, u, xr0, xo, k, law, n_shared, cp, vec, table, kx, xcv, dxc, qs)
+            if table is not None:
+                if vsc:
+                    _vsc_rk4(stg, hs, u, xr0, xo, kx, xcv, cp)
+                elif xo.shape[0] > 0:
+                    _base_rk4(stg, hs, u, xr0, xo, k, law, n_shared, cp, vec, tab, kx, xcv, dxc, qs)
             if v1:
                 for j in range(3):
                     acc[j] += 0.5 * hs * cnow[j]

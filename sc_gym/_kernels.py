@@ -429,7 +429,8 @@ def _contact_onset(y, tau, h, U, model, side, r_e, c_ratio, xi_m, m_B, cs, km,
         qd[i] = om * y[k + i]
     Mh = w.Mh
     JB = w.JB
-    reduced_terms_w(y[:k], qd, km, w.Mf, w.Nf, Mh, w.Nh, JB, w.Qd)
+    # the called (not inlined) form: once an impact, and one inlined copy fewer to compile cold
+    reduced_terms(y[:k], qd, km, w.Mf, w.Nf, Mh, w.Nh, JB)
     xdB = 0.0
     for i in range(k):
         xdB += JB[i] * qd[i]

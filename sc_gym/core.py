@@ -258,7 +258,7 @@ class EnvCore:
         if law is None:
             self.law = LAW_EXTERNAL if scale > 0 else LAW_NONE
             self.n_shared = 0
-            self.law_arrays = (np.zeros(1), np.zeros(1), np.zeros((1, 1)))
+            self.law_arrays = (np.zeros(1), np.zeros(1), None)  # no table: the step compiles no law code
             self.law_models = (model.kernel_args, model.kernel_args)
             n_own = 0
         else:
