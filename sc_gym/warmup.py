@@ -19,8 +19,11 @@ stay silent):
   ordinary INFO record of the ``"sc_gym"`` logger, which the configuration shows or not;
 * silenced: ``logging.getLogger("sc_gym").setLevel(logging.WARNING)``.
 
+The check at the first env core covers a cold cache; a step specialization compiled later (a
+residual env on a compiled base law has its own) is caught by numba's compile event for it.
+
 ``python -m sc_gym.warmup`` (run by ``make install``) compiles the cache ahead: it makes, resets and
-steps the env once.
+steps the env once raw and once as a residual env.
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ _STDERR = logging.StreamHandler(sys.stderr)
 _STDERR.setFormatter(logging.Formatter("%(name)s: %(message)s"))
 
 _checked = False  # the first env core of the process checked the cache (later ones need not)
+_noticed = False  # the notice was given in this process
 
 
 def _core_dispatcher():
@@ -84,6 +88,15 @@ def _notice(message: str) -> None:
         _STDERR.handle(logger.makeRecord(logger.name, logging.INFO, __file__, 0, message, None, None))
 
 
+def _give_notice() -> bool:
+    global _noticed
+    if _noticed:
+        return False
+    _noticed = True
+    _notice(f"compiling the env core once, about {COLD_COMPILE_S} s; cached in {core_cache_dir()}")
+    return True
+
+
 def notice_if_cold() -> bool:
     """Say so (:func:`_notice`) when the env core is about to compile; checked once a process
     (``sc_gym.core.EnvCore`` calls it).  Returns True when the notice was given."""
@@ -91,23 +104,51 @@ def notice_if_cold() -> bool:
     if _checked:
         return False
     _checked = True
-    if not core_cache_is_cold():
-        return False
-    _notice(f"compiling the env core once, about {COLD_COMPILE_S} s; cached in {core_cache_dir()}")
-    return True
+    return core_cache_is_cold() and _give_notice()
 
 
-def warm_cache(env_id: str = "SliderCrankImpact-v1") -> float:
-    """Compile (or load) the env core: make, reset and step ``env_id`` once.  Returns the time, s."""
+def _install_compile_listener() -> None:
+    """Give the notice also when a specialization of the step compiles that the cache check did
+    not cover (e.g. a residual env's, on a cache warmed by a raw env): numba's ``numba:compile``
+    event, which numba raises only on a cache miss, so the warm path never sees it."""
+    try:
+        from numba.core import event
+    except ImportError:  # pragma: no cover - an unknown numba layout: the cache check alone
+        return
+
+    class _StepCompiles(event.Listener):
+        def on_start(self, ev):
+            if ev.data.get("dispatcher") is _core_dispatcher():
+                _give_notice()
+
+        def on_end(self, ev):
+            pass
+
+    event.register("numba:compile", _StepCompiles())
+
+
+_install_compile_listener()
+
+
+def warm_cache(env_id: str = "SliderCrankImpact-v1", residual: bool = True) -> float:
+    """Compile (or load) the env core: make, reset and step ``env_id`` once, raw, and with
+    ``residual`` once more under ``ResidualWrapper(base="default")`` (the step's specialization for
+    a compiled base law, which the shipped agents and ``sc-gym evaluate`` use).  Returns the time, s."""
     import gymnasium as gym
 
     import sc_gym  # noqa: F401 - registers the env ids
 
+    from .wrappers import ResidualWrapper
+
     t0 = time.perf_counter()
-    env = gym.make(env_id)
-    env.reset(seed=0)
-    env.step(env.action_space.sample())
-    env.close()
+    makers = [lambda: gym.make(env_id)]
+    if residual:
+        makers.append(lambda: ResidualWrapper(gym.make(env_id), base="default"))
+    for make in makers:
+        env = make()
+        env.reset(seed=0)
+        env.step(env.action_space.sample())
+        env.close()
     return time.perf_counter() - t0
 
 
@@ -117,9 +158,10 @@ def main(argv=None) -> None:
     p = argparse.ArgumentParser(prog="python -m sc_gym.warmup",
                                 description="Compile the env core into numba's cache (make + reset + step once).")
     p.add_argument("--env-id", default="SliderCrankImpact-v1")
+    p.add_argument("--raw-only", action="store_true", help="skip the residual env's specialization")
     args = p.parse_args(argv)
     cold = core_cache_is_cold()
-    dt = warm_cache(args.env_id)
+    dt = warm_cache(args.env_id, residual=not args.raw_only)
     print(f"sc_gym: env core {'compiled' if cold else 'already cached'} in {dt:.1f} s; cache: {core_cache_dir()}")
 
 

@@ -279,10 +279,28 @@ def test_check_env_is_silent():
 
 def test_warm_cache_runs_the_env_once():
     """``python -m sc_gym.warmup`` (make install's last step): make + reset + step, then a line that says so."""
-    code = "from sc_gym.warmup import main; main([])\n"
+    code = "from sc_gym.warmup import main; main(['--raw-only'])\n"
     env = gym.make(sc_gym.ENV_ID_V1, tau_end=1.0)
     env.reset(seed=0)
     env.step(env.action_space.sample())  # compiled or loaded: in the cache now
     out = _python(code, os.environ.get("NUMBA_CACHE_DIR", ""))
     assert out.returncode == 0, out.stderr
     assert out.stdout.startswith("sc_gym: env core already cached in ")
+
+
+def test_notice_when_a_step_specialization_compiles(monkeypatch, caplog):
+    """A step specialization that the first cache check did not cover (a residual env's on a cache
+    warmed by a raw env) gives the notice when numba starts compiling it (its compile event), once;
+    compiles of other functions do not."""
+    from numba.core import event
+
+    from sc_gym._core_step import observe_envs, step_envs
+
+    monkeypatch.setattr(warmup, "_noticed", False)
+    caplog.set_level("INFO", logger="sc_gym")
+    for disp in (observe_envs, step_envs, step_envs):
+        data = {"dispatcher": disp, "args": (), "return_type": None}
+        event.start_event("numba:compile", data=data)
+        event.end_event("numba:compile", data=data)
+    notes = [r.getMessage() for r in caplog.records if r.name == "sc_gym"]
+    assert notes == [f"compiling the env core once, about {warmup.COLD_COMPILE_S} s; cached in {warmup.core_cache_dir()}"]
