@@ -47,7 +47,9 @@ Controllers and observation scales keep the nominal model; tau keeps the nominal
 
 ## Episode end
 
-Truncation at tau_end.  Termination on divergence: a non-finite state, ``||G|| > g_max``
+Truncation at tau_end, after ``n_steps`` steps: the made env's ``spec.max_episode_steps`` (with
+the make-time overrides of tau_end and control_dt; ``gymnasium.make`` adds no ``TimeLimit``).
+Termination on divergence: a non-finite state, ``||G|| > g_max``
 (0.5 l) or ``|e| > e_max`` (2 pi); that step costs, besides its own (capped) cost, the largest
 per-step cost ``c_max`` for every step left, so failing never pays.  ``info["success"]`` at the end:
 no divergence and (position) ``|theta(tau_end) - theta*| <= 0.01 rad`` or (speed)

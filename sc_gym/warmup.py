@@ -8,7 +8,7 @@ the first env core of a process checks the cache, cheaply (the index file numba 
 ``step_envs``: no compile, no code loaded), and when it holds nothing for this source and machine
 logs one line through :mod:`logging` (logger ``"sc_gym"``, level INFO)::
 
-    sc_gym: compiling the env core once, about 60 s; cached in /home/me/.cache/numba/sc_gym_...
+    sc_gym: compiling the env core once, about 60 s; cached in .../site-packages/sc_gym/__pycache__
 
 Where it goes (not through :mod:`warnings`: Gymnasium's and Stable-Baselines3's env checkers must
 stay silent):
