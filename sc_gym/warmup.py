@@ -8,7 +8,7 @@ the first env core of a process checks the cache, cheaply (the index file numba 
 ``step_envs``: no compile, no code loaded), and when it holds nothing for this source and machine
 logs one line through :mod:`logging` (logger ``"sc_gym"``, level INFO)::
 
-    sc_gym: compiling the env core once, about 60 s; cached in .../site-packages/sc_gym/__pycache__
+    sc_gym: compiling the env core once, about 70 s; cached in .../site-packages/sc_gym/__pycache__
 
 Where it goes (not through :mod:`warnings`: Gymnasium's and Stable-Baselines3's env checkers must
 stay silent):
@@ -37,9 +37,10 @@ __all__ = ["COLD_COMPILE_S", "core_cache_dir", "core_cache_is_cold", "notice_if_
 
 logger = logging.getLogger("sc_gym")
 
-#: the cold first make + reset + step of SliderCrankImpact-v1 on 2 cores, s (bench/cold_start.py,
-#: rounded up; the notice says "about" this)
-COLD_COMPILE_S = 60
+#: the cold first make + reset + step of SliderCrankImpact-v1, s: its CPU time in bench/cold_start.py
+#: (65-71 s, 2026-12, on 2 cores shared with other work; numba compiles on one core), rounded; the
+#: notice says "about" this
+COLD_COMPILE_S = 70
 
 _STDERR = logging.StreamHandler(sys.stderr)
 _STDERR.setFormatter(logging.Formatter("%(name)s: %(message)s"))
