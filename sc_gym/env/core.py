@@ -99,6 +99,7 @@ from sc_gym.simulation.controller import PlantState
 from sc_gym.physics.dynamics import SliderCrankModel
 from sc_gym.physics.impact import cfm_damping_ratio
 from sc_gym.simulation.integrate_rk4 import impact_events
+from sc_gym.env import warmup
 
 __all__ = ["StateLayout", "CoreSpec", "EnvCore", "LAW_EXTERNAL", "N_INFO", "INFO_NAMES", "MIN_ENVS_PER_THREAD",
            "InfoField", "InfoGroup", "STEP_INFO", "RESIDUAL_INFO", "END_INFO", "VALIDITY_INFO", "write_start_figures",
@@ -228,10 +229,10 @@ class CoreSpec:
     version: int = 0  # env version: 0 (v0's reward and observation) or 1 (docs/env.md's v1)
 
 
-def _timed_step(lo, hi, mask, actions, ub, args) -> float:
+def _timed_step(lo, hi, mask, actions, ub, table, args) -> float:
     """A worker thread's range of :func:`step_envs` (the blocking pool off x86-64); returns when it
     finished (perf_counter)."""
-    step_envs(lo, hi, mask, actions, ub, args)
+    step_envs(lo, hi, mask, actions, ub, table, args)
     return time.perf_counter()
 
 
@@ -257,6 +258,7 @@ class EnvCore:
     """
 
     def __init__(self, spec: CoreSpec, num_envs: int, parallel: bool = False, record: bool = False):
+        warmup.notice_if_cold()  # one line through logging when the compiled step is not cached yet
         self.spec = spec
         self.num_envs = N = int(num_envs)
         if record and N != 1:
@@ -321,7 +323,7 @@ class EnvCore:
         if law is None:
             self.law = LAW_EXTERNAL if scale > 0 else LAW_NONE
             self.n_shared = 0
-            self.law_arrays = (np.zeros(1), np.zeros(1), np.zeros((1, 1)))
+            self.law_arrays = (np.zeros(1), np.zeros(1), None)  # no table: the step compiles no law code
             self.law_models = (model.kernel_args, model.kernel_args)
             n_own = 0
         else:
@@ -352,10 +354,11 @@ class EnvCore:
         mkm, akm = self.law_models
         self._zeros = np.zeros(self.num_envs)
         self.close()  # the workers hold the previous arrays
+        self._table = table  # the step's own argument (None: no law code compiled)
         self._args = tuple(StepArrays(
             S=self.state, P=self.plant, lay=self.lay, npr=self.npr, n=self.n, cfg=self.cfg, a=self._a, b=self._b,
             grid=sp.grid, rp=sp.reward, tp=sp.termination, sp=sp.observation, law=self.law, n_shared=self.n_shared,
-            cp=cp, vec=vec, table=table, mkm=mkm, akm=akm, OBS=self.obs, REW=self.rew, TERMS=self.terms,
+            cp=cp, vec=vec, mkm=mkm, akm=akm, OBS=self.obs, REW=self.rew, TERMS=self.terms,
             INFO=self.info, EV=self.events, TR=self.trace, REC=self.rec, CNT=self.counts, WK=self.work, STG=self.stg,
             KX=self.kx))
 
@@ -402,7 +405,7 @@ class EnvCore:
         N = self.num_envs
         threads = min(get_num_threads(), N // MIN_ENVS_PER_THREAD) if self.parallel else 1
         if threads <= 1:
-            step_envs(0, N, mask, actions, ub, self._args)
+            step_envs(0, N, mask, actions, ub, self._table, self._args)
             return
         np.copyto(self._mask, mask)
         np.copyto(self._act, actions)
@@ -411,15 +414,16 @@ class EnvCore:
         if handoff.SUPPORTED:
             pool = self._spin_pool(threads)
             t0 = pool.post([(bounds[t], bounds[t + 1]) for t in range(1, threads)])
-            step_envs(bounds[0], bounds[1], self._mask, self._act, self._ub, self._args)  # this thread: the first range
+            step_envs(bounds[0], bounds[1], self._mask, self._act, self._ub, self._table, self._args)  # this thread: the first range
             t_main = handoff.now_cycles()
             t_workers = pool.wait()
         else:
             pool = self._thread_pool(threads)
             t0 = time.perf_counter()
-            futures = [pool.submit(_timed_step, bounds[t], bounds[t + 1], self._mask, self._act, self._ub, self._args)
+            futures = [pool.submit(_timed_step, bounds[t], bounds[t + 1], self._mask, self._act, self._ub, self._table,
+                                   self._args)
                        for t in range(1, threads)]
-            step_envs(bounds[0], bounds[1], self._mask, self._act, self._ub, self._args)
+            step_envs(bounds[0], bounds[1], self._mask, self._act, self._ub, self._table, self._args)
             t_main = time.perf_counter()
             t_workers = max(f.result() for f in futures)
         self._balance(t_main - t0, t_workers - t0)
@@ -428,7 +432,7 @@ class EnvCore:
         pool = self._pool
         if pool is None or self._pool_size != threads or not pool.alive():
             self.close()
-            pool = handoff.SpinPool(threads - 1, serve_envs, (self._mask, self._act, self._ub, self._args))
+            pool = handoff.SpinPool(threads - 1, serve_envs, (self._mask, self._act, self._ub, self._table, self._args))
             self._finalizer = weakref.finalize(self, pool.close)
             self._pool, self._pool_size, self._main_share = pool, threads, 1.0 / threads
         return pool

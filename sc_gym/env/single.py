@@ -47,7 +47,9 @@ Controllers and observation scales keep the nominal model; tau keeps the nominal
 
 ## Episode end
 
-Truncation at tau_end.  Termination on divergence: a non-finite state, ``||G|| > g_max``
+Truncation at tau_end, after ``n_steps`` steps: the made env's ``spec.max_episode_steps`` (with
+the make-time overrides of tau_end and control_dt; ``gymnasium.make`` adds no ``TimeLimit``).
+Termination on divergence: a non-finite state, ``||G|| > g_max``
 (0.5 l) or ``|e| > e_max`` (2 pi); that step costs, besides its own (capped) cost, the largest
 per-step cost ``c_max`` for every step left, so failing never pays.  ``info["success"]`` at the end:
 no divergence and (position) ``|theta(tau_end) - theta*| <= 0.01 rad`` or (speed)
@@ -88,6 +90,7 @@ the agent's residual (its compiled law inside the core).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any, Optional
 
@@ -339,6 +342,24 @@ class SliderCrankImpactEnv(gym.Env):
         self._started = False
 
     # ----------------------------------------------------------------------------------
+    @property
+    def spec(self):
+        """The ``gymnasium.envs.registration.EnvSpec`` that ``gymnasium.make`` gave the env (None when
+        the class is made directly).  Its ``max_episode_steps`` is the env's own episode length,
+        ``n_steps`` (tau_end / control_dt, with the make-time overrides of either), where the
+        registration leaves it None (``sc_gym._register``): tools that read it (rl_zoo3, SB3's
+        callbacks) see the true length, and ``gymnasium.make`` adds no ``TimeLimit`` of its own,
+        since the env truncates itself at tau_end.  A spec made from this one (``gymnasium.make(
+        env.spec)``) gets a ``TimeLimit`` of the same length, which ends the episode at the step
+        the env does.  A ``max_episode_steps`` given to ``gymnasium.make`` is left as it is."""
+        return self.__dict__.get("_registration_spec")
+
+    @spec.setter
+    def spec(self, value) -> None:
+        if value is not None and value.max_episode_steps is None:
+            value = dataclasses.replace(value, max_episode_steps=int(self.n_steps))
+        self.__dict__["_registration_spec"] = value
+
     @property
     def tau(self) -> float:
         return float(self.grid[self._core.step_index(0)]) if self._started else 0.0

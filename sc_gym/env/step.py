@@ -51,7 +51,7 @@ from sc_gym.physics.fused_rhs import rk4_combine, rk4_free
 from sc_gym.env.step_layout import (
     CF_HFREE, CF_LIMIT, CF_MAXDDTH, CF_MAXDTH, CF_POSITION, CF_RA0, CF_RA1, CF_RA2, CF_RECORD, CF_RESIDUAL, CF_SCALE,
     CF_SIDE, CF_TARGET, CF_TAU_END, CF_VERSION, CF_XIM, IN_CONTACT, IN_E, IN_G, IN_RATIO, IN_REF, IN_SUCCESS, IN_TAU,
-    IN_TERM, IN_TRUNC, IN_U, IN_UBASE, IN_UCMD, IN_URES, LAW_EXTERNAL, LY_CS, LY_DONE, LY_K, LY_NO, LY_TN, LY_TOK,
+    IN_TERM, IN_TRUNC, IN_U, IN_UBASE, IN_UCMD, IN_URES, LY_CS, LY_DONE, LY_K, LY_NO, LY_TN, LY_TOK,
     LY_UP, LY_W, LY_XO, LY_XR, LY_Y, N_PL, N_RUN, PL_CODE, PL_CRATIO, PL_MB, PL_RE, WK_ACC, WK_CNOW, WK_DXC,
     WK_END, WK_QS, WK_SAVE, WK_XCV, WK_XR0, WK_XS, WK_Y1, WK_YTMP, work_offsets
 )
@@ -180,7 +180,7 @@ def _copy_model(km):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def step_envs(lo, hi, mask, ACT, UB, arrays):
+def step_envs(lo, hi, mask, ACT, UB, table, arrays):
     """Step every env i in [lo, hi) with mask[i].  Releases the GIL: threads step disjoint ranges
     of the same arrays at once (each env writes only its own rows; :func:`serve_envs`).  Not
     ``parallel=True``: numba's OpenMP layer spins without bound under load and does not survive a
@@ -191,7 +191,7 @@ def step_envs(lo, hi, mask, ACT, UB, arrays):
     on the table, an atomic operation that the threads stepping other rows of it contend for
     (measured: 2 threads gave 1.5x one thread's throughput with views of the shared tables, ~1.9x
     without).  ``WK``, ``STG``, ``KX`` are then only the shapes of the work rows."""
-    (S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp, vec, table, mkm, akm, OBS, REW, TERMS, INFO, EV, TR,
+    (S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp, vec, mkm, akm, OBS, REW, TERMS, INFO, EV, TR,
      REC, CNT, WK, STG, KX) = arrays
     ws = kern.workspace(n)  # the physics kernel's work arrays, one set for the range
     # private copies of the shared read-only arrays too: passing an array to a call counts a
@@ -206,7 +206,12 @@ def step_envs(lo, hi, mask, ACT, UB, arrays):
     sp = sp.copy()
     cp = cp.copy()
     vec = vec.copy()
-    table = table.copy()
+    # ``table`` is None without a compiled base law (raw, or a Python base's current in UB): numba
+    # then prunes every ``table is not None`` branch at compile time, so the law code (the laws of
+    # ``baselines.compiled``, the base's RK4) is compiled only for an env that runs one (its own
+    # specialization); never reassigned, for the pruning
+    if table is not None:
+        tab = table.copy()
     mkm = _copy_model(mkm)
     akm = _copy_model(akm)
     S_p = np.empty((1, S.shape[1]))
@@ -281,7 +286,7 @@ def step_envs(lo, hi, mask, ACT, UB, arrays):
         dtau = t1 - t0
         # ---- phase 1, the current held over the interval (clipped at the limit: the only clipping)
         if cfg[CF_RESIDUAL] != 0.0:
-            if law == LAW_EXTERNAL:
+            if table is None:  # LAW_EXTERNAL: a Python base's current
                 u_base = UB[i]
             elif vsc_direct:  # the VSC law in the loop: no call with arrays (see the module docstring)
                 _compose(xr, xo, n_shared, xcv)
@@ -289,7 +294,7 @@ def step_envs(lo, hi, mask, ACT, UB, arrays):
                 u_base = vsc_law(t0, xcv, yq, yd, cp, L_v, gstar_v, bq, cn)
             else:
                 _compose(xr, xo, n_shared, xcv)
-                u_base = law_current(law, t0, xcv, yq, yd, cp, vec, table, mkm, akm)
+                u_base = law_current(law, t0, xcv, yq, yd, cp, vec, tab, mkm, akm)
             u_res = cfg[CF_SCALE] * ACT[i]
             u_cmd = u_base + u_res
         else:
@@ -351,10 +356,11 @@ def step_envs(lo, hi, mask, ACT, UB, arrays):
                 for j in range(4):
                     xr0[j] = xr[j]  # the tracker's states at the sub-step's start, for the base
             _tracker_rk4(stg, hs, xr, position, k, cfg, kx, xs, dxc)
-            if vsc:
-                _vsc_rk4(stg, hs, u, xr0, xo, kx, xcv, cp)
-            elif xo.shape[0] > 0:
-                _base_rk4(stg, hs, u, xr0, xo, k, law, n_shared, cp, vec, table, kx, xcv, dxc, qs)
+            if table is not None:
+                if vsc:
+                    _vsc_rk4(stg, hs, u, xr0, xo, kx, xcv, cp)
+                elif xo.shape[0] > 0:
+                    _base_rk4(stg, hs, u, xr0, xo, k, law, n_shared, cp, vec, tab, kx, xcv, dxc, qs)
             if v1:
                 for j in range(N_RUN):
                     acc[j] += 0.5 * hs * cnow[j]
@@ -448,7 +454,7 @@ def step_envs(lo, hi, mask, ACT, UB, arrays):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def serve_envs(row, mask, ACT, UB, arrays):
+def serve_envs(row, mask, ACT, UB, table, arrays):
     """A worker thread's loop (``sc_gym.env.handoff``): step each range [row[C_LO], row[C_HI]) posted
     in its control row (a new generation in row[C_POSTED]), then report it in row[C_DONE] (and its
     end's cycle count in row[C_END]).  Returns 0 after row[C_SPIN] cycles without a new range
@@ -459,7 +465,7 @@ def serve_envs(row, mask, ACT, UB, arrays):
         g = next_range(row, last)
         if g <= 0:
             return g
-        step_envs(row[C_LO], row[C_HI], mask, ACT, UB, arrays)
+        step_envs(row[C_LO], row[C_HI], mask, ACT, UB, table, arrays)
         finish_range(row, g)
         last = g
 

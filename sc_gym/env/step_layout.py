@@ -72,7 +72,9 @@ class StepArrays(NamedTuple):
     """What the compiled step works on besides (lo, hi, mask, actions, base currents): the
     ``EnvCore``'s tables and constants, bound once per base controller (``EnvCore._bind``).
 
-    The step takes them as a plain tuple, ``tuple(StepArrays(...))``, and names them inside with
+    The base law's gain table is not in it: the step takes it as its own argument (``None`` without
+    a compiled law, so that numba prunes the law code at compile time, which it does for arguments
+    only).  The step takes the rest as a plain tuple, ``tuple(StepArrays(...))``, and names them inside with
     ``StepArrays(*arrays)``: numba's dispatcher types a plain tuple in C, a NamedTuple in Python
     (measured: ~2 us more a call, a tenth of a single env's step).
     """
@@ -93,7 +95,6 @@ class StepArrays(NamedTuple):
     n_shared: int  # the base law's states shared with the tracker
     cp: np.ndarray  # the base law's arrays
     vec: np.ndarray
-    table: np.ndarray
     mkm: KernelModel  # the base law's design model and auxiliary model
     akm: KernelModel
     OBS: np.ndarray  # (N, n_obs) float32 observations
