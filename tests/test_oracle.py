@@ -172,7 +172,8 @@ def test_oracle_is_physics_layer():
     of another module; CasADi only inside functions (an optional extra)."""
     root = Path(sc_gym.__file__).parent
     allowed = {"__future__", "math", "os", "time", "dataclasses", "typing", "numpy", "scipy.linalg", "casadi",
-               "sc_gym.physics.dynamics", "sc_gym.physics.params", "sc_gym.physics.impact", "sc_gym.oracle.model"}
+               "sc_gym.physics.dynamics", "sc_gym.physics.params", "sc_gym.physics.impact", "sc_gym.physics.fused_rhs",
+               "sc_gym.oracle.model"}
     for name in ("oracle/problem.py", "oracle/model.py"):
         tree = ast.parse((root / name).read_text())
         for node in ast.walk(tree):
