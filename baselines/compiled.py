@@ -12,7 +12,7 @@ current limit is stored as ``+inf`` when the controller has none.
 
 Parameter layouts (``cp``):
 
-* ``LAW_VSC``: the ``_fast.CP_*`` slots; ``vec`` = L (2n+3) then g* (n), n the design model's
+* ``LAW_VSC``: the ``vsc_kernels.CP_*`` slots; ``vec`` = L (2n+3) then g* (n), n the design model's
   modes.
 * ``LAW_PID``: ``PID_*`` slots; ``LAW_PI_SPEED``: ``PI_*`` slots; ``vec`` = ``np.zeros(1)``.
 * ``LAW_LQR``: ``LQR_*`` slots; ``vec`` = g* (n); ``table`` = K(theta) rows ``(m+1, 2k+1)``
@@ -28,7 +28,7 @@ from typing import Optional
 import numpy as np
 from numba import njit
 
-from . import _fast as F
+from baselines import vsc_kernels as F
 from sc_gym.physics.reference import reference2_derivative, reference3_derivative
 
 from .antiwindup import conditional_rate, saturated
@@ -44,26 +44,16 @@ __all__ = [
     "law_current",
     "law_derivative",
     "VSC_OWN_SHARED",
-    "vsc_zs_rate",
-    "vsc_law",
-    "fused_theta_terms",
-    "fused_theta_terms_apply",
-    "VSC_CP_NQ",
-    "VSC_CP_OMEGA_REF",
 ]
 
 LAW_NONE, LAW_VSC, LAW_PID, LAW_PI_SPEED, LAW_LQR = 0, 1, 2, 3, 4
 #: the compiled VSC's states: the reference model's 3 (shared with the env's tracker), then z_s,
 #: whose rate is :func:`vsc_zs_rate` (``xc``, theta (rad), the applied current (A), ``cp``)
 VSC_OWN_SHARED = 3
-vsc_zs_rate = F.vsc_zs_rate
 #: the VSC law from its model terms and those terms from the fused right-hand side, for the env
-#: core's loop (no calls, no allocation); the cp slots they need
-vsc_law = F.vsc_law
-fused_theta_terms = F.fused_theta_terms
-fused_theta_terms_apply = F.fused_theta_terms_apply
-VSC_CP_NQ = F.CP_NQ
-VSC_CP_OMEGA_REF = F.CP_OMEGA_REF
+#: core's loop (no calls, no allocation), are :mod:`baselines.vsc_kernels`'s public kernels
+#: (``vsc_zs_rate``, ``vsc_law``, ``fused_theta_terms``, ``fused_theta_terms_apply``, ``CP_NQ``,
+#: ``CP_OMEGA_REF``)
 
 # slots of the PID parameter vector
 PID_KP, PID_KI, PID_KD, PID_LIMIT, PID_TARGET, PID_A0, PID_A1, PID_A2 = range(8)

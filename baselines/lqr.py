@@ -35,8 +35,8 @@ import numpy as np
 
 from sc_gym.physics.params import ConfigError
 
-from . import _fast as F
-from . import compiled as C
+from baselines import vsc_kernels as F
+from baselines import compiled as C
 from .antiwindup import conditional_rate, limit_value
 from .base import TrackingController, check_positive
 from .stabilizer import equilibrium, jacobians

@@ -35,7 +35,7 @@ import numpy as np
 from sc_gym.physics.dynamics import SliderCrankModel
 from sc_gym.physics.params import ConfigError
 
-from . import _fast as F
+from baselines import vsc_kernels as F
 from .antiwindup import limit_value
 from .base import TrackingController, check_positive
 from .compiled import LAW_VSC, VSC_OWN_SHARED, CompiledLaw, make_law
@@ -112,7 +112,7 @@ class VSC(TrackingController):
 
     # design ----------------------------------------------------------------------------
     def _law_vector(self) -> np.ndarray:
-        """The ``_fast.CP_*`` parameter vector of the law (no stabilizer, no shaping yet)."""
+        """The ``vsc_kernels.CP_*`` parameter vector of the law (no stabilizer, no shaping yet)."""
         cp = np.zeros(F.N_CP)
         cp[F.CP_TASK] = 0.0 if self.task == "position" else 1.0
         cp[F.CP_ZETA], cp[F.CP_OMEGA_N], cp[F.CP_K], cp[F.CP_EPS] = (self.gains[g] for g in ("zeta", "omega_n", "k", "eps"))
@@ -183,7 +183,7 @@ class VSC(TrackingController):
         return F.vsc_current(float(tau), xc, plant.q, plant.dq, self._cp, self.L, self.g_star, self._args)
 
     def compiled(self) -> Optional[CompiledLaw]:
-        """The compiled law (:mod:`baselines.compiled`): ``cp`` the ``_fast.CP_*`` vector,
+        """The compiled law (:mod:`baselines.compiled`): ``cp`` the ``vsc_kernels.CP_*`` vector,
         ``vec`` = L then g*; None for a shaped command (no compiled form)."""
         if self._cp[F.CP_SHAPED]:
             return None

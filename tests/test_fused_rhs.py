@@ -7,7 +7,7 @@ VSC's theta'' = bq U - cn)."""
 import numpy as np
 import pytest
 
-from baselines import _fast as F
+from baselines import vsc_kernels as F
 from sc_gym.physics import kernels as kern
 from sc_gym.physics.validity import axial_ratio, axial_ratio_state
 from sc_gym.physics.dynamics import SliderCrankModel

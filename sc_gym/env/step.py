@@ -26,18 +26,10 @@ import math
 import numpy as np
 from numba import njit
 
-from baselines.compiled import (
-    LAW_VSC,
-    VSC_CP_NQ,
-    VSC_CP_OMEGA_REF,
-    VSC_OWN_SHARED,
-    fused_theta_terms,
-    fused_theta_terms_apply,
-    law_current,
-    law_derivative,
-    vsc_law,
-    vsc_zs_rate,
-)
+from baselines.compiled import LAW_VSC, VSC_OWN_SHARED, law_current, law_derivative
+from baselines.vsc_kernels import CP_NQ as VSC_CP_NQ
+from baselines.vsc_kernels import CP_OMEGA_REF as VSC_CP_OMEGA_REF
+from baselines.vsc_kernels import fused_theta_terms, fused_theta_terms_apply, vsc_law, vsc_zs_rate
 
 from sc_gym.physics import kernels as kern
 from sc_gym.physics.reference import reference2_derivative, reference3_derivative

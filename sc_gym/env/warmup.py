@@ -32,7 +32,7 @@ import logging
 import sys
 from typing import Optional
 
-__all__ = ["COLD_COMPILE_S", "core_cache_dir", "core_cache_is_cold", "notice_if_cold", "warm_cache"]
+__all__ = ["COLD_COMPILE_S", "core_cache_dir", "core_cache_is_cold", "notice_if_cold"]
 
 logger = logging.getLogger("sc_gym")
 

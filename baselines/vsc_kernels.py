@@ -1,4 +1,5 @@
-"""Compiled control laws (numba, ``cache=True``): one call of the VSC(+stabilizer) law is a few
+"""The VSC(+stabilizer) law's compiled kernels (numba, ``cache=True``), public for the env core's
+loop and the compiled laws of :mod:`baselines.compiled`: one call of the VSC(+stabilizer) law is a few
 microseconds, because the env's step and the residual wrapper call it at every control instant
 (and the reference integrator at every right-hand-side evaluation).
 
