@@ -8,6 +8,7 @@ from :mod:`agents.training.validation`), as a PNG.
 from __future__ import annotations
 
 import argparse
+import csv
 import sys
 from pathlib import Path
 from typing import Dict, List
@@ -16,19 +17,55 @@ import numpy as np
 
 from agents.evaluation.statistics import configuration
 from agents.training.validation import read_curve
+from sc_gym.physics.params import ConfigError
 
-__all__ = ["curve_bands", "plot_learning_curves", "main"]
+__all__ = ["read_curves", "curve_bands", "plot_learning_curves", "main"]
+
+
+def read_curves(runs: List[Path]) -> List[np.ndarray]:
+    """Each run's validation curve (:func:`agents.training.validation.read_curve`), checked.
+
+    Raises
+    ------
+    ConfigError
+        A run without ``validation/costs.csv``, or one that cannot be read (not UTF-8 text, a
+        missing column, a cell that is not a number, no rows), naming the file.
+    """
+    curves = []
+    for run in runs:
+        path = Path(run) / "validation" / "costs.csv"
+        if not path.is_file():
+            raise ConfigError(f"{run}: no validation/costs.csv (a run folder of agents.training.train)")
+        try:
+            curve = read_curve(run)
+        except UnicodeDecodeError:
+            raise ConfigError(f"{path}: is not UTF-8 text (a CSV of agents.training.validation)") from None
+        except csv.Error as exc:
+            raise ConfigError(f"{path}: is not a readable CSV ({exc})") from None
+        except KeyError as exc:
+            raise ConfigError(f"{path}: no column {exc} (needs env_steps and mean_cost)") from None
+        except (TypeError, ValueError):  # a short row (None) or a cell that is not a number
+            raise ConfigError(f"{path}: a row's env_steps or mean_cost is missing or not a number") from None
+        except OSError as exc:
+            raise ConfigError(f"{path}: cannot be read ({exc.strerror})") from None
+        if not len(curve):
+            raise ConfigError(f"{path}: no validation rows")
+        curves.append(curve)
+    return curves
 
 
 def curve_bands(runs: List[Path]) -> Dict[str, dict]:
     """configuration -> {steps, median, q25, q75, n_runs} over its runs, on the env steps all its
     runs have validated at."""
     groups: Dict[str, list] = {}
-    for run in runs:
-        groups.setdefault(configuration(Path(run).name), []).append(read_curve(run))
+    for run, curve in zip(runs, read_curves(runs)):
+        groups.setdefault(configuration(Path(run).name), []).append(curve)
     out = {}
     for config, curves in groups.items():
         steps = sorted(set.intersection(*[set(c[:, 0]) for c in curves]))
+        if not steps:
+            raise ConfigError(f"the {len(curves)} runs of {config} share no validated env steps (runs of different "
+                              "eval.freq?); give runs of one configuration's sweep")
         values = np.array([[dict(map(tuple, c))[s] for s in steps] for c in curves])
         q25, med, q75 = np.percentile(values, [25, 50, 75], axis=0)
         out[config] = {"steps": np.array(steps), "median": med, "q25": q25, "q75": q75, "n_runs": len(curves)}
@@ -63,17 +100,35 @@ def plot_learning_curves(runs: List[Path], path: Path) -> Dict[str, dict]:
     return bands
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m agents.training.curves", description=__doc__.splitlines()[0])
-    ap.add_argument("runs", nargs="+", type=Path, help="run folders (runs/<config>_seed<N>)")
-    ap.add_argument("--out", type=Path, default=Path("curves.png"))
-    args = ap.parse_args(argv)
-    missing = [str(r) for r in args.runs if not (r / "validation" / "costs.csv").is_file()]
+def _add_arguments(ap: argparse.ArgumentParser) -> None:
+    from sc_gym.apps.commands.parser import path_text
+
+    ap.add_argument("runs", nargs="+", type=path_text, help="run folders (runs/<config>_seed<N>)")
+    ap.add_argument("--out", type=path_text, default="curves.png", help="the image (default curves.png)")
+
+
+def _run(args: argparse.Namespace) -> int:
+    """Check the runs and --out, then draw; a bad argument is a ConfigError (one line)."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    from sc_gym.apps.commands.parser import check_out_file
+
+    runs = [Path(r) for r in args.runs]
+    missing = [str(r) for r in runs if not (r / "validation" / "costs.csv").is_file()]
     if missing:
-        ap.error(f"no validation/costs.csv in {missing} (runs of agents.training.train)")
-    plot_learning_curves(args.runs, args.out)
+        raise ConfigError(f"no validation/costs.csv in {missing} (runs of agents.training.train)")
+    check_out_file("--out", args.out, sorted(FigureCanvasBase.get_supported_filetypes()))
+    curve_bands(runs)  # every curve read and checked before the image is touched
+    plot_learning_curves(runs, Path(args.out))
     print(f"wrote {args.out}")
     return 0
+
+
+def main(argv=None) -> int:
+    """``python -m agents.training.curves RUN ... [--out PNG]``: a bad argument is one error line, exit 2."""
+    from sc_gym.apps.commands.parser import command_main  # the commands' one-line parser (an entry point, not the library)
+
+    return command_main("python -m agents.training.curves", __doc__.splitlines()[0], _add_arguments, _run, argv)
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ import time
 
 import numpy as np
 
+from sc_gym.apps.commands.parser import command_main
 from sc_gym.physics.dynamics import SliderCrankModel
 from sc_gym.physics.params import load_rig, load_scenario
 from sc_gym.simulation.simulate import simulate
@@ -77,10 +78,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv=None) -> int:
-    """``python -m sc_gym.apps.demo [--fast]``."""
-    parser = argparse.ArgumentParser(prog="sc-gym demo", description=DESCRIPTION)
-    add_arguments(parser)
-    return run(parser.parse_args(argv))
+    """``python -m sc_gym.apps.demo [--fast]``: a bad argument is one error line."""
+    return command_main("sc-gym demo", DESCRIPTION, add_arguments, run, argv)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -27,6 +27,7 @@ import baselines
 from sc_gym.physics.dynamics import SliderCrankModel
 from sc_gym.physics.params import load_rig, load_scenario
 from sc_gym.simulation.simulate import simulate
+from sc_gym.apps.commands.parser import check_out_folder, command_main, path_text
 from sc_gym.apps.paper_figures import plot_all
 from sc_gym.apps.paper_report import write_report
 from sc_gym.apps.paper_runs import FAST_TAU_END, FIGURES, FigureRun, PAPER_TABLE1, Reproduction, STABILIZER_FROM_START, TABLE1_RUNS
@@ -232,22 +233,27 @@ def reproduce(out, fast: bool = False) -> Path:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``sc-gym paper``."""
-    parser.add_argument("--out", default="results/paper", help="output folder (default results/paper)")
+    parser.add_argument("--out", type=path_text, default="results/paper", help="output folder (default results/paper)")
     parser.add_argument("--fast", action="store_true", help="reduced size: rk4/zoh and shorter runs (for tests)")
 
 
 def run(args: argparse.Namespace) -> int:
-    """``sc-gym paper``: reproduce into ``args.out``; returns the exit code."""
+    """``sc-gym paper``: reproduce into ``args.out``; returns the exit code.
+
+    Raises
+    ------
+    ConfigError
+        ``--out`` is a file, under a file or not writable (checked before the runs, which take minutes).
+    """
+    check_out_folder("--out", args.out, "fig3.png ... fig8.png and REPORT.md")
     path = reproduce(args.out, fast=args.fast)
     print(f"wrote {path} and the figures fig3.png ... fig8.png in {path.parent}")
     return 0
 
 
 def main(argv=None) -> int:
-    """``python -m sc_gym.apps.paper [--out DIR] [--fast]``."""
-    parser = argparse.ArgumentParser(prog="sc-gym paper", description=DESCRIPTION)
-    add_arguments(parser)
-    return run(parser.parse_args(argv))
+    """``python -m sc_gym.apps.paper [--out DIR] [--fast]``: a bad argument is one error line."""
+    return command_main("sc-gym paper", DESCRIPTION, add_arguments, run, argv)
 
 
 if __name__ == "__main__":  # pragma: no cover

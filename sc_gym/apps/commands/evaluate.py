@@ -29,7 +29,7 @@ from agents.evaluation.rollout import IMPACTS, TASKS, EvalEntry
 from agents.evaluation.statistics import agent_bases, plot_profiles, rliable_section
 from agents.evaluation.suite_run import RowLog, SuiteRecord, row_key, run_episodes, scan_rows, write_atomic
 from agents.training.curves import plot_learning_curves
-from sc_gym.apps.commands.parser import command_main
+from sc_gym.apps.commands.parser import command_main, path_text
 from sc_gym.physics.params import ConfigError
 
 __all__ = ["add_arguments", "run", "main"]
@@ -38,9 +38,9 @@ __all__ = ["add_arguments", "run", "main"]
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``sc-gym evaluate``."""
     parser.add_argument("--quick", action="store_true", help="3 seeds and the shipped agents (minutes)")
-    parser.add_argument("--out", default=None, help="output folder (default results/eval or results/eval_quick)")
+    parser.add_argument("--out", type=path_text, default=None, help="output folder (default results/eval or results/eval_quick)")
     parser.add_argument("--seeds", type=int, default=None, help="randomized seeds per cell (default 10, quick 3)")
-    parser.add_argument("--agents", nargs="*", default=None,
+    parser.add_argument("--agents", nargs="*", type=path_text, default=None,
                         help="agent folders (runs/<name> or agents/pretrained/<name>); default the shipped agents")
     parser.add_argument("--controllers", nargs="*", default=None,
                         help="classical controllers to run (default: all of each task; none given: agents only)")

@@ -10,9 +10,9 @@ import sys
 from pathlib import Path
 
 import sc_gym
-from agents.oracle.cache import DEFAULT_VERSION, DESCRIPTION, ENV_IDS, WARM_STARTS
+from agents.oracle.cache import CACHE_DIR, DEFAULT_VERSION, DESCRIPTION, ENV_IDS, WARM_STARTS, cache_path
 from agents.oracle.solve import solve_cell
-from sc_gym.apps.commands.parser import command_main, int_at_least
+from sc_gym.apps.commands.parser import check_out_folder, command_main, int_at_least, path_text
 from sc_gym.physics.params import ConfigError
 from sc_gym.oracle.problem import OracleError
 
@@ -32,7 +32,7 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
                     help="solve only from this warm start (repeatable; default all: "
                          + "; ".join(f"{t} {', '.join(n)}" for t, n in WARM_STARTS.items()) + ", oracle_none)")
     ap.add_argument("--max-iter", type=int_at_least(1), default=150, help="solver iterations per solve (>= 1)")
-    ap.add_argument("--out", type=Path, default=None, help="cache folder (default results/oracle)")
+    ap.add_argument("--out", type=path_text, default=None, help="cache folder (default results/oracle)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -41,11 +41,17 @@ def run(args: argparse.Namespace) -> int:
     unknown = [w for w in args.warm_start or [] if w not in allowed]
     if unknown:
         raise ConfigError(f"--warm-start {', '.join(unknown)}: the {args.task} task's warm starts are {allowed}")
-    seeds = [args.seed] if args.seeds is None else [1_000_000 + i for i in range(args.seeds)]
+    seeds = [args.seed] if args.seeds is None else range(1_000_000, 1_000_000 + args.seeds)  # lazy: any N fits
+    out = Path(args.out) if args.out is not None else None
+    # the cache folder and the first cell's file, before the solves (minutes) that would write there
+    check_out_folder("--out", out or CACHE_DIR, "the cells' <key>.json")
+    first = cache_path(args.task, args.impact, seeds[0], out, args.reward_version)
+    if first.is_dir():
+        raise ConfigError(f"--out {first.parent}: {first} is a folder; the cell's cache file is written there")
     status = 0
     for seed in seeds:
         try:
-            solve_cell(args.task, args.impact, seed, max_iter=args.max_iter, cache_dir=args.out,
+            solve_cell(args.task, args.impact, seed, max_iter=args.max_iter, cache_dir=out,
                        log=lambda s: print(s, flush=True), version=args.reward_version, warm_starts=args.warm_start)
         except OracleError as exc:
             print(f"[oracle] {args.task}/{args.impact}/{seed}: no solution ({exc}); nothing written", flush=True)

@@ -6,11 +6,13 @@ line, ``<prog>: error: <message> (see '<prog> --help')``, exit code 2; so is a
 from __future__ import annotations
 
 import argparse
+import os
+from pathlib import Path
 from typing import Callable, Optional
 
 from sc_gym.physics.params import ConfigError
 
-__all__ = ["OneLineErrorParser", "command_main", "int_at_least"]
+__all__ = ["OneLineErrorParser", "command_main", "int_at_least", "path_text", "check_out_folder", "check_out_file"]
 
 
 class OneLineErrorParser(argparse.ArgumentParser):
@@ -47,3 +49,82 @@ def int_at_least(low: int):
 
     parse.__name__ = f"whole number >= {low}"
     return parse
+
+
+#: the file system's limits (Linux: NAME_MAX, PATH_MAX), beyond which a path is an OS error
+_NAME_MAX, _PATH_MAX = 255, 4096
+
+
+def path_text(text: str) -> str:
+    """An argparse ``type`` for a path: any text but the empty one (``--out ''`` would be the current
+    folder, ``--config ''`` the folder ``.``), refused at parse time as ``argument --out: '': ...``."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"{text!r}: an empty path; give a file or folder name")
+    if "\0" in text:
+        raise argparse.ArgumentTypeError(f"{text!r}: a path cannot hold a NUL character")
+    raw = os.fsencode(text)
+    if len(raw) >= _PATH_MAX or any(len(part) > _NAME_MAX for part in raw.split(b"/")):
+        raise argparse.ArgumentTypeError(f"{text[:40]!r}...: too long a path (at most {_NAME_MAX} bytes a name, "
+                                         f"{_PATH_MAX - 1} in all)")
+    return text
+
+
+path_text.__name__ = "path"
+
+
+def _creatable(option: str, path: Path) -> None:
+    """``path`` does not exist: its nearest existing ancestor must be a folder this process can write."""
+    parent = Path(os.path.abspath(path)).parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise ConfigError(f"{option} {path}: cannot be created: {parent} is a file, not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ConfigError(f"{option} {path}: cannot be created: {parent} is not writable")
+
+
+def check_out_folder(option: str, out, writes: str = "its outputs") -> None:
+    """An output folder (docs/architecture.md, "Bad input"): an existing folder this process can
+    write into, or a path it can create; checked before any work, so a refused run writes nothing.
+
+    Raises
+    ------
+    ConfigError
+        ``--out X: is a file, not a folder ...``, ``... is not writable``, ``... cannot be created: P is a file``.
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"{option} {out}: is a file, not a folder (the run writes {writes} into a folder)")
+    if out.is_dir():
+        if not os.access(out, os.W_OK | os.X_OK):
+            raise ConfigError(f"{option} {out}: the folder is not writable")
+        return
+    _creatable(option, out)
+
+
+def check_out_file(option: str, path, suffixes=None) -> None:
+    """An output file: not a folder, writable where it exists, creatable where not, and (given
+    ``suffixes``) one of those file types.
+
+    Raises
+    ------
+    ConfigError
+        Naming the option, the path and what is wrong.
+    """
+    path = Path(path)
+    if suffixes is not None and path.suffix.lower().lstrip(".") not in suffixes:
+        raise ConfigError(f"{option} {path}: the file type {path.suffix or '(none)'!r} is not one of "
+                          f"{', '.join('.' + s for s in suffixes)}")
+    if path.is_dir():
+        raise ConfigError(f"{option} {path}: is a folder; give a file name")
+    if path.exists():
+        if not os.access(path, os.W_OK):
+            raise ConfigError(f"{option} {path}: the file is not writable")
+        return
+    parent = Path(os.path.abspath(path)).parent
+    if parent.exists() and not parent.is_dir():
+        raise ConfigError(f"{option} {path}: cannot be created: {parent} is a file, not a folder")
+    if not parent.exists():
+        raise ConfigError(f"{option} {path}: its folder {parent} does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ConfigError(f"{option} {path}: cannot be created: {parent} is not writable")
