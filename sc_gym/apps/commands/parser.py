@@ -112,19 +112,22 @@ def check_out_file(option: str, path, suffixes=None) -> None:
         Naming the option, the path and what is wrong.
     """
     path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"{option} {path}: is a folder; give a file name")
     if suffixes is not None and path.suffix.lower().lstrip(".") not in suffixes:
         raise ConfigError(f"{option} {path}: the file type {path.suffix or '(none)'!r} is not one of "
                           f"{', '.join('.' + s for s in suffixes)}")
-    if path.is_dir():
-        raise ConfigError(f"{option} {path}: is a folder; give a file name")
     if path.exists():
         if not os.access(path, os.W_OK):
             raise ConfigError(f"{option} {path}: the file is not writable")
         return
     parent = Path(os.path.abspath(path)).parent
-    if parent.exists() and not parent.is_dir():
-        raise ConfigError(f"{option} {path}: cannot be created: {parent} is a file, not a folder")
-    if not parent.exists():
+    if not parent.is_dir():
+        above = parent
+        while not above.exists():
+            above = above.parent
+        if not above.is_dir():
+            raise ConfigError(f"{option} {path}: cannot be created: {above} is a file, not a folder")
         raise ConfigError(f"{option} {path}: its folder {parent} does not exist")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise ConfigError(f"{option} {path}: cannot be created: {parent} is not writable")
