@@ -319,3 +319,23 @@ def test_no_traceback_reaches_a_user(tmp_path):
         assert p.returncode == 2 and "Traceback" not in err, (argv, err)
         assert err.count("\n") == 1 and err.startswith(_expand([message], tmp_path)[0]), (argv, err)
     assert _snapshot(tmp_path) == before
+
+
+# ------------------------------------------------------------------------------------------
+# sc-gym oracle end to end on one tiny real case: nominal, no impact, one warm start, one IPOPT
+# iteration (seconds): IPOPT stops early, no replay beats the warm start, so the exit code is 1
+# and neither a new nor an existing cache file is written
+# ------------------------------------------------------------------------------------------
+def test_oracle_without_a_solution_writes_nothing(tmp_path, capsys):
+    from agents.oracle.cache import cache_path
+
+    old = cache_path("position", "none", None, tmp_path / "out", "v1")  # a previous solution stays as it was
+    old.parent.mkdir()
+    old.write_text('{"cost": 1.0}')
+    code, out, err = _run(cli.main, ["oracle", "--task", "position", "--impact", "none", "--max-iter", "1",
+                                     "--warm-start", "lqr", "--out", str(tmp_path / "out")], capsys)
+    assert code == 1 and "Traceback" not in err, err
+    assert "lqr stage 1: IPOPT failed: return status 'Maximum_Iterations_Exceeded' after 1 iterations" in out, out
+    assert out.rstrip().endswith("[oracle] position/none/nominal: no solution whose env replay beats its warm start; "
+                                 "nothing written"), out
+    assert old.read_text() == '{"cost": 1.0}' and sorted(tmp_path.rglob("*")) == [old.parent, old]

@@ -53,8 +53,10 @@ def run(args: argparse.Namespace) -> int:
         try:
             solve_cell(args.task, args.impact, seed, max_iter=args.max_iter, cache_dir=out,
                        log=lambda s: print(s, flush=True), version=args.reward_version, warm_starts=args.warm_start)
-        except OracleError as exc:
-            print(f"[oracle] {args.task}/{args.impact}/{seed}: no solution ({exc}); nothing written", flush=True)
+        except OracleError as exc:  # iterations 0: raised by the cell's solve itself, status is its reason
+            why = exc.status if exc.iterations == 0 else f"no solution ({exc})"
+            cell = f"{args.task}/{args.impact}/{'nominal' if seed is None else seed}"
+            print(f"[oracle] {cell}: {why}; nothing written", flush=True)
             status = 1
     return status
 
