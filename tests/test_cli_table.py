@@ -218,7 +218,7 @@ CURVES = [
     ([], "the following arguments are required: runs"),
     (["{absent}"], "no validation/costs.csv in"),
     (["{file}"], "no validation/costs.csv in"),
-    ([""], "argument runs: '': an empty path"),
+    ([""], "argument runs: '': not a path"),
     (["ok_seed0", "--out", "{dir}"], "--out {dir}: is a folder; give a file name"),
     (["ok_seed0", "--out", "{under}.png"], "cannot be created: {file} is a file, not a folder"),
     (["ok_seed0", "--out", "{absent}.png"], "its folder"),

@@ -20,7 +20,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from sc_gym.apps import cli
-from sc_gym.apps.commands.parser import OneLineErrorParser, check_out_file, check_out_folder
+from sc_gym.apps.commands.parser import OneLineErrorParser, check_out_folder
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = [str(ROOT / "configs" / "agents" / n) for n in ("ppo_position.yaml", "sac_speed.yaml", "td3_position.yaml")]
@@ -104,9 +104,10 @@ def _record_study(study_name, storage, **kwargs):
 
 
 def _record_curves(runs, path):
-    from matplotlib.backend_bases import FigureCanvasBase
+    from agents.training.curves import check_image_path, read_curves
 
-    check_out_file("--out", path, sorted(FigureCanvasBase.get_supported_filetypes()))
+    check_image_path(Path(path))
+    assert read_curves(runs)
     raise Reached("curves")
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import os
 import sys
 from pathlib import Path
 from typing import Dict, List
@@ -19,7 +20,7 @@ from agents.evaluation.statistics import configuration
 from agents.training.validation import read_curve
 from sc_gym.physics.params import ConfigError
 
-__all__ = ["read_curves", "curve_bands", "plot_learning_curves", "main"]
+__all__ = ["read_curves", "curve_bands", "check_image_path", "plot_learning_curves", "main"]
 
 
 def read_curves(runs: List[Path]) -> List[np.ndarray]:
@@ -100,35 +101,75 @@ def plot_learning_curves(runs: List[Path], path: Path) -> Dict[str, dict]:
     return bands
 
 
-def _add_arguments(ap: argparse.ArgumentParser) -> None:
-    from sc_gym.apps.commands.parser import path_text
+class _OneLineParser(argparse.ArgumentParser):
+    """A usage error is one line, ``<prog>: error: <message> (see '<prog> --help')``, exit code 2 (the
+    form of every command's, sc_gym.apps.commands.parser, which this layer does not import)."""
 
-    ap.add_argument("runs", nargs="+", type=path_text, help="run folders (runs/<config>_seed<N>)")
-    ap.add_argument("--out", type=path_text, default="curves.png", help="the image (default curves.png)")
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
 
 
-def _run(args: argparse.Namespace) -> int:
-    """Check the runs and --out, then draw; a bad argument is a ConfigError (one line)."""
+def _path(text: str) -> str:
+    """An argparse ``type``: a path, not the empty text (``''`` would be the folder ``.``)."""
+    if not text.strip() or "\0" in text:
+        raise argparse.ArgumentTypeError(f"{text!r}: not a path; give a file or folder name")
+    return text
+
+
+_path.__name__ = "path"
+
+
+def check_image_path(path: Path) -> None:
+    """``--out``: a file matplotlib can write (a known image type), not a folder, in a folder that exists.
+
+    Raises
+    ------
+    ConfigError
+        Naming the path and what is wrong.
+    """
     from matplotlib.backend_bases import FigureCanvasBase
 
-    from sc_gym.apps.commands.parser import check_out_file
+    kinds = sorted(FigureCanvasBase.get_supported_filetypes())
+    if path.is_dir():
+        raise ConfigError(f"--out {path}: is a folder; give a file name")
+    if path.suffix.lower().lstrip(".") not in kinds:
+        raise ConfigError(f"--out {path}: the file type {path.suffix or '(none)'!r} is not one of "
+                          f"{', '.join('.' + k for k in kinds)}")
+    folder = Path(os.path.abspath(path)).parent
+    if not folder.is_dir():
+        above = folder
+        while not above.exists():
+            above = above.parent
+        if not above.is_dir():
+            raise ConfigError(f"--out {path}: cannot be created: {above} is a file, not a folder")
+        raise ConfigError(f"--out {path}: its folder {folder} does not exist")
+    if not os.access(path if path.exists() else folder, os.W_OK):
+        raise ConfigError(f"--out {path}: {'the file' if path.exists() else folder} is not writable")
 
-    runs = [Path(r) for r in args.runs]
-    missing = [str(r) for r in runs if not (r / "validation" / "costs.csv").is_file()]
-    if missing:
-        raise ConfigError(f"no validation/costs.csv in {missing} (runs of agents.training.train)")
-    check_out_file("--out", args.out, sorted(FigureCanvasBase.get_supported_filetypes()))
-    curve_bands(runs)  # every curve read and checked before the image is touched
-    plot_learning_curves(runs, Path(args.out))
-    print(f"wrote {args.out}")
-    return 0
+
+def _add_arguments(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("runs", nargs="+", type=_path, help="run folders (runs/<config>_seed<N>)")
+    ap.add_argument("--out", type=_path, default="curves.png", help="the image (default curves.png)")
 
 
 def main(argv=None) -> int:
-    """``python -m agents.training.curves RUN ... [--out PNG]``: a bad argument is one error line, exit 2."""
-    from sc_gym.apps.commands.parser import command_main  # the commands' one-line parser (an entry point, not the library)
-
-    return command_main("python -m agents.training.curves", __doc__.splitlines()[0], _add_arguments, _run, argv)
+    """``python -m agents.training.curves RUN ... [--out PNG]``: the runs and --out are checked before the
+    image is touched; a bad argument is one error line, exit code 2."""
+    ap = _OneLineParser(prog="python -m agents.training.curves", description=__doc__.splitlines()[0])
+    _add_arguments(ap)
+    args = ap.parse_args(argv)
+    runs = [Path(r) for r in args.runs]
+    try:
+        missing = [str(r) for r in runs if not (r / "validation" / "costs.csv").is_file()]
+        if missing:
+            raise ConfigError(f"no validation/costs.csv in {missing} (runs of agents.training.train)")
+        check_image_path(Path(args.out))
+        curve_bands(runs)  # every curve read and checked before the image is touched
+    except ConfigError as exc:
+        ap.error(str(exc))
+    plot_learning_curves(runs, Path(args.out))
+    print(f"wrote {args.out}")
+    return 0
 
 
 if __name__ == "__main__":

@@ -12,7 +12,7 @@ from typing import Callable, Optional
 
 from sc_gym.physics.params import ConfigError
 
-__all__ = ["OneLineErrorParser", "command_main", "int_at_least", "path_text", "check_out_folder", "check_out_file"]
+__all__ = ["OneLineErrorParser", "command_main", "int_at_least", "path_text", "check_out_folder"]
 
 
 class OneLineErrorParser(argparse.ArgumentParser):
@@ -101,33 +101,3 @@ def check_out_folder(option: str, out, writes: str = "its outputs") -> None:
         return
     _creatable(option, out)
 
-
-def check_out_file(option: str, path, suffixes=None) -> None:
-    """An output file: not a folder, writable where it exists, creatable where not, and (given
-    ``suffixes``) one of those file types.
-
-    Raises
-    ------
-    ConfigError
-        Naming the option, the path and what is wrong.
-    """
-    path = Path(path)
-    if path.is_dir():
-        raise ConfigError(f"{option} {path}: is a folder; give a file name")
-    if suffixes is not None and path.suffix.lower().lstrip(".") not in suffixes:
-        raise ConfigError(f"{option} {path}: the file type {path.suffix or '(none)'!r} is not one of "
-                          f"{', '.join('.' + s for s in suffixes)}")
-    if path.exists():
-        if not os.access(path, os.W_OK):
-            raise ConfigError(f"{option} {path}: the file is not writable")
-        return
-    parent = Path(os.path.abspath(path)).parent
-    if not parent.is_dir():
-        above = parent
-        while not above.exists():
-            above = above.parent
-        if not above.is_dir():
-            raise ConfigError(f"{option} {path}: cannot be created: {above} is a file, not a folder")
-        raise ConfigError(f"{option} {path}: its folder {parent} does not exist")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise ConfigError(f"{option} {path}: cannot be created: {parent} is not writable")
