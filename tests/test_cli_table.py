@@ -42,6 +42,8 @@ def work(tmp_path, monkeypatch):
     (tmp_path / "afile").write_text("hi\n")
     (tmp_path / "adir").mkdir()
     (tmp_path / "adir" / "old.txt").write_text("previous output\n")
+    (tmp_path / "loop").symlink_to(tmp_path / "loop")
+    (tmp_path / "dangling").symlink_to(tmp_path / "nowhere")
     (tmp_path / "oracle_out").mkdir()
     (tmp_path / "oracle_out" / "position_none_nominal_lab_v1_x.json").mkdir()
     for name, body in {"ok_seed0": "env_steps,mean_cost\n0,2.0\n100,1.0\n",
@@ -73,13 +75,15 @@ def work(tmp_path, monkeypatch):
 
 
 def _snapshot(folder: Path) -> dict:
-    """Every path under ``folder``: relative path -> its bytes (None for a folder)."""
-    return {str(p.relative_to(folder)): (None if p.is_dir() else p.read_bytes()) for p in sorted(folder.rglob("*"))}
+    """Every path under ``folder``: relative path -> its bytes (None for a folder, the target for a link)."""
+    return {str(p.relative_to(folder)): (os.readlink(p) if p.is_symlink() else None if p.is_dir() else p.read_bytes())
+            for p in sorted(folder.rglob("*"))}
 
 
 def _expand(argv, work: Path):
     subs = {"{file}": str(work / "afile"), "{dir}": str(work / "adir"), "{absent}": str(work / "absent" / "x"),
-            "{under}": str(work / "afile" / "sub" / "x"), "{oracle_out}": str(work / "oracle_out")}
+            "{under}": str(work / "afile" / "sub" / "x"), "{oracle_out}": str(work / "oracle_out"),
+            "{loop}": str(work / "loop"), "{dangling}": str(work / "dangling")}
     out = []
     for a in argv:
         for k, v in subs.items():
@@ -132,6 +136,8 @@ TRAIN = [
     (["--algo", "ppo", "--config", "{file}"], "must hold a mapping of fields, got str"),
     (["--algo", "ppo", "--config", "{under}"], "agent config not found"),
     (["--algo", "ppo", "--config", ""], "argument --config: '': an empty path"),
+    (["--algo", "ppo", "--config", "/dev/zero"], "agent config file /dev/zero is not a regular file"),  # was MemoryError
+    (["--algo", "ppo", "--config", CONFIG, "--out", "{loop}"], "--out {loop}: is a broken or looping symbolic link"),
     (["--algo", "sac", "--config", CONFIG], "--algo sac but"),
     (["--algo", "ppo", "--config", CONFIG, "--out", "{file}"], "--out {file}: is a file, not a folder"),
     (["--algo", "ppo", "--config", CONFIG, "--out", "{under}"], "--out {under}: cannot be created: {file} is a file"),
@@ -155,6 +161,7 @@ SWEEP = [
     (["--configs", CONFIG, "--out", "{file}"], "--out {file}: is a file, not a folder"),
     (["--configs", CONFIG, "--out", "{under}"], "cannot be created: {file} is a file, not a folder"),
     (["--configs", CONFIG, "--out", ""], "argument --out: '': an empty path"),
+    (["--configs", CONFIG, "--out", "{dangling}"], "--out {dangling}: is a broken or looping symbolic link"),
     (["--configs", CONFIG, "--bogus"], "unrecognized arguments: --bogus"),
 ]
 EVALUATE = [  # the rest is tests/test_evaluate_bad_input.py
@@ -213,12 +220,15 @@ TUNE = [
     (["--config", CONFIG, "--storage", ""], "--storage '': not a database URL"),
     (["--config", CONFIG, "--storage", "nosuch://x"], "--storage 'nosuch://x': unknown database kind 'nosuch'"),
     (["--config", CONFIG, "--storage", "sqlite:///{under}"], "the SQLite file's folder"),
+    (["--config", CONFIG, "--storage", "sqlite:///{dir}"], "the SQLite file {dir} is a folder"),
+    (["--config", CONFIG, "--storage", "sqlite:///" + "a" * 300], "the SQLite file 'aaaa"),
 ]
 CURVES = [
     ([], "the following arguments are required: runs"),
     (["{absent}"], "no validation/costs.csv in"),
     (["{file}"], "no validation/costs.csv in"),
     ([""], "argument runs: '': not a path"),
+    (["a" * 300], "too long a path"),  # was an OSError traceback (File name too long)
     (["ok_seed0", "--out", "{dir}"], "--out {dir}: is a folder; give a file name"),
     (["ok_seed0", "--out", "{under}.png"], "cannot be created: {file} is a file, not a folder"),
     (["ok_seed0", "--out", "{absent}.png"], "its folder"),
@@ -326,6 +336,21 @@ def test_no_traceback_reaches_a_user(tmp_path):
 # iteration (seconds): IPOPT stops early, no replay beats the warm start, so the exit code is 1
 # and neither a new nor an existing cache file is written
 # ------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("kind", ["fifo", "too big"])
+def test_a_config_that_is_no_file_or_too_big_is_not_read(kind, tmp_path, capsys):
+    """A FIFO blocked forever and a huge file was read into memory; both are refused before reading."""
+    path = tmp_path / "c.yaml"
+    if kind == "fifo":
+        os.mkfifo(path)
+    else:
+        with open(path, "wb") as fh:  # sparse: no disk used
+            fh.truncate(17 * 1024 ** 2)
+    code, _, err = _run(cli.main, ["train", "--algo", "ppo", "--config", str(path), "--out", str(tmp_path / "o")],
+                        capsys)
+    assert code == 2 and err.count("\n") == 1 and not (tmp_path / "o").exists(), err
+    assert ("is not a regular file" if kind == "fifo" else "is 17825792 bytes; a YAML config is at most 16777216") in err
+
+
 def test_oracle_without_a_solution_writes_nothing(tmp_path, capsys):
     from agents.oracle.cache import cache_path
 

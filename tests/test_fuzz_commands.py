@@ -12,6 +12,7 @@ each time."""
 
 import contextlib
 import io
+import os
 import shutil
 from pathlib import Path
 
@@ -40,6 +41,7 @@ def work(tmp_path_factory):
     (w / "afile").write_text("hi\n")
     (w / "adir").mkdir()
     (w / "adir" / "old.txt").write_text("previous output\n")
+    (w / "loop").symlink_to(w / "loop")
     (w / "run_seed0" / "validation").mkdir(parents=True)
     (w / "run_seed0" / "validation" / "costs.csv").write_text("env_steps,mean_cost\n0,2.0\n100,1.0\n")
     (w / "bad_seed0" / "validation").mkdir(parents=True)
@@ -184,7 +186,7 @@ def test_the_fuzz_sees_every_command():
 NUMBERS = ["-1", "0", "1", "2", "3", "7", "-3", "1.5", "1e3", "nan", "inf", "-inf", "99999999999999999999",
            "1000000000", "0x10", " 2", "-0", "+4"]
 TEXTS = ["", " ", "abc", "--", "-x", "none", "position", "speed", "v0", "v1", "lqr", "pid", "é", "a" * 300]
-PATHS = ["{file}", "{dir}", "{absent}", "{under}", "{file}.png", "out.png", "curves.txt", "run_seed0", "bad_seed0",
+PATHS = ["{file}", "{dir}", "{absent}", "{under}", "{loop}", "/dev/zero", "{file}.png", "out.png", "curves.txt", "run_seed0", "bad_seed0",
          *CONFIGS, AGENT, "sqlite:///x.db", "sqlite:///{under}/x.db", "bogus://x"]
 
 
@@ -242,19 +244,20 @@ def argvs(draw, name):
 # the property
 # ------------------------------------------------------------------------------------------
 def _snapshot(folder: Path) -> dict:
-    return {str(p.relative_to(folder)): (None if p.is_dir() else p.read_bytes()) for p in sorted(folder.rglob("*"))}
+    return {str(p.relative_to(folder)): (os.readlink(p) if p.is_symlink() else None if p.is_dir() else p.read_bytes())
+            for p in sorted(folder.rglob("*"))}
 
 
 def _restore(folder: Path, before: dict) -> None:
     """Remove what an accepted argv made (e.g. tune's --out folder), so each example starts alike."""
     for p in sorted(folder.rglob("*"), reverse=True):
         if str(p.relative_to(folder)) not in before:
-            shutil.rmtree(p) if p.is_dir() else p.unlink()
+            shutil.rmtree(p) if p.is_dir() and not p.is_symlink() else p.unlink()
 
 
 def _expand(argv, work: Path):
     subs = {"{file}": str(work / "afile"), "{dir}": str(work / "adir"), "{absent}": str(work / "absent" / "x"),
-            "{under}": str(work / "afile" / "sub")}
+            "{under}": str(work / "afile" / "sub"), "{loop}": str(work / "loop")}
     out = []
     for a in argv:
         for k, v in subs.items():

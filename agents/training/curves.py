@@ -113,6 +113,9 @@ def _path(text: str) -> str:
     """An argparse ``type``: a path, not the empty text (``''`` would be the folder ``.``)."""
     if not text.strip() or "\0" in text:
         raise argparse.ArgumentTypeError(f"{text!r}: not a path; give a file or folder name")
+    raw = os.fsencode(text)
+    if len(raw) >= 4096 or any(len(part) > 255 for part in raw.split(b"/")):  # Linux's PATH_MAX, NAME_MAX
+        raise argparse.ArgumentTypeError(f"{text[:40]!r}...: too long a path (at most 255 bytes a name, 4095 in all)")
     return text
 
 

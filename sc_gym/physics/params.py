@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Optional, Union
@@ -285,11 +286,21 @@ def _yaml_problem(exc: yaml.YAMLError) -> str:
     return " ".join(str(exc).split())
 
 
+#: the largest config file read (the shipped ones are a few kB): a bigger one is refused, not read into memory
+MAX_YAML_BYTES = 16 * 1024 ** 2
+
+
 def read_yaml(path: Path, what: str) -> dict:
     """The mapping a YAML file holds ({} when empty), or ConfigError naming ``what``, the path and
     the problem: missing, a directory, unreadable, not UTF-8 text, not valid YAML, a key given
     twice, not a mapping.  The project's one reader of config files (:class:`UniqueKeyLoader`)."""
     try:
+        info = Path(path).stat()
+        if not stat.S_ISREG(info.st_mode) and not stat.S_ISDIR(info.st_mode):  # /dev/zero, a FIFO: endless or blocking
+            raise ConfigError(f"{what} file {path} is not a regular file; give a YAML file")
+        if info.st_size > MAX_YAML_BYTES:
+            raise ConfigError(f"{what} file {path} is {info.st_size} bytes; a YAML config is at most "
+                              f"{MAX_YAML_BYTES} bytes")
         raw = Path(path).read_bytes()
     except FileNotFoundError:
         raise ConfigError(f"{what} file not found: {path}") from None

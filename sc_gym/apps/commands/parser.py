@@ -95,6 +95,8 @@ def check_out_folder(option: str, out, writes: str = "its outputs") -> None:
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise ConfigError(f"{option} {out}: is a file, not a folder (the run writes {writes} into a folder)")
+    if os.path.islink(out) and not out.exists():  # mkdir would fail on it after the work
+        raise ConfigError(f"{option} {out}: is a broken or looping symbolic link, not a folder")
     if out.is_dir():
         if not os.access(out, os.W_OK | os.X_OK):
             raise ConfigError(f"{option} {out}: the folder is not writable")

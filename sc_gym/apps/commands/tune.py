@@ -51,9 +51,15 @@ def check_storage(url: str) -> None:
     except ImportError as exc:
         raise ConfigError(f"--storage {url!r}: its database driver is not installed ({exc})") from None
     if parsed.get_backend_name() == "sqlite" and parsed.database not in (None, "", ":memory:"):
+        try:
+            path_text(parsed.database)
+        except argparse.ArgumentTypeError as exc:
+            raise ConfigError(f"--storage {url!r}: the SQLite file {exc}") from None
         folder = Path(parsed.database).parent
         if not folder.is_dir():
             raise ConfigError(f"--storage {url!r}: the SQLite file's folder {folder} is not a folder")
+        if Path(parsed.database).is_dir():
+            raise ConfigError(f"--storage {url!r}: the SQLite file {parsed.database} is a folder")
 
 
 def run(args: argparse.Namespace) -> int:
