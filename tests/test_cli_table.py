@@ -336,6 +336,14 @@ def test_no_traceback_reaches_a_user(tmp_path):
 # iteration (seconds): IPOPT stops early, no replay beats the warm start, so the exit code is 1
 # and neither a new nor an existing cache file is written
 # ------------------------------------------------------------------------------------------
+def test_demo_fast_runs_and_writes_nothing(tmp_path, monkeypatch, capsys):
+    """The good form of a command the table refuses only bad arguments of (rk4 only: seconds)."""
+    monkeypatch.chdir(tmp_path)
+    code, out, err = _run(cli.main, ["demo", "--fast"], capsys)
+    assert code == 0 and "Traceback" not in err, err
+    assert out.count(" rk4 ") == 5 and "reference" not in out and list(tmp_path.iterdir()) == []
+
+
 @pytest.mark.parametrize("kind", ["fifo", "too big"])
 def test_a_config_that_is_no_file_or_too_big_is_not_read(kind, tmp_path, capsys):
     """A FIFO blocked forever and a huge file was read into memory; both are refused before reading."""
