@@ -8,6 +8,8 @@ from :mod:`agents.training.validation`), as a PNG.
 from __future__ import annotations
 
 import argparse
+import csv
+import os
 import sys
 from pathlib import Path
 from typing import Dict, List
@@ -16,19 +18,55 @@ import numpy as np
 
 from agents.evaluation.statistics import configuration
 from agents.training.validation import read_curve
+from sc_gym.physics.params import ConfigError
 
-__all__ = ["curve_bands", "plot_learning_curves", "main"]
+__all__ = ["read_curves", "curve_bands", "check_image_path", "plot_learning_curves", "main"]
+
+
+def read_curves(runs: List[Path]) -> List[np.ndarray]:
+    """Each run's validation curve (:func:`agents.training.validation.read_curve`), checked.
+
+    Raises
+    ------
+    ConfigError
+        A run without ``validation/costs.csv``, or one that cannot be read (not UTF-8 text, a
+        missing column, a cell that is not a number, no rows), naming the file.
+    """
+    curves = []
+    for run in runs:
+        path = Path(run) / "validation" / "costs.csv"
+        if not path.is_file():
+            raise ConfigError(f"{run}: no validation/costs.csv (a run folder of agents.training.train)")
+        try:
+            curve = read_curve(run)
+        except UnicodeDecodeError:
+            raise ConfigError(f"{path}: is not UTF-8 text (a CSV of agents.training.validation)") from None
+        except csv.Error as exc:
+            raise ConfigError(f"{path}: is not a readable CSV ({exc})") from None
+        except KeyError as exc:
+            raise ConfigError(f"{path}: no column {exc} (needs env_steps and mean_cost)") from None
+        except (TypeError, ValueError):  # a short row (None) or a cell that is not a number
+            raise ConfigError(f"{path}: a row's env_steps or mean_cost is missing or not a number") from None
+        except OSError as exc:
+            raise ConfigError(f"{path}: cannot be read ({exc.strerror})") from None
+        if not len(curve):
+            raise ConfigError(f"{path}: no validation rows")
+        curves.append(curve)
+    return curves
 
 
 def curve_bands(runs: List[Path]) -> Dict[str, dict]:
     """configuration -> {steps, median, q25, q75, n_runs} over its runs, on the env steps all its
     runs have validated at."""
     groups: Dict[str, list] = {}
-    for run in runs:
-        groups.setdefault(configuration(Path(run).name), []).append(read_curve(run))
+    for run, curve in zip(runs, read_curves(runs)):
+        groups.setdefault(configuration(Path(run).name), []).append(curve)
     out = {}
     for config, curves in groups.items():
         steps = sorted(set.intersection(*[set(c[:, 0]) for c in curves]))
+        if not steps:
+            raise ConfigError(f"the {len(curves)} runs of {config} share no validated env steps (runs of different "
+                              "eval.freq?); give runs of one configuration's sweep")
         values = np.array([[dict(map(tuple, c))[s] for s in steps] for c in curves])
         q25, med, q75 = np.percentile(values, [25, 50, 75], axis=0)
         out[config] = {"steps": np.array(steps), "median": med, "q25": q25, "q75": q75, "n_runs": len(curves)}
@@ -63,15 +101,76 @@ def plot_learning_curves(runs: List[Path], path: Path) -> Dict[str, dict]:
     return bands
 
 
+class _OneLineParser(argparse.ArgumentParser):
+    """A usage error is one line, ``<prog>: error: <message> (see '<prog> --help')``, exit code 2 (the
+    form of every command's, sc_gym.apps.commands.parser, which this layer does not import)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
+def _path(text: str) -> str:
+    """An argparse ``type``: a path, not the empty text (``''`` would be the folder ``.``)."""
+    if not text.strip() or "\0" in text:
+        raise argparse.ArgumentTypeError(f"{text!r}: not a path; give a file or folder name")
+    raw = os.fsencode(text)
+    if len(raw) >= 4096 or any(len(part) > 255 for part in raw.split(b"/")):  # Linux's PATH_MAX, NAME_MAX
+        raise argparse.ArgumentTypeError(f"{text[:40]!r}...: too long a path (at most 255 bytes a name, 4095 in all)")
+    return text
+
+
+_path.__name__ = "path"
+
+
+def check_image_path(path: Path) -> None:
+    """``--out``: a file matplotlib can write (a known image type), not a folder, in a folder that exists.
+
+    Raises
+    ------
+    ConfigError
+        Naming the path and what is wrong.
+    """
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    kinds = sorted(FigureCanvasBase.get_supported_filetypes())
+    if path.is_dir():
+        raise ConfigError(f"--out {path}: is a folder; give a file name")
+    if path.suffix.lower().lstrip(".") not in kinds:
+        raise ConfigError(f"--out {path}: the file type {path.suffix or '(none)'!r} is not one of "
+                          f"{', '.join('.' + k for k in kinds)}")
+    folder = Path(os.path.abspath(path)).parent
+    if not folder.is_dir():
+        above = folder
+        while not above.exists():
+            above = above.parent
+        if not above.is_dir():
+            raise ConfigError(f"--out {path}: cannot be created: {above} is a file, not a folder")
+        raise ConfigError(f"--out {path}: its folder {folder} does not exist")
+    if not os.access(path if path.exists() else folder, os.W_OK):
+        raise ConfigError(f"--out {path}: {'the file' if path.exists() else folder} is not writable")
+
+
+def _add_arguments(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("runs", nargs="+", type=_path, help="run folders (runs/<config>_seed<N>)")
+    ap.add_argument("--out", type=_path, default="curves.png", help="the image (default curves.png)")
+
+
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m agents.training.curves", description=__doc__.splitlines()[0])
-    ap.add_argument("runs", nargs="+", type=Path, help="run folders (runs/<config>_seed<N>)")
-    ap.add_argument("--out", type=Path, default=Path("curves.png"))
+    """``python -m agents.training.curves RUN ... [--out PNG]``: the runs and --out are checked before the
+    image is touched; a bad argument is one error line, exit code 2."""
+    ap = _OneLineParser(prog="python -m agents.training.curves", description=__doc__.splitlines()[0])
+    _add_arguments(ap)
     args = ap.parse_args(argv)
-    missing = [str(r) for r in args.runs if not (r / "validation" / "costs.csv").is_file()]
-    if missing:
-        ap.error(f"no validation/costs.csv in {missing} (runs of agents.training.train)")
-    plot_learning_curves(args.runs, args.out)
+    runs = [Path(r) for r in args.runs]
+    try:
+        missing = [str(r) for r in runs if not (r / "validation" / "costs.csv").is_file()]
+        if missing:
+            raise ConfigError(f"no validation/costs.csv in {missing} (runs of agents.training.train)")
+        check_image_path(Path(args.out))
+        curve_bands(runs)  # every curve read and checked before the image is touched
+    except ConfigError as exc:
+        ap.error(str(exc))
+    plot_learning_curves(runs, Path(args.out))
     print(f"wrote {args.out}")
     return 0
 
