@@ -94,6 +94,7 @@ from typing import Any, Optional
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.utils import seeding
 
 from sc_gym.env import observation as obsm
 from sc_gym.env import reward as rwm
@@ -130,7 +131,8 @@ from sc_gym.physics.params import (
     positive_number,
     read_yaml,
 )
-from sc_gym.env.randomization import DEFAULT_RANDOMIZE_RANGES, draw_plant, resolve_ranges
+from sc_gym.env.sizes import check_episode
+from sc_gym.env.randomization import DEFAULT_RANDOMIZE_RANGES, draw_plant, resolve_ranges, shown
 from sc_gym.env.tracking import TrackingReference
 from sc_gym.simulation.trajectory import grid_of
 
@@ -158,25 +160,25 @@ class EnvSpec:
     def __init__(self, task="position", impact="cfm", scenario="lab", rig=None, control_dt=None, tau_end=None,
                  randomize=False, substep=None, version=0):
         if version not in ENV_VERSIONS:
-            raise ConfigError(f"version = {version!r}: must be one of {list(ENV_VERSIONS)} (SliderCrankImpact-v0, -v1)")
+            raise ConfigError(f"version = {shown(version)}: must be one of {list(ENV_VERSIONS)} (SliderCrankImpact-v0, -v1)")
         self.version = int(version)
         if task not in ("position", "speed"):
-            raise ConfigError(f"task = {task!r}: must be 'position' or 'speed'")
+            raise ConfigError(f"task = {shown(task)}: must be 'position' or 'speed'")
         self.impact_choices = impact_choices(impact)
         if isinstance(scenario, str):
             sc = load_scenario(scenario, task=task)
         elif isinstance(scenario, Scenario):
             sc = scenario
         else:
-            raise ConfigError(f"scenario = {scenario!r}: must be a scenario name or a Scenario")
+            raise ConfigError(f"scenario = {shown(scenario)}: must be a scenario name or a Scenario")
         if sc.task != task:
-            raise ConfigError(f"scenario '{sc.name}' is a {sc.task} task; the env was asked for task = {task!r}")
+            raise ConfigError(f"scenario '{sc.name}' is a {sc.task} task; the env was asked for task = {shown(task)}")
         if rig is None:
             rig = load_rig()
         elif isinstance(rig, dict):
             rig = load_rig(overrides=rig)
         elif not isinstance(rig, Rig):
-            raise ConfigError(f"rig = {rig!r}: must be a Rig, a dict of rig overrides or None")
+            raise ConfigError(f"rig = {shown(rig)}: must be a Rig, a dict of rig overrides or None")
         self.task, self.impact, self.scenario, self.rig = task, impact, sc, rig
         self.model = SliderCrankModel(rig)  # the nominal model (controllers, scales)
         self.control_dt = positive_number("control_dt", sc.control_dt if control_dt is None else control_dt, "tau")
@@ -184,6 +186,8 @@ class EnvSpec:
         if self.control_dt > self.tau_end:
             raise ConfigError(f"control_dt = {self.control_dt!r}: must be <= tau_end = {self.tau_end!r}")
         self.substep = resolve_substep(self.model, substep, ENV_SUBSTEP)
+        given = tuple(n for n, v in (("control_dt", control_dt), ("tau_end", tau_end), ("substep", substep)) if v is not None)
+        check_episode(self.tau_end, self.control_dt, self.substep, given)  # before the grid is allocated
         self.grid = grid_of(self.tau_end, self.control_dt)
         self.n_steps = len(self.grid) - 1
         limit = sc.resolved_current_limit(rig)
@@ -192,10 +196,11 @@ class EnvSpec:
                               "(use a scenario with current_limit set, e.g. 'lab' or 'paper')")
         self.current_limit = float(limit)
         if self.impact_choices != ("none",) and (sc.x_P0 is None or sc.side is None):
-            raise ConfigError(f"impact = {impact!r} needs x_P0 and side in scenario '{sc.name}'")
+            raise ConfigError(f"impact = {shown(impact)} needs x_P0 and side in scenario '{sc.name}'")
         self.side = int(sc.side) if sc.side is not None else 1
         self.target = float(sc.theta_star if task == "position" else sc.dtheta_star)
-        self.randomize_ranges = resolve_ranges(randomize, sc)
+        start = (self.model, self.side) if self.impact_choices != ("none",) else None
+        self.randomize_ranges = resolve_ranges(randomize, sc, rig, start)
         self.tracker = TrackingReference(task, self.target, sc.reference_time_scale, sc.reference_form)
         cfg = env_config()
         self.config = cfg
@@ -254,7 +259,7 @@ def impact_choices(impact) -> tuple:
         bad = [m for m in impact if m not in IMPACT_MODELS]
         if not bad and len(set(impact)) == len(impact):
             return tuple(impact)
-    raise ConfigError(f"impact = {impact!r}: must be one of {list(IMPACT_MODELS)}, 'random', or a list of distinct "
+    raise ConfigError(f"impact = {shown(impact)}: must be one of {list(IMPACT_MODELS)}, 'random', or a list of distinct "
                       "models from them")
 
 
@@ -292,7 +297,7 @@ class SliderCrankImpactEnv(gym.Env):
         version: int = 0,
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ConfigError(f"render_mode = {render_mode!r}: must be one of {self.metadata['render_modes']} or None")
+            raise ConfigError(f"render_mode = {shown(render_mode)}: must be one of {self.metadata['render_modes']} or None")
         spec = EnvSpec(task, impact, scenario, rig, control_dt, tau_end, randomize, substep, version)
         self.spec_ = spec
         self.task, self.impact, self.scenario, self.rig, self.model = spec.task, spec.impact, spec.scenario, spec.rig, spec.model
@@ -378,18 +383,35 @@ class SliderCrankImpactEnv(gym.Env):
         return self.plant_model.rig
 
     def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
-        super().reset(seed=seed)
-        plant, y, xr0, plant_state, impact = self.spec_.episode_start(self.np_random)
-        core = self._core
+        """Start an episode (seeding the env's RNG with ``seed`` first).  The single env takes no
+        ``options``.  A bad seed or option is a ValueError and changes nothing (its RNG included):
+        every draw is made before the env's state is written."""
+        seed = checked_seed(seed, "seed")
+        checked_options(options, ())
+        if seed is not None:
+            rng, np_seed = seeding.np_random(seed)
+        else:
+            rng, np_seed = self.np_random, self._np_random_seed
+        saved = rng.bit_generator.state
+        try:
+            plant, y, xr0, plant_state, impact = self.spec_.episode_start(rng)
+            core = self._core
+            xo0 = np.zeros(core.layout.n_own)
+            base_xc = self._base_xc
+            if self._base is not None:
+                base_xc = np.asarray(self._base.initial_state(plant_state), float).reshape(-1).copy()
+            elif core.n_shared:
+                x0 = np.asarray(self._base_obj.initial_state(plant_state), float).reshape(-1)
+                xo0 = x0[core.n_shared:].copy()
+        except BaseException:
+            rng.bit_generator.state = saved  # a failed reset leaves the RNG as it was, then the error goes on
+            raise
+        # every check passed: change everything
+        self._np_random, self._np_random_seed = rng, np_seed
+        self._base_xc = base_xc
         core.load_plant(0, plant)
         core.set_impact(0, MODEL_CODES[impact])
         self.episode_impact = impact
-        xo0 = np.zeros(core.layout.n_own)
-        if self._base is not None:
-            self._base_xc = np.asarray(self._base.initial_state(plant_state), float).reshape(-1).copy()
-        elif core.n_shared:
-            x0 = np.asarray(self._base_obj.initial_state(plant_state), float).reshape(-1)
-            xo0 = x0[core.n_shared:].copy()
         core.reset_state(0, y, xr0, xo0)
         core.observe(self._mask)
         self._started = True
@@ -404,9 +426,10 @@ class SliderCrankImpactEnv(gym.Env):
             raise RuntimeError("call reset() before step()")
         if core.done(0):
             raise RuntimeError("the episode has ended (terminated or truncated); call reset() before step()")
-        self._act[0] = _checked_action(action)
+        a = _checked_action(action)
         if self._base is not None:  # the slow path: a Python base controller
-            self._ub[0] = checked_current(self._base, self.tau, self._base_xc, self.plant_state)
+            self._ub[0] = checked_current(self._base, self.tau, self._base_xc, self.plant_state)  # may raise: first
+        self._act[0] = a
         core.step(self._act, self._mask, self._ub)
         if self._base is not None and core.ok(0):
             self._base_xc = controller_rk4(self._base, core.recorded_stages(0), self._base_xc,
@@ -474,15 +497,52 @@ class SliderCrankImpactEnv(gym.Env):
             self._renderer = None
 
 
+def checked_seed(seed, name: str = "seed"):
+    """``seed`` as a Python int (None stays None), or ValueError naming it: a seed is None or a
+    whole number >= 0 (a Python or numpy integer; numpy's SeedSequence takes any size)."""
+    if seed is None:
+        return None
+    if isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_)) and seed >= 0:
+        return int(seed)
+    raise ValueError(f"{name} = {shown(seed)}: must be None or an integer >= 0 (the state was not changed)")
+
+
+def checked_options(options, allowed: tuple) -> dict:
+    """``options`` as a dict (None: empty), or ValueError naming an unknown key or a non-dict."""
+    if options is None:
+        return {}
+    if not isinstance(options, dict):
+        raise ValueError(f"options = {shown(options)}: must be None or a dict (the state was not changed)")
+    unknown = [k for k in options if k not in allowed]
+    if unknown:
+        what = f"allowed: {list(allowed)}" if allowed else "this env takes no reset options"
+        raise ValueError(f"options has unknown key(s) {', '.join(map(shown, unknown))}; {what} (the state was not changed)")
+    return dict(options)
+
+
 def _checked_action(action) -> float:
     """The action's one number as a float, or a clear ValueError (the state is not touched)."""
-    if type(action) is np.ndarray and action.shape == (1,):  # the common case, fast
+    if type(action) is np.ndarray and action.shape == (1,) and action.dtype.kind == "f":  # the common case, fast
         a = float(action[0])
         if math.isfinite(a):
             return a
-    a = np.asarray(action, dtype=np.float64).reshape(-1)
-    if a.shape != (1,):
-        raise ValueError(f"action = {action!r}: must hold one number (shape (1,))")
+    a = real_array(action, "action")
+    if a.size != 1:
+        raise ValueError(f"action = {shown(action)}: must hold one number (shape (1,)), got shape {a.shape}")
+    a = a.reshape(-1)
     if not np.isfinite(a[0]):
-        raise ValueError(f"action = {action!r}: must be finite (the state was not changed)")
+        raise ValueError(f"action = {shown(action)}: must be finite (the state was not changed)")
     return float(a[0])
+
+
+def real_array(value, name: str) -> np.ndarray:
+    """``value`` as a float64 array of real numbers (ints, unsigned or floats), or ValueError naming
+    it: a bool, complex, string or object value is not an action."""
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError) as err:  # a ragged nested list
+        raise ValueError(f"{name} = {shown(value)}: must be an array of real numbers ({err}); the state was not changed") from None
+    if arr.dtype.kind not in "iuf":
+        raise ValueError(f"{name} = {shown(value)}: must be real numbers (int or float), not dtype {arr.dtype}; the state "
+                         "was not changed")
+    return arr.astype(np.float64, copy=False)

@@ -36,7 +36,9 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from sc_gym.env import core as cm
-from sc_gym.env.single import EnvSpec
+from sc_gym.env.randomization import shown
+from sc_gym.env.single import EnvSpec, checked_options, checked_seed, real_array
+from sc_gym.env.sizes import check_num_envs, env_bytes
 from sc_gym.physics.impact import MODEL_CODES
 from sc_gym.physics.params import ConfigError
 
@@ -59,10 +61,11 @@ class SliderCrankImpactVectorEnv(gym.vector.VectorEnv):
                  randomize: Any = False, render_mode: Optional[str] = None, substep: Optional[float] = None,
                  version: int = 0):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise ConfigError(f"num_envs = {num_envs!r}: must be an integer >= 1")
+            raise ConfigError(f"num_envs = {shown(num_envs)}: must be an integer >= 1")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ConfigError(f"render_mode = {render_mode!r}: must be 'rgb_array' or None (env 0 is drawn)")
+            raise ConfigError(f"render_mode = {shown(render_mode)}: must be 'rgb_array' or None (env 0 is drawn)")
         spec = EnvSpec(task, impact, scenario, rig, control_dt, tau_end, randomize, substep, version)
+        check_num_envs(int(num_envs), env_bytes(spec.core_spec()))  # before the spaces and tables are allocated
         self.spec_ = spec
         self.num_envs = int(num_envs)
         self.task, self.impact, self.scenario, self.rig, self.model = spec.task, spec.impact, spec.scenario, spec.rig, spec.model
@@ -117,48 +120,75 @@ class SliderCrankImpactVectorEnv(gym.vector.VectorEnv):
         return self._core.plant_state(i)
 
     # ----------------------------------------------------------------------------------
-    def _reset_env(self, i: int) -> None:
-        rng = self._rngs[i]
-        if rng is None:
-            rng, self._seeds[i] = seeding.np_random(None)
-            self._rngs[i] = rng
-        plant, y, xr0, plant_state, impact = self.spec_.episode_start(rng)
+    def _draw_starts(self, envs, seeds) -> list:
+        """The next episode start of each env of ``envs`` (seeded with ``seeds[i]`` where not None),
+        drawn before anything is written: [(i, rng, seed, plant, y0, xr0, xo0, impact)].  If a draw
+        fails, every RNG it used is put back as it was and the error goes on (nothing changed)."""
         core = self._core
-        core.load_plant(i, plant)
-        core.set_impact(i, MODEL_CODES[impact])
-        self.episode_impacts[i] = impact
-        xo0 = np.zeros(core.layout.n_own)
-        if core.n_shared:
-            xo0 = np.asarray(self._base.initial_state(plant_state), float).reshape(-1)[core.n_shared:].copy()
-        core.reset_state(i, y, xr0, xo0)
-        self._started[i] = True
+        saved, plan = [], []
+        try:
+            for i in envs:
+                i = int(i)
+                rng, sd = self._rngs[i], self._seeds[i]
+                if seeds[i] is not None or rng is None:
+                    rng, sd = seeding.np_random(seeds[i])  # a new RNG: nothing to put back
+                else:
+                    saved.append((rng, rng.bit_generator.state))
+                plant, y, xr0, plant_state, impact = self.spec_.episode_start(rng)
+                xo0 = np.zeros(core.layout.n_own)
+                if core.n_shared:
+                    xo0 = np.asarray(self._base.initial_state(plant_state), float).reshape(-1)[core.n_shared:].copy()
+                plan.append((i, rng, sd, plant, y, xr0, xo0, impact))
+        except BaseException:
+            for rng, state in reversed(saved):
+                rng.bit_generator.state = state
+            raise
+        return plan
 
-    def _seed_list(self, seed):
+    def _start_envs(self, plan) -> None:
+        """Write the episode starts of :meth:`_draw_starts` (every check has passed)."""
+        core = self._core
+        for i, rng, sd, plant, y, xr0, xo0, impact in plan:
+            self._rngs[i], self._seeds[i] = rng, sd
+            core.load_plant(i, plant)
+            core.set_impact(i, MODEL_CODES[impact])
+            self.episode_impacts[i] = impact
+            core.reset_state(i, y, xr0, xo0)
+            self._started[i] = True
+
+    def _seed_list(self, seed) -> list:
+        """One seed (or None) per env, or ValueError naming the bad one (nothing changed)."""
+        N = self.num_envs
         if seed is None:
-            return [None] * self.num_envs
-        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-            return [int(seed) + i for i in range(self.num_envs)]
+            return [None] * N
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_)):
+            s = checked_seed(seed, "seed")
+            return [s + i for i in range(N)]
+        if not isinstance(seed, (list, tuple, np.ndarray)) or np.ndim(seed) != 1:
+            raise ValueError(f"seed = {shown(seed)}: must be None, an integer >= 0 (env i gets seed + i) or a list of "
+                             f"num_envs = {N} of them (the state was not changed)")
         seeds = list(seed)
-        if len(seeds) != self.num_envs:
-            raise ValueError(f"seed has {len(seeds)} entries; the vector env has num_envs = {self.num_envs}")
-        return seeds
+        if len(seeds) != N:
+            raise ValueError(f"seed has {len(seeds)} entries; the vector env has num_envs = {N} (the state was not "
+                             "changed)")
+        return [checked_seed(s, f"seed[{i}]") for i, s in enumerate(seeds)]
 
     def reset(self, *, seed=None, options: Optional[dict] = None):
-        """Reset every env (or those of ``options["reset_mask"]``); see the module docstring."""
-        options = dict(options or {})
-        mask = options.pop("reset_mask", None)
+        """Reset every env (or those of ``options["reset_mask"]``); see the module docstring.  A bad
+        seed or option is a ValueError and changes nothing: every env's episode start is drawn
+        before any env is written."""
+        options = checked_options(options, ("reset_mask",))
+        mask = options.get("reset_mask")
         if mask is None:
             mask = np.ones(self.num_envs, dtype=bool)
         else:
             mask = np.asarray(mask)
             if mask.shape != (self.num_envs,) or mask.dtype != np.bool_:
-                raise ValueError(f"options['reset_mask'] must be a bool array of shape ({self.num_envs},)")
-        for i, s in enumerate(self._seed_list(seed)):
-            if not mask[i]:
-                continue
-            if s is not None or self._rngs[i] is None:
-                self._rngs[i], self._seeds[i] = seeding.np_random(s)
-            self._reset_env(i)
+                raise ValueError(f"options['reset_mask'] = {shown(options['reset_mask'])}: must be a bool array of shape "
+                                 f"({self.num_envs},) (the state was not changed)")
+            mask = mask.copy()
+        seeds = self._seed_list(seed)
+        self._start_envs(self._draw_starts(np.flatnonzero(mask), seeds))
         self._core.observe(mask)
         self._autoreset[mask] = False
         return self._core.obs.copy(), self._reset_info(mask)
@@ -166,16 +196,16 @@ class SliderCrankImpactVectorEnv(gym.vector.VectorEnv):
     def step(self, actions):
         if not np.all(self._started):
             raise RuntimeError("call reset() before step()")
-        a = np.asarray(actions, dtype=np.float64)
+        a = real_array(actions, "actions")
         if a.shape not in ((self.num_envs, 1), (self.num_envs,)):
-            raise ValueError(f"actions of shape {a.shape}: must be ({self.num_envs}, 1)")
+            raise ValueError(f"actions of shape {a.shape}: must be ({self.num_envs}, 1) (no env's state was changed)")
         a = np.ascontiguousarray(a.reshape(self.num_envs))
         if not np.all(np.isfinite(a)):
             bad = np.flatnonzero(~np.isfinite(a)).tolist()
             raise ValueError(f"actions of env(s) {bad} are not finite; no env's state was changed")
         resetting = self._autoreset.copy()
-        for i in np.flatnonzero(resetting):
-            self._reset_env(int(i))
+        if resetting.any():  # the autoreset: every env's start drawn first, then written
+            self._start_envs(self._draw_starts(np.flatnonzero(resetting), [None] * self.num_envs))
         stepping = ~resetting
         core = self._core
         if resetting.any():
