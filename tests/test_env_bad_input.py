@@ -294,6 +294,17 @@ def test_randomize_checked_at_construction(ranges, words):
             assert w in msg, (w, msg)
 
 
+def test_a_huge_theta0_range_is_checked_at_once():
+    """Found by the fuzz: the start check over theta(0) once listed every multiple of pi in the range."""
+    t0 = time.perf_counter()
+    with pytest.raises(ConfigError, match="inside B"):  # a whole turn of the crank reaches P
+        SliderCrankImpactEnv(tau_end=0.3, impact="cfm", randomize={"theta0": [3.5e299, 8.4e299]})
+    env = SliderCrankImpactEnv(tau_end=0.3, impact="none", randomize={"theta0": [3.5e299, 8.4e299]})
+    assert time.perf_counter() - t0 < 1.0
+    env.reset(seed=0)
+    env.step(np.zeros(1))
+
+
 def test_randomize_good_ranges_run():
     # P never inside B with impact off; a null field is not drawn; the defaults, every scenario's
     for kw in (dict(impact="none", randomize={"x_P0": 0.2}), dict(randomize={"slider_mass": None, "EI": [0.9, 1.1]}),

@@ -96,9 +96,10 @@ def _interval(spec, nominal: float, relative: bool, label: str) -> tuple:
 def _x_B_extremes(model, lo: float, hi: float) -> tuple:
     """(min, max) of the undeflected slider position x_B over crank angles [lo, hi] (eq. 48; its
     extremes are at the ends and at the multiples of pi)."""
-    ths = [lo, hi] + [k * math.pi for k in range(math.ceil(lo / math.pi), math.floor(hi / math.pi) + 1)][:3]
-    if hi - lo >= 2 * math.pi:
-        ths += [0.0, math.pi]
+    if hi - lo >= 2 * math.pi:  # a whole turn: both extremes
+        return model.x_B([math.pi]), model.x_B([0.0])
+    k0 = math.ceil(lo / math.pi)
+    ths = [lo, hi] + [k * math.pi for k in range(k0, k0 + 3) if k * math.pi <= hi]
     xs = [model.x_B([t]) for t in ths]
     return min(xs), max(xs)
 
