@@ -68,6 +68,9 @@ control_dt=None, tau_end=None, randomize=False, render_mode=None)``
 * ``control_dt``, ``tau_end``: override the scenario's (tau).
 * ``randomize``: False, True, or a dict of ranges.
 * ``render_mode``: ``"rgb_array"`` or ``"human"``.
+* ``reset(seed=None | int >= 0)``; the single env takes no reset ``options`` (an unknown one is a
+  ``ValueError``).  A rejected reset or step changes nothing, the RNG included.  Sizes are bounded
+  (``sc_gym.env.sizes``): an episode must fit in memory and take at most 60 s on the compiled core.
 * ``substep``: the largest RK4 sub-step, tau (default 1/60: six per 0.1 tau step; ``simulate`` uses
   0.005).  An interval that is not a whole number of sub-steps is split into equal ones.  The default
   is shortened to RK4's stability bound of the highest bending mode where that needs it (from
