@@ -29,6 +29,7 @@ from agents.evaluation.rollout import IMPACTS, TASKS, EvalEntry
 from agents.evaluation.statistics import agent_bases, plot_profiles, rliable_section
 from agents.evaluation.suite_run import RowLog, SuiteRecord, row_key, run_episodes, scan_rows, write_atomic
 from agents.training.curves import plot_learning_curves
+from sc_gym.env.sizes import available_memory
 from sc_gym.apps.commands.parser import command_main, path_text
 from sc_gym.physics.params import ConfigError
 
@@ -178,25 +179,6 @@ WORKER_BYTES = 200 * 1024 ** 2
 EPISODE_SECONDS = 0.1
 
 
-def _available_memory() -> int:
-    """Bytes this process can still allocate: the smaller of MemAvailable and the cgroup's room
-    (4 GiB where neither can be read)."""
-    room = []
-    try:
-        for line in Path("/proc/meminfo").read_text().splitlines():
-            if line.startswith("MemAvailable:"):
-                room.append(int(line.split()[1]) * 1024)
-    except (OSError, ValueError, IndexError):
-        pass
-    try:
-        limit = Path("/sys/fs/cgroup/memory.max").read_text().strip()
-        if limit != "max":
-            room.append(int(limit) - int(Path("/sys/fs/cgroup/memory.current").read_text()))
-    except (OSError, ValueError):
-        pass
-    return min(room) if room else 4 * 1024 ** 3
-
-
 def _size(nbytes: float) -> str:
     for unit, scale in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6)):
         if nbytes >= scale:
@@ -223,7 +205,7 @@ def _check_size(args, n_seeds: int, entries: dict) -> None:
     """Refuse a suite whose estimated memory exceeds what this machine has available (before the
     jobs and their seeds are allocated), saying the estimate and what fits."""
     cells = sum(len(e) for e in entries.values()) * len(args.impacts)
-    need, room = _need(cells, n_seeds, args.workers), _available_memory()
+    need, room = _need(cells, n_seeds, args.workers), available_memory()
     if need <= room:
         return
     episodes = cells * (1 + n_seeds)
