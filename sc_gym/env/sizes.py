@@ -23,7 +23,7 @@ import numpy as np
 
 from sc_gym.physics.params import ConfigError
 
-__all__ = ["available_memory", "episode_cost", "check_episode", "env_bytes", "check_num_envs", "MAX_EPISODE_SECONDS",
+__all__ = ["available_memory", "format_bytes", "format_seconds", "episode_cost", "check_episode", "env_bytes", "check_num_envs", "MAX_EPISODE_SECONDS",
            "STEP_SECONDS", "SUBSTEP_SECONDS"]
 
 #: the compiled core's fastest time of a step (observation, reward, termination) and of one RK4
@@ -58,14 +58,16 @@ def available_memory() -> int:
     return min(room) if room else 4 * 1024 ** 3
 
 
-def _size(nbytes: float) -> str:
+def format_bytes(nbytes: float) -> str:
+    """A byte count for a message: 3 significant digits in kB, MB, GB or TB."""
     for unit, scale in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6)):
         if nbytes >= scale:
             return f"{nbytes / scale:.3g} {unit}"
     return f"{nbytes / 1e3:.3g} kB"
 
 
-def _duration(seconds: float) -> str:
+def format_seconds(seconds: float) -> str:
+    """A duration for a message: 3 significant digits in s, min, h, days or years."""
     for unit, scale in (("years", 3.15e7), ("days", 86400), ("h", 3600), ("min", 60)):
         if seconds >= scale:
             return f"{seconds / scale:.3g} {unit}"
@@ -142,9 +144,9 @@ def check_episode(tau_end: float, control_dt: float, substep: float, given: tupl
     name = (fixed or names)[0]
     raise ConfigError(
         f"{name} = {values[name]!r}: an episode of tau_end = {tau_end:g} at control_dt = {control_dt:g} is {steps:.3g} "
-        f"steps ({subs:.3g} RK4 sub-steps of at most {substep:.3g}); its step grid needs {_size(nbytes)} "
-        f"({_size(room)} available) and one episode at least {_duration(seconds)} on the compiled core (at most "
-        f"{_duration(MAX_EPISODE_SECONDS)} allowed); " + (" or ".join(fits) + " fits" if fits else "no value of it fits"))
+        f"steps ({subs:.3g} RK4 sub-steps of at most {substep:.3g}); its step grid needs {format_bytes(nbytes)} "
+        f"({format_bytes(room)} available) and one episode at least {format_seconds(seconds)} on the compiled core (at most "
+        f"{format_seconds(MAX_EPISODE_SECONDS)} allowed); " + (" or ".join(fits) + " fits" if fits else "no value of it fits"))
 
 
 def env_bytes(core_spec) -> int:
@@ -165,5 +167,5 @@ def check_num_envs(num_envs: int, per_env: int) -> None:
     need = num_envs * per_env
     if need <= room:
         return
-    raise ConfigError(f"num_envs = {num_envs!r}: needs about {_size(need)} ({_size(per_env)} an env) and "
-                      f"{_size(room)} is available; at most num_envs = {room // per_env} fits")
+    raise ConfigError(f"num_envs = {num_envs!r}: needs about {format_bytes(need)} ({format_bytes(per_env)} an env) and "
+                      f"{format_bytes(room)} is available; at most num_envs = {room // per_env} fits")

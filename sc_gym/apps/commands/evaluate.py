@@ -29,8 +29,8 @@ from agents.evaluation.rollout import IMPACTS, TASKS, EvalEntry
 from agents.evaluation.statistics import agent_bases, plot_profiles, rliable_section
 from agents.evaluation.suite_run import RowLog, SuiteRecord, row_key, run_episodes, scan_rows, write_atomic
 from agents.training.curves import plot_learning_curves
-from sc_gym.env.sizes import available_memory
-from sc_gym.apps.commands.parser import command_main, path_text
+from sc_gym.env.sizes import available_memory, format_bytes, format_seconds
+from sc_gym.apps.commands.parser import check_out_folder, command_main, path_text
 from sc_gym.physics.params import ConfigError
 
 __all__ = ["add_arguments", "run", "main"]
@@ -131,24 +131,13 @@ LOCK = ".evaluate.lock"
 
 
 def _check_out(out: Path) -> None:
-    """--out must be a folder this process can create or write into (checked before anything is written)."""
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out}: is a file, not a folder (the run writes {', '.join(OUTPUTS[:3])} and plots "
-                          "into a folder)")
+    """--out must be a folder this process can create or write into, with no folder where the run
+    writes a file (checked before anything is written)."""
+    check_out_folder("--out", out, f"{', '.join(OUTPUTS[:3])} and plots")
     if out.is_dir():
-        if not os.access(out, os.W_OK | os.X_OK):
-            raise ConfigError(f"--out {out}: the folder is not writable")
         for name in OUTPUTS + (LOCK,):
             if (out / name).is_dir():
                 raise ConfigError(f"--out {out}: {out / name} is a folder; the run writes a file there")
-        return
-    parent = Path(os.path.abspath(out)).parent
-    while not parent.exists():
-        parent = parent.parent
-    if not parent.is_dir():
-        raise ConfigError(f"--out {out}: cannot be created: {parent} is a file, not a folder")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise ConfigError(f"--out {out}: cannot be created: {parent} is not writable")
 
 
 def _nothing_to_run(args, entries: dict) -> None:
@@ -179,20 +168,6 @@ WORKER_BYTES = 200 * 1024 ** 2
 EPISODE_SECONDS = 0.1
 
 
-def _size(nbytes: float) -> str:
-    for unit, scale in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6)):
-        if nbytes >= scale:
-            return f"{nbytes / scale:.3g} {unit}"
-    return f"{nbytes / 1e3:.3g} kB"
-
-
-def _duration(seconds: float) -> str:
-    for unit, scale in (("years", 3.15e7), ("days", 86400), ("h", 3600), ("min", 60)):
-        if seconds >= scale:
-            return f"{seconds / scale:.3g} {unit}"
-    return f"{seconds:.0f} s"
-
-
 def _need(cells: int, n_seeds: int, workers: int) -> int:
     """Estimated peak bytes of a suite of ``cells`` (entry, impact) pairs (2 jobs each: the nominal
     plant, 1 episode, and the randomized one, ``n_seeds`` episodes at once) on ``workers`` workers."""
@@ -220,11 +195,11 @@ def _check_size(args, n_seeds: int, entries: dict) -> None:
         hint = f"at most --workers {fit_w} fits (or at most --seeds {lo})" if lo else f"at most --workers {fit_w} fits"
     else:
         hint = f"at most --seeds {lo} fits" if lo else "nothing of this size fits"
-    procs = f", {pool} worker processes at ~{_size(WORKER_BYTES)}" if pool else ""
-    raise ConfigError(f"--seeds {n_seeds} --workers {args.workers}: the suite would need ~{_size(need)} of memory "
-                      f"({episodes} episodes: {running} job(s) at once of {n_seeds} seeds at ~{_size(SEED_BYTES)} a "
-                      f"seed, ~{_size(ROW_BYTES)} a row{procs}) and ~{_duration(episodes * EPISODE_SECONDS / cores)} on "
-                      f"{cores} core(s); {_size(room)} is available: {hint}")
+    procs = f", {pool} worker processes at ~{format_bytes(WORKER_BYTES)}" if pool else ""
+    raise ConfigError(f"--seeds {n_seeds} --workers {args.workers}: the suite would need ~{format_bytes(need)} of memory "
+                      f"({episodes} episodes: {running} job(s) at once of {n_seeds} seeds at ~{format_bytes(SEED_BYTES)} a "
+                      f"seed, ~{format_bytes(ROW_BYTES)} a row{procs}) and ~{format_seconds(episodes * EPISODE_SECONDS / cores)} on "
+                      f"{cores} core(s); {format_bytes(room)} is available: {hint}")
 
 
 class _Lock:
