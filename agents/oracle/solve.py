@@ -136,7 +136,9 @@ def solve_cell(task: str, impact: str, seed: Optional[int] = None, *, max_iter: 
               "u_A": best["u_A"], "runs": [{k: v for k, v in r.items() if k not in ("u_A", "_impacts")} for r in results]}
     path = cache_path(task, impact, seed, cache_dir, version)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(record, indent=1))
+    tmp = path.with_name(path.name + ".part")  # atomic: a job killed mid-write leaves no half file behind
+    tmp.write_text(json.dumps(record, indent=1))
+    tmp.replace(path)
     log(f"[oracle] wrote {path} (oracle cost {record['cost']:.4f})")
     return record
 

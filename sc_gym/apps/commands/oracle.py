@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 import sc_gym
-from agents.oracle.cache import CACHE_DIR, DEFAULT_VERSION, DESCRIPTION, ENV_IDS, WARM_STARTS, cache_path
+from agents.oracle.cache import CACHE_DIR, DEFAULT_VERSION, DESCRIPTION, ENV_IDS, WARM_STARTS, cache_path, oracle_cost
 from agents.oracle.solve import solve_cell
 from sc_gym.apps.commands.parser import check_out_folder, command_main, int_at_least, path_text
 from sc_gym.physics.params import ConfigError
@@ -33,6 +33,8 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
                          + "; ".join(f"{t} {', '.join(n)}" for t, n in WARM_STARTS.items()) + ", oracle_none)")
     ap.add_argument("--max-iter", type=int_at_least(1), default=150, help="solver iterations per solve (>= 1)")
     ap.add_argument("--out", type=path_text, default=None, help="cache folder (default results/oracle)")
+    ap.add_argument("--resume", action="store_true",
+                    help="skip the cells whose solution is already cached (a long --seeds job resumes cell by cell)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -50,12 +52,16 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--out {first.parent}: {first} is a folder; the cell's cache file is written there")
     status = 0
     for seed in seeds:
+        cell = f"{args.task}/{args.impact}/{'nominal' if seed is None else seed}"
+        if args.resume and oracle_cost(args.task, args.impact, seed, out, args.reward_version) is not None:
+            print(f"[oracle] {cell}: cached in {cache_path(args.task, args.impact, seed, out, args.reward_version)}; "
+                  "skipped (--resume)", flush=True)
+            continue
         try:
             solve_cell(args.task, args.impact, seed, max_iter=args.max_iter, cache_dir=out,
                        log=lambda s: print(s, flush=True), version=args.reward_version, warm_starts=args.warm_start)
         except OracleError as exc:  # iterations 0: raised by the cell's solve itself, status is its reason
             why = exc.status if exc.iterations == 0 else f"no solution ({exc})"
-            cell = f"{args.task}/{args.impact}/{'nominal' if seed is None else seed}"
             print(f"[oracle] {cell}: {why}; nothing written", flush=True)
             status = 1
     return status
