@@ -44,6 +44,7 @@ from sc_gym.physics.reference import (
 
 from .compiled import CompiledLaw, compiled_law
 from .lqr import LQR
+from .mpc import MPC, MPCSpeed
 from .pid import PID, PISpeed
 from .shaping import shaper, zv, zvd
 from .stabilizer import linearized_model, paper_poles, stabilizer_gain
@@ -65,6 +66,8 @@ __all__ = [
     "PID",
     "PISpeed",
     "LQR",
+    "MPC",
+    "MPCSpeed",
     "zv",
     "zvd",
     "shaper",
@@ -104,11 +107,16 @@ REGISTRY = {
                  "PID on theta tracking the reference (47), designed on the rigid-crank approximation, anti-windup"),
     "lqr": Entry(LQR, "position", ("lqr",),
                  "LQR (control.lqr) on the plant linearized at theta*, rigid-model reference feed-forward"),
+    "mpc": Entry(MPC, "position", ("mpc",),
+                 "nonlinear real-time-iteration MPC on the nominal CasADi model (v1 cost, Riccati terminal cost, "
+                 "soft CFM contact; needs the oracle extra, Python path only)"),
     "vsc_speed": Entry(VSC, "speed", ("vsc",), "paper's speed VSC (eq. 44-45) tracking the speed reference (46)"),
     "vsc_speed_rigid": Entry(VSC, "speed", ("vsc",),
                              "speed VSC designed on the rigid-rod (n_modes = 0) model, applied to the flexible plant",
                              "rigid"),
     "pid_speed": Entry(PISpeed, "speed", ("pid_speed",), "PI on theta' tracking the speed reference (46), anti-windup"),
+    "mpc_speed": Entry(MPCSpeed, "speed", ("mpc",),
+                       "nonlinear real-time-iteration MPC of the speed task on the nominal CasADi model (as mpc)"),
 }
 
 _DEFAULTS = {"position": "vsc_stabilizer", "speed": "vsc_speed"}

@@ -46,3 +46,19 @@ lqr:                # LQR on the plant linearized at rest (Bryson weights: 1/x_m
                       #  along the stroke); false = one LQR designed at theta*
   grid_deg: 2.0       # spacing of the design grid, degrees
   design_damping: 0.01  # modal damping ratio of the design model (makes every frozen theta stabilizable)
+
+mpc:                # mpc and mpc_speed: nonlinear real-time-iteration MPC (baselines/mpc.py, needs the oracle extra)
+  n_fine: 10          # number of shooting intervals of fine_dt at the horizon's start
+  fine_dt: 0.1        # tau, their length (the first one is the env's control step)
+  n_coarse: 10        # number of blocked intervals after them (one current each)
+  coarse_dt: 0.5      # tau, their length
+  fine_substep: 0.025 # tau, longest RK4 sub-step of the prediction in the fine intervals
+  substep: 0.1        # tau, longest RK4 sub-step in the blocked intervals
+  contact_penetration_m: 1.0e-3   # m, design penetration of the prediction's soft CFM contact (rig: 1e-4)
+  contact_smoothing_rel: 0.02     # softplus width of the penetration, relative to contact_penetration_m
+  contact_tracking_rate: 10.0     # 1/tau, rate at which the held onset speed follows the closing speed
+  predict_contact: true           # predict the contact with P (false: the prediction ignores P)
+  grid_deg: 5.0       # degrees, spacing of the terminal cost's table P(theta)
+  design_damping: 0.01  # modal damping ratio of the terminal cost's design model
+  sqp_iterations: 1   # Gauss-Newton steps per control step (1 = real-time iteration)
+  regularization: 1.0e-6  # Levenberg-Marquardt term of the QP's Hessian (cost per A^2)

@@ -1,0 +1,538 @@
+"""Nonlinear model-predictive control by real-time iteration (beyond the paper; docs/controllers.md#mpc).
+
+``mpc`` tracks the position reference (47), ``mpc_speed`` the speed reference (46).  At each control
+step (0.1 tau) the controller solves one Gauss-Newton SQP step of the receding-horizon problem
+
+    min_U  sum_nodes w_i [w_e (e_i / e_scale)^2 + w_G (||g_i|| / G_scale)^2 (+ w_v ((theta'_i - omega_r,i) / v_scale)^2)]
+           + sum_j [dtau_j w_u (U_j / U_max)^2 + w_du ((U_j - U_j-1) / U_max)^2] + V_f(x_N)
+    s.t.   |U_j| <= U_max (hard bound, the env's current limit)
+
+- **Prediction model**: :class:`sc_gym.oracle.model.OracleModel` of the controller's *nominal* model
+  (never the plant draw): crank, rod modes, free slider P (its position and speed read from the
+  plant) and the contact.  Integrated by classical RK4 sub-steps inside each shooting interval.
+- **Contact**: the oracle's smoothed CFM law (K = m* (kappa / xi_m)^2 with the closing speed kappa
+  held at onset, restitution through the law's damping ratio), with a *softer* design penetration
+  ``contact_penetration_m`` (default 1 mm against the rig's 0.1 mm): the rig's contact lasts a few
+  thousandths of a tau and would need RK4 sub-steps of 1e-3 tau; the softer law lasts ~0.3 tau and is
+  resolved by the MPC's sub-steps, with the same restitution and about the same impulse (the
+  momentum exchange is set by the masses and the restitution, not by the stiffness).  A GMB jump
+  was not chosen: an event inside the prediction is non-smooth in U, which a Gauss-Newton step
+  cannot use.  The same law stands in for every impact model (gmb, cfm, cfm_emc), with m* of B
+  and P (the env's impact model is not known to a controller).
+- **Cost**: the v1 reward's terms (configs/env.yaml ``reward`` and ``reward_v1``; the oracle's
+  ``COST_TERMS_V1``) with the running costs integrated by the trapezoid over the RK4 sub-step ends
+  (the env integrates by the trapezoid over its own sub-steps), the current-rate term against the
+  current applied at the previous step, and the terminal cost ``V_f = x' P(theta_r) x`` of the
+  discrete LQR (``control.dlqr``, period ``control_dt``) of the plant linearized at rest at the
+  horizon end's reference angle, with the v1 weights and the previous current as a state (so a
+  horizon shorter than the first mode's period 2 pi tau still prices the rod's slow oscillation).
+  P(theta) is tabulated on a grid of ``grid_deg`` (the crank-rod coupling changes along the stroke).
+- **Horizon**: ``n_fine`` intervals of ``fine_dt`` (the first one is the env's step) then
+  ``n_coarse`` intervals of ``coarse_dt`` (move blocking: one current per interval), RK4 sub-steps
+  no longer than ``substep``.
+- **Real-time iteration**: single shooting from the measured state, the residual vector of the
+  cost and its Jacobian in U from one SX-expanded CasADi function, one box-constrained Gauss-Newton
+  QP per step (the condensed QP, dense in the few currents: ``min |r + J dU|^2``, solved by a
+  Cholesky factorisation and, only when a bound is active, by bounded least squares), the
+  previous solution shifted by one step as the warm start.  Everything is computed online from
+  the plant state and the controller's states: nothing is read from ``results/oracle``.
+
+The controller's states are its reference model's (position ``[theta_rm, theta_rm', theta_rm'']``,
+speed ``[theta_0 + int omega_rm, omega_rm, omega_rm']``), so the reference over the horizon is
+an exact (matrix exponential) linear function of them.  It has no compiled law: it runs on the
+env's Python path (``ResidualWrapper(env, base="mpc")``, single env only; slow).
+CasADi is imported by the constructor (the ``oracle`` extra).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.linalg import cho_factor, cho_solve, expm
+
+from sc_gym.physics.params import ConfigError, config_dir, read_yaml
+
+from .base import TrackingController
+
+__all__ = ["MPC", "MPCSpeed"]
+
+#: the gains of the ``mpc:`` section that must be whole numbers >= 1, >= 0 (name -> minimum)
+_INTEGER_GAINS = {"n_fine": 1, "n_coarse": 0, "sqp_iterations": 1}
+#: the gains that must be finite numbers > 0
+_POSITIVE_GAINS = ("fine_dt", "coarse_dt", "substep", "fine_substep", "contact_penetration_m", "contact_smoothing_rel",
+                   "contact_tracking_rate", "grid_deg", "regularization")
+
+
+def _import_casadi():
+    """``casadi``, or a ConfigError naming the extra (sc_gym.oracle.model.import_casadi's wording)."""
+    from sc_gym.oracle.model import import_casadi
+
+    try:
+        return import_casadi()
+    except ImportError as exc:
+        raise ConfigError(f"controller 'mpc': {exc}") from None
+
+
+def _reward_weights() -> dict:
+    """The v1 reward's weights (configs/env.yaml ``reward`` and ``reward_v1``)."""
+    data = read_yaml(config_dir() / "env.yaml", "env settings")
+    return {**{k: float(v) for k, v in data["reward"].items()}, **{k: float(v) for k, v in data["reward_v1"].items()}}
+
+
+def _cache_dir():
+    """Where the compiled prediction step is kept (baselines/__pycache__, else the temp folder)."""
+    import os
+    import tempfile
+    from pathlib import Path
+
+    for d in (Path(__file__).resolve().parent / "__pycache__", Path(tempfile.gettempdir()) / "sc_gym_mpc"):
+        try:
+            d.mkdir(parents=True, exist_ok=True)
+            if os.access(d, os.W_OK):
+                return d
+        except OSError:
+            continue
+    return None
+
+
+#: compiled step functions of this process, by the hash of their C source
+_STEPS: dict = {}
+
+
+def compiled_step(ca, om):
+    """``step(y, U, p, h) -> (y_next, dy_next/dy, dy_next/dU)``: one classical RK4 sub-step of length
+    h (tau) of the oracle model ``om`` and its Jacobians, SX-expanded.  Compiled to C once (gcc, kept
+    in :func:`_cache_dir` by the hash of its source) and loaded with ``casadi.external``; without a C
+    compiler, CasADi's virtual machine evaluates it (about 10x slower).  Returns (function, compiled?)."""
+    import hashlib
+    import shutil
+    import subprocess
+
+    y = ca.SX.sym("y", om.n_y)
+    U = ca.SX.sym("U")
+    p = ca.SX.sym("p", 6)
+    h = ca.SX.sym("h")
+    k1 = om.rhs(y, U, p)[0]
+    k2 = om.rhs(y + 0.5 * h * k1, U, p)[0]
+    k3 = om.rhs(y + 0.5 * h * k2, U, p)[0]
+    k4 = om.rhs(y + h * k3, U, p)[0]
+    yn = y + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    f = ca.Function("mpc_step", [y, U, p, h], [yn, ca.jacobian(yn, y), ca.jacobian(yn, U)])
+    cc = shutil.which("gcc") or shutil.which("cc")
+    folder = _cache_dir()
+    if cc is None or folder is None:
+        return f, False
+    gen = ca.CodeGenerator("mpc_step_src.c", {"with_header": False})
+    gen.add(f)
+    src = gen.dump()
+    key = hashlib.sha256(src.encode()).hexdigest()[:16]
+    if key in _STEPS:
+        return _STEPS[key], True
+    so = folder / f"mpc_step_{key}.so"
+    if not so.exists():
+        c_file = folder / f"mpc_step_{key}.c"
+        c_file.write_text(src)
+        tmp = folder / f"mpc_step_{key}.{__import__('os').getpid()}.so"
+        try:
+            subprocess.run([cc, "-O2", "-shared", "-fPIC", "-o", str(tmp), str(c_file), "-lm"], check=True,
+                           capture_output=True, timeout=300)
+            tmp.replace(so)  # atomic: a parallel build never loads half a file
+        except (OSError, subprocess.SubprocessError):
+            return f, False
+        finally:
+            c_file.unlink(missing_ok=True)
+    step = ca.external("mpc_step", str(so))
+    _STEPS[key] = step
+    return step, True
+
+
+class MPC(TrackingController):
+    """Nonlinear RTI-MPC of the position task (the module's docstring; docs/controllers.md#mpc).
+
+    Parameters
+    ----------
+    name : str
+        Registry name (``mpc``).
+    model : SliderCrankModel
+        The nominal model: the prediction model and the terminal cost's linearization.
+    target : float
+        theta* (rad).
+    n_fine, fine_dt : int, float
+        Number and length (tau) of the first shooting intervals (``fine_dt`` is the env's control step).
+    n_coarse, coarse_dt : int, float
+        Number and length (tau) of the blocked intervals after them.
+    substep : float
+        Longest RK4 sub-step (tau).
+    contact_penetration_m : float
+        Design penetration xi_m (m) of the prediction's soft CFM contact.
+    contact_smoothing_rel : float
+        Softplus width of the penetration, relative to ``contact_penetration_m``.
+    contact_tracking_rate : float
+        Rate (1/tau) at which the held onset speed follows the closing speed while B and P are apart.
+    grid_deg : float
+        Spacing (degrees) of the terminal cost's table P(theta).
+    design_damping : float
+        Modal damping ratio of the terminal cost's design model, in [0, 1).
+    sqp_iterations : int
+        Gauss-Newton steps per control step (1: real-time iteration).
+    regularization : float
+        Levenberg-Marquardt term added to the QP's Hessian, per A^2 of a step (dimensionless cost / A^2).
+    reference : dict
+        The reference model's parameters.
+    current_limit : float
+        The hard bound on the current (A); required.
+    """
+
+    task = "position"
+    n_states = 3
+    state_names = ["theta_rm", "dtheta_rm", "ddtheta_rm"]
+
+    def __init__(self, name, model, target, *, reference, n_fine, fine_dt, n_coarse, coarse_dt, substep,
+                 fine_substep, contact_penetration_m, contact_smoothing_rel, contact_tracking_rate, grid_deg, design_damping,
+                 sqp_iterations, regularization, predict_contact, current_limit, description=""):
+        where = f"controller '{name}'"
+        for g, lo in _INTEGER_GAINS.items():
+            v = locals()[g]
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or v < lo:
+                raise ConfigError(f"{where} gain {g} = {v!r}: must be a whole number >= {lo}")
+        for g in _POSITIVE_GAINS:
+            v = locals()[g]
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)) \
+                    or not (math.isfinite(v) and v > 0):
+                raise ConfigError(f"{where} gain {g} = {v!r}: must be a finite number > 0")
+        if isinstance(design_damping, bool) or not isinstance(design_damping, (int, float)) or not 0 <= design_damping < 1:
+            raise ConfigError(f"{where} gain design_damping = {design_damping!r}: must be in [0, 1)")
+        if current_limit is None:
+            raise ConfigError(f"{where} current_limit = None: the MPC needs a current limit (A) for its hard bound")
+        super().__init__(name, model, self.task, target, reference, current_limit, description)
+        ca = _import_casadi()
+        self.n_fine, self.n_coarse = int(n_fine), int(n_coarse)
+        self.dts = np.r_[np.full(self.n_fine, float(fine_dt)), np.full(self.n_coarse, float(coarse_dt))]
+        h_max = np.r_[np.full(self.n_fine, float(fine_substep)), np.full(self.n_coarse, float(substep))]
+        self.n_sub = np.maximum(1, np.ceil(self.dts / h_max - 1e-9)).astype(int)
+        #: RK4 sub-step of each interval (tau); the contact law softens with it (see _contact_parameters)
+        self.h_sub = self.dts / self.n_sub
+        self.fine_dt = float(fine_dt)
+        self.sqp_iterations = int(sqp_iterations)
+        self.regularization = float(regularization)
+        self.limit = float(current_limit)
+        if not isinstance(predict_contact, (bool, np.bool_)):
+            raise ConfigError(f"{where} gain predict_contact = {predict_contact!r}: must be True or False")
+        self.predict_contact = bool(predict_contact)
+        self.reward = _reward_weights()
+        rig = model.rig
+        m_star = rig.slider_mass * rig.free_slider_mass / (rig.slider_mass + rig.free_slider_mass)
+        from sc_gym.physics.impact import cfm_damping_ratio
+
+        xi_m = float(contact_penetration_m)
+        #: contact parameters of the prediction: m*, c, xi_m, w, side (set per episode), lam
+        self._p = np.array([m_star, cfm_damping_ratio(rig.restitution, rig.cfm_damping), xi_m,
+                            float(contact_smoothing_rel) * xi_m, 1.0, float(contact_tracking_rate)])
+        from sc_gym.oracle.model import OracleModel
+
+        self.oracle_model = OracleModel(model)
+        self._k = self.oracle_model.n_q
+        self._build_reference()
+        self._build_terminal(float(grid_deg), float(design_damping))
+        self._build_function(ca)
+        self._U = None
+        self._u_applied = 0.0
+        self.solve_times = []
+
+    # ------------------------------------------------------------------------------
+    # the reference over the horizon: a linear function of the controller's states
+    # ------------------------------------------------------------------------------
+    def _reference_matrix(self):
+        """A (4 x 4) of ``[ref angle, ref speed, ref acceleration, 1]' = A [..]`` (tau units)."""
+        a = self.reference.a
+        return np.array([[0, 1, 0, 0], [0, 0, 1, 0], [-a[0], -a[1], -a[2], a[0] * self.target], [0, 0, 0, 0]], float)
+
+    def _build_reference(self):
+        A = self._reference_matrix()
+        t_nodes = []
+        t = 0.0
+        w = []
+        for dt, ns in zip(self.dts, self.n_sub):
+            h = dt / ns
+            for _ in range(ns):
+                t += h
+                t_nodes.append(t)
+                w.append(h)
+        self._t_nodes = np.array(t_nodes)
+        hs = np.array(w)
+        # trapezoid weights of the sub-step end nodes (the start node is fixed by the measurement)
+        wt = 0.5 * hs + 0.5 * np.r_[hs[1:], 0.0]
+        self._w_nodes = wt
+        E = np.array([expm(A * t) for t in self._t_nodes])  # (n_nodes, 4, 4)
+        self._R_angle = E[:, 0, :]
+        self._R_speed = E[:, 1, :]
+        self._E_end = E[-1]
+        self.horizon_tau = float(self._t_nodes[-1])
+        self._t_start = np.r_[0.0, np.cumsum(self.dts)[:-1]]
+
+    def reference_augmented(self, xc) -> np.ndarray:
+        """``[ref angle, ref speed, ref acceleration, 1]`` (rad, rad/tau, rad/tau^2) now."""
+        return np.r_[xc[0], xc[1], xc[2], 1.0]
+
+    # ------------------------------------------------------------------------------
+    def _weights_Q(self):
+        """Running-cost weights of the linearized state ``[dtheta, g, dtheta', g']`` (per tau)."""
+        rw, k = self.reward, self._k
+        q = np.zeros(2 * k)
+        q[0] = rw["w_e"] / rw["e_scale"] ** 2
+        q[1:k] = rw["w_G"] / rw["G_scale"] ** 2
+        if self.task == "speed":
+            q[k] = rw["w_v"] / self.v_scale**2
+        return np.diag(q)
+
+    @property
+    def v_scale(self) -> float:
+        return self.reward["v_scale_rel"] * abs(self.target)
+
+    def _build_terminal(self, grid_deg, design_damping):
+        """The table P(theta) of the discrete LQR's cost-to-go (``control.dlqr``) on the linearized
+        plant with the previous current as a state."""
+        import control
+
+        from .lqr import plant_linearization
+
+        k, model, L = self._k, self.model, self.limit
+        rw = self.reward
+        dt = self.fine_dt
+        wi = model.rig.modal_frequencies / model.omega_ref
+        Dd = np.zeros((2 * k, 2 * k))
+        Dd[k + 1:, k + 1:] = -2.0 * design_damping * np.diag(wi)
+        Q = self._weights_Q()
+        m = max(int(round(360.0 / grid_deg)), 8)
+        self._grid = np.linspace(0.0, 2 * math.pi, m, endpoint=False)
+        self._dth = 2 * math.pi / m
+        n = 2 * k + 1
+        Ps, self._g_star = [], []
+        for th in self._grid:
+            A, B, qs = plant_linearization(model, th)
+            A = A[:2 * k, :2 * k] + Dd
+            B = B[:2 * k]
+            M = np.zeros((2 * k + 1, 2 * k + 1))
+            M[:2 * k, :2 * k] = A
+            M[:2 * k, 2 * k] = B
+            Md = expm(M * dt)
+            Ad, Bd = Md[:2 * k, :2 * k], Md[:2 * k, 2 * k]
+            As = np.zeros((n, n))
+            As[:2 * k, :2 * k] = Ad
+            Bs = np.zeros((n, 1))
+            Bs[:2 * k, 0] = Bd
+            Bs[2 * k, 0] = 1.0
+            Qs = np.zeros((n, n))
+            Qs[:2 * k, :2 * k] = Q * dt
+            Qs[2 * k, 2 * k] = rw["w_du"] / L**2
+            R = np.array([[(rw["w_u"] * dt + rw["w_du"]) / L**2]])
+            N = np.zeros((n, 1))
+            N[2 * k, 0] = -rw["w_du"] / L**2
+            try:
+                _, P, _ = control.dlqr(As, Bs, Qs, R, N)
+            except Exception as exc:
+                raise ConfigError(f"controller '{self.name}': the terminal cost's Riccati equation failed at theta = "
+                                  f"{th:.4g} rad ({exc}); give the design model some design_damping (in (0, 1))") from None
+            P = 0.5 * (P + P.T)
+            Ps.append(np.linalg.cholesky(P + 1e-12 * np.eye(n) * np.trace(P)).T)  # P = C' C
+            self._g_star.append(qs[1:])
+        self._C_table = np.array(Ps + Ps[:1])
+        self._g_star = np.array(self._g_star + self._g_star[:1])
+
+    def terminal_factor(self, theta):
+        """(C, g*) of the terminal cost at crank angle theta: V_f = |C x|^2 (linear interpolation)."""
+        x = (theta % (2 * math.pi)) / self._dth
+        i = min(int(x), len(self._grid) - 1)
+        f = x - i
+        return (1 - f) * self._C_table[i] + f * self._C_table[i + 1], (1 - f) * self._g_star[i] + f * self._g_star[i + 1]
+
+    # ------------------------------------------------------------------------------
+    def _build_function(self, ca):
+        """The prediction: ``horizon(y0, U, p) -> (Y, S)``, the states at every RK4 sub-step end
+        (n_y x n_nodes) and their sensitivities to the currents (n_y n_nodes x N), chaining one
+        SX-expanded RK4 sub-step with its Jacobians (compiled C, :func:`compiled_step`)."""
+        om = self.oracle_model
+        ny = om.n_y
+        N = len(self.dts)
+        step = compiled_step(ca, om)
+        self.compiled = step[1]
+        step = step[0]
+        y0 = ca.MX.sym("y0", ny)
+        U = ca.MX.sym("U", N)
+        p = ca.MX.sym("p", 6, N)
+        y, S = y0, ca.MX.zeros(ny, N)
+        Ys, Ss = [], []
+        for j in range(N):
+            h = float(self.dts[j] / self.n_sub[j])
+            ej = ca.DM.zeros(1, N)
+            ej[j] = 1.0
+            for _ in range(self.n_sub[j]):
+                y, Ay, Bu = step(y, U[j], p[:, j], h)
+                S = ca.mtimes(Ay, S) + ca.mtimes(Bu, ej)
+                Ys.append(y)
+                Ss.append(S)
+        self._horizon = ca.Function("mpc_horizon", [y0, U, p], [ca.horzcat(*Ys), ca.vertcat(*Ss)])
+        k, rw = self._k, self.reward
+        n_nodes = len(self._t_nodes)
+        sw = np.sqrt(self._w_nodes)
+        rows = [0] + list(range(1, k)) + ([k] if self.task == "speed" else [])
+        scale = [math.sqrt(rw["w_e"]) / rw["e_scale"]] + [math.sqrt(rw["w_G"]) / rw["G_scale"]] * (k - 1)
+        if self.task == "speed":
+            scale.append(math.sqrt(rw["w_v"]) / self.v_scale)
+        self._rows = np.array(rows)
+        self._W = sw[:, None] * np.array(scale)[None, :]  # (n_nodes, rows)
+        self._n_nodes = n_nodes
+        L = self.limit
+        self._Wu = np.sqrt(rw["w_u"] * self.dts) / L
+        self._wdu = math.sqrt(rw["w_du"]) / L
+        D = np.eye(N) - np.eye(N, k=-1)
+        self._D = self._wdu * D
+        self.n_residuals = n_nodes * len(rows) + 2 * N + 2 * k + 1
+
+    def residuals(self, y0, U, p, r_angle, r_speed, u_prev, C, x_ref):
+        """The cost's residual vector (its squares sum to the predicted cost) and its Jacobian in U."""
+        Y, S = self._horizon(y0, U, p)
+        Y = np.asarray(Y).T  # (n_nodes, n_y)
+        ny, N, k = Y.shape[1], len(U), self._k
+        S = np.asarray(S).reshape(self._n_nodes, ny, N)
+        ref = np.zeros((self._n_nodes, len(self._rows)))
+        ref[:, 0] = r_angle
+        if self.task == "speed":
+            ref[:, -1] = r_speed
+        res_n = self._W * (Y[:, self._rows] - ref)
+        J_n = self._W[:, :, None] * S[:, self._rows, :]
+        rate = self._D @ U
+        rate[0] -= self._wdu * u_prev
+        xN = np.r_[Y[-1, :2 * k], U[-1]]
+        SN = np.zeros((2 * k + 1, N))
+        SN[:2 * k] = S[-1, :2 * k]
+        SN[2 * k, -1] = 1.0
+        res = np.concatenate([res_n.ravel(), self._Wu * U, rate, C @ (xN - x_ref)])
+        J = np.vstack([J_n.reshape(-1, N), np.diag(self._Wu), self._D, C @ SN])
+        return res, J
+
+    # ------------------------------------------------------------------------------
+    def initial_state(self, plant):
+        if len(plant.q) != self._k:
+            raise ConfigError(f"controller '{self.name}' is designed on {self._k - 1} modes; the plant has "
+                              f"{len(plant.q) - 1}")
+        self._U = None
+        self._u_applied = 0.0
+        self.solve_times = []
+        return np.array([plant.q[0], 0.0, 0.0])
+
+    def derivative(self, tau, xc, plant, u_applied):
+        self._u_applied = float(u_applied)
+        return np.array(self.reference.derivative(xc, self.target))
+
+    def side(self, plant) -> float:
+        """P's side of B (+1: B approaches P from below x_P) from the plant state."""
+        xB = float(self.oracle_model.x_B(plant.q[0]))
+        return 1.0 if plant.x_P >= xB else -1.0
+
+    def _y0(self, plant, side):
+        om, k = self.oracle_model, self._k
+        y = np.empty(om.n_y)
+        y[:k] = plant.q
+        y[k:2 * k] = plant.dq
+        y[2 * k] = plant.x_P
+        y[2 * k + 1] = plant.v_P
+        M, N_, JB, xB = om.terms(plant.q, om.omega_ref * np.asarray(plant.dq))
+        y[2 * k + 2] = side * (float(np.dot(np.asarray(JB).ravel(), om.omega_ref * np.asarray(plant.dq)))
+                               - om.omega_ref * plant.v_P)
+        return y
+
+    def _contact_parameters(self, side, y0):
+        """Contact parameters (6, N) of the prediction's intervals: the soft CFM law with the design
+        penetration scaled by the interval's sub-step over the first one's (its contact frequency
+        kappa / xi_m times the sub-step stays the same, so RK4 resolves it on every interval), or no
+        contact (m* = 0) when the measured B is already deeper in P than the design penetration (the
+        plant ignores P: impact "none"; or ``predict_contact`` is off)."""
+        p = np.tile(self._p[:, None], (1, len(self.dts)))
+        p[4] = side
+        scale = self.h_sub / self.h_sub[0]
+        p[2] = self._p[2] * scale
+        p[3] = self._p[3] * scale
+        k = self._k
+        xi = side * (float(self.oracle_model.x_B(y0[0])) - y0[2 * k])
+        if not self.predict_contact or xi > self._p[2]:
+            p[0] = 0.0
+        return p
+
+    def _shifted(self):
+        """The previous solution shifted by one control step (the warm start), A."""
+        if self._U is None:
+            return np.zeros(len(self.dts))
+        t_old = np.r_[self._t_start, self.horizon_tau]
+        t_new = self._t_start + self.fine_dt
+        idx = np.clip(np.searchsorted(t_old, t_new + 1e-9, side="right") - 1, 0, len(self.dts) - 1)
+        return self._U[idx].copy()
+
+    def current(self, tau, xc, plant):
+        import time
+
+        t0 = time.perf_counter()
+        side = self._side if getattr(self, "_side", None) is not None and self._U is not None else self.side(plant)
+        self._side = side
+        y0 = self._y0(plant, side)
+        p = self._contact_parameters(side, y0)
+        xa = self.reference_augmented(xc)
+        r = np.r_[self._R_angle @ xa, self._R_speed @ xa]
+        x_end = self._E_end @ xa
+        C, g_star = self.terminal_factor(x_end[0])
+        k = self._k
+        x_ref = np.zeros(2 * k + 1)
+        x_ref[0] = x_end[0]
+        x_ref[1:k] = g_star
+        x_ref[k] = x_end[1]
+        U = self._shifted()
+        u_prev = self._u_applied
+        lb, ub = -self.limit - U, self.limit - U
+        for _ in range(self.sqp_iterations):
+            res, J = self.residuals(y0, U, p, r[:self._n_nodes], r[self._n_nodes:], u_prev, C, x_ref)
+            dU = self._qp(res, J, -self.limit - U, self.limit - U)
+            U = np.clip(U + dU, -self.limit, self.limit)
+        self._U = U
+        self.solve_times.append(time.perf_counter() - t0)
+        return float(U[0])
+
+    def _qp(self, res, J, lb, ub):
+        """The Gauss-Newton QP ``min |res + J d|^2 + mu |d|^2`` s.t. ``lb <= d <= ub``."""
+        H = J.T @ J
+        H[np.diag_indices_from(H)] += self.regularization
+        g = J.T @ res
+        d = -cho_solve(cho_factor(H), g)
+        if np.all(d >= lb) and np.all(d <= ub):
+            return d
+        from scipy.optimize import lsq_linear
+
+        n = len(d)
+        A = np.vstack([J, math.sqrt(self.regularization) * np.eye(n)])
+        b = -np.r_[res, np.zeros(n)]
+        return lsq_linear(A, b, bounds=(lb, ub), method="bvls").x
+
+    def __repr__(self):
+        return (f"<{self.name}: RTI-MPC, {self.n_fine} x {self.fine_dt:g} + {self.n_coarse} x "
+                f"{self.dts[-1] if self.n_coarse else self.fine_dt:g} tau>")
+
+
+class MPCSpeed(MPC):
+    """Nonlinear RTI-MPC of the speed task (:class:`MPC`); states ``[theta_0 + int omega_rm, omega_rm,
+    omega_rm']`` (rad, rad/tau, rad/tau^2)."""
+
+    task = "speed"
+    n_states = 3
+    state_names = ["theta_r", "omega_rm", "domega_rm"]
+
+    def _reference_matrix(self):
+        a = self.reference.a
+        return np.array([[0, 1, 0, 0], [0, 0, 1, 0], [0, -a[0], -a[1], a[0] * self.target], [0, 0, 0, 0]], float)
+
+    def initial_state(self, plant):
+        super().initial_state(plant)
+        return np.array([plant.q[0], plant.dq[0], 0.0])
+
+    def derivative(self, tau, xc, plant, u_applied):
+        self._u_applied = float(u_applied)
+        return np.array([xc[1]] + list(self.reference.derivative(xc[1:], self.target)))
