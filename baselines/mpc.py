@@ -60,7 +60,7 @@ __all__ = ["MPC", "MPCSpeed"]
 #: the gains of the ``mpc:`` section that must be whole numbers >= 1, >= 0 (name -> minimum)
 _INTEGER_GAINS = {"n_fine": 1, "n_coarse": 0, "sqp_iterations": 1}
 #: the gains that must be finite numbers > 0
-_POSITIVE_GAINS = ("fine_dt", "coarse_dt", "substep", "fine_substep", "contact_penetration_m", "contact_smoothing_rel",
+_POSITIVE_GAINS = ("fine_dt", "coarse_dt", "substep", "fine_substep", "contact_penetration_m", "contact_smoothing_rel", "contact_resolution",
                    "contact_tracking_rate", "grid_deg", "regularization")
 
 
@@ -189,7 +189,7 @@ class MPC(TrackingController):
     state_names = ["theta_rm", "dtheta_rm", "ddtheta_rm"]
 
     def __init__(self, name, model, target, *, reference, n_fine, fine_dt, n_coarse, coarse_dt, substep,
-                 fine_substep, contact_penetration_m, contact_smoothing_rel, contact_tracking_rate, grid_deg, design_damping,
+                 fine_substep, contact_penetration_m, contact_smoothing_rel, contact_resolution, contact_tracking_rate, grid_deg, design_damping,
                  sqp_iterations, regularization, predict_contact, current_limit, description=""):
         where = f"controller '{name}'"
         for g, lo in _INTEGER_GAINS.items():
@@ -220,6 +220,9 @@ class MPC(TrackingController):
         if not isinstance(predict_contact, (bool, np.bool_)):
             raise ConfigError(f"{where} gain predict_contact = {predict_contact!r}: must be True or False")
         self.predict_contact = bool(predict_contact)
+        self.contact_resolution = float(contact_resolution)
+        self._smoothing_rel = float(contact_smoothing_rel)
+        self._kappa_pred = 0.0
         self.reward = _reward_weights()
         rig = model.rig
         m_star = rig.slider_mass * rig.free_slider_mass / (rig.slider_mass + rig.free_slider_mass)
@@ -394,6 +397,7 @@ class MPC(TrackingController):
         """The cost's residual vector (its squares sum to the predicted cost) and its Jacobian in U."""
         Y, S = self._horizon(y0, U, p)
         Y = np.asarray(Y).T  # (n_nodes, n_y)
+        self._kappa_pred = float(np.max(Y[:, -1]))
         ny, N, k = Y.shape[1], len(U), self._k
         S = np.asarray(S).reshape(self._n_nodes, ny, N)
         ref = np.zeros((self._n_nodes, len(self._rows)))
@@ -419,6 +423,7 @@ class MPC(TrackingController):
                               f"{len(plant.q) - 1}")
         self._U = None
         self._u_applied = 0.0
+        self._kappa_pred = 0.0
         self.solve_times = []
         return np.array([plant.q[0], 0.0, 0.0])
 
@@ -444,19 +449,22 @@ class MPC(TrackingController):
         return y
 
     def _contact_parameters(self, side, y0):
-        """Contact parameters (6, N) of the prediction's intervals: the soft CFM law with the design
-        penetration scaled by the interval's sub-step over the first one's (its contact frequency
-        kappa / xi_m times the sub-step stays the same, so RK4 resolves it on every interval), or no
-        contact (m* = 0) when the measured B is already deeper in P than the design penetration (the
-        plant ignores P: impact "none"; or ``predict_contact`` is off)."""
+        """Contact parameters (6, N) of the prediction's intervals: the CFM law with, per interval,
+        the design penetration ``xi_j = max(xi_m, kappa_max h_j / (beta omega_ref))`` (m), so that the
+        contact's frequency kappa / xi_j times the RK4 sub-step h_j stays below
+        ``beta = contact_resolution`` and RK4 resolves it (kappa_max: the largest closing speed, m/s,
+        now or along the previous prediction); or no contact (m* = 0) when the measured B is already
+        deeper in P than the largest of them (the plant ignores P: impact "none"), or with
+        ``predict_contact`` off."""
         p = np.tile(self._p[:, None], (1, len(self.dts)))
         p[4] = side
-        scale = self.h_sub / self.h_sub[0]
-        p[2] = self._p[2] * scale
-        p[3] = self._p[3] * scale
         k = self._k
-        xi = side * (float(self.oracle_model.x_B(y0[0])) - y0[2 * k])
-        if not self.predict_contact or xi > self._p[2]:
+        kappa = max(float(y0[2 * k + 2]), self._kappa_pred, 1e-3)
+        xi = np.maximum(self._p[2], kappa * self.h_sub / (self.contact_resolution * self.oracle_model.omega_ref))
+        p[2] = xi
+        p[3] = self._smoothing_rel * xi
+        gap = side * (float(self.oracle_model.x_B(y0[0])) - y0[2 * k])
+        if not self.predict_contact or gap > xi.max():
             p[0] = 0.0
         return p
 

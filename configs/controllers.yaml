@@ -51,10 +51,11 @@ mpc:                # mpc and mpc_speed: nonlinear real-time-iteration MPC (base
   n_fine: 10          # number of shooting intervals of fine_dt at the horizon's start
   fine_dt: 0.1        # tau, their length (the first one is the env's control step)
   n_coarse: 10        # number of blocked intervals after them (one current each)
-  coarse_dt: 0.5      # tau, their length
+  coarse_dt: 1.0      # tau, their length
   fine_substep: 0.025 # tau, longest RK4 sub-step of the prediction in the fine intervals
-  substep: 0.1        # tau, longest RK4 sub-step in the blocked intervals
-  contact_penetration_m: 1.0e-3   # m, design penetration of the prediction's soft CFM contact (rig: 1e-4)
+  substep: 0.2        # tau, longest RK4 sub-step in the blocked intervals
+  contact_penetration_m: 1.0e-4   # m, smallest design penetration of the prediction's CFM contact (the rig's)
+  contact_resolution: 0.8         # largest contact frequency x RK4 sub-step (dimensionless): softens the law per interval
   contact_smoothing_rel: 0.02     # softplus width of the penetration, relative to contact_penetration_m
   contact_tracking_rate: 10.0     # 1/tau, rate at which the held onset speed follows the closing speed
   predict_contact: true           # predict the contact with P (false: the prediction ignores P)
