@@ -241,7 +241,10 @@ class MPC(TrackingController):
         self._build_function(ca)
         self._U = None
         self._u_applied = 0.0
+        self._p_absent = False
+        self.absent_factor = 3.0
         self.solve_times = []
+        self.failed_steps = 0
 
     # ------------------------------------------------------------------------------
     # the reference over the horizon: a linear function of the controller's states
@@ -424,7 +427,9 @@ class MPC(TrackingController):
         self._U = None
         self._u_applied = 0.0
         self._kappa_pred = 0.0
+        self._p_absent = False
         self.solve_times = []
+        self.failed_steps = 0
         return np.array([plant.q[0], 0.0, 0.0])
 
     def derivative(self, tau, xc, plant, u_applied):
@@ -454,8 +459,9 @@ class MPC(TrackingController):
         contact's frequency kappa / xi_j times the RK4 sub-step h_j stays below
         ``beta = contact_resolution`` and RK4 resolves it (kappa_max: the largest closing speed, m/s,
         now or along the previous prediction); or no contact (m* = 0) when the measured B is already
-        deeper in P than the largest of them (the plant ignores P: impact "none"), or with
-        ``predict_contact`` off."""
+        deeper in P than ``absent_factor`` times the rig's design penetration ``contact_penetration_m``
+        (a real contact never gets there: the plant ignores P, impact "none"; from then on until the
+        next reset), or with ``predict_contact`` off."""
         p = np.tile(self._p[:, None], (1, len(self.dts)))
         p[4] = side
         k = self._k
@@ -464,7 +470,9 @@ class MPC(TrackingController):
         p[2] = xi
         p[3] = self._smoothing_rel * xi
         gap = side * (float(self.oracle_model.x_B(y0[0])) - y0[2 * k])
-        if not self.predict_contact or gap > xi.max():
+        if gap > self.absent_factor * self._p[2]:
+            self._p_absent = True  # B is deeper in P than any real contact goes: the plant ignores P
+        if not self.predict_contact or self._p_absent:
             p[0] = 0.0
         return p
 
@@ -506,16 +514,25 @@ class MPC(TrackingController):
         return float(U[0])
 
     def _qp(self, res, J, lb, ub):
-        """The Gauss-Newton QP ``min |res + J d|^2 + mu |d|^2`` s.t. ``lb <= d <= ub``."""
+        """The Gauss-Newton QP ``min |res + J d|^2 + mu |d|^2`` s.t. ``lb <= d <= ub`` (A): the
+        unconstrained minimiser by Cholesky when it is inside the bounds, else bounded least squares
+        (``scipy.optimize.lsq_linear``, BVLS: the exact box-constrained minimiser).  A non-finite
+        linearization gives no step (counted in ``failed_steps``)."""
+        if not (np.all(np.isfinite(res)) and np.all(np.isfinite(J))):
+            self.failed_steps += 1
+            return np.zeros(J.shape[1])
         H = J.T @ J
         H[np.diag_indices_from(H)] += self.regularization
         g = J.T @ res
-        d = -cho_solve(cho_factor(H), g)
-        if np.all(d >= lb) and np.all(d <= ub):
-            return d
+        try:
+            d = -cho_solve(cho_factor(H), g)
+            if np.all(d >= lb) and np.all(d <= ub):
+                return d
+        except np.linalg.LinAlgError:
+            pass
         from scipy.optimize import lsq_linear
 
-        n = len(d)
+        n = J.shape[1]
         A = np.vstack([J, math.sqrt(self.regularization) * np.eye(n)])
         b = -np.r_[res, np.zeros(n)]
         return lsq_linear(A, b, bounds=(lb, ub), method="bvls").x

@@ -57,7 +57,7 @@ mpc:                # mpc and mpc_speed: nonlinear real-time-iteration MPC (base
   contact_penetration_m: 1.0e-4   # m, smallest design penetration of the prediction's CFM contact (the rig's)
   contact_resolution: 0.8         # largest contact frequency x RK4 sub-step (dimensionless): softens the law per interval
   contact_smoothing_rel: 0.02     # softplus width of the penetration, relative to contact_penetration_m
-  contact_tracking_rate: 10.0     # 1/tau, rate at which the held onset speed follows the closing speed
+  contact_tracking_rate: 1.0      # 1/tau, rate at which the held onset speed follows the closing speed
   predict_contact: true           # predict the contact with P (false: the prediction ignores P)
   grid_deg: 5.0       # degrees, spacing of the terminal cost's table P(theta)
   design_damping: 0.01  # modal damping ratio of the terminal cost's design model
