@@ -98,6 +98,9 @@ def _cache_dir():
 
 #: compiled step functions of this process, by the hash of their C source
 _STEPS: dict = {}
+#: terminal-cost tables (C(theta), g*(theta)) by design: deterministic, and tests and env episodes make
+#: the same controller many times
+_TERMINAL: dict = {}
 
 
 def compiled_step(ca, om):
@@ -313,6 +316,11 @@ class MPC(TrackingController):
         m = max(int(round(360.0 / grid_deg)), 8)
         self._grid = np.linspace(0.0, 2 * math.pi, m, endpoint=False)
         self._dth = 2 * math.pi / m
+        key = (model.rig, model.omega_ref, m, dt, float(design_damping), L, self.task, tuple(sorted(rw.items())),
+               self.target if self.task == "speed" else 0.0)
+        if key in _TERMINAL:
+            self._C_table, self._g_star = _TERMINAL[key]
+            return
         n = 2 * k + 1
         Ps, self._g_star = [], []
         for th in self._grid:
@@ -345,6 +353,9 @@ class MPC(TrackingController):
             self._g_star.append(qs[1:])
         self._C_table = np.array(Ps + Ps[:1])
         self._g_star = np.array(self._g_star + self._g_star[:1])
+        if len(_TERMINAL) >= 8:
+            _TERMINAL.pop(next(iter(_TERMINAL)))
+        _TERMINAL[key] = (self._C_table, self._g_star)
 
     def terminal_factor(self, theta):
         """(C, g*) of the terminal cost at crank angle theta: V_f = |C x|^2 (linear interpolation)."""
@@ -362,7 +373,7 @@ class MPC(TrackingController):
         ny = om.n_y
         N = len(self.dts)
         step = compiled_step(ca, om)
-        self.compiled = step[1]
+        self.step_compiled = step[1]
         step = step[0]
         y0 = ca.MX.sym("y0", ny)
         U = ca.MX.sym("U", N)
@@ -485,16 +496,18 @@ class MPC(TrackingController):
         idx = np.clip(np.searchsorted(t_old, t_new + 1e-9, side="right") - 1, 0, len(self.dts) - 1)
         return self._U[idx].copy()
 
-    def current(self, tau, xc, plant):
-        import time
-
-        t0 = time.perf_counter()
-        side = self._side if getattr(self, "_side", None) is not None and self._U is not None else self.side(plant)
-        self._side = side
+    def problem(self, xc, plant):
+        """The receding-horizon problem at this instant, a dict: ``y0`` (the prediction's start,
+        tau units; the held closing speed in m/s), ``p`` (contact parameters per interval),
+        ``r_angle`` / ``r_speed`` (the reference angle, rad, and speed, rad/tau, at the sub-step ends
+        ``t_nodes``, tau after now), ``C`` and ``x_ref`` (the terminal cost ``|C (x_N - x_ref)|^2``
+        of ``x_N = [q, q', U_N-1]`` at the horizon's end) and ``u_prev`` (A, the current applied at the
+        previous step)."""
+        if self._U is None or getattr(self, "_side", None) is None:
+            self._side = self.side(plant)
+        side = self._side
         y0 = self._y0(plant, side)
-        p = self._contact_parameters(side, y0)
         xa = self.reference_augmented(xc)
-        r = np.r_[self._R_angle @ xa, self._R_speed @ xa]
         x_end = self._E_end @ xa
         C, g_star = self.terminal_factor(x_end[0])
         k = self._k
@@ -502,13 +515,33 @@ class MPC(TrackingController):
         x_ref[0] = x_end[0]
         x_ref[1:k] = g_star
         x_ref[k] = x_end[1]
-        U = self._shifted()
-        u_prev = self._u_applied
-        lb, ub = -self.limit - U, self.limit - U
-        for _ in range(self.sqp_iterations):
-            res, J = self.residuals(y0, U, p, r[:self._n_nodes], r[self._n_nodes:], u_prev, C, x_ref)
+        return dict(y0=y0, p=self._contact_parameters(side, y0), r_angle=self._R_angle @ xa, r_speed=self._R_speed @ xa,
+                    C=C, x_ref=x_ref, u_prev=self._u_applied, t_nodes=self._t_nodes.copy())
+
+    def plan(self, xc, plant, iterations=None, U=None):
+        """The currents (A, one per shooting interval) after ``iterations`` Gauss-Newton steps
+        (default ``sqp_iterations``) from ``U`` (default: the previous plan shifted by one step)."""
+        pr = self.problem(xc, plant)
+        U = self._shifted() if U is None else np.clip(np.asarray(U, float).copy(), -self.limit, self.limit)
+        for _ in range(self.sqp_iterations if iterations is None else int(iterations)):
+            res, J = self.residuals(pr["y0"], U, pr["p"], pr["r_angle"], pr["r_speed"], pr["u_prev"], pr["C"],
+                                    pr["x_ref"])
             dU = self._qp(res, J, -self.limit - U, self.limit - U)
             U = np.clip(U + dU, -self.limit, self.limit)
+        return U
+
+    def predicted_cost(self, xc, plant, U) -> float:
+        """The prediction's cost (the sum of the squared residuals) of the currents U (A)."""
+        pr = self.problem(xc, plant)
+        res, _ = self.residuals(pr["y0"], np.asarray(U, float), pr["p"], pr["r_angle"], pr["r_speed"], pr["u_prev"],
+                                pr["C"], pr["x_ref"])
+        return float(res @ res)
+
+    def current(self, tau, xc, plant):
+        import time
+
+        t0 = time.perf_counter()
+        U = self.plan(xc, plant)
         self._U = U
         self.solve_times.append(time.perf_counter() - t0)
         return float(U[0])
