@@ -11,14 +11,20 @@ step (0.1 tau) the controller solves one Gauss-Newton SQP step of the receding-h
   (never the plant draw): crank, rod modes, free slider P (its position and speed read from the
   plant) and the contact.  Integrated by classical RK4 sub-steps inside each shooting interval.
 - **Contact**: the oracle's smoothed CFM law (K = m* (kappa / xi_m)^2 with the closing speed kappa
-  held at onset, restitution through the law's damping ratio), with a *softer* design penetration
-  ``contact_penetration_m`` (default 1 mm against the rig's 0.1 mm): the rig's contact lasts a few
-  thousandths of a tau and would need RK4 sub-steps of 1e-3 tau; the softer law lasts ~0.3 tau and is
-  resolved by the MPC's sub-steps, with the same restitution and about the same impulse (the
-  momentum exchange is set by the masses and the restitution, not by the stiffness).  A GMB jump
-  was not chosen: an event inside the prediction is non-smooth in U, which a Gauss-Newton step
-  cannot use.  The same law stands in for every impact model (gmb, cfm, cfm_emc), with m* of B
-  and P (the env's impact model is not known to a controller).
+  held at onset, restitution through the law's damping ratio, m* of B and P), with the design
+  penetration softened per shooting interval to the stiffest law its RK4 sub-step resolves:
+  ``xi_j = max(contact_penetration_m, kappa_max h_j / (contact_resolution omega_ref))``, so the
+  contact's frequency kappa / xi_j times the sub-step h_j stays below ``contact_resolution``
+  (the rig's contact, 1e-4 m at ~1-2.5 m/s, lasts a few thousandths of a tau; on the fine intervals,
+  1/40 tau sub-steps, the predicted one lasts ~0.1 tau; further out it is softer).  The momentum
+  exchange, which is what the cost feels, is set by the masses and the restitution, not by the
+  stiffness.  A GMB jump was not chosen: an event inside the prediction is non-smooth in U, which a
+  Gauss-Newton step cannot use.  The same law stands in for every impact model (gmb, cfm, cfm_emc):
+  the env's impact model is not known to a controller.  ``predict_contact: false`` drops the contact
+  from the prediction (the impact-"none" cells, whose plant ignores P: predicting a contact that never
+  comes costs there, docs/controllers.md#mpc); the contact is also dropped for the rest of the
+  episode once the measured B is deeper in P than ``ABSENT_FACTOR`` times the rig's design
+  penetration, which no real contact reaches.
 - **Cost**: the v1 reward's terms (configs/env.yaml ``reward`` and ``reward_v1``; the oracle's
   ``COST_TERMS_V1``) with the running costs integrated by the trapezoid over the RK4 sub-step ends
   (the env integrates by the trapezoid over its own sub-steps), the current-rate term against the
@@ -29,9 +35,11 @@ step (0.1 tau) the controller solves one Gauss-Newton SQP step of the receding-h
   P(theta) is tabulated on a grid of ``grid_deg`` (the crank-rod coupling changes along the stroke).
 - **Horizon**: ``n_fine`` intervals of ``fine_dt`` (the first one is the env's step) then
   ``n_coarse`` intervals of ``coarse_dt`` (move blocking: one current per interval), RK4 sub-steps
-  no longer than ``substep``.
-- **Real-time iteration**: single shooting from the measured state, the residual vector of the
-  cost and its Jacobian in U from one SX-expanded CasADi function, one box-constrained Gauss-Newton
+  no longer than ``fine_substep`` / ``substep`` (defaults: 10 x 0.1 + 10 x 1 tau = 11 tau, 90 sub-steps).
+- **Real-time iteration**: single shooting from the measured state; one SX-expanded RK4 sub-step with
+  its Jacobians, compiled to C once (``compiled_step``: it pays, 18 us against ~0.2 ms in CasADi's
+  virtual machine) and chained in a CasADi MX function into the states and their sensitivities to U;
+  the residual vector of the cost (linear in them) and its Jacobian; one box-constrained Gauss-Newton
   QP per step (the condensed QP, dense in the few currents: ``min |r + J dU|^2``, solved by a
   Cholesky factorisation and, only when a bound is active, by bounded least squares), the
   previous solution shifted by one step as the warm start.  Everything is computed online from
@@ -57,6 +65,8 @@ from .base import TrackingController
 
 __all__ = ["MPC", "MPCSpeed"]
 
+#: P is taken as absent (the plant ignores it) once B is deeper in P than this many design penetrations
+ABSENT_FACTOR = 3.0
 #: the gains of the ``mpc:`` section that must be whole numbers >= 1, >= 0 (name -> minimum)
 _INTEGER_GAINS = {"n_fine": 1, "n_coarse": 0, "sqp_iterations": 1}
 #: the gains that must be finite numbers > 0
@@ -167,8 +177,12 @@ class MPC(TrackingController):
         Number and length (tau) of the blocked intervals after them.
     substep : float
         Longest RK4 sub-step (tau).
+    fine_substep : float
+        Longest RK4 sub-step (tau) of the fine intervals (``substep``: of the blocked ones).
     contact_penetration_m : float
-        Design penetration xi_m (m) of the prediction's soft CFM contact.
+        Smallest design penetration xi_m (m) of the prediction's CFM contact.
+    contact_resolution : float
+        Largest contact frequency times RK4 sub-step (dimensionless): softens the law per interval.
     contact_smoothing_rel : float
         Softplus width of the penetration, relative to ``contact_penetration_m``.
     contact_tracking_rate : float
@@ -181,6 +195,8 @@ class MPC(TrackingController):
         Gauss-Newton steps per control step (1: real-time iteration).
     regularization : float
         Levenberg-Marquardt term added to the QP's Hessian, per A^2 of a step (dimensionless cost / A^2).
+    predict_contact : bool
+        Predict the contact with P (false for a plant without P: impact "none").
     reference : dict
         The reference model's parameters.
     current_limit : float
@@ -245,7 +261,7 @@ class MPC(TrackingController):
         self._U = None
         self._u_applied = 0.0
         self._p_absent = False
-        self.absent_factor = 3.0
+        self.absent_factor = ABSENT_FACTOR
         self.solve_times = []
         self.failed_steps = 0
 

@@ -352,6 +352,8 @@ def test_anti_windup_freezes_the_integrators(model):
             ctrl = baselines.make(name, model, scenario=sc, current_limit=limit)
             plant = sc_gym.PlantState(1.0, q, dq, 0.3, 0.0)
             xc = ctrl.initial_state(plant)
+            if not {"z_s", "z"} & set(ctrl.state_names):
+                continue  # no integrator (mpc, mpc_speed: the limit is a bound of their QP)
             iz = ctrl.state_names.index("z_s" if "z_s" in ctrl.state_names else "z")
             # an error of each sign; the integrator runs off saturation, freezes when saturated
             # in the direction it would push further, and runs when saturated the other way
@@ -377,8 +379,8 @@ def test_registry_and_simulate_resolution(model):
     assert baselines.default_for("position") == "vsc_stabilizer"
     assert baselines.default_for("speed") == "vsc_speed"
     assert set(baselines.names("position")) == {"vsc", "vsc_stabilizer", "stabilizer_from_start", "pid", "lqr",
-                                                "vsc_shaped", "vsc_rigid"}
-    assert set(baselines.names("speed")) == {"vsc_speed", "pid_speed", "vsc_speed_rigid"}
+                                                "vsc_shaped", "vsc_rigid", "mpc"}
+    assert set(baselines.names("speed")) == {"vsc_speed", "pid_speed", "vsc_speed_rigid", "mpc_speed"}
     for name in baselines.names():
         c = baselines.make(name, model)
         assert c.name == name and c.task in ("position", "speed") and len(c.state_names) == c.n_states
