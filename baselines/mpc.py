@@ -90,74 +90,9 @@ def _reward_weights() -> dict:
     return {**{k: float(v) for k, v in data["reward"].items()}, **{k: float(v) for k, v in data["reward_v1"].items()}}
 
 
-def _cache_dir():
-    """Where the compiled prediction step is kept (baselines/__pycache__, else the temp folder)."""
-    import os
-    import tempfile
-    from pathlib import Path
-
-    for d in (Path(__file__).resolve().parent / "__pycache__", Path(tempfile.gettempdir()) / "sc_gym_mpc"):
-        try:
-            d.mkdir(parents=True, exist_ok=True)
-            if os.access(d, os.W_OK):
-                return d
-        except OSError:
-            continue
-    return None
-
-
-#: compiled step functions of this process, by the hash of their C source
-_STEPS: dict = {}
 #: terminal-cost tables (C(theta), g*(theta)) by design: deterministic, and tests and env episodes make
 #: the same controller many times
 _TERMINAL: dict = {}
-
-
-def compiled_step(ca, om):
-    """``step(y, U, p, h) -> (y_next, dy_next/dy, dy_next/dU)``: one classical RK4 sub-step of length
-    h (tau) of the oracle model ``om`` and its Jacobians, SX-expanded.  Compiled to C once (gcc, kept
-    in :func:`_cache_dir` by the hash of its source) and loaded with ``casadi.external``; without a C
-    compiler, CasADi's virtual machine evaluates it (about 10x slower).  Returns (function, compiled?)."""
-    import hashlib
-    import shutil
-    import subprocess
-
-    y = ca.SX.sym("y", om.n_y)
-    U = ca.SX.sym("U")
-    p = ca.SX.sym("p", 6)
-    h = ca.SX.sym("h")
-    k1 = om.rhs(y, U, p)[0]
-    k2 = om.rhs(y + 0.5 * h * k1, U, p)[0]
-    k3 = om.rhs(y + 0.5 * h * k2, U, p)[0]
-    k4 = om.rhs(y + h * k3, U, p)[0]
-    yn = y + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-    f = ca.Function("mpc_step", [y, U, p, h], [yn, ca.jacobian(yn, y), ca.jacobian(yn, U)])
-    cc = shutil.which("gcc") or shutil.which("cc")
-    folder = _cache_dir()
-    if cc is None or folder is None:
-        return f, False
-    gen = ca.CodeGenerator("mpc_step_src.c", {"with_header": False})
-    gen.add(f)
-    src = gen.dump()
-    key = hashlib.sha256(src.encode()).hexdigest()[:16]
-    if key in _STEPS:
-        return _STEPS[key], True
-    so = folder / f"mpc_step_{key}.so"
-    if not so.exists():
-        c_file = folder / f"mpc_step_{key}.c"
-        c_file.write_text(src)
-        tmp = folder / f"mpc_step_{key}.{__import__('os').getpid()}.so"
-        try:
-            subprocess.run([cc, "-O2", "-shared", "-fPIC", "-o", str(tmp), str(c_file), "-lm"], check=True,
-                           capture_output=True, timeout=300)
-            tmp.replace(so)  # atomic: a parallel build never loads half a file
-        except (OSError, subprocess.SubprocessError):
-            return f, False
-        finally:
-            c_file.unlink(missing_ok=True)
-    step = ca.external("mpc_step", str(so))
-    _STEPS[key] = step
-    return step, True
 
 
 class MPC(TrackingController):
@@ -388,6 +323,8 @@ class MPC(TrackingController):
         om = self.oracle_model
         ny = om.n_y
         N = len(self.dts)
+        from .mpc_step import compiled_step
+
         step = compiled_step(ca, om)
         self.step_compiled = step[1]
         step = step[0]
