@@ -31,7 +31,7 @@ def compiled_step(ca, om):
     """``step(y, U, p, h) -> (y_next, dy_next/dy, dy_next/dU)``: one classical RK4 sub-step of length
     h (tau) of the oracle model ``om`` and its Jacobians, SX-expanded.  Compiled to C once (gcc, kept
     in :func:`_cache_dir` by the hash of its source) and loaded with ``casadi.external``; without a C
-    compiler, CasADi's virtual machine evaluates it (about 10x slower).  Returns (function, compiled?)."""
+    compiler, CasADi's virtual machine evaluates it (a median MPC step of 14 ms against 3.5 ms).  Returns (function, compiled?)."""
     import hashlib
     import os
     import shutil
