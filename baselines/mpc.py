@@ -70,8 +70,8 @@ ABSENT_FACTOR = 3.0
 #: the gains of the ``mpc:`` section that must be whole numbers >= 1, >= 0 (name -> minimum)
 _INTEGER_GAINS = {"n_fine": 1, "n_coarse": 0, "sqp_iterations": 1}
 #: the gains that must be finite numbers > 0
-_POSITIVE_GAINS = ("fine_dt", "coarse_dt", "substep", "fine_substep", "contact_penetration_m", "contact_smoothing_rel", "contact_resolution",
-                   "contact_tracking_rate", "grid_deg", "regularization")
+_POSITIVE_GAINS = ("fine_dt", "coarse_dt", "substep", "fine_substep", "contact_penetration_m", "contact_smoothing_rel",
+                   "contact_resolution", "contact_tracking_rate", "grid_deg", "regularization")
 
 
 def _import_casadi():
@@ -143,8 +143,9 @@ class MPC(TrackingController):
     state_names = ["theta_rm", "dtheta_rm", "ddtheta_rm"]
 
     def __init__(self, name, model, target, *, reference, n_fine, fine_dt, n_coarse, coarse_dt, substep,
-                 fine_substep, contact_penetration_m, contact_smoothing_rel, contact_resolution, contact_tracking_rate, grid_deg, design_damping,
-                 sqp_iterations, regularization, predict_contact, current_limit, description=""):
+                 fine_substep, contact_penetration_m, contact_smoothing_rel, contact_resolution,
+                 contact_tracking_rate, grid_deg, design_damping, sqp_iterations, regularization, predict_contact,
+                 current_limit, description=""):
         where = f"controller '{name}'"
         for g, lo in _INTEGER_GAINS.items():
             v = locals()[g]

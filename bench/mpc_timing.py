@@ -6,7 +6,9 @@ warm starts run a controller: ResidualWrapper with zero actions) and the solve t
     PYTHONPATH=. python bench/mpc_timing.py [--out results/bench/mpc_timing.txt] [--quick]
 
 The impact-none cells are run with ``predict_contact=False`` (the cell has no P; the default ``true``
-is shown in an extra row); the impact cells with the defaults.  Default run: about 3-5 min on one core.
+is shown in an extra row); the impact cells with the defaults; then every randomized draw with a cached
+v1 oracle solution (its gap; the bench reads results/oracle, the controller never does).  Default run:
+about 5 min on one core.
 """
 
 from __future__ import annotations
@@ -33,14 +35,16 @@ LAYOUTS = [(10, 0.1, 5, 0.5), (10, 0.1, 10, 0.5), (10, 0.1, 5, 1.0), (10, 0.1, 1
 CELLS = [("position", "none"), ("position", "cfm"), ("speed", "none"), ("speed", "cfm")]
 
 
-def episode(task: str, impact: str, **gains) -> dict:
-    """One nominal 1000-step episode of the MPC: cost (-return), solve times (s), wall time (s)."""
-    env = gym.make("SliderCrankImpact-v1", task=task, impact=impact, scenario="lab", disable_env_checker=True)
+def episode(task: str, impact: str, seed=None, **gains) -> dict:
+    """One 1000-step episode of the MPC (nominal plant, or the randomized draw of ``seed``): cost
+    (-return), solve times (s), wall time (s)."""
+    env = gym.make("SliderCrankImpact-v1", task=task, impact=impact, scenario="lab", randomize=seed is not None,
+                   disable_env_checker=True)
     raw = env.unwrapped
     ctrl = baselines.make("mpc" if task == "position" else "mpc_speed", raw.model, scenario=raw.scenario,
                           current_limit=raw.current_limit, **gains)
     env = ResidualWrapper(env, base=ctrl)
-    env.reset(seed=0)
+    env.reset(seed=0 if seed is None else int(seed))
     zero = np.zeros(1)
     ret = 0.0
     t0 = time.perf_counter()
@@ -92,6 +96,24 @@ def main(argv=None) -> int:
         row(task, "none", default, True)
     for task, impact in (("position", "gmb"), ("position", "cfm_emc"), ("speed", "gmb"), ("speed", "cfm_emc")):
         row(task, impact, default, True)
+    # randomized draws with a cached oracle solution (the bench reads the cache to price the gap;
+    # the controller never does)
+    import json
+
+    cached = sorted(Path("results/oracle").glob("*_seed*_lab_v1_*.json"))
+    if cached:
+        lines += ["", "# randomized draws with a cached v1 oracle (results/oracle), default layout", "",
+                  "| task | impact | seed | predict_contact | cost | oracle | / oracle | median solve (ms) | p99 (ms) |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        print("\n".join(lines[-5:]), flush=True)
+    for f in cached:
+        d = json.loads(f.read_text())
+        predict = d["impact"] != "none"
+        r = episode(d["task"], d["impact"], seed=d["seed"], predict_contact=predict)
+        line = (f"| {d['task']} | {d['impact']} | {d['seed']} | {str(predict).lower()} | {r['cost']:.3f} | "
+                f"{d['cost']:.3f} | {r['cost'] / d['cost']:.3f} | {r['median_ms']:.2f} | {r['p99_ms']:.2f} |")
+        lines.append(line)
+        print(line, flush=True)
     lines.append("")
     lines.append(f"# uptime at end: {subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()}")
     out = Path(args.out)
