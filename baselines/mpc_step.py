@@ -59,14 +59,17 @@ def compiled_step(ca, om):
         return _STEPS[key], True
     so = folder / f"mpc_step_{key}.so"
     if not so.exists():
-        c_file = folder / f"mpc_step_{key}.c"
-        c_file.write_text(src)
+        # per-process names, then an atomic rename: parallel builds (evaluation workers) never clash
+        # and never load half a file
+        c_file = folder / f"mpc_step_{key}.{os.getpid()}.c"
         tmp = folder / f"mpc_step_{key}.{os.getpid()}.so"
         try:
+            c_file.write_text(src)
             subprocess.run([cc, "-O2", "-shared", "-fPIC", "-o", str(tmp), str(c_file), "-lm"], check=True,
                            capture_output=True, timeout=300)
-            tmp.replace(so)  # atomic: a parallel build never loads half a file
+            tmp.replace(so)
         except (OSError, subprocess.SubprocessError):
+            tmp.unlink(missing_ok=True)
             return f, False
         finally:
             c_file.unlink(missing_ok=True)
