@@ -119,7 +119,7 @@ class MPC(TrackingController):
     contact_resolution : float
         Largest contact frequency times RK4 sub-step (dimensionless): softens the law per interval.
     contact_smoothing_rel : float
-        Softplus width of the penetration, relative to ``contact_penetration_m``.
+        Softplus width of the penetration, relative to each interval's design penetration xi_j.
     contact_tracking_rate : float
         Rate (1/tau) at which the held onset speed follows the closing speed while B and P are apart.
     grid_deg : float

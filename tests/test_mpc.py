@@ -239,3 +239,13 @@ def test_bad_gains(model, gain, value, allowed):
 def test_no_compiled_law(model):
     """The MPC runs on the env's Python path: it has no compiled law."""
     assert baselines.compiled_law(baselines.make("mpc", model, **SHORT)) is None
+
+
+@pytest.mark.parametrize("impact, absent", [("cfm", False), ("none", True)])
+def test_P_dropped_only_where_the_plant_ignores_it(model, impact, absent):
+    """Through the first contact (tau 11.8 on the position task): with the CFM impact the real contact
+    never gets deep enough to drop P from the prediction; with impact "none" B runs through P's
+    position and the MPC drops P for the rest of the episode."""
+    ctrl = baselines.make("mpc", model)
+    _episode(ctrl, 150, impact=impact)
+    assert ctrl._p_absent is absent
