@@ -43,7 +43,7 @@ from sc_gym.physics.reference import (
 )
 
 from .compiled import CompiledLaw, compiled_law
-from .lqr import LQR
+from .lqr import LQR, LQRSpeed
 from .pid import PID, PISpeed
 from .shaping import shaper, zv, zvd
 from .stabilizer import linearized_model, paper_poles, stabilizer_gain
@@ -65,6 +65,7 @@ __all__ = [
     "PID",
     "PISpeed",
     "LQR",
+    "LQRSpeed",
     "zv",
     "zvd",
     "shaper",
@@ -103,12 +104,17 @@ REGISTRY = {
     "pid": Entry(PID, "position", ("pid",),
                  "PID on theta tracking the reference (47), designed on the rigid-crank approximation, anti-windup"),
     "lqr": Entry(LQR, "position", ("lqr",),
-                 "LQR (control.lqr) on the plant linearized at theta*, rigid-model reference feed-forward"),
+                 "LQR (control.lqr) on the plant linearized at rest, gain-scheduled over theta, rigid-model reference "
+                 "feed-forward; weights bryson (default) or reward"),
     "vsc_speed": Entry(VSC, "speed", ("vsc",), "paper's speed VSC (eq. 44-45) tracking the speed reference (46)"),
     "vsc_speed_rigid": Entry(VSC, "speed", ("vsc",),
                              "speed VSC designed on the rigid-rod (n_modes = 0) model, applied to the flexible plant",
                              "rigid"),
     "pid_speed": Entry(PISpeed, "speed", ("pid_speed",), "PI on theta' tracking the speed reference (46), anti-windup"),
+    "lqr_speed": Entry(LQRSpeed, "speed", ("lqr_speed",),
+                       "LQR on the plant linearized along the constant-speed motion, with the modal states and the "
+                       "angle error (the integral of the speed error), gain-scheduled over theta, rigid-model "
+                       "feed-forward; weights reward (default) or bryson"),
 }
 
 _DEFAULTS = {"position": "vsc_stabilizer", "speed": "vsc_speed"}
@@ -208,7 +214,7 @@ def make(name: str, model: SliderCrankModel, scenario=None, current_limit: Optio
     ----------
     name : str
         One of :func:`names` (position: vsc, vsc_stabilizer, stabilizer_from_start, pid, lqr,
-        vsc_shaped, vsc_rigid; speed: vsc_speed, pid_speed, vsc_speed_rigid).
+        vsc_shaped, vsc_rigid; speed: vsc_speed, pid_speed, vsc_speed_rigid, lqr_speed).
     model : SliderCrankModel
         The nominal model the controller is designed on (the plant may differ).
     scenario : Scenario or str, optional
@@ -248,6 +254,8 @@ def make(name: str, model: SliderCrankModel, scenario=None, current_limit: Optio
     reference = dict(kappa=scenario.reference_time_scale, form=scenario.reference_form,
                      **{k: p.pop(k) for k in REFERENCE_PARAMETERS})
     common = dict(reference=reference, current_limit=current_limit, description=entry.description)
+    if entry.cls in (LQR, LQRSpeed):  # weights: reward prices the current rate per control step
+        common["control_dt"] = scenario.control_dt
     if entry.cls is not VSC:
         return entry.cls(name, model, target, **p, **common)
     return _vsc(name, entry.variant, model, target, scenario, p, common)

@@ -15,8 +15,9 @@ Parameter layouts (``cp``):
 * ``LAW_VSC``: the ``vsc_kernels.CP_*`` slots; ``vec`` = L (2n+3) then g* (n), n the design model's
   modes.
 * ``LAW_PID``: ``PID_*`` slots; ``LAW_PI_SPEED``: ``PI_*`` slots; ``vec`` = ``np.zeros(1)``.
-* ``LAW_LQR``: ``LQR_*`` slots; ``vec`` = g* (n); ``table`` = K(theta) rows ``(m+1, 2k+1)``
-  (periodic: row m = row 0) or, unscheduled, the single row K(theta*).
+* ``LAW_LQR``: ``LQR_*`` slots; ``vec`` = g* (n); ``table`` = K(theta) rows ``(m+1, nx)``
+  (periodic: row m = row 0) or, unscheduled, the single row K at the design angle; ``nx`` = 2k+1
+  (position) or 2k (speed), plus 1 with the input-rate state.
 """
 
 from __future__ import annotations
@@ -72,9 +73,11 @@ N_PI = 6
     LQR_TARGET,  # theta* (rad)
     LQR_A0,
     LQR_A1,
-    LQR_A2,  # reference-model (47) coefficients
-) = range(10)
-N_LQR = 10
+    LQR_A2,  # reference-model coefficients: (47) a0..a2 (position), (46) a0, a1 (speed; LQR_A2 unused)
+    LQR_TASK,  # 0: position (lqr), 1: speed (lqr_speed)
+    LQR_RATE,  # the index in xc of the input-rate state dU (weights: reward; U = U_ff + dU), 0: none
+) = range(12)
+N_LQR = 12
 
 
 @dataclass(frozen=True, eq=False)
@@ -235,39 +238,84 @@ def lqr_gain_entry(table, i, f, j, scheduled):
 
 
 @njit(cache=True, error_model="numpy")
-def lqr_current(xc, q, dq, cp, gstar, table, rkm):
-    """LQR current ``U_ff(theta_rm, theta_rm', theta_rm'') - K(theta) x`` (A) with
-    ``x = [theta - theta_rm, g - g*, theta' - theta_rm', g', z]``; U_ff the rigid model's inverse
-    dynamics."""
+def lqr_design_state(xc, q, dq, cp, gstar, x):
+    """Fill ``x`` (the first 2k+1 (position) or 2k (speed) entries) with the LQR's design state:
+    position ``[theta - theta_rm, g - g*, theta' - theta_rm', g', z]``, speed ``[e, g - g*,
+    theta' - omega_rm, g']``; the input-rate state dU, when the law has one, is ``x``'s last entry."""
     k = int(cp[LQR_NQ])
-    scheduled = cp[LQR_SCHEDULE] != 0.0
-    i, f = lqr_cell(q[0], cp)
-    x = np.empty(2 * k + 1)
-    x[0] = q[0] - xc[0]
-    for j in range(1, k):
-        x[j] = q[j] - gstar[j - 1]
-    x[k] = dq[0] - xc[1]
-    for j in range(1, k):
-        x[k + j] = dq[j]
-    x[2 * k] = xc[3]
-    kx = 0.0
-    for j in range(2 * k + 1):
-        kx += lqr_gain_entry(table, i, f, j, scheduled) * x[j]
-    u_ff = F.rigid_inverse_dynamics(xc[0], xc[1], xc[2], cp[LQR_OMEGA], rkm)
-    return u_ff - kx
+    if cp[LQR_TASK] == 0.0:
+        x[0] = q[0] - xc[0]
+        for j in range(1, k):
+            x[j] = q[j] - gstar[j - 1]
+        x[k] = dq[0] - xc[1]
+        for j in range(1, k):
+            x[k + j] = dq[j]
+        x[2 * k] = xc[3]
+    else:
+        x[0] = xc[2]
+        for j in range(1, k):
+            x[j] = q[j] - gstar[j - 1]
+        x[k] = dq[0] - xc[0]
+        for j in range(1, k):
+            x[k + j] = dq[j]
 
 
 @njit(cache=True, error_model="numpy")
-def lqr_derivative(xc, q, u_applied, cp, table, out):
-    """LQR states' d/dtau into ``out`` (4): reference (47), z' = theta - theta_rm unless frozen
-    (anti-windup: saturated and -K_z(theta) e u_applied > 0)."""
-    reference3_derivative(xc, cp[LQR_TARGET], cp[LQR_A0], cp[LQR_A1], cp[LQR_A2], out)
-    e = q[0] - xc[0]
-    out[3] = e
-    if saturated(u_applied, cp[LQR_LIMIT]):  # K_z(theta) is looked up only when it can matter
-        i, f = lqr_cell(q[0], cp)
-        kz = lqr_gain_entry(table, i, f, table.shape[1] - 1, cp[LQR_SCHEDULE] != 0.0)
-        out[3] = conditional_rate(e, u_applied, -kz, cp[LQR_LIMIT])
+def lqr_gain_product(theta, x, cp, table):
+    """``K(theta) x`` over the table's columns (A, or A/tau for the rate law)."""
+    scheduled = cp[LQR_SCHEDULE] != 0.0
+    i, f = lqr_cell(theta, cp)
+    kx = 0.0
+    for j in range(table.shape[1]):
+        kx += lqr_gain_entry(table, i, f, j, scheduled) * x[j]
+    return kx
+
+
+@njit(cache=True, error_model="numpy")
+def lqr_feedforward(xc, q, cp, rkm):
+    """The rigid model's inverse dynamics along the reference (A): position at (theta_rm,
+    theta_rm', theta_rm''), speed at (theta - e, omega_rm, omega_rm')."""
+    if cp[LQR_TASK] == 0.0:
+        return F.rigid_inverse_dynamics(xc[0], xc[1], xc[2], cp[LQR_OMEGA], rkm)
+    return F.rigid_inverse_dynamics(q[0] - xc[2], xc[0], xc[1], cp[LQR_OMEGA], rkm)
+
+
+@njit(cache=True, error_model="numpy")
+def lqr_current(xc, q, dq, cp, gstar, table, rkm):
+    """LQR current (A): ``U_ff - K(theta) x`` or, with the input-rate state, ``U_ff + dU``
+    (:func:`lqr_design_state`, :func:`lqr_feedforward`)."""
+    u_ff = lqr_feedforward(xc, q, cp, rkm)
+    if cp[LQR_RATE] != 0.0:
+        return u_ff + xc[int(cp[LQR_RATE])]
+    x = np.empty(table.shape[1])
+    lqr_design_state(xc, q, dq, cp, gstar, x)
+    return u_ff - lqr_gain_product(q[0], x, cp, table)
+
+
+@njit(cache=True, error_model="numpy")
+def lqr_derivative(xc, q, dq, u_applied, cp, gstar, table, out):
+    """LQR states' d/dtau into ``out``: position, reference (47) and z' = theta - theta_rm unless
+    frozen (anti-windup: saturated and -K_z(theta) e u_applied > 0); speed, reference (46) and
+    e' = theta' - omega_rm; with the input-rate state, dU' = -K(theta) [x; dU] unless frozen."""
+    rate = cp[LQR_RATE] != 0.0
+    if cp[LQR_TASK] == 0.0:
+        reference3_derivative(xc, cp[LQR_TARGET], cp[LQR_A0], cp[LQR_A1], cp[LQR_A2], out)
+        e = q[0] - xc[0]
+        out[3] = e
+        if saturated(u_applied, cp[LQR_LIMIT]):  # K_z(theta) is looked up only when it can matter
+            i, f = lqr_cell(q[0], cp)
+            kz = lqr_gain_entry(table, i, f, 2 * int(cp[LQR_NQ]), cp[LQR_SCHEDULE] != 0.0)
+            out[3] = conditional_rate(e, u_applied, -kz, cp[LQR_LIMIT])
+    else:
+        reference2_derivative(xc, cp[LQR_TARGET], cp[LQR_A0], cp[LQR_A1], out)
+        out[2] = dq[0] - xc[0]
+    if rate:
+        n = table.shape[1]
+        x = np.empty(n)
+        lqr_design_state(xc, q, dq, cp, gstar, x)
+        x[n - 1] = xc[int(cp[LQR_RATE])]
+        r = -lqr_gain_product(q[0], x, cp, table)
+        out[int(cp[LQR_RATE])] = conditional_rate(r, u_applied, 1.0, cp[LQR_LIMIT])
 
 
 # ----------------------------------------------------------------------------------------
@@ -332,4 +380,4 @@ def law_derivative(code, tau, xc, q, dq, u_applied, cp, vec, table, out):
     elif code == LAW_PI_SPEED:
         pi_derivative(xc, dq, u_applied, cp, out)
     elif code == LAW_LQR:
-        lqr_derivative(xc, q, u_applied, cp, table, out)
+        lqr_derivative(xc, q, dq, u_applied, cp, vec, table, out)

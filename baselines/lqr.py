@@ -1,30 +1,46 @@
-"""LQR position tracking on the linearized plant, with rigid-model reference feed-forward
-(beyond the paper).
+"""LQR tracking on the linearized plant with rigid-model feed-forward (beyond the paper):
+``lqr`` (position) and ``lqr_speed`` (speed); docs/controllers.md.
 
-The plant (eq. 5, tau units) linearized at rest at ``(theta_0, g*)`` with the current as input::
+**Position** (``lqr``).  The plant (eq. 5, tau units) linearized at rest at ``(theta_0, g*)`` with
+the current as input::
 
     x = [theta - theta_rm, g - g*, theta' - theta_rm', g', z],   z = int (theta - theta_rm) dtau
     x' = A(theta_0) x + B(theta_0) dU
 
-(``z`` adds integral action).  ``K = control.lqr(A, B, Q, R)`` with Bryson's rule:
-``Q = diag(1/x_max^2)``, ``R = 1/u_max^2`` (``theta_max``, ``g_max``, ``dtheta_max``,
-``dg_max``, ``z_max``, ``u_max`` in ``configs/controllers.yaml``).  The current is::
+(``z`` adds integral action).  ``U = U_ff(theta_rm, theta_rm', theta_rm'') - K(theta) x`` with
+``U_ff`` the inverse dynamics of the rigid-rod (n_modes = 0) model of the rig along the reference (47).
 
-    U = U_ff(theta_rm, theta_rm', theta_rm'') - K(theta) x
+**Speed** (``lqr_speed``).  The plant linearized along the constant-speed motion ``theta' = theta'*``
+(:func:`motion_linearization`, the velocity terms included) with the angle error of eq. (44), the
+integral of the speed error::
 
-``U_ff`` is the inverse dynamics of the rigid-rod (n_modes = 0) model of the rig along the
-reference (47).  Why K depends on theta (``schedule: true``, the default): the crank-rod
-coupling Mhat_{theta, g_i} changes sign along a half revolution (it is +rhoA r l/pi at theta = 0 and
-the opposite at theta = pi), and the input gain A1 Qhat varies about 4x, so a single LQR designed at
-theta* = 2 pi drives the rod's modes unstable when it starts from theta = pi.  K(theta) is therefore
-designed on a grid of frozen-theta linearizations (every ``grid_deg`` degrees, linear interpolation,
-periodic in theta).  Where a mode decouples from the crank (mode 2 at theta = pi/2, 3pi/2) the pair is
-not stabilizable in the undamped model, so the design model carries a small modal damping ratio
-``design_damping`` (the plant keeps its own).  ``schedule: false`` gives the plain LQR designed at
-theta* alone.
+    x = [e, g, theta' - omega_rm, g'],   e = int (theta' - omega_rm) dtau = theta - theta_ref
 
-Anti-windup: conditional integration of z (frozen while the applied current sits at the limit and
-integrating would push the demand further past it).
+``U = U_ff(theta - e, omega_rm, omega_rm') - K(theta) x``: the rigid model's inverse dynamics along the
+reference angle and speed (46).  ``e`` is the env tracker's own state (the plant's angle lag), so it
+needs no anti-windup.
+
+**Weights** (``weights``).  ``bryson``: ``Q = diag(1/x_max^2)``, ``R = 1/u_max^2`` (the ``*_max`` of
+``configs/controllers.yaml``).  ``reward``: Q and R from the terms of the v1 reward
+(``configs/env.yaml``, :func:`reward_weights`): ``w_e / e_scale^2`` on the tracking error,
+``w_G / G_scale^2`` on every modal co-ordinate (``||G||^2 = sum g_i^2``), for speed ``w_v / v_scale^2``
+on the speed error; the current term ``w_u / limit^2`` and the current-rate term through an
+input-rate state: the design input is ``v = dU/dtau`` of a controller state ``dU`` (the current
+above the feed-forward), and ``w_du ((U_k - U_{k-1}) / limit)^2`` per control step of ``dt`` is
+``w_du dt / limit^2`` on ``v^2`` per tau.  Then ``U = U_ff + dU`` and ``dU' = -K(theta) [x; dU]``.
+The position task's ``z`` has no reward term and keeps its Bryson weight ``1/z_max^2``.
+
+**Scheduling** (``schedule: true``, the default).  The crank-rod coupling Mhat_{theta, g_i} changes
+sign along a half revolution (+rhoA r l/pi at theta = 0, the opposite at theta = pi), and the input
+gain A1 Qhat varies about 4x, so one LQR designed at theta* = 2 pi drives the rod's modes unstable
+from theta = pi.  K(theta) is designed on a grid of frozen-theta linearizations (every
+``grid_deg`` degrees, linear interpolation, periodic in theta).  Where a mode decouples from the
+crank (mode 2 at theta = pi/2, 3pi/2) the pair is not stabilizable in the undamped model, so the
+design model carries a small modal damping ratio ``design_damping`` (the plant keeps its own).
+``schedule: false`` gives the plain LQR designed at theta* (position) or theta = 0 (speed).
+
+Anti-windup: conditional integration of z and of the input-rate state dU (frozen while the applied
+current sits at the limit and integrating would push the demand further past it).
 """
 
 from __future__ import annotations
@@ -33,7 +49,7 @@ import math
 
 import numpy as np
 
-from sc_gym.physics.params import ConfigError
+from sc_gym.physics.params import ConfigError, config_dir, read_yaml
 
 from baselines import vsc_kernels as F
 from baselines import compiled as C
@@ -42,7 +58,10 @@ from .base import TrackingController, check_positive
 from .stabilizer import equilibrium, jacobians
 from .vsc import rigid_model
 
-__all__ = ["LQR", "plant_linearization"]
+__all__ = ["LQR", "LQRSpeed", "plant_linearization", "motion_linearization", "reward_weights", "WEIGHTS"]
+
+#: the ``weights`` options of lqr and lqr_speed
+WEIGHTS = ("bryson", "reward")
 
 
 def plant_linearization(model, theta_star):
@@ -64,21 +83,85 @@ def plant_linearization(model, theta_star):
     return A, B, qs
 
 
-#: gain tables K(theta) by (rig, omega_ref, grid, weights): the design is deterministic, and env
-#: episodes or test runs make the same controller many times
-_TABLES: dict = {}
+def motion_linearization(model, theta0: float, speed: float):
+    """(A, B) of the plant linearized along the constant-speed motion through ``theta0`` (rad) at
+    ``theta' = speed`` (rad/tau), g = g' = 0, with the current that holds the rigid model at that
+    speed; tau units, ``x = [dq (n+1), dq' (n+1)]``.
+
+    Central differences of the model's accelerations (eq. 17) in q, q' and U: the velocity
+    (Coriolis and centripetal) terms and the current's q-dependent input gain are in A.
+    """
+    k = model.n_q
+    w = model.omega_ref
+    q0 = np.zeros(k)
+    q0[0] = theta0
+    qd0 = np.zeros(k)
+    qd0[0] = speed * w  # rad/s
+    rig0 = rigid_model(model)
+    u0 = F.rigid_inverse_dynamics(float(theta0), float(speed), 0.0, w, rig0.kernel_args)
+    l = model.rig.rod_length
+    A = np.zeros((2 * k, 2 * k))
+    A[:k, k:] = np.eye(k)
+    for j in range(k):
+        h = 1e-6 if j == 0 else 1e-6 * l
+        dq = np.zeros(k)
+        dq[j] = h
+        A[k:, j] = (model.accel(q0 + dq, qd0, u0) - model.accel(q0 - dq, qd0, u0)) / (2 * h) / w**2
+        hv = 1e-3 * w * (1.0 if j == 0 else l)
+        dv = np.zeros(k)
+        dv[j] = hv
+        A[k:, k + j] = (model.accel(q0, qd0 + dv, u0) - model.accel(q0, qd0 - dv, u0)) / (2 * hv) / w
+    hu = 1e-3
+    B = np.zeros(2 * k)
+    B[k:] = (model.accel(q0, qd0, u0 + hu) - model.accel(q0, qd0, u0 - hu)) / (2 * hu) / w**2
+    return A, B
 
 
-def _lqr_gain(name, A, B, Q, R, where):
+def reward_weights(task: str, control_dt: float, current_limit) -> dict:
+    """LQR weights (tau units) from the terms of the v1 reward in ``configs/env.yaml`` (docs/env.md).
+
+    Returns
+    -------
+    dict
+        ``q_e`` (1/rad^2) on the tracking error, ``q_G`` (1/m^2) on each modal co-ordinate, ``q_v``
+        (tau^2/rad^2, speed task; 0 for position) on the speed error, ``r_u`` (1/A^2) on the
+        current, ``r_du`` (tau^2/A^2) on its rate dU/dtau: ``w_du dt / limit^2`` (the per-step
+        ``w_du ((U_k - U_{k-1}) / limit)^2`` with ``U_k - U_{k-1} ~ dt dU/dtau``).
+    """
+    if current_limit is None:
+        raise ConfigError("weights = 'reward' prices the current relative to the current limit; this controller "
+                          "has none (give a current_limit)")
+    cfg = read_yaml(config_dir() / "env.yaml", "env settings")
+    rw, v1 = cfg["reward"], cfg["reward_v1"]
+    lim2 = float(current_limit) ** 2
+    out = dict(q_e=rw["w_e"] / rw["e_scale"] ** 2, q_G=rw["w_G"] / rw["G_scale"] ** 2, q_v=0.0,
+               r_u=rw["w_u"] / lim2, r_du=v1["w_du"] * float(control_dt) / lim2)
+    if task == "speed":
+        out["v_scale_rel"] = v1["v_scale_rel"]
+        out["w_v"] = v1["w_v"]
+    return out
+
+
+def _lqr_gain(name, A, B, Q, R, where, dt=None):
+    """K and the closed-loop poles of ``control.lqr`` (continuous) or, with ``dt`` (tau), of
+    ``control.dlqr`` on the zero-order-hold discretisation of (A, B) with the cost ``Q dt``, ``R dt``
+    per step (poles then in the z-plane)."""
     import control
 
     try:
-        K, _, E = control.lqr(A, B[:, None], Q, R)
+        if dt is None:
+            K, _, E = control.lqr(A, B[:, None], Q, R)
+        else:
+            sys_d = control.c2d(control.ss(A, B[:, None], np.eye(A.shape[0]), 0.0), dt, method="zoh")
+            K, _, E = control.dlqr(sys_d.A, sys_d.B, Q * dt, R * dt)
     except Exception as exc:  # the Riccati solver fails on an unstabilizable pair
         raise ConfigError(f"controller '{name}': LQR design failed at {where} ({exc}); the linearized plant is "
                           "not stabilizable there") from None
     E = np.asarray(E)
-    marginal = E.real >= -1e-9 * np.maximum(1.0, np.abs(E))
+    if dt is None:
+        marginal = E.real >= -1e-9 * np.maximum(1.0, np.abs(E))
+    else:
+        marginal = np.abs(E) >= 1.0 - 1e-9
     if np.any(marginal):
         raise ConfigError(f"controller '{name}': LQR design at {where} leaves closed-loop poles "
                           f"{[complex(np.round(e, 6)) for e in E[marginal]]} on or right of the imaginary axis; the "
@@ -87,45 +170,81 @@ def _lqr_gain(name, A, B, Q, R, where):
     return np.asarray(K, float).reshape(-1), E
 
 
-class LQR(TrackingController):
-    """LQR tracking of the reference model (47); states ``[theta_rm, theta_rm', theta_rm'', z]``.
-    Anti-windup: ``derivative`` freezes z while ``u_applied`` is at ``current_limit`` with the same
-    sign as the integral's push -K_z e."""
+#: gain tables K(theta) by design key: the design is deterministic, and env episodes or test runs
+#: make the same controller many times
+_TABLES: dict = {}
 
-    task = "position"
-    n_states = 4
-    state_names = ["theta_rm", "dtheta_rm", "ddtheta_rm", "z"]
 
-    def __init__(self, name, model, target, *, reference, theta_max, g_max, dtheta_max, dg_max, z_max, u_max,
-                 schedule, grid_deg, design_damping, current_limit, description=""):
-        check_positive(f"controller '{name}'", theta_max=theta_max, g_max=g_max, dtheta_max=dtheta_max,
-                       dg_max=dg_max, z_max=z_max, u_max=u_max, grid_deg=grid_deg)
+def _augment_rate(A, B):
+    """The plant with the input-rate state dU appended: ``[x; dU]' = [[A, B], [0, 0]] [x; dU] + e v``."""
+    n = A.shape[0]
+    Aa = np.zeros((n + 1, n + 1))
+    Aa[:n, :n] = A
+    Aa[:n, n] = B
+    Ba = np.zeros(n + 1)
+    Ba[n] = 1.0
+    return Aa, Ba
+
+
+class _ScheduledLQR(TrackingController):
+    """The design shared by :class:`LQR` and :class:`LQRSpeed`: the weights, the input-rate state,
+    K(theta) on a periodic grid of frozen-theta designs.  A subclass gives ``_linearization(theta)``
+    -> (A, B) of its state ``x``, the Bryson scales ``_bryson_scales()`` of x and U, the reward's
+    diagonal ``_reward_diagonal(w)`` of x and where the unscheduled design is made."""
+
+    def _setup(self, name, model, weights, schedule, grid_deg, design_damping, control_dt, key):
+        if weights not in WEIGHTS:
+            raise ConfigError(f"controller '{name}' weights = {weights!r}: must be one of {list(WEIGHTS)}")
         if not (isinstance(design_damping, (int, float)) and 0 <= design_damping < 1):
             raise ConfigError(f"controller '{name}' design_damping = {design_damping!r}: must be in [0, 1)")
-        super().__init__(name, model, "position", target, reference, current_limit, description)
-        n = model.n_modes
+        check_positive(f"controller '{name}'", grid_deg=grid_deg, control_dt=control_dt)
+        self.weights = weights
+        self.control_dt = float(control_dt)
         k = model.n_q
         self._k = k
-        xmax = np.concatenate([[theta_max], np.full(n, g_max), [dtheta_max], np.full(n, dg_max), [z_max]])
-        Q = np.diag(1.0 / xmax**2)
-        R = np.array([[1.0 / u_max**2]])
+        xscale, u_max = self._bryson_scales()
+        if weights == "bryson":
+            Q = np.diag(1.0 / xscale**2)
+            R = np.array([[1.0 / u_max**2]])
+            self.rate = False
+        else:
+            w = reward_weights(self.task, control_dt, self.current_limit)
+            qd = self._reward_diagonal(w, xscale)
+            self.rate = w["r_du"] > 0
+            if self.rate:  # U is a state, its rate the input
+                Q = np.diag(np.r_[qd, w["r_u"]])
+                R = np.array([[w["r_du"]]])
+            else:
+                if not w["r_u"] > 0:
+                    raise ConfigError(f"controller '{name}' weights = 'reward': the v1 reward prices neither the "
+                                      "current nor its rate (w_u = w_du = 0); the LQR needs one of them")
+                Q = np.diag(qd)
+                R = np.array([[w["r_u"]]])
+        self.Q, self.R = Q, R
+        # sampled-data design (the current is held over each control step of the env): always with the
+        # reward's weights and for lqr_speed; lqr's Bryson design stays the continuous one its agents were
+        # trained on
+        self.sampled = weights == "reward" or self.task == "speed"
         # modal damping of the design model (2 zeta omega_i on the g' columns, tau units)
         wi = model.rig.modal_frequencies / model.omega_ref
-        Dd = np.zeros((2 * k + 1, 2 * k + 1))
+        nx = len(xscale)
+        Dd = np.zeros((nx, nx))
         Dd[k + 1 : 2 * k, k + 1 : 2 * k] = -2.0 * design_damping * np.diag(wi)
 
         def design(theta0):
-            A, B, qs = plant_linearization(model, theta0)
-            return (*_lqr_gain(name, A + Dd, B, Q, R, f"theta = {theta0:.4g} rad"), qs)
+            A, B = self._linearization(theta0)
+            A = A + Dd
+            if self.rate:
+                A, B = _augment_rate(A, B)
+            return _lqr_gain(name, A, B, Q, R, f"theta = {theta0:.4g} rad", dt=self.control_dt if self.sampled else None)
 
-        self.K, self.closed_loop_poles, qs = design(self.target)
-        self.A, self.B = plant_linearization(model, self.target)[:2]
-        self.g_star = qs[1:].copy()
+        self.K, self.closed_loop_poles = design(self._design_angle)
         self.schedule = bool(schedule)
         if self.schedule:
             m = max(int(round(360.0 / grid_deg)), 8)
             self._grid = np.linspace(0.0, 2.0 * math.pi, m, endpoint=False)
-            key = (model.rig, model.omega_ref, m, tuple(xmax), float(u_max), float(design_damping))
+            key = (type(self).__name__, model.rig, model.omega_ref, m, tuple(np.diag(Q)), float(R[0, 0]),
+                   float(design_damping), self.rate, self.sampled, self.control_dt) + tuple(key)
             if key not in _TABLES:
                 Ks = np.array([design(th)[0] for th in self._grid])
                 if len(_TABLES) >= 16:
@@ -136,10 +255,10 @@ class LQR(TrackingController):
         self._rigid = rigid_model(model)
         self._rargs = self._rigid.kernel_args
         self._w = model.omega_ref
-        self.gains = dict(K_at_target=self.K.tolist())
+        self.gains = dict(K_at_design_angle=self.K.tolist(), weights=weights)
 
     def gain(self, theta: float) -> np.ndarray:
-        """K used at crank angle theta."""
+        """K used at crank angle theta (the design state x, then dU with the input-rate state)."""
         if not self.schedule:
             return self.K
         x = (theta % (2.0 * math.pi)) / self._dth
@@ -149,33 +268,19 @@ class LQR(TrackingController):
         f = x - i
         return (1.0 - f) * self._Ks[i] + f * self._Ks[i + 1]
 
-    def initial_state(self, plant):
+    def _check_plant(self, plant):
         if len(plant.q) < self._k:
             raise ConfigError(f"controller '{self.name}' is designed on {self._k - 1} modes; the plant has "
                               f"{len(plant.q) - 1}")
-        return np.array([plant.q[0], 0.0, 0.0, 0.0])
 
-    def derivative(self, tau, xc, plant, u_applied):
-        # U depends on z through -K_z z: the increment e pushes U by -K_z e
-        dz = conditional_rate(plant.q[0] - xc[0], u_applied, -self.gain(plant.q[0])[-1],
-                              limit_value(self.current_limit))
-        return np.array(self.reference.derivative(xc, self.target) + [dz])
-
-    def current(self, tau, xc, plant):
-        k = self._k
-        q, dq = plant.q, plant.dq
-        x = np.empty(2 * k + 1)
-        x[0] = q[0] - xc[0]
-        x[1:k] = q[1:k] - self.g_star
-        x[k] = dq[0] - xc[1]
-        x[k + 1 : 2 * k] = dq[1:k]
-        x[2 * k] = xc[3]
-        u_ff = F.rigid_inverse_dynamics(xc[0], xc[1], xc[2], self._w, self._rargs)
-        return u_ff - float(self.gain(q[0]) @ x)
+    def _rate_derivative(self, xc, plant, u_applied):
+        """dU' = -K(theta) [x; dU], frozen while it pushes the applied current past the limit."""
+        r = -float(self.gain(plant.q[0]) @ np.r_[self._state(xc, plant), xc[-1]])
+        return conditional_rate(r, u_applied, 1.0, limit_value(self.current_limit))
 
     def compiled(self) -> C.CompiledLaw:
         """The compiled law (:mod:`baselines.compiled`, ``LAW_LQR``): ``vec`` = g*, ``table`` the
-        periodic K(theta) table (scheduled) or the single row K(theta*)."""
+        periodic K(theta) table (scheduled) or the single row K at the design angle."""
         cp = np.zeros(C.N_LQR)
         cp[C.LQR_NQ] = self._k
         cp[C.LQR_SCHEDULE] = 1.0 if self.schedule else 0.0
@@ -188,9 +293,148 @@ class LQR(TrackingController):
         cp[C.LQR_OMEGA] = self._w
         cp[C.LQR_LIMIT] = limit_value(self.current_limit)
         cp[C.LQR_TARGET] = self.target
-        cp[C.LQR_A0], cp[C.LQR_A1], cp[C.LQR_A2] = self.reference.a
-        return C.make_law(C.LAW_LQR, cp, self.g_star, table, self.model.kernel_args, self._rargs, self.n_states, 3,
-                          self.reference.a, self.target)
+        cp[C.LQR_A0], cp[C.LQR_A1] = self.reference.a[:2]
+        if self.task == "position":
+            cp[C.LQR_A2] = self.reference.a[2]
+        cp[C.LQR_TASK] = 0.0 if self.task == "position" else 1.0
+        cp[C.LQR_RATE] = self.n_states - 1 if self.rate else 0.0  # dU is the last state
+        n_shared = 3  # the reference model's states (position), or (46)'s two and e (speed)
+        return C.make_law(C.LAW_LQR, cp, self.g_star, table, self.model.kernel_args, self._rargs, self.n_states,
+                          n_shared, self.reference.a, self.target)
 
     def __repr__(self):
-        return f"<{self.name}: LQR K(theta*)={np.array2string(self.K, precision=4)}>"
+        return f"<{self.name}: LQR ({self.weights}) K={np.array2string(self.K, precision=4)}>"
+
+
+class LQR(_ScheduledLQR):
+    """LQR position tracking of the reference model (47); states ``[theta_rm, theta_rm',
+    theta_rm'', z]`` (and ``dU``, A, with ``weights: reward``).  Anti-windup: ``derivative`` freezes
+    z while ``u_applied`` is at ``current_limit`` with the same sign as the integral's push."""
+
+    task = "position"
+
+    def __init__(self, name, model, target, *, reference, theta_max, g_max, dtheta_max, dg_max, z_max, u_max,
+                 schedule, grid_deg, design_damping, current_limit, weights="bryson", control_dt=0.1,
+                 description=""):
+        check_positive(f"controller '{name}'", theta_max=theta_max, g_max=g_max, dtheta_max=dtheta_max,
+                       dg_max=dg_max, z_max=z_max, u_max=u_max)
+        super().__init__(name, model, "position", target, reference, current_limit, description)
+        n = model.n_modes
+        self._scales = (np.concatenate([[theta_max], np.full(n, g_max), [dtheta_max], np.full(n, dg_max), [z_max]]),
+                        float(u_max))
+        self._design_angle = self.target
+        self.A, self.B, qs = plant_linearization(model, self.target)
+        self.g_star = qs[1:].copy()
+        self._setup(name, model, weights, schedule, grid_deg, design_damping, control_dt, (self.target,))
+        self.n_states = 5 if self.rate else 4
+        self.state_names = ["theta_rm", "dtheta_rm", "ddtheta_rm", "z"] + (["dU"] if self.rate else [])
+
+    def _bryson_scales(self):
+        return self._scales
+
+    def _reward_diagonal(self, w, xscale):
+        k = self.model.n_q
+        d = np.zeros(2 * k + 1)
+        d[0] = w["q_e"]
+        d[1:k] = w["q_G"]
+        d[2 * k] = 1.0 / xscale[2 * k] ** 2  # z: no reward term, its Bryson weight
+        return d
+
+    def _linearization(self, theta0):
+        return plant_linearization(self.model, theta0)[:2]
+
+    def _state(self, xc, plant):
+        k = self._k
+        q, dq = plant.q, plant.dq
+        x = np.empty(2 * k + 1)
+        x[0] = q[0] - xc[0]
+        x[1:k] = q[1:k] - self.g_star
+        x[k] = dq[0] - xc[1]
+        x[k + 1 : 2 * k] = dq[1:k]
+        x[2 * k] = xc[3]
+        return x
+
+    def initial_state(self, plant):
+        self._check_plant(plant)
+        x = np.zeros(self.n_states)
+        x[0] = plant.q[0]
+        return x
+
+    def derivative(self, tau, xc, plant, u_applied):
+        # U depends on z through -K_z z (or dU through -K_z z): the increment e pushes U by -K_z e
+        dz = conditional_rate(plant.q[0] - xc[0], u_applied, -self.gain(plant.q[0])[2 * self._k],
+                              limit_value(self.current_limit))
+        out = self.reference.derivative(xc, self.target) + [dz]
+        if self.rate:
+            out.append(self._rate_derivative(xc, plant, u_applied))
+        return np.array(out)
+
+    def current(self, tau, xc, plant):
+        u_ff = F.rigid_inverse_dynamics(xc[0], xc[1], xc[2], self._w, self._rargs)
+        if self.rate:
+            return u_ff + xc[4]
+        return u_ff - float(self.gain(plant.q[0]) @ self._state(xc, plant))
+
+
+class LQRSpeed(_ScheduledLQR):
+    """LQR speed tracking of the reference model (46) that damps the rod: states ``[omega_rm,
+    omega_rm', e]`` (the env tracker's, e the angle error of eq. 44) and ``dU`` (A) with
+    ``weights: reward``."""
+
+    task = "speed"
+
+    def __init__(self, name, model, target, *, reference, e_max, g_max, dtheta_max, dg_max, u_max,
+                 schedule, grid_deg, design_damping, current_limit, weights="reward", control_dt=0.1,
+                 description=""):
+        check_positive(f"controller '{name}'", e_max=e_max, g_max=g_max, dtheta_max=dtheta_max, dg_max=dg_max,
+                       u_max=u_max)
+        super().__init__(name, model, "speed", target, reference, current_limit, description)
+        n = model.n_modes
+        self._scales = (np.concatenate([[e_max], np.full(n, g_max), [dtheta_max], np.full(n, dg_max)]), float(u_max))
+        self._design_angle = 0.0
+        self.g_star = np.zeros(n)
+        self._setup(name, model, weights, schedule, grid_deg, design_damping, control_dt, (self.target,))
+        self.n_states = 4 if self.rate else 3
+        self.state_names = ["omega_rm", "domega_rm", "e"] + (["dU"] if self.rate else [])
+
+    def _bryson_scales(self):
+        return self._scales
+
+    def _reward_diagonal(self, w, xscale):
+        k = self.model.n_q
+        d = np.zeros(2 * k)
+        d[0] = w["q_e"]
+        d[1:k] = w["q_G"]
+        d[k] = w["w_v"] / (w["v_scale_rel"] * abs(self.target)) ** 2
+        return d
+
+    def _linearization(self, theta0):
+        return motion_linearization(self.model, theta0, self.target)
+
+    def _state(self, xc, plant):
+        k = self._k
+        q, dq = plant.q, plant.dq
+        x = np.empty(2 * k)
+        x[0] = xc[2]
+        x[1:k] = q[1:k] - self.g_star
+        x[k] = dq[0] - xc[0]
+        x[k + 1 : 2 * k] = dq[1:k]
+        return x
+
+    def initial_state(self, plant):
+        self._check_plant(plant)
+        x = np.zeros(self.n_states)
+        x[0] = plant.dq[0]
+        return x
+
+    def derivative(self, tau, xc, plant, u_applied):
+        out = self.reference.derivative(xc, self.target) + [plant.dq[0] - xc[0]]
+        if self.rate:
+            out.append(self._rate_derivative(xc, plant, u_applied))
+        return np.array(out)
+
+    def current(self, tau, xc, plant):
+        u_ff = F.rigid_inverse_dynamics(plant.q[0] - xc[2], xc[0], xc[1], self._w, self._rargs)
+        if self.rate:
+            return u_ff + xc[3]
+        return u_ff - float(self.gain(plant.q[0]) @ self._state(xc, plant))

@@ -35,7 +35,10 @@ pid_speed:          # PI on theta'
   kp: null            # A tau/rad
   ki: null            # A/rad
 
-lqr:                # LQR on the plant linearized at rest (Bryson weights: 1/x_max^2, 1/u_max^2)
+lqr:                # LQR on the plant linearized at rest (baselines/lqr.py)
+  weights: bryson     # bryson: Q = 1/x_max^2, R = 1/u_max^2 from the scales below; reward: Q, R from the v1
+                      #  reward's terms (configs/env.yaml) with an input-rate state for w_du (z keeps 1/z_max^2).
+                      #  The shipped agents over lqr were trained on bryson
   theta_max: 0.02     # rad
   g_max: 1.0e-3       # m
   dtheta_max: 0.2     # rad/tau
@@ -46,3 +49,15 @@ lqr:                # LQR on the plant linearized at rest (Bryson weights: 1/x_m
                       #  along the stroke); false = one LQR designed at theta*
   grid_deg: 2.0       # spacing of the design grid, degrees
   design_damping: 0.01  # modal damping ratio of the design model (makes every frozen theta stabilizable)
+
+lqr_speed:          # LQR along the constant-speed motion (baselines/lqr.py), states e, g, theta' - omega_rm, g'
+  weights: reward     # reward: Q, R from the v1 reward's terms (configs/env.yaml), input-rate state for w_du;
+                      #  bryson: 1/x_max^2, 1/u_max^2 from the scales below
+  e_max: 0.05         # rad, the angle error e = int (theta' - omega_rm) dtau (Bryson scale)
+  g_max: 1.0e-3       # m
+  dtheta_max: 0.01    # rad/tau, the speed error
+  dg_max: 1.0e-2      # m/tau
+  u_max: 1.0          # A
+  schedule: true      # K(theta) from frozen-theta linearizations along the motion; false = one design at theta = 0
+  grid_deg: 2.0       # spacing of the design grid, degrees
+  design_damping: 0.01  # modal damping ratio of the design model

@@ -352,7 +352,8 @@ def test_anti_windup_freezes_the_integrators(model):
             ctrl = baselines.make(name, model, scenario=sc, current_limit=limit)
             plant = sc_gym.PlantState(1.0, q, dq, 0.3, 0.0)
             xc = ctrl.initial_state(plant)
-            iz = ctrl.state_names.index("z_s" if "z_s" in ctrl.state_names else "z")
+            # the integral with anti-windup: VSC's z_s, PID's / PI's / lqr's z, lqr_speed's input-rate state dU
+            iz = ctrl.state_names.index(next(n for n in ("z_s", "z", "dU") if n in ctrl.state_names))
             # an error of each sign; the integrator runs off saturation, freezes when saturated
             # in the direction it would push further, and runs when saturated the other way
             for de in (-0.1, 0.1):
@@ -361,7 +362,7 @@ def test_anti_windup_freezes_the_integrators(model):
                     x[0] = q[0] - de  # e = theta - theta_rm = de
                 else:
                     x[0] = dq[0]
-                    if name.startswith("vsc"):
+                    if name.startswith("vsc") or name == "lqr_speed":
                         x[2] = de  # e of eq. (44)
                     else:
                         x[0] = dq[0] + de  # speed error omega_rm - theta'
@@ -378,7 +379,7 @@ def test_registry_and_simulate_resolution(model):
     assert baselines.default_for("speed") == "vsc_speed"
     assert set(baselines.names("position")) == {"vsc", "vsc_stabilizer", "stabilizer_from_start", "pid", "lqr",
                                                 "vsc_shaped", "vsc_rigid"}
-    assert set(baselines.names("speed")) == {"vsc_speed", "pid_speed", "vsc_speed_rigid"}
+    assert set(baselines.names("speed")) == {"vsc_speed", "pid_speed", "vsc_speed_rigid", "lqr_speed"}
     for name in baselines.names():
         c = baselines.make(name, model)
         assert c.name == name and c.task in ("position", "speed") and len(c.state_names) == c.n_states

@@ -24,6 +24,7 @@ CODES = {
     "vsc_speed": LAW_VSC,
     "vsc_speed_rigid": LAW_VSC,
     "pid_speed": LAW_PI_SPEED,
+    "lqr_speed": LAW_LQR,
 }
 N_SHARED = {"pid_speed": 2}
 
@@ -51,7 +52,7 @@ def _random_states(rng, ctrl, n_q, count=200):
     return out
 
 
-def _check_law(ctrl, n_q, seed):
+def _check_law(ctrl, n_q, seed, windup=True):
     law = compiled_law(ctrl)
     assert isinstance(law, CompiledLaw)
     assert law.code == CODES[ctrl.name]
@@ -76,7 +77,8 @@ def _check_law(ctrl, n_q, seed):
         if abs(u) == ctrl.current_limit:  # the integrator is the last state of every law
             frozen += want_d[-1] == 0.0
             integrating += want_d[-1] != 0.0
-    assert frozen > 0 and integrating > 0  # both anti-windup branches were taken
+    if windup:  # the last state is an integral with anti-windup
+        assert frozen > 0 and integrating > 0  # both anti-windup branches were taken
 
 
 @pytest.mark.parametrize("name", list(CODES))
@@ -84,6 +86,16 @@ def test_compiled_law_matches_python(model, name):
     ctrl = baselines.make(name, model)
     assert ctrl.current_limit == 20.0
     _check_law(ctrl, model.n_q, seed=sorted(CODES).index(name))
+
+
+@pytest.mark.parametrize("name, weights", [("lqr", "reward"), ("lqr_speed", "bryson"), ("lqr_speed", "reward")])
+@pytest.mark.parametrize("schedule", [True, False])
+def test_compiled_lqr_variants_match_python(model, name, weights, schedule):
+    """Both weightings of both LQRs, scheduled or not: the compiled law is the Python law (the
+    reward weighting's input-rate state dU is the last state, with anti-windup)."""
+    ctrl = baselines.make(name, model, weights=weights, schedule=schedule)
+    assert ctrl.rate == (weights == "reward") and ctrl.state_names[-1] == ("dU" if ctrl.rate else ctrl.state_names[-1])
+    _check_law(ctrl, model.n_q, seed=7, windup=ctrl.rate)
 
 
 @pytest.mark.parametrize("name", ["vsc_stabilizer", "lqr"])
