@@ -96,7 +96,8 @@ REGISTRY = {
                                    "VSC plus the stabilizer from tau = 0 (tau_t = 0; far from theta* the linearization "
                                    "is poor, expect a large transient)", "from_start"),
     "vsc_shaped": Entry(VSC, "position", ("vsc", "shaper"),
-                        "VSC on a ZV/ZVD input-shaped command for modes 1-2 at the rig's pinned-pinned frequencies",
+                        "VSC on the task's reference convolved with a ZV/ZVD shaper for the rod's first "
+                        "pinned-pinned mode(s), centred (led by the shaper's mean delay)",
                         "shaped"),
     "vsc_rigid": Entry(VSC, "position", ("vsc",),
                        "VSC designed on the rigid-rod (n_modes = 0) model, applied to the flexible plant", "rigid"),
@@ -180,7 +181,7 @@ def _check_gain(name: str, gain: str, value, default) -> None:
     naming the gain, its value and what is allowed.  Ranges are the designs' own checks; the
     few the designs leave open are checked here (docs/controllers.md)."""
     where = f"controller '{name}' gain {gain} = {value!r}"
-    if isinstance(default, str):  # poles ('paper' or a list), shaper ('zv' | 'zvd'): checked by the design
+    if isinstance(default, str):  # poles ('paper' or a list), shaper ('zv' | 'zvd'), shaper_lead: checked by the design
         return
     if isinstance(default, bool):
         if not isinstance(value, (bool, np.bool_)):
@@ -274,7 +275,8 @@ def _vsc(name, variant, model, target, scenario, p, common) -> VSC:
         kind = p.pop("shaper")
         if kind not in ("zv", "zvd"):
             raise ConfigError(f"controller 'vsc_shaped' shaper = {kind!r}: must be 'zv' or 'zvd'")
-        options["shaping"] = dict(kind=kind, modes=int(p.pop("shaper_modes")), zeta=float(p.pop("shaper_zeta")))
+        options["shaping"] = dict(kind=kind, modes=int(p.pop("shaper_modes")), zeta=float(p.pop("shaper_zeta")),
+                                  lead=p.pop("shaper_lead"))
     if p:  # pragma: no cover - every section key is consumed above
         raise ConfigError(f"controller '{name}': gains {sorted(p)} are not used")
     return VSC(name, nominal, scenario.task, target, **gains, **options, **common)

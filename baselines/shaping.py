@@ -8,9 +8,20 @@ command with it cancels the residual vibration of a linear oscillator of natural
 * ZVD (zero vibration and derivative), 3 impulses over one damped period, robust to a frequency
   error (zero slope of the residual vibration at the design frequency).
 
-Shapers for several modes are convolved (:func:`convolve`).  ``vsc_shaped`` applies the shaper
-to the step command ``theta*`` that drives the position reference model (47); because the
-reference model is linear this is the same as shaping its output.
+Shapers for several modes are convolved (:func:`convolve`).  ``vsc_shaped`` shapes the task's
+reference theta_rm (the position reference model (47), the reward's): its command is::
+
+    c(tau) = sum_i A_i theta_rm(tau + d - t_i)          (theta_rm = theta(0) for negative times)
+
+the reference convolved with the shaper and led by ``d`` (tau).  The reference model is linear and
+starts at rest, so ``c`` is the reference model driven by the shaped step ``theta(0) -> theta*``
+with its impulses at ``t_i - d`` (:func:`shaped_step` on those times), started from the state the
+earlier impulses have already given it at tau = 0 (:func:`shaped_reference_start`).  ``d = 0`` is
+the causal shaper: it delays the reference by its mean ``sum A_i t_i`` (:func:`mean_delay`).
+``d = sum A_i t_i`` centres it (the reference is known ahead: a fixed function of tau), so
+``c - theta_rm`` is second order in the shaper's spread instead of first order in its delay
+(docs/controllers.md, "Input shaping of the task's reference").  A time shift leaves the
+cancellation as it is: a shaped command excites modes 1..k with no residual vibration either way.
 """
 
 from __future__ import annotations
@@ -19,10 +30,12 @@ import math
 from typing import Sequence, Tuple
 
 import numpy as np
+from scipy.linalg import expm
 
 from sc_gym.physics.params import ConfigError, positive_number
 
-__all__ = ["zv", "zvd", "convolve", "shaper", "shaped_step", "SHAPERS"]
+__all__ = ["zv", "zvd", "convolve", "shaper", "shaped_step", "mean_delay", "reference_step_state",
+           "shaped_reference_start", "SHAPERS"]
 
 SHAPERS = ("none", "zv", "zvd")
 
@@ -98,4 +111,45 @@ def shaped_step(tau: float, start: float, target: float, A: np.ndarray, t: np.nd
     for a, ti in zip(A, t):
         if tau >= ti:
             out += a * (target - start)
+    return out
+
+
+def mean_delay(A: np.ndarray, t: np.ndarray) -> float:
+    """The shaper's mean delay ``sum A_i t_i`` (tau): a slowly varying command shaped by it lags
+    by this much, to first order."""
+    return float(np.dot(np.asarray(A, float), np.asarray(t, float)))
+
+
+def reference_step_state(s: float, a: Sequence[float], start: float, target: float) -> np.ndarray:
+    """``[theta_rm, theta_rm', theta_rm'']`` (rad, rad/tau, rad/tau^2) of the position reference
+    model (47), ``th''' = -a2 th'' - a1 th' - a0 (th - target)``, a time ``s`` (tau) after it
+    leaves ``start`` at rest at tau = 0, in closed form (matrix exponential); ``start`` at rest
+    for ``s <= 0``.
+
+    Parameters
+    ----------
+    s : float
+        Time since the reference's start (tau).
+    a : sequence of 3 floats
+        ``[a0, a1, a2]`` of (47) (1/tau^3, 1/tau^2, 1/tau).
+    start, target : float
+        theta(0) and theta* (rad).
+    """
+    a = np.asarray(a, float)
+    if a.shape != (3,):
+        raise ConfigError(f"reference coefficients a = {a!r}: need the 3 of the position model (47)")
+    if s <= 0.0:
+        return np.array([float(start), 0.0, 0.0])
+    F = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [-a[0], -a[1], -a[2]]])
+    return np.array([target, 0.0, 0.0]) + expm(F * float(s)) @ np.array([start - target, 0.0, 0.0])
+
+
+def shaped_reference_start(A: np.ndarray, t_rel: np.ndarray, a: Sequence[float], start: float,
+                           target: float) -> np.ndarray:
+    """State ``[c, c', c'']`` at tau = 0 of the shaped command ``c(tau) = sum_i A_i theta_rm(tau -
+    t_rel_i)`` with ``t_rel_i = t_i - d`` (tau): the impulses before tau = 0 have already moved it
+    (all zero but ``c = start`` for a causal shaper, ``d = 0``)."""
+    out = np.zeros(3)
+    for ai, ti in zip(np.asarray(A, float), np.asarray(t_rel, float)):
+        out += ai * reference_step_state(-float(ti), a, start, target)
     return out

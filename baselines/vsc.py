@@ -17,7 +17,8 @@ The stabilizer adds, for tau >= tau_t, ``U_s = -(L X) / bq`` with
 (38) (:mod:`baselines.stabilizer`); z_s runs on across the switch (no reset).
 
 Controller states (integrated with the plant by ``sc_gym.simulation.simulate`` and the env):
-position ``[theta_rm, theta_rm', theta_rm'', z_s]`` (+ the start angle for ``vsc_shaped``),
+position ``[theta_rm, theta_rm', theta_rm'', z_s]`` (``vsc_shaped``: the shaped command
+``[c, c', c'']`` of :mod:`baselines.shaping` in the first three, + the start angle),
 speed ``[omega_rm, omega_rm', e, z_s]``.
 
 Anti-windup: z_s is integrated conditionally: while the applied current (``u_applied``) sits at
@@ -39,7 +40,7 @@ from baselines import vsc_kernels as F
 from .antiwindup import limit_value
 from .base import TrackingController, check_positive
 from .compiled import LAW_VSC, VSC_OWN_SHARED, CompiledLaw, make_law
-from .shaping import shaper
+from .shaping import mean_delay, shaped_reference_start, shaper
 from .stabilizer import (
     equilibrium,
     linearized_model,
@@ -81,8 +82,9 @@ class VSC(TrackingController):
         ``tau_switch`` (tau_t), ``poles`` ("paper" or a list of 2n+3 poles), ``mode_pole_real``;
         None: no stabilizer.
     shaping : dict, optional
-        ``kind`` ("zv" | "zvd"), ``modes``, ``zeta`` (and optionally ``frequencies``, rad/tau):
-        input shaping of the position command; None: none.
+        ``kind`` ("zv" | "zvd"), ``modes``, ``zeta``, ``lead`` ("mean" or a time in tau) (and
+        optionally ``frequencies``, rad/tau): the command is the task's reference convolved with the
+        shaper and led by ``lead`` (:mod:`baselines.shaping`); None: no shaping.
     """
 
     def __init__(self, name: str, model: SliderCrankModel, task: str, target: float, *, reference: dict,
@@ -100,10 +102,12 @@ class VSC(TrackingController):
         if stabilizer is not None:
             self._design_stabilizer(**stabilizer)
         self.shaper = (np.array([1.0]), np.array([0.0]))
+        self.shaper_lead = 0.0
         if shaping is not None:
             self._design_shaper(**shaping)
         self._shA = np.ascontiguousarray(self.shaper[0], dtype=float)
-        self._sht = np.ascontiguousarray(self.shaper[1], dtype=float)
+        # impulse times relative to the task's reference: t_i - lead (negative: ahead of it)
+        self._sht = np.ascontiguousarray(self.shaper[1] - self.shaper_lead, dtype=float)
         self.n_states = 5 if self._cp[F.CP_SHAPED] else 4
         if task == "position":
             self.state_names = ["theta_rm", "dtheta_rm", "ddtheta_rm", "z_s"] + (["theta_start"] if self.n_states == 5 else [])
@@ -149,20 +153,34 @@ class VSC(TrackingController):
         self.tau_switch = float(tau_switch)
         self._cp[F.CP_TAU_SWITCH] = self.tau_switch
 
-    def _design_shaper(self, kind: str, modes: int, zeta: float, frequencies=None) -> None:
-        """A ZV/ZVD shaper of the step theta* for the first ``modes`` pinned-pinned modes
-        (or the given ``frequencies``, rad/tau)."""
+    def _design_shaper(self, kind: str, modes: int, zeta: float, lead="mean", frequencies=None) -> None:
+        """A ZV/ZVD shaper of the task's reference for the first ``modes`` pinned-pinned modes (or
+        the given ``frequencies``, rad/tau), led by ``lead``: "mean" (the shaper's mean delay
+        ``sum A_i t_i``, the centred shaper) or a time in [0, the shaper's duration] (tau; 0: the
+        causal shaper, which lags the reference by its mean delay)."""
         if self.task != "position":
             raise ConfigError(f"controller '{self.name}': input shaping is implemented for the position task")
         if frequencies is None:
             i = np.arange(1, int(modes) + 1, dtype=float)
             frequencies = i**2 * self.model.rig.omega_1 / self.model.omega_ref
         self.shaper = shaper(kind, list(np.asarray(frequencies, float)), zeta)
+        duration = float(self.shaper[1][-1])
+        if isinstance(lead, str):
+            if lead != "mean":
+                raise ConfigError(f"controller '{self.name}' gain shaper_lead = {lead!r}: must be 'mean' or a time in "
+                                  f"[0, {duration:g}] tau (the shaper's duration)")
+            lead = mean_delay(*self.shaper)
+        elif isinstance(lead, (bool, np.bool_)) or not isinstance(lead, (int, float, np.integer, np.floating)) \
+                or not 0.0 <= float(lead) <= duration:
+            raise ConfigError(f"controller '{self.name}' gain shaper_lead = {lead!r}: must be 'mean' or a time in "
+                              f"[0, {duration:g}] tau (the shaper's duration)")
+        self.shaper_lead = float(lead)
         self._cp[F.CP_SHAPED] = 1.0
 
     # protocol ------------------------------------------------------------------------
     def initial_state(self, plant) -> np.ndarray:
-        """Reference model at the plant's start (theta_rm(0) = theta(0) or omega_rm(0) = theta'(0)),
+        """Reference model at the plant's start (theta_rm(0) = theta(0) or omega_rm(0) = theta'(0);
+        a shaped command: its state at tau = 0, :func:`baselines.shaping.shaped_reference_start`),
         zero error integrals."""
         if len(plant.q) < self._nq:
             raise ConfigError(f"controller '{self.name}' is designed on a model with {self._nq - 1} modes; the "
@@ -170,7 +188,8 @@ class VSC(TrackingController):
         x = np.zeros(self.n_states)
         if self.task == "position":
             x[0] = plant.q[0]
-            if self.n_states == 5:
+            if self.n_states == 5:  # the shaped command: the impulses ahead of tau = 0 have moved it
+                x[:3] = shaped_reference_start(self._shA, self._sht, self.reference.a, float(plant.q[0]), self.target)
                 x[4] = plant.q[0]
         else:
             x[0] = plant.dq[0]

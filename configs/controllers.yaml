@@ -17,10 +17,12 @@ stabilizer:         # paper eq. (28)-(43)
   mode_pole_real: -1.0
   tau_switch: null    # tau_t; null = the scenario's tau_switch (the paper's 10 if it has none)
 
-shaper:             # vsc_shaped: input shaping of the step theta* that drives the reference model
-  shaper: zvd         # zv | zvd
-  shaper_modes: 2     # shape for modes 1..shaper_modes at the rig's pinned-pinned frequencies
+shaper:             # vsc_shaped: the task's reference theta_rm convolved with a ZV/ZVD shaper (baselines/shaping.py)
+  shaper: zv          # zv | zvd (ZVD's longer spread costs more tracking than it saves: docs/controllers.md)
+  shaper_modes: 1     # shape for modes 1..shaper_modes at the rig's pinned-pinned frequencies
   shaper_zeta: 0.0    # design damping ratio (the rod is undamped)
+  shaper_lead: mean   # tau the command leads the causal shaped reference by: mean = the shaper's mean
+                      #  delay sum A_i t_i (centred); 0 = causal (lags theta_rm by that delay); or a time in tau
 
 pid:                # PID on theta (designed on the rigid-crank approximation, see baselines/pid.py)
   bandwidth: 0.5      # rad/tau, closed-loop poles -w, w(-zeta +- j sqrt(1-zeta^2))

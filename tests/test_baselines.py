@@ -11,8 +11,9 @@ from scipy.integrate import solve_ivp
 
 import baselines
 import sc_gym
-from baselines.shaping import convolve, shaped_step, zv, zvd
+from baselines.shaping import convolve, reference_step_state, shaped_reference_start, shaped_step, zv, zvd
 from sc_gym import ConfigError
+from sc_gym.env.tracking import TrackingReference
 
 TWO_PI = 2.0 * math.pi
 PAPER = dict(zeta=0.707, omega_n=3.0, k=3.0, eps=0.5)
@@ -303,10 +304,157 @@ def test_two_mode_shaper_and_shaped_controller(model):
     assert abs(A.sum() - 1.0) < 1e-14
     for w in (1.0, 4.0):
         assert _residual(w, 0.0, A, t) <= 1e-9
-    ctrl = baselines.make("vsc_shaped", model)
+    # the rig's pinned-pinned frequencies i^2 omega_1 (tau units) from EI, rho A and l
+    rig = model.rig
+    w1 = (math.pi / rig.rod_length) ** 2 * math.sqrt(rig.EI / rig.rho_A) / model.omega_ref
+    ctrl = baselines.make("vsc_shaped", model, shaper="zvd", shaper_modes=2)
     assert ctrl.n_states == 5
+    A, t = convolve(zvd(w1), zvd(4.0 * w1))
     assert _match(ctrl.shaper[1], t) < 1e-12 and np.allclose(ctrl.shaper[0], A)
     assert shaped_step(100.0, 1.0, 3.0, A, t) == pytest.approx(3.0)
+    # the default: ZV on mode 1, centred: led by its mean delay pi / (2 omega_1)
+    d = baselines.default_gains("vsc_shaped")
+    assert (d["shaper"], d["shaper_modes"], d["shaper_lead"]) == ("zv", 1, "mean")
+    ctrl = baselines.make("vsc_shaped", model)
+    assert np.allclose(ctrl.shaper[0], [0.5, 0.5]) and np.allclose(ctrl.shaper[1], [0.0, math.pi / w1], rtol=1e-12)
+    assert ctrl.shaper_lead == pytest.approx(math.pi / (2.0 * w1), rel=1e-12)
+    assert baselines.make("vsc_shaped", model, shaper_lead=0.0).shaper_lead == 0.0
+
+
+class _Plant:
+    """The plant as the VSC's reference states see it (they do not depend on it; z_s does)."""
+
+    def __init__(self, theta0, n_q):
+        self.q = np.zeros(n_q)
+        self.q[0] = theta0
+        self.dq = np.zeros(n_q)
+
+
+def _task_reference(sc):
+    """The lab task's reference theta_rm (the env's reward's, :class:`sc_gym.env.tracking.TrackingReference`)
+    from tau = 0 at rest at theta(0): SciPy's DOP853 of (47), dense, and theta(0) before tau = 0."""
+    a = TrackingReference("position", sc.theta_star, sc.reference_time_scale, sc.reference_form).coef.a
+    a0, a1, a2 = a
+
+    def f(_, y):
+        return [y[1], y[2], -a2 * y[2] - a1 * y[1] - a0 * (y[0] - sc.theta_star)]
+
+    sol = solve_ivp(f, (0.0, 400.0), [sc.theta0, 0.0, 0.0], method="DOP853", rtol=1e-12, atol=1e-13, dense_output=True)
+
+    def theta_rm(s):
+        s = np.atleast_1d(np.asarray(s, float))
+        out = np.zeros((3, s.size))
+        out[0] = sc.theta0
+        on = s > 0.0
+        if on.any():
+            out[:, on] = sol.sol(s[on])
+        return out
+
+    return a, theta_rm
+
+
+def _command(ctrl, tau0, tau1, n_q, x0, mode=None):
+    """The controller's command states [c, c', c''] integrated by SciPy from tau0 and its state x0
+    with its own derivative, piecewise between the impulse times; with ``mode = omega`` also an
+    undamped mode x'' = omega^2 (c - x) started at rest at c(tau0)."""
+    plant = _Plant(x0[0], n_q)
+    x = np.asarray(x0, float).copy()
+    y = list(x[:3]) + ([x[0], 0.0] if mode else [])
+    edges = [tau0] + [t for t in ctrl._sht if tau0 < t < tau1] + [tau1]
+
+    def f(tau, y):
+        xc = np.array([y[0], y[1], y[2], 0.0, x[4]])
+        d = ctrl.derivative(tau, xc, plant, 0.0)
+        out = [d[0], d[1], d[2]]
+        if mode:
+            out += [y[4], mode**2 * (y[0] - y[3])]
+        return out
+
+    pieces = []
+    for a, b in zip(edges, edges[1:]):
+        # just past an impulse time: the derivative's shaped step switches at tau >= t_i
+        sol = solve_ivp(f, (a, b), y, method="DOP853", rtol=1e-12, atol=1e-13, dense_output=True,
+                        first_step=1e-6)
+        pieces.append((a, b, sol.sol))
+        y = sol.y[:, -1]
+    return pieces, y
+
+
+@pytest.mark.parametrize("kind, modes, lead", [("zv", 1, "mean"), ("zv", 2, "mean"), ("zvd", 2, 0.0), ("zvd", 1, 1.3)])
+def test_shaped_command_is_the_task_reference_convolved(model, kind, modes, lead):
+    """vsc_shaped's command (its reference states, integrated from its initial state with its own
+    derivative) is sum_i A_i theta_rm(tau + d - t_i) of the task's reference theta_rm (SciPy), rate
+    and acceleration too."""
+    sc = sc_gym.load_scenario("lab", task="position")
+    ctrl = baselines.make("vsc_shaped", model, scenario=sc, shaper=kind, shaper_modes=modes, shaper_lead=lead)
+    a, theta_rm = _task_reference(sc)
+    np.testing.assert_array_equal(ctrl.reference.a, a)  # the task's reference model, not another
+    A, t = ctrl.shaper
+    d = ctrl.shaper_lead
+    if lead == "mean":
+        assert d == pytest.approx(float(A @ t), rel=1e-14) and d > 0
+    x0 = ctrl.initial_state(_Plant(sc.theta0, model.n_q))
+    assert x0[4] == sc.theta0 and x0[3] == 0.0
+    pieces, _ = _command(ctrl, 0.0, 100.0, model.n_q, x0=x0)
+    for a_, b_, sol in pieces:
+        tau = np.linspace(a_, b_, 40)
+        want = sum(Ai * theta_rm(tau + d - ti) for Ai, ti in zip(A, t))
+        np.testing.assert_allclose(sol(tau), want, rtol=0, atol=1e-9)
+    # the causal shaper's command starts at rest at theta(0); a led one has moved already
+    assert (np.all(x0[:3] == [sc.theta0, 0.0, 0.0])) == (d == 0.0)
+
+
+@pytest.mark.parametrize("lead", [0.0, "mean"])
+def test_zv_shaped_reference_leaves_mode_1_no_residual_vibration(model, lead):
+    """An undamped mode x'' = omega_1^2 (c - x) driven by the ZV-shaped task reference, at rest at
+    its start, has no residual vibration once the reference has settled; driven by the unshaped
+    reference it keeps the analytic amplitude |theta* - theta(0)| |H(j omega_1)|, H the reference
+    model's transfer function a0 / (s^3 + a2 s^2 + a1 s + a0)."""
+    sc = sc_gym.load_scenario("lab", task="position")
+    rig = model.rig
+    w1 = (math.pi / rig.rod_length) ** 2 * math.sqrt(rig.EI / rig.rho_A) / model.omega_ref
+    a0, a1, a2 = _task_reference(sc)[0]
+    H = a0 / abs((1j * w1) ** 3 + a2 * (1j * w1) ** 2 + a1 * (1j * w1) + a0)
+    unshaped = abs(sc.theta_star - sc.theta0) * H
+    for shaped in (True, False):
+        ctrl = baselines.make("vsc_shaped", model, scenario=sc, shaper="zv", shaper_modes=1, shaper_lead=lead)
+        if not shaped:
+            ctrl._shA, ctrl._sht = np.ones(1), np.zeros(1)  # the same command generator, one impulse
+        tau0 = -ctrl.shaper_lead if shaped else 0.0  # the whole command, from rest (theta(0) before it moves)
+        _, y = _command(ctrl, tau0, 300.0, model.n_q, x0=np.array([sc.theta0, 0, 0, 0, sc.theta0]), mode=w1)
+        assert abs(y[0] - sc.theta_star) < 1e-9  # the reference has settled
+        residual = math.hypot(y[3] - y[0], y[4] / w1)
+        if shaped:
+            assert residual <= 1e-8 * unshaped
+        else:
+            assert residual == pytest.approx(unshaped, rel=1e-6)
+
+
+def test_shaped_step_kernel_equals_python():
+    """The numba command kernel (vsc_kernels.shaped_target) and baselines.shaping.shaped_step agree,
+    impulse times ahead of tau = 0 (a led shaper) included."""
+    from baselines.vsc_kernels import shaped_target
+
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        A, t = convolve(zv(rng.uniform(0.5, 5.0)), zvd(rng.uniform(0.5, 5.0), rng.uniform(0.0, 0.3)))
+        t = t - rng.uniform(0.0, t[-1])
+        start, target = rng.normal(size=2)
+        for tau in np.concatenate([rng.uniform(-1.0, t[-1] + 1.0, 20), t]):
+            assert shaped_target(float(tau), start, target, A, t) == shaped_step(tau, start, target, A, t)
+
+
+def test_reference_step_state_closed_form():
+    """The closed-form reference (47) of the shaper's start state against SciPy."""
+    a = np.array([0.016, 0.24, 0.6])
+    sol = solve_ivp(lambda _, y: [y[1], y[2], -a[2] * y[2] - a[1] * y[1] - a[0] * (y[0] - 2.0)], (0.0, 7.0),
+                    [0.5, 0.0, 0.0], method="DOP853", rtol=1e-12, atol=1e-13, dense_output=True)
+    for s in (0.3, 1.7, 7.0):
+        np.testing.assert_allclose(reference_step_state(s, a, 0.5, 2.0), sol.sol(s), rtol=0, atol=1e-10)
+    assert np.all(reference_step_state(-1.0, a, 0.5, 2.0) == [0.5, 0.0, 0.0])
+    A, t = np.array([0.25, 0.75]), np.array([-1.7, 0.4])
+    want = 0.25 * sol.sol(1.7) + 0.75 * np.array([0.5, 0.0, 0.0])
+    np.testing.assert_allclose(shaped_reference_start(A, t, a, 0.5, 2.0), want, rtol=0, atol=1e-10)
 
 
 # ----------------------------------------------------------------------------------------

@@ -140,6 +140,12 @@ def model():
     ("vsc_shaped", {"shaper_modes": 0}, "gain shaper_modes = 0: must be a whole number >= 1"),
     ("vsc_shaped", {"shaper_zeta": None}, "gain shaper_zeta = None: must be a finite real number"),
     ("vsc_shaped", {"shaper_zeta": 1.0}, "gain shaper_zeta = 1.0: must be in [0, 1)"),
+    ("vsc_shaped", {"shaper_lead": "median"}, "gain shaper_lead = 'median': must be 'mean' or a time in [0, 3.14159] tau"),
+    ("vsc_shaped", {"shaper_lead": -0.5}, "gain shaper_lead = -0.5: must be 'mean' or a time in [0, 3.14159] tau"),
+    ("vsc_shaped", {"shaper_lead": math.nan}, "gain shaper_lead = nan: must be 'mean' or a time in [0, 3.14159] tau"),
+    ("vsc_shaped", {"shaper_lead": 4.0}, "gain shaper_lead = 4.0: must be 'mean' or a time in [0, 3.14159] tau"),
+    ("vsc_shaped", {"shaper_lead": True}, "gain shaper_lead = True: must be 'mean' or a time in [0, 3.14159] tau"),
+    ("vsc_shaped", {"shaper_lead": None}, "gain shaper_lead = None: must be 'mean' or a time in [0, 3.14159] tau"),
     ("pid", {"kp": True}, "controller 'pid' gain kp = True: must be a finite real number or None"),
     ("lqr", {"schedule": "abc"}, "controller 'lqr' gain schedule = 'abc': must be True or False"),
 ])
