@@ -110,7 +110,8 @@ class VSC(TrackingController):
         self._sht = np.ascontiguousarray(self.shaper[1] - self.shaper_lead, dtype=float)
         self.n_states = 5 if self._cp[F.CP_SHAPED] else 4
         if task == "position":
-            self.state_names = ["theta_rm", "dtheta_rm", "ddtheta_rm", "z_s"] + (["theta_start"] if self.n_states == 5 else [])
+            self.state_names = (["theta_cmd", "dtheta_cmd", "ddtheta_cmd", "z_s", "theta_start"] if self.n_states == 5
+                                else ["theta_rm", "dtheta_rm", "ddtheta_rm", "z_s"])
         else:
             self.state_names = ["omega_rm", "domega_rm", "e", "z_s"]
 
