@@ -107,6 +107,9 @@ REGISTRY = {
     "lqr": Entry(LQR, "position", ("lqr",),
                  "LQR (control.lqr) on the plant linearized at rest, gain-scheduled over theta, rigid-model reference "
                  "feed-forward; weights bryson (default) or reward"),
+    "lqr_reward": Entry(LQR, "position", ("lqr",),
+                        "lqr with the v1 reward's weights (weights: reward; a sampled-data design with an input-rate "
+                        "state)", "reward"),
     "vsc_speed": Entry(VSC, "speed", ("vsc",), "paper's speed VSC (eq. 44-45) tracking the speed reference (46)"),
     "vsc_speed_rigid": Entry(VSC, "speed", ("vsc",),
                              "speed VSC designed on the rigid-rod (n_modes = 0) model, applied to the flexible plant",
@@ -116,6 +119,8 @@ REGISTRY = {
                        "LQR on the plant linearized along the constant-speed motion, with the modal states and the "
                        "angle error (the integral of the speed error), gain-scheduled over theta, rigid-model "
                        "feed-forward; weights reward (default) or bryson"),
+    "lqr_speed_bryson": Entry(LQRSpeed, "speed", ("lqr_speed",), "lqr_speed with Bryson's weights (weights: bryson)",
+                              "bryson"),
 }
 
 _DEFAULTS = {"position": "vsc_stabilizer", "speed": "vsc_speed"}
@@ -215,7 +220,8 @@ def make(name: str, model: SliderCrankModel, scenario=None, current_limit: Optio
     ----------
     name : str
         One of :func:`names` (position: vsc, vsc_stabilizer, stabilizer_from_start, pid, lqr,
-        vsc_shaped, vsc_rigid; speed: vsc_speed, pid_speed, vsc_speed_rigid, lqr_speed).
+        lqr_reward, vsc_shaped, vsc_rigid; speed: vsc_speed, pid_speed, vsc_speed_rigid, lqr_speed,
+        lqr_speed_bryson).
     model : SliderCrankModel
         The nominal model the controller is designed on (the plant may differ).
     scenario : Scenario or str, optional
@@ -257,6 +263,11 @@ def make(name: str, model: SliderCrankModel, scenario=None, current_limit: Optio
     common = dict(reference=reference, current_limit=current_limit, description=entry.description)
     if entry.cls in (LQR, LQRSpeed):  # weights: reward prices the current rate per control step
         common["control_dt"] = scenario.control_dt
+        if entry.variant:  # the name fixes the weighting
+            if gains.get("weights", entry.variant) != entry.variant:
+                raise ConfigError(f"controller '{name}' has weights = {entry.variant!r} by definition (got "
+                                  f"{gains['weights']!r}); use '{name.rsplit('_', 1)[0]}' with weights=...")
+            p["weights"] = entry.variant
     if entry.cls is not VSC:
         return entry.cls(name, model, target, **p, **common)
     return _vsc(name, entry.variant, model, target, scenario, p, common)

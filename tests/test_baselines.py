@@ -526,8 +526,8 @@ def test_registry_and_simulate_resolution(model):
     assert baselines.default_for("position") == "vsc_stabilizer"
     assert baselines.default_for("speed") == "vsc_speed"
     assert set(baselines.names("position")) == {"vsc", "vsc_stabilizer", "stabilizer_from_start", "pid", "lqr",
-                                                "vsc_shaped", "vsc_rigid"}
-    assert set(baselines.names("speed")) == {"vsc_speed", "pid_speed", "vsc_speed_rigid", "lqr_speed"}
+                                                "lqr_reward", "vsc_shaped", "vsc_rigid"}
+    assert set(baselines.names("speed")) == {"vsc_speed", "pid_speed", "vsc_speed_rigid", "lqr_speed", "lqr_speed_bryson"}
     for name in baselines.names():
         c = baselines.make(name, model)
         assert c.name == name and c.task in ("position", "speed") and len(c.state_names) == c.n_states

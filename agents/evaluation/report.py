@@ -135,21 +135,42 @@ def _validity_table(validity: Dict, th_ax: float, th_G: float) -> List[str]:
 
 
 def optimality_section(rows) -> List[str]:
-    """summary.md lines: per task, the oracle's cost of each nominal cell and every entry's
-    optimality gap (episode cost / oracle cost; "–" where the cell has no oracle solution)."""
+    """summary.md lines: per task, the oracle's cost of each cell and every entry's optimality gap
+    (episode cost / oracle cost) on the nominal plant and, over the randomized draws whose oracle
+    solution is cached, the mean gap and the number of those draws; "–" where there is none."""
     lines = ["## Optimality gap (the optimal-control oracle, docs/oracle.md)", "",
-             "Episode cost over the oracle's cost (its optimal currents replayed open-loop in the env, "
-             "`results/oracle/`) on the nominal plant: 1 is optimal; \"–\": no oracle solution for the cell.", ""]
+             "Episode cost over the oracle's cost of the same plant (its optimal currents replayed open-loop in "
+             "the env, `results/oracle/`): 1 is optimal. Each cell: the nominal plant's gap / the mean gap over "
+             "the randomized draws that have an oracle solution (their number in brackets); \"–\": no oracle "
+             "solution.", ""]
     for task in sorted({r["task"] for r in rows}):
-        nominal = [r for r in rows if r["task"] == task and int(r["randomized"]) == 0]
-        impacts = [i for i in IMPACTS if any(r["impact"] == i for r in nominal)]
-        oracle = {r["impact"]: r["cost"] / r["optimality_gap"] for r in nominal
-                  if _finite(r.get("optimality_gap"))}
+        trows = [r for r in rows if r["task"] == task]
+        impacts = [i for i in IMPACTS if any(r["impact"] == i for r in trows)]
+
+        def oracle_costs(impact, randomized):
+            return {int(r["seed"]): float(r["cost"]) / float(r["optimality_gap"]) for r in trows
+                    if r["impact"] == impact and int(r["randomized"]) == randomized and _finite(r.get("optimality_gap"))}
+
+        def cell(values, nominal_fmt):
+            nom, rnd = values
+            a = nominal_fmt.format(nom) if nom is not None else "–"
+            b = f"{np.mean(rnd):{nominal_fmt[2:-1]}} ({len(rnd)})" if rnd else "–"
+            return f"{a} / {b}"
+
+        head = [cell((next(iter(oracle_costs(i, 0).values()), None), list(oracle_costs(i, 1).values())), "{:.4g}")
+                for i in impacts]
         lines += [f"### {task}", "", "| entry | " + " | ".join(impacts) + " |", "|---" * (len(impacts) + 1) + "|",
-                  "| oracle cost | " + " | ".join(f"{oracle[i]:.4g}" if i in oracle else "–" for i in impacts) + " |"]
-        for who in sorted({r["controller"] for r in nominal}):
-            by = {r["impact"]: r.get("optimality_gap") for r in nominal if r["controller"] == who}
-            lines.append(f"| {who} | " + " | ".join(f"{by[i]:.2f}" if _finite(by.get(i)) else "–" for i in impacts) + " |")
+                  "| oracle cost | " + " | ".join(head) + " |"]
+        for who in sorted({r["controller"] for r in trows}):
+            mine = [r for r in trows if r["controller"] == who]
+            vals = []
+            for i in impacts:
+                nom = [float(r["optimality_gap"]) for r in mine if r["impact"] == i and int(r["randomized"]) == 0
+                       and _finite(r.get("optimality_gap"))]
+                rnd = [float(r["optimality_gap"]) for r in mine if r["impact"] == i and int(r["randomized"]) == 1
+                       and _finite(r.get("optimality_gap"))]
+                vals.append(cell((nom[0] if nom else None, rnd), "{:.2f}"))
+            lines.append(f"| {who} | " + " | ".join(vals) + " |")
         lines.append("")
     return lines
 
