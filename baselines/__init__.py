@@ -54,6 +54,8 @@ __all__ = [
     "default_for",
     "names",
     "describe",
+    "needs_extra",
+    "extra_missing",
     "linearized_model",
     "stabilizer_gain",
     "paper_poles",
@@ -78,13 +80,15 @@ __all__ = [
 class Entry:
     """A registered controller: its class, task, the sections of ``configs/controllers.yaml`` it
     reads (besides the reference model's ``configs/reference.yaml``), a one-line description and
-    the fixed design choice of the name (``variant``: rigid design, stabilizer, shaping)."""
+    the fixed design choice of the name (``variant``: rigid design, stabilizer, shaping, weights) and
+    the optional extra of the package it needs (``extra``: ``"oracle"`` for CasADi; "" for none)."""
 
     cls: type
     task: str
     sections: tuple
     description: str
     variant: str = ""
+    extra: str = ""
 
 
 #: name -> Entry; default gains live only in configs/controllers.yaml (and reference.yaml)
@@ -148,6 +152,25 @@ def names(task: Optional[str] = None) -> list:
     if task is not None and task not in ("position", "speed"):
         raise ConfigError(f"task = {task!r}: must be 'position' or 'speed'")
     return [n for n, e in REGISTRY.items() if task is None or e.task == task]
+
+
+def needs_extra(name: str) -> str:
+    """The optional extra a controller needs (``"oracle"``: CasADi, ``pip install 'sc-gym[oracle]'``)
+    or "" when it needs none."""
+    _check_name(name)
+    return REGISTRY[name].extra
+
+
+def extra_missing(name: str) -> Optional[str]:
+    """None when the controller can be built here, else a one-line reason naming the extra to install."""
+    extra = needs_extra(name)
+    if not extra:
+        return None
+    import importlib.util
+
+    if importlib.util.find_spec("casadi") is None:
+        return f"needs CasADi (the '{extra}' extra: pip install 'sc-gym[{extra}]')"
+    return None
 
 
 def describe(name: str) -> str:

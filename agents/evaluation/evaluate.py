@@ -23,12 +23,13 @@ episodes, performance profiles, the agents' learning curves) and ``DIR/suite.jso
 
 from __future__ import annotations
 
-from typing import Dict, List, NamedTuple
+from typing import Dict, List, NamedTuple, Optional
 
 import sc_gym
 from agents.evaluation.rollout import EVAL_SEED0, IMPACTS, TASKS, EvalEntry, rollout
 
-__all__ = ["EVAL_SEED0", "IMPACTS", "TASKS", "Job", "suite_entries", "suite_jobs", "episode_histories"]
+__all__ = ["EVAL_SEED0", "IMPACTS", "TASKS", "Job", "suite_controllers", "skipped_controllers", "is_online", "suite_entries",
+           "suite_jobs", "episode_histories"]
 
 #: one line for ``--help`` and the command tree
 DESCRIPTION = __doc__.splitlines()[0]
@@ -49,23 +50,48 @@ class Job(NamedTuple):
 # ---------------------------------------------------------------------------------------
 # the suite
 # ---------------------------------------------------------------------------------------
-def suite_entries(tasks, agents: Dict[str, List[EvalEntry]], controllers=None) -> Dict[str, List[EvalEntry]]:
-    """task -> the entries the suite runs on it (its classical controllers, limited to
-    ``controllers`` when given, then its agents), as :func:`suite_jobs` (which this sizes without
-    allocating the seeds)."""
+def suite_controllers(task: str, controllers=None) -> List[str]:
+    """The classical controllers of a task the suite runs: all (or those in ``controllers``), less
+    those whose optional extra is not installed (the MPC without CasADi; :func:`skipped_controllers`)."""
+    import baselines
+
+    names = baselines.names(task)
+    if controllers is not None:
+        names = [c for c in names if c in controllers]
+    return [n for n in names if baselines.extra_missing(n) is None]
+
+
+def skipped_controllers(tasks, controllers=None) -> Dict[str, str]:
+    """name -> why the suite leaves it out (its optional extra is not installed)."""
     import baselines
 
     out = {}
     for task in tasks:
-        names = baselines.names(task)
-        if controllers is not None:
-            names = [c for c in names if c in controllers]
-        out[task] = [EvalEntry.controller(n) for n in names] + list(agents.get(task, []))
+        for n in baselines.names(task):
+            why = baselines.extra_missing(n)
+            if why and (controllers is None or n in controllers):
+                out[n] = why
     return out
 
 
+def is_online(entry: EvalEntry) -> bool:
+    """True for a controller that optimizes online at every step (the MPC: ~5 ms a step, on the
+    single env), whose randomized cells the main job runs on fewer seeds (``--mpc-seeds``)."""
+    import baselines
+
+    return not entry.is_agent and baselines.needs_extra(entry.name) == "oracle"
+
+
+def suite_entries(tasks, agents: Dict[str, List[EvalEntry]], controllers=None) -> Dict[str, List[EvalEntry]]:
+    """task -> the entries the suite runs on it (its classical controllers, limited to
+    ``controllers`` when given, then its agents), as :func:`suite_jobs` (which this sizes without
+    allocating the seeds)."""
+    return {task: [EvalEntry.controller(n) for n in suite_controllers(task, controllers)] + list(agents.get(task, []))
+            for task in tasks}
+
+
 def suite_jobs(tasks, impacts, n_seeds: int, agents: Dict[str, List[EvalEntry]], controllers=None,
-               env_id: str = sc_gym.ENV_ID_V1) -> List[Job]:
+               env_id: str = sc_gym.ENV_ID_V1, online_seeds: Optional[int] = None) -> List[Job]:
     """Jobs of the suite.
 
     Parameters
@@ -80,13 +106,19 @@ def suite_jobs(tasks, impacts, n_seeds: int, agents: Dict[str, List[EvalEntry]],
         Limits the classical controllers (None: all of each task).
     env_id : str
         The env of the suite (``SliderCrankImpact-v1`` by default).
+    online_seeds : int, optional
+        Randomized seeds of the online-optimizing controllers (:func:`is_online`): the first
+        ``min(online_seeds, n_seeds)`` of the cell's; None: all ``n_seeds``.
     """
     jobs = []
     for task, entries in suite_entries(tasks, agents, controllers).items():
         for impact in impacts:
             for randomized in (False, True):
                 seeds = list(range(EVAL_SEED0, EVAL_SEED0 + (n_seeds if randomized else 1)))
-                jobs += [Job(task, impact, randomized, entry, seeds, env_id) for entry in entries]
+                for entry in entries:
+                    mine = seeds[:online_seeds] if randomized and online_seeds is not None and is_online(entry) else seeds
+                    if mine:
+                        jobs.append(Job(task, impact, randomized, entry, mine, env_id))
     return jobs
 
 

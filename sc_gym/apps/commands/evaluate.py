@@ -20,6 +20,7 @@ from agents.evaluation.evaluate import (
     add_optimality_gaps,
     episode_histories,
     progress_bar,
+    skipped_controllers,
     suite_entries,
     suite_jobs,
 )
@@ -45,6 +46,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="agent folders (runs/<name> or agents/pretrained/<name>); default the shipped agents")
     parser.add_argument("--controllers", nargs="*", default=None,
                         help="classical controllers to run (default: all of each task; none given: agents only)")
+    parser.add_argument("--mpc-seeds", type=_mpc_seeds, default=MPC_SEEDS, metavar="N|all",
+                        help=f"randomized seeds per cell of the MPC (mpc, mpc_speed: ~5 ms a step, on the single env); "
+                             f"default {MPC_SEEDS}, the draws with an oracle solution; 'all': as --seeds")
     parser.add_argument("--tasks", nargs="*", default=list(TASKS), choices=TASKS)
     parser.add_argument("--impacts", nargs="*", default=list(IMPACTS), choices=IMPACTS)
     parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
@@ -55,6 +59,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resume", action="store_true",
                         help="continue an interrupted run of the same suite in --out (finished episodes are kept)")
     parser.add_argument("--no-progress", action="store_true")
+
+
+#: the main job's randomized seeds per cell of the MPC (the first ones: those the oracle has solved)
+MPC_SEEDS = 3
+
+
+def _mpc_seeds(text: str):
+    """``--mpc-seeds``: a whole number >= 0, or ``all`` (None: every seed of the suite)."""
+    if text == "all":
+        return None
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text}: must be a whole number >= 0 or 'all'")
+    return value
 
 
 def agent_entries(paths, env_id: Optional[str] = None) -> Dict[str, List[EvalEntry]]:
@@ -93,6 +114,11 @@ def _check_controllers(controllers, tasks) -> None:
     if idle and tasks:
         raise ConfigError("--controllers: " + ", ".join(f"{c} is a {task_of[c]}-task controller" for c in idle)
                           + f", and --tasks is {' '.join(tasks)}: it would not run (add its task or leave it out)")
+    missing = {c: baselines.extra_missing(c) for c in controllers or ()}
+    missing = {c: why for c, why in missing.items() if why}
+    if missing:
+        raise ConfigError("--controllers: " + "; ".join(f"{c} {why}" for c, why in missing.items())
+                          + " (or leave it out)")
 
 
 def _key(job: Job, seed: int) -> tuple:
@@ -312,14 +338,18 @@ def run(args: argparse.Namespace) -> int:
     suite = suite_entries(args.tasks, agents, args.controllers)
     _nothing_to_run(args, suite)
     _check_size(args, n_seeds, suite)
-    jobs = suite_jobs(args.tasks, args.impacts, n_seeds, agents, args.controllers, args.env_id)
+    jobs = suite_jobs(args.tasks, args.impacts, n_seeds, agents, args.controllers, args.env_id, args.mpc_seeds)
     keys = [_key(j, s) for j in jobs for s in j.seeds]
     entries = {j.entry.label: j.entry for j in jobs}
-    record = SuiteRecord(tasks=list(args.tasks), impacts=list(args.impacts), seeds=n_seeds, entries=sorted(entries),
+    record = SuiteRecord(tasks=list(args.tasks), impacts=list(args.impacts), seeds=n_seeds, mpc_seeds=args.mpc_seeds,
+                         entries=sorted(entries),
                          env_id=args.env_id)
     if args.resume:
         record.check_resume(out)
         _resume_rows(out, set(keys), entries)  # a damaged file is read without error before anything is written
+    skipped = skipped_controllers(args.tasks, args.controllers)
+    if skipped:  # the default suite without the optional extra: one line, then the rest runs
+        print("sc-gym evaluate: " + "; ".join(f"{n} skipped ({why})" for n, why in skipped.items()), flush=True)
     _make_folder(out)
     lock = _Lock(out)
     lock.acquire()
