@@ -175,6 +175,53 @@ def optimality_section(rows) -> List[str]:
     return lines
 
 
+def ladder_section(rows) -> List[str]:
+    """summary.md lines: the classical ladder of each task, its controllers sorted by mean nominal
+    cost; per impact the nominal cost (its optimality gap) and the randomized cells' mean cost over
+    the seeds every controller of the task ran there (the mean gap over those with an oracle
+    solution), docs/controllers.md."""
+    lines = ["## The classical ladder", "",
+             "Per impact: nominal cost (gap) / randomized mean cost (mean gap) over the seeds that every controller "
+             "of the task ran in that cell (their number in the header; the MPC runs fewer, `--mpc-seeds`); gap = "
+             "cost / the oracle's cost of the same plant, over the draws that have an oracle solution, \"–\" where "
+             "none has.", ""]
+    for task in sorted({r["task"] for r in rows}):
+        trows = [r for r in rows if r["task"] == task and not r["controller"].startswith("agent:")]
+        if not trows:
+            continue
+        impacts = [i for i in IMPACTS if any(r["impact"] == i for r in trows)]
+
+        def part(rs):
+            if not rs:
+                return "–"
+            gaps = [float(r["optimality_gap"]) for r in rs if _finite(r.get("optimality_gap"))]
+            cost = float(np.mean([float(r["cost"]) for r in rs]))
+            return f"{cost:.3f} ({np.mean(gaps):.2f})" if gaps else f"{cost:.3f} (–)"
+
+        def nominal_mean(who):
+            c = [float(r["cost"]) for r in trows if r["controller"] == who and int(r["randomized"]) == 0]
+            return float(np.mean(c)) if c else math.inf
+
+        whos = sorted({r["controller"] for r in trows}, key=nominal_mean)
+        common = {}
+        for i in impacts:
+            seeds = [{r["seed"] for r in trows if r["controller"] == w and r["impact"] == i and int(r["randomized"]) == 1}
+                     for w in whos]
+            common[i] = set.intersection(*seeds) if seeds else set()
+        lines += [f"### {task}", "", "| controller | " + " | ".join(f"{i} ({len(common[i])} seeds)" for i in impacts)
+                  + " |", "|---" * (len(impacts) + 1) + "|"]
+        for who in whos:
+            cells = []
+            for i in impacts:
+                nom = [r for r in trows if r["controller"] == who and r["impact"] == i and int(r["randomized"]) == 0]
+                rnd = [r for r in trows if r["controller"] == who and r["impact"] == i and int(r["randomized"]) == 1
+                       and r["seed"] in common[i]]
+                cells.append(f"{part(nom)} / {part(rnd)}")
+            lines.append(f"| {who} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return lines
+
+
 def _finite(x) -> bool:
     try:
         return x is not None and x != "" and math.isfinite(float(x))
