@@ -75,7 +75,7 @@ N_PI = 6
     LQR_A1,
     LQR_A2,  # reference-model coefficients: (47) a0..a2 (position), (46) a0, a1 (speed; LQR_A2 unused)
     LQR_TASK,  # 0: position (lqr), 1: speed (lqr_speed)
-    LQR_RATE,  # the index in xc of the input-rate state dU (weights: reward; U = U_ff + dU), 0: none
+    LQR_PREV,  # 1: the table's last column multiplies u_prev - U_ff, the previous step's current (weights: reward)
 ) = range(12)
 N_LQR = 12
 
@@ -121,10 +121,11 @@ class CompiledLaw:
     reference_a: np.ndarray
     target: float
 
-    def current(self, tau: float, xc, q, dq) -> float:
-        """:func:`law_current` of this law from Python (A, before the limit)."""
-        return law_current(self.code, float(tau), _f64(xc), _f64(q), _f64(dq), self.cp, self.vec, self.table,
-                           self.model_args, self.aux_args)
+    def current(self, tau: float, xc, q, dq, u_prev: float = 0.0) -> float:
+        """:func:`law_current` of this law from Python (A, before the limit); ``u_prev`` (A) the
+        current applied over the previous control step."""
+        return law_current(self.code, float(tau), _f64(xc), _f64(q), _f64(dq), float(u_prev), self.cp, self.vec,
+                           self.table, self.model_args, self.aux_args)
 
     def derivative(self, tau: float, xc, q, dq, u_applied: float) -> np.ndarray:
         """:func:`law_derivative` of this law from Python (d xc / d tau, a new array)."""
@@ -241,7 +242,7 @@ def lqr_gain_entry(table, i, f, j, scheduled):
 def lqr_design_state(xc, q, dq, cp, gstar, x):
     """Fill ``x`` (the first 2k+1 (position) or 2k (speed) entries) with the LQR's design state:
     position ``[theta - theta_rm, g - g*, theta' - theta_rm', g', z]``, speed ``[e, g - g*,
-    theta' - omega_rm, g']``; the input-rate state dU, when the law has one, is ``x``'s last entry."""
+    theta' - omega_rm, g']``; with ``LQR_PREV`` the caller sets ``x``'s last entry."""
     k = int(cp[LQR_NQ])
     if cp[LQR_TASK] == 0.0:
         x[0] = q[0] - xc[0]
@@ -281,23 +282,23 @@ def lqr_feedforward(xc, q, cp, rkm):
 
 
 @njit(cache=True, error_model="numpy")
-def lqr_current(xc, q, dq, cp, gstar, table, rkm):
-    """LQR current (A): ``U_ff - K(theta) x`` or, with the input-rate state, ``U_ff + dU``
-    (:func:`lqr_design_state`, :func:`lqr_feedforward`)."""
+def lqr_current(xc, q, dq, u_prev, cp, gstar, table, rkm):
+    """LQR current (A): ``U_ff - K(theta) x`` (:func:`lqr_design_state`, :func:`lqr_feedforward`),
+    ``x`` ending in ``u_prev - U_ff`` when the law prices the current rate (``LQR_PREV``)."""
     u_ff = lqr_feedforward(xc, q, cp, rkm)
-    if cp[LQR_RATE] != 0.0:
-        return u_ff + xc[int(cp[LQR_RATE])]
-    x = np.empty(table.shape[1])
+    n = table.shape[1]
+    x = np.empty(n)
     lqr_design_state(xc, q, dq, cp, gstar, x)
+    if cp[LQR_PREV] != 0.0:
+        x[n - 1] = u_prev - u_ff
     return u_ff - lqr_gain_product(q[0], x, cp, table)
 
 
 @njit(cache=True, error_model="numpy")
-def lqr_derivative(xc, q, dq, u_applied, cp, gstar, table, out):
+def lqr_derivative(xc, q, dq, u_applied, cp, table, out):
     """LQR states' d/dtau into ``out``: position, reference (47) and z' = theta - theta_rm unless
     frozen (anti-windup: saturated and -K_z(theta) e u_applied > 0); speed, reference (46) and
-    e' = theta' - omega_rm; with the input-rate state, dU' = -K(theta) [x; dU] unless frozen."""
-    rate = cp[LQR_RATE] != 0.0
+    e' = theta' - omega_rm."""
     if cp[LQR_TASK] == 0.0:
         reference3_derivative(xc, cp[LQR_TARGET], cp[LQR_A0], cp[LQR_A1], cp[LQR_A2], out)
         e = q[0] - xc[0]
@@ -309,20 +310,13 @@ def lqr_derivative(xc, q, dq, u_applied, cp, gstar, table, out):
     else:
         reference2_derivative(xc, cp[LQR_TARGET], cp[LQR_A0], cp[LQR_A1], out)
         out[2] = dq[0] - xc[0]
-    if rate:
-        n = table.shape[1]
-        x = np.empty(n)
-        lqr_design_state(xc, q, dq, cp, gstar, x)
-        x[n - 1] = xc[int(cp[LQR_RATE])]
-        r = -lqr_gain_product(q[0], x, cp, table)
-        out[int(cp[LQR_RATE])] = conditional_rate(r, u_applied, 1.0, cp[LQR_LIMIT])
 
 
 # ----------------------------------------------------------------------------------------
 # dispatch
 # ----------------------------------------------------------------------------------------
 @njit(cache=True, error_model="numpy")
-def law_current(code, tau, xc, q, dq, cp, vec, table, mkm, akm):
+def law_current(code, tau, xc, q, dq, u_prev, cp, vec, table, mkm, akm):
     """Demanded current (A, before the limit) of a compiled law.
 
     Parameters
@@ -335,6 +329,8 @@ def law_current(code, tau, xc, q, dq, cp, vec, table, mkm, akm):
         The controller's states (``n_states``).
     q, dq : ndarray
         ``[theta, g]`` (rad, m) and ``d/dtau`` of it.
+    u_prev : float
+        The current applied over the previous control step (A; 0 at the start).
     cp, vec, table : ndarray
         The law's packed parameters (:class:`CompiledLaw`).
     mkm : KernelModel
@@ -350,7 +346,7 @@ def law_current(code, tau, xc, q, dq, cp, vec, table, mkm, akm):
     if code == LAW_PI_SPEED:
         return pi_current(xc, dq, cp)
     if code == LAW_LQR:
-        return lqr_current(xc, q, dq, cp, vec, table, akm)
+        return lqr_current(xc, q, dq, u_prev, cp, vec, table, akm)
     return 0.0
 
 
@@ -380,4 +376,4 @@ def law_derivative(code, tau, xc, q, dq, u_applied, cp, vec, table, out):
     elif code == LAW_PI_SPEED:
         pi_derivative(xc, dq, u_applied, cp, out)
     elif code == LAW_LQR:
-        lqr_derivative(xc, q, dq, u_applied, cp, vec, table, out)
+        lqr_derivative(xc, q, dq, u_applied, cp, table, out)

@@ -24,11 +24,14 @@ needs no anti-windup.
 ``configs/controllers.yaml``).  ``reward``: Q and R from the terms of the v1 reward
 (``configs/env.yaml``, :func:`reward_weights`): ``w_e / e_scale^2`` on the tracking error,
 ``w_G / G_scale^2`` on every modal co-ordinate (``||G||^2 = sum g_i^2``), for speed ``w_v / v_scale^2``
-on the speed error; the current term ``w_u / limit^2`` and the current-rate term through an
-input-rate state: the design input is ``v = dU/dtau`` of a controller state ``dU`` (the current
-above the feed-forward), and ``w_du ((U_k - U_{k-1}) / limit)^2`` per control step of ``dt`` is
-``w_du dt / limit^2`` on ``v^2`` per tau.  Then ``U = U_ff + dU`` and ``dU' = -K(theta) [x; dU]``.
-The position task's ``z`` has no reward term and keeps its Bryson weight ``1/z_max^2``.
+on the speed error, ``w_u / limit^2`` on the current above the feed-forward, and the current-rate
+term ``w_du ((U_k - U_{k-1}) / limit)^2`` exactly as the env prices it: the design is sampled-data
+(``control.dlqr`` on the zero-order-hold plant at the control step ``dt``, running costs times dt)
+with the previous step's current as a state, ``p = u_prev - U_ff`` (``PlantState.u_prev``, the
+current applied over the previous step), and the input-rate cost ``w_du/limit^2 (u - p)^2`` per step
+(its cross term in dlqr's N).  Then ``U = U_ff - K(theta) [x; p]``: the law answers a sudden error in
+the same step, and a saturated step feeds the applied current back (no windup through p).  The
+position task's ``z`` has no reward term and keeps its Bryson weight ``1/z_max^2``.
 
 **Scheduling** (``schedule: true``, the default).  The crank-rod coupling Mhat_{theta, g_i} changes
 sign along a half revolution (+rhoA r l/pi at theta = 0, the opposite at theta = pi), and the input
@@ -39,8 +42,8 @@ crank (mode 2 at theta = pi/2, 3pi/2) the pair is not stabilizable in the undamp
 design model carries a small modal damping ratio ``design_damping`` (the plant keeps its own).
 ``schedule: false`` gives the plain LQR designed at theta* (position) or theta = 0 (speed).
 
-Anti-windup: conditional integration of z and of the input-rate state dU (frozen while the applied
-current sits at the limit and integrating would push the demand further past it).
+Anti-windup: conditional integration of z (frozen while the applied current sits at the limit and
+integrating would push the demand further past it).
 """
 
 from __future__ import annotations
@@ -123,10 +126,11 @@ def reward_weights(task: str, control_dt: float, current_limit) -> dict:
     Returns
     -------
     dict
-        ``q_e`` (1/rad^2) on the tracking error, ``q_G`` (1/m^2) on each modal co-ordinate, ``q_v``
-        (tau^2/rad^2, speed task; 0 for position) on the speed error, ``r_u`` (1/A^2) on the
-        current, ``r_du`` (tau^2/A^2) on its rate dU/dtau: ``w_du dt / limit^2`` (the per-step
-        ``w_du ((U_k - U_{k-1}) / limit)^2`` with ``U_k - U_{k-1} ~ dt dU/dtau``).
+        Per tau: ``q_e`` (1/rad^2) on the tracking error, ``q_G`` (1/m^2) on each modal
+        co-ordinate, ``r_u`` (1/A^2) on the current; per control step: ``r_du`` (1/A^2) on the
+        current's change ``U_k - U_{k-1}``; for speed also ``w_v`` and ``v_scale_rel`` (the speed
+        error's weight is ``w_v / (v_scale_rel theta'*)^2``).  ``control_dt`` (tau) is checked
+        here and used by the design.
     """
     if current_limit is None:
         raise ConfigError("weights = 'reward' prices the current relative to the current limit; this controller "
@@ -134,18 +138,19 @@ def reward_weights(task: str, control_dt: float, current_limit) -> dict:
     cfg = read_yaml(config_dir() / "env.yaml", "env settings")
     rw, v1 = cfg["reward"], cfg["reward_v1"]
     lim2 = float(current_limit) ** 2
-    out = dict(q_e=rw["w_e"] / rw["e_scale"] ** 2, q_G=rw["w_G"] / rw["G_scale"] ** 2, q_v=0.0,
-               r_u=rw["w_u"] / lim2, r_du=v1["w_du"] * float(control_dt) / lim2)
+    out = dict(q_e=rw["w_e"] / rw["e_scale"] ** 2, q_G=rw["w_G"] / rw["G_scale"] ** 2,
+               r_u=rw["w_u"] / lim2, r_du=v1["w_du"] / lim2)
     if task == "speed":
         out["v_scale_rel"] = v1["v_scale_rel"]
         out["w_v"] = v1["w_v"]
     return out
 
 
-def _lqr_gain(name, A, B, Q, R, where, dt=None):
-    """K and the closed-loop poles of ``control.lqr`` (continuous) or, with ``dt`` (tau), of
+def _lqr_gain(name, A, B, Q, R, where, dt=None, r_du=0.0):
+    """K and the closed-loop poles of ``control.lqr`` (continuous), or with ``dt`` (tau) of
     ``control.dlqr`` on the zero-order-hold discretisation of (A, B) with the cost ``Q dt``, ``R dt``
-    per step (poles then in the z-plane)."""
+    per step (poles then in the z-plane); ``r_du > 0`` (1/A^2 per step) appends the previous
+    step's current p to the state and prices ``r_du (u - p)^2`` (K's last entry multiplies p)."""
     import control
 
     try:
@@ -153,7 +158,17 @@ def _lqr_gain(name, A, B, Q, R, where, dt=None):
             K, _, E = control.lqr(A, B[:, None], Q, R)
         else:
             sys_d = control.c2d(control.ss(A, B[:, None], np.eye(A.shape[0]), 0.0), dt, method="zoh")
-            K, _, E = control.dlqr(sys_d.A, sys_d.B, Q * dt, R * dt)
+            Ad, Bd, Qd, Rd = sys_d.A, sys_d.B, Q * dt, R * dt
+            N = np.zeros((A.shape[0], 1))
+            if r_du > 0:  # z = [x; p], p_{k+1} = u_k
+                n = A.shape[0]
+                Ad = np.block([[Ad, np.zeros((n, 1))], [np.zeros((1, n + 1))]])
+                Bd = np.vstack([Bd, [[1.0]]])
+                Qd = np.block([[Qd, np.zeros((n, 1))], [np.zeros((1, n)), np.array([[r_du]])]])
+                Rd = Rd + r_du
+                N = np.zeros((n + 1, 1))
+                N[n, 0] = -r_du
+            K, _, E = control.dlqr(Ad, Bd, Qd, Rd, N)
     except Exception as exc:  # the Riccati solver fails on an unstabilizable pair
         raise ConfigError(f"controller '{name}': LQR design failed at {where} ({exc}); the linearized plant is "
                           "not stabilizable there") from None
@@ -175,20 +190,9 @@ def _lqr_gain(name, A, B, Q, R, where, dt=None):
 _TABLES: dict = {}
 
 
-def _augment_rate(A, B):
-    """The plant with the input-rate state dU appended: ``[x; dU]' = [[A, B], [0, 0]] [x; dU] + e v``."""
-    n = A.shape[0]
-    Aa = np.zeros((n + 1, n + 1))
-    Aa[:n, :n] = A
-    Aa[:n, n] = B
-    Ba = np.zeros(n + 1)
-    Ba[n] = 1.0
-    return Aa, Ba
-
-
 class _ScheduledLQR(TrackingController):
-    """The design shared by :class:`LQR` and :class:`LQRSpeed`: the weights, the input-rate state,
-    K(theta) on a periodic grid of frozen-theta designs.  A subclass gives ``_linearization(theta)``
+    """The design shared by :class:`LQR` and :class:`LQRSpeed`: the weights, the previous-current
+    state, K(theta) on a periodic grid of frozen-theta designs.  A subclass gives ``_linearization(theta)``
     -> (A, B) of its state ``x``, the Bryson scales ``_bryson_scales()`` of x and U, the reward's
     diagonal ``_reward_diagonal(w)`` of x and where the unscheduled design is made."""
 
@@ -203,24 +207,20 @@ class _ScheduledLQR(TrackingController):
         k = model.n_q
         self._k = k
         xscale, u_max = self._bryson_scales()
+        r_du = 0.0
         if weights == "bryson":
             Q = np.diag(1.0 / xscale**2)
             R = np.array([[1.0 / u_max**2]])
-            self.rate = False
         else:
             w = reward_weights(self.task, control_dt, self.current_limit)
-            qd = self._reward_diagonal(w, xscale)
-            self.rate = w["r_du"] > 0
-            if self.rate:  # U is a state, its rate the input
-                Q = np.diag(np.r_[qd, w["r_u"]])
-                R = np.array([[w["r_du"]]])
-            else:
-                if not w["r_u"] > 0:
-                    raise ConfigError(f"controller '{name}' weights = 'reward': the v1 reward prices neither the "
-                                      "current nor its rate (w_u = w_du = 0); the LQR needs one of them")
-                Q = np.diag(qd)
-                R = np.array([[w["r_u"]]])
-        self.Q, self.R = Q, R
+            Q = np.diag(self._reward_diagonal(w, xscale))
+            R = np.array([[w["r_u"]]])
+            r_du = w["r_du"]
+            if not (w["r_u"] > 0 or r_du > 0):
+                raise ConfigError(f"controller '{name}' weights = 'reward': the v1 reward prices neither the "
+                                  "current nor its rate (w_u = w_du = 0); the LQR needs one of them")
+        self.Q, self.R, self.r_du = Q, R, r_du
+        self.rate = r_du > 0  # the law reads the previous step's current (PlantState.u_prev)
         # sampled-data design (the current is held over each control step of the env): always with the
         # reward's weights and for lqr_speed; lqr's Bryson design stays the continuous one its agents were
         # trained on
@@ -233,10 +233,8 @@ class _ScheduledLQR(TrackingController):
 
         def design(theta0):
             A, B = self._linearization(theta0)
-            A = A + Dd
-            if self.rate:
-                A, B = _augment_rate(A, B)
-            return _lqr_gain(name, A, B, Q, R, f"theta = {theta0:.4g} rad", dt=self.control_dt if self.sampled else None)
+            return _lqr_gain(name, A + Dd, B, Q, R, f"theta = {theta0:.4g} rad",
+                             dt=self.control_dt if self.sampled else None, r_du=r_du)
 
         self.K, self.closed_loop_poles = design(self._design_angle)
         self.schedule = bool(schedule)
@@ -244,7 +242,7 @@ class _ScheduledLQR(TrackingController):
             m = max(int(round(360.0 / grid_deg)), 8)
             self._grid = np.linspace(0.0, 2.0 * math.pi, m, endpoint=False)
             key = (type(self).__name__, model.rig, model.omega_ref, m, tuple(np.diag(Q)), float(R[0, 0]),
-                   float(design_damping), self.rate, self.sampled, self.control_dt) + tuple(key)
+                   float(design_damping), r_du, self.sampled, self.control_dt) + tuple(key)
             if key not in _TABLES:
                 Ks = np.array([design(th)[0] for th in self._grid])
                 if len(_TABLES) >= 16:
@@ -258,7 +256,8 @@ class _ScheduledLQR(TrackingController):
         self.gains = dict(K_at_design_angle=self.K.tolist(), weights=weights)
 
     def gain(self, theta: float) -> np.ndarray:
-        """K used at crank angle theta (the design state x, then dU with the input-rate state)."""
+        """K used at crank angle theta (on the design state x, then on p = u_prev - U_ff when the
+        law prices the current rate)."""
         if not self.schedule:
             return self.K
         x = (theta % (2.0 * math.pi)) / self._dth
@@ -273,10 +272,13 @@ class _ScheduledLQR(TrackingController):
             raise ConfigError(f"controller '{self.name}' is designed on {self._k - 1} modes; the plant has "
                               f"{len(plant.q) - 1}")
 
-    def _rate_derivative(self, xc, plant, u_applied):
-        """dU' = -K(theta) [x; dU], frozen while it pushes the applied current past the limit."""
-        r = -float(self.gain(plant.q[0]) @ np.r_[self._state(xc, plant), xc[-1]])
-        return conditional_rate(r, u_applied, 1.0, limit_value(self.current_limit))
+    def _feedback(self, u_ff, xc, plant) -> float:
+        """``U_ff - K(theta) x`` (A), x ending in ``plant.u_prev - U_ff`` when the law prices the
+        current rate."""
+        x = self._state(xc, plant)
+        if self.rate:
+            x = np.r_[x, getattr(plant, "u_prev", 0.0) - u_ff]
+        return u_ff - float(self.gain(plant.q[0]) @ x)
 
     def compiled(self) -> C.CompiledLaw:
         """The compiled law (:mod:`baselines.compiled`, ``LAW_LQR``): ``vec`` = g*, ``table`` the
@@ -297,7 +299,7 @@ class _ScheduledLQR(TrackingController):
         if self.task == "position":
             cp[C.LQR_A2] = self.reference.a[2]
         cp[C.LQR_TASK] = 0.0 if self.task == "position" else 1.0
-        cp[C.LQR_RATE] = self.n_states - 1 if self.rate else 0.0  # dU is the last state
+        cp[C.LQR_PREV] = 1.0 if self.rate else 0.0
         n_shared = 3  # the reference model's states (position), or (46)'s two and e (speed)
         return C.make_law(C.LAW_LQR, cp, self.g_star, table, self.model.kernel_args, self._rargs, self.n_states,
                           n_shared, self.reference.a, self.target)
@@ -308,7 +310,7 @@ class _ScheduledLQR(TrackingController):
 
 class LQR(_ScheduledLQR):
     """LQR position tracking of the reference model (47); states ``[theta_rm, theta_rm',
-    theta_rm'', z]`` (and ``dU``, A, with ``weights: reward``).  Anti-windup: ``derivative`` freezes
+    theta_rm'', z]``.  Anti-windup: ``derivative`` freezes
     z while ``u_applied`` is at ``current_limit`` with the same sign as the integral's push."""
 
     task = "position"
@@ -326,8 +328,8 @@ class LQR(_ScheduledLQR):
         self.A, self.B, qs = plant_linearization(model, self.target)
         self.g_star = qs[1:].copy()
         self._setup(name, model, weights, schedule, grid_deg, design_damping, control_dt, (self.target,))
-        self.n_states = 5 if self.rate else 4
-        self.state_names = ["theta_rm", "dtheta_rm", "ddtheta_rm", "z"] + (["dU"] if self.rate else [])
+        self.n_states = 4
+        self.state_names = ["theta_rm", "dtheta_rm", "ddtheta_rm", "z"]
 
     def _bryson_scales(self):
         return self._scales
@@ -361,25 +363,18 @@ class LQR(_ScheduledLQR):
         return x
 
     def derivative(self, tau, xc, plant, u_applied):
-        # U depends on z through -K_z z (or dU through -K_z z): the increment e pushes U by -K_z e
+        # U depends on z through -K_z z: the increment e pushes U by -K_z e
         dz = conditional_rate(plant.q[0] - xc[0], u_applied, -self.gain(plant.q[0])[2 * self._k],
                               limit_value(self.current_limit))
-        out = self.reference.derivative(xc, self.target) + [dz]
-        if self.rate:
-            out.append(self._rate_derivative(xc, plant, u_applied))
-        return np.array(out)
+        return np.array(self.reference.derivative(xc, self.target) + [dz])
 
     def current(self, tau, xc, plant):
-        u_ff = F.rigid_inverse_dynamics(xc[0], xc[1], xc[2], self._w, self._rargs)
-        if self.rate:
-            return u_ff + xc[4]
-        return u_ff - float(self.gain(plant.q[0]) @ self._state(xc, plant))
+        return self._feedback(F.rigid_inverse_dynamics(xc[0], xc[1], xc[2], self._w, self._rargs), xc, plant)
 
 
 class LQRSpeed(_ScheduledLQR):
     """LQR speed tracking of the reference model (46) that damps the rod: states ``[omega_rm,
-    omega_rm', e]`` (the env tracker's, e the angle error of eq. 44) and ``dU`` (A) with
-    ``weights: reward``."""
+    omega_rm', e]`` (the env tracker's, e the angle error of eq. 44)."""
 
     task = "speed"
 
@@ -394,8 +389,8 @@ class LQRSpeed(_ScheduledLQR):
         self._design_angle = 0.0
         self.g_star = np.zeros(n)
         self._setup(name, model, weights, schedule, grid_deg, design_damping, control_dt, (self.target,))
-        self.n_states = 4 if self.rate else 3
-        self.state_names = ["omega_rm", "domega_rm", "e"] + (["dU"] if self.rate else [])
+        self.n_states = 3
+        self.state_names = ["omega_rm", "domega_rm", "e"]
 
     def _bryson_scales(self):
         return self._scales
@@ -428,13 +423,8 @@ class LQRSpeed(_ScheduledLQR):
         return x
 
     def derivative(self, tau, xc, plant, u_applied):
-        out = self.reference.derivative(xc, self.target) + [plant.dq[0] - xc[0]]
-        if self.rate:
-            out.append(self._rate_derivative(xc, plant, u_applied))
-        return np.array(out)
+        return np.array(self.reference.derivative(xc, self.target) + [plant.dq[0] - xc[0]])
 
     def current(self, tau, xc, plant):
         u_ff = F.rigid_inverse_dynamics(plant.q[0] - xc[2], xc[0], xc[1], self._w, self._rargs)
-        if self.rate:
-            return u_ff + xc[3]
-        return u_ff - float(self.gain(plant.q[0]) @ self._state(xc, plant))
+        return self._feedback(u_ff, xc, plant)

@@ -500,8 +500,12 @@ def test_anti_windup_freezes_the_integrators(model):
             ctrl = baselines.make(name, model, scenario=sc, current_limit=limit)
             plant = sc_gym.PlantState(1.0, q, dq, 0.3, 0.0)
             xc = ctrl.initial_state(plant)
-            # the integral with anti-windup: VSC's z_s, PID's / PI's / lqr's z, lqr_speed's input-rate state dU
-            iz = ctrl.state_names.index(next(n for n in ("z_s", "z", "dU") if n in ctrl.state_names))
+            # the integral with anti-windup: VSC's z_s, PID's / PI's / lqr's z; lqr_speed has none (its e is
+            # the env tracker's angle lag, a plant quantity, and its rate term reads the applied current)
+            if not {"z_s", "z"} & set(ctrl.state_names):
+                assert name.startswith("lqr_speed"), name
+                continue
+            iz = ctrl.state_names.index("z_s" if "z_s" in ctrl.state_names else "z")
             # an error of each sign; the integrator runs off saturation, freezes when saturated
             # in the direction it would push further, and runs when saturated the other way
             for de in (-0.1, 0.1):
@@ -510,7 +514,7 @@ def test_anti_windup_freezes_the_integrators(model):
                     x[0] = q[0] - de  # e = theta - theta_rm = de
                 else:
                     x[0] = dq[0]
-                    if name.startswith("vsc") or name == "lqr_speed":
+                    if name.startswith("vsc"):
                         x[2] = de  # e of eq. (44)
                     else:
                         x[0] = dq[0] + de  # speed error omega_rm - theta'

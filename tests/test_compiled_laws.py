@@ -66,9 +66,11 @@ def _check_law(ctrl, n_q, seed, windup=True):
     rng = np.random.default_rng(seed)
     frozen = integrating = 0
     for tau, xc, q, dq, u in _random_states(rng, ctrl, n_q):
-        plant = sc_gym.PlantState(tau, q, dq, 0.0, 0.0)
+        u_prev = rng.uniform(-20.0, 20.0)  # the previous step's applied current (read by lqr_reward, lqr_speed)
+        plant = sc_gym.PlantState(tau, q, dq, 0.0, 0.0, u_prev)
         want_u = ctrl.current(tau, xc, plant)
-        got_u = law_current(law.code, tau, xc, q, dq, law.cp, law.vec, law.table, law.model_args, law.aux_args)
+        got_u = law_current(law.code, tau, xc, q, dq, u_prev, law.cp, law.vec, law.table, law.model_args,
+                            law.aux_args)
         np.testing.assert_allclose(got_u, want_u, **TOL)
         want_d = ctrl.derivative(tau, xc, plant, u)
         got_d = np.full(law.n_states, np.nan)
@@ -85,17 +87,22 @@ def _check_law(ctrl, n_q, seed, windup=True):
 def test_compiled_law_matches_python(model, name):
     ctrl = baselines.make(name, model)
     assert ctrl.current_limit == 20.0
-    _check_law(ctrl, model.n_q, seed=sorted(CODES).index(name))
+    _check_law(ctrl, model.n_q, seed=sorted(CODES).index(name), windup=name != "lqr_speed")  # lqr_speed: no integrator
 
 
 @pytest.mark.parametrize("name, weights", [("lqr", "reward"), ("lqr_speed", "bryson"), ("lqr_speed", "reward")])
 @pytest.mark.parametrize("schedule", [True, False])
 def test_compiled_lqr_variants_match_python(model, name, weights, schedule):
     """Both weightings of both LQRs, scheduled or not: the compiled law is the Python law (the
-    reward weighting's input-rate state dU is the last state, with anti-windup)."""
+    reward weighting reads the previous step's current, ``u_prev``)."""
     ctrl = baselines.make(name, model, weights=weights, schedule=schedule)
-    assert ctrl.rate == (weights == "reward") and ctrl.state_names[-1] == ("dU" if ctrl.rate else ctrl.state_names[-1])
-    _check_law(ctrl, model.n_q, seed=7, windup=ctrl.rate)
+    assert ctrl.rate == (weights == "reward")
+    _check_law(ctrl, model.n_q, seed=7, windup=name == "lqr")
+    if ctrl.rate:  # the current depends on u_prev, with the gain of the design's last column
+        xc = ctrl.initial_state(sc_gym.PlantState(0.0, np.array([3.0, 1e-3, 0.0]), np.array([0.1, 0, 0]), 0, 0))
+        q, dq = np.array([3.0, 1e-3, 0.0]), np.array([0.1, 0.0, 0.0])
+        u = [ctrl.current(0.0, xc, sc_gym.PlantState(0.0, q, dq, 0.0, 0.0, up)) for up in (0.0, 1.0)]
+        assert u[1] - u[0] == pytest.approx(-ctrl.gain(3.0)[-1], rel=1e-9)
 
 
 @pytest.mark.parametrize("name", ["vsc_stabilizer", "lqr"])
@@ -171,7 +178,7 @@ def test_law_none():
     z = np.zeros(1)
     out = np.full(1, 7.0)
     km = KernelModel(z, z, z, z, z)
-    assert law_current(LAW_NONE, 0.0, z, z, z, z, z, np.zeros((1, 1)), km, km) == 0.0
+    assert law_current(LAW_NONE, 0.0, z, z, z, 0.0, z, z, np.zeros((1, 1)), km, km) == 0.0
     law_derivative(LAW_NONE, 0.0, z, z, z, 0.0, z, z, np.zeros((1, 1)), out)
     assert out[0] == 7.0
 
@@ -182,7 +189,7 @@ def _batch(codes, xcs, qs, dqs, us, cp, vec, table, mkm, akm):
     cur = np.empty(n)
     der = np.zeros((n, xcs.shape[1]))
     for i in prange(n):
-        cur[i] = law_current(codes[i], 50.0, xcs[i], qs[i], dqs[i], cp, vec, table, mkm, akm)
+        cur[i] = law_current(codes[i], 50.0, xcs[i], qs[i], dqs[i], 1.5, cp, vec, table, mkm, akm)
         law_derivative(codes[i], 50.0, xcs[i], qs[i], dqs[i], us[i], cp, vec, table, der[i])
     return cur, der
 
@@ -201,6 +208,6 @@ def test_callable_in_prange(model, name):
     cur, der = _batch(np.full(n, law.code), xcs, qs, dqs, us, law.cp, law.vec, law.table, law.model_args,
                       law.aux_args)
     for i in range(n):
-        p = sc_gym.PlantState(50.0, qs[i], dqs[i], 0.0, 0.0)
+        p = sc_gym.PlantState(50.0, qs[i], dqs[i], 0.0, 0.0, 1.5)
         np.testing.assert_allclose(cur[i], ctrl.current(50.0, xcs[i], p), **TOL)
         np.testing.assert_allclose(der[i], ctrl.derivative(50.0, xcs[i], p, us[i]), **TOL)

@@ -16,6 +16,7 @@ import sc_gym
 from sc_gym.simulation.simulate import DEFAULT_SUBSTEP
 from sc_gym import ConfigError
 from sc_gym.env.wrappers import ResidualWrapper
+from sc_gym.env.core import LAW_EXTERNAL
 
 
 @pytest.mark.parametrize("task", ["position", "speed"])
@@ -197,3 +198,19 @@ def test_import_registers_env_without_torch_or_sb3():
     code = ("import sys, sc_gym, gymnasium as gym; assert sc_gym.ENV_ID in gym.registry; "
             "assert 'torch' not in sys.modules and 'stable_baselines3' not in sys.modules")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+@pytest.mark.parametrize("task, name", [("position", "lqr_reward"), ("speed", "lqr_speed")])
+def test_laws_reading_the_previous_current_equal_simulate(task, name):
+    """A base law that reads the previous step's applied current (``PlantState.u_prev``: the
+    reward-weighted LQRs) runs in the env's compiled core exactly as simulate (rk4, zoh) runs its
+    Python object: the env's u_prev and simulate's are the same current, step by step."""
+    env = ResidualWrapper(gym.make(sc_gym.ENV_ID_V1, task=task, substep=DEFAULT_SUBSTEP), base=name)
+    core = env.unwrapped
+    ctrl = baselines.make(name, core.model, scenario=core.scenario)
+    assert ctrl.rate and core._core.law not in (LAW_EXTERNAL, 0)  # the compiled law, with the current-rate state
+    run = _rollout(env)
+    traj = sc_gym.simulation.simulate(core.model, scenario=core.scenario, controller=ctrl, integrator="rk4")
+    np.testing.assert_allclose(np.array(run["theta"]), traj.q, rtol=0, atol=1e-10)
+    np.testing.assert_allclose([i["current"] for i in run["info"][1:]], traj.u[:-1], rtol=0, atol=1e-9)
+    assert sum(len(i["impacts"]) for i in run["info"]) == len(traj.impacts) >= 1

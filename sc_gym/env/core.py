@@ -489,7 +489,8 @@ class EnvCore:
 
     def plant_state(self, i: int) -> PlantState:
         """Env i's exact plant state at its current instant (tau units)."""
-        return PlantState.from_vector(float(self.spec.grid[self.step_index(i)]), self.y(i))
+        return PlantState.from_vector(float(self.spec.grid[self.step_index(i)]), self.y(i),
+                                      float(self.state[i, self.slices["u_prev"]]))
 
     def contact(self, i: int) -> bool:
         """True while env i's CFM contact lasts."""

@@ -286,7 +286,7 @@ def step_envs(lo, hi, mask, ACT, UB, table, arrays):
                 u_base = vsc_law(t0, xcv, yq, yd, cp, L_v, gstar_v, bq, cn)
             else:
                 _compose(xr, xo, n_shared, xcv)
-                u_base = law_current(law, t0, xcv, yq, yd, cp, vec, tab, mkm, akm)
+                u_base = law_current(law, t0, xcv, yq, yd, row[lay[LY_UP]], cp, vec, tab, mkm, akm)
             u_res = cfg[CF_SCALE] * ACT[i]
             u_cmd = u_base + u_res
         else:
@@ -385,9 +385,9 @@ def step_envs(lo, hi, mask, ACT, UB, table, arrays):
         terms = TERMS_p[0]
         if cfg[CF_VERSION] >= 1.0:
             r = rwm.step_terms_v1(acc, u, row[lay[LY_UP]], dtau, rp, terms)
-            row[lay[LY_UP]] = u
         else:
             r = rwm.step_terms(e, G, u, dtau, rp, terms)
+        row[lay[LY_UP]] = u  # the applied current, the next step's u_prev (the v1 reward's and the base law's)
         n_steps = grid.shape[0] - 1
         terms[rwm.TERM_DIVERGENCE] = 0.0
         if div:

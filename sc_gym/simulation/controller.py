@@ -18,19 +18,24 @@ __all__ = ["PlantState", "Stateless", "as_controller", "checked_current", "apply
 
 
 class PlantState(NamedTuple):
-    """What a controller sees: tau, q (rad, m), dq (rad/tau, m/tau), x_P (m), v_P (m/tau)."""
+    """What a controller sees: tau, q (rad, m), dq (rad/tau, m/tau), x_P (m), v_P (m/tau), and
+    ``u_prev`` (A), the current applied over the previous control step (0 at the start; the drive's
+    own measurement, which a sampled-data law with a current-rate cost needs)."""
 
     tau: float
     q: np.ndarray
     dq: np.ndarray
     x_P: float
     v_P: float
+    u_prev: float = 0.0
 
     @classmethod
-    def from_vector(cls, tau: float, y: np.ndarray) -> "PlantState":
-        """From the integrators' state vector ``y = [q (k), q' (k), x_P, v_P, I]`` (``sc_gym.physics.kernels``)."""
+    def from_vector(cls, tau: float, y: np.ndarray, u_prev: float = 0.0) -> "PlantState":
+        """From the integrators' state vector ``y = [q (k), q' (k), x_P, v_P, I]`` (``sc_gym.physics.kernels``)
+        and the previous step's applied current ``u_prev`` (A)."""
         k = (len(y) - 3) // 2
-        return cls(float(tau), y[:k].copy(), y[k : 2 * k].copy(), float(y[2 * k]), float(y[2 * k + 1]))
+        return cls(float(tau), y[:k].copy(), y[k : 2 * k].copy(), float(y[2 * k]), float(y[2 * k + 1]),
+                   float(u_prev))
 
     def vector(self) -> np.ndarray:
         """The integrators' state vector of this plant state (contact impulse I = 0)."""

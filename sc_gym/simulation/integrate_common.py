@@ -37,10 +37,14 @@ class Run:
         self.events: List[ImpactEvent] = []
         self.km = model.kernel_args
         self.prm = self.km.prm
+        self.u_prev = 0.0  # A, the current applied over the previous control step
 
     def plant(self, tau: float, y: np.ndarray) -> PlantState:
+        """The controller's view at tau, with ``u_prev`` (A) the current applied over the previous control
+        step (set by the control loop)."""
         k = self.k
-        return PlantState(float(tau), y[:k].copy(), y[k : 2 * k].copy(), float(y[2 * k]), float(y[2 * k + 1]))
+        return PlantState(float(tau), y[:k].copy(), y[k : 2 * k].copy(), float(y[2 * k]), float(y[2 * k + 1]),
+                          self.u_prev)
 
     def force(self, y) -> float:
         if self.cs[kern.CS_ACTIVE] == 0.0:
@@ -193,6 +197,7 @@ def drive(run, model, grid, q0, dq0, x_P0, ctrl, limit, impact, integrator, hold
         Y[i] = y
         XC[i] = xc
         F[i] = run.force(y)
+        run.u_prev = U[i - 1] if i else 0.0
         if ctrl is not None:
             UC[i] = checked_current(ctrl, tau, xc, run.plant(tau, y))
             U[i] = apply_limit(UC[i], limit)
