@@ -43,7 +43,7 @@ from sc_gym.physics.reference import (
 )
 
 from .compiled import CompiledLaw, compiled_law
-from .lqr import LQR
+from .lqr import LQR, LQRSpeed
 from .mpc import MPC, MPCSpeed
 from .pid import PID, PISpeed
 from .shaping import shaper, zv, zvd
@@ -55,6 +55,8 @@ __all__ = [
     "default_for",
     "names",
     "describe",
+    "needs_extra",
+    "extra_missing",
     "linearized_model",
     "stabilizer_gain",
     "paper_poles",
@@ -66,6 +68,7 @@ __all__ = [
     "PID",
     "PISpeed",
     "LQR",
+    "LQRSpeed",
     "MPC",
     "MPCSpeed",
     "zv",
@@ -80,13 +83,15 @@ __all__ = [
 class Entry:
     """A registered controller: its class, task, the sections of ``configs/controllers.yaml`` it
     reads (besides the reference model's ``configs/reference.yaml``), a one-line description and
-    the fixed design choice of the name (``variant``: rigid design, stabilizer, shaping)."""
+    the fixed design choice of the name (``variant``: rigid design, stabilizer, shaping, weights) and
+    the optional extra of the package it needs (``extra``: ``"oracle"`` for CasADi; "" for none)."""
 
     cls: type
     task: str
     sections: tuple
     description: str
     variant: str = ""
+    extra: str = ""
 
 
 #: name -> Entry; default gains live only in configs/controllers.yaml (and reference.yaml)
@@ -99,14 +104,19 @@ REGISTRY = {
                                    "VSC plus the stabilizer from tau = 0 (tau_t = 0; far from theta* the linearization "
                                    "is poor, expect a large transient)", "from_start"),
     "vsc_shaped": Entry(VSC, "position", ("vsc", "shaper"),
-                        "VSC on a ZV/ZVD input-shaped command for modes 1-2 at the rig's pinned-pinned frequencies",
+                        "VSC on the task's reference convolved with a ZV/ZVD shaper for the rod's first "
+                        "pinned-pinned mode(s), centred (led by the shaper's mean delay)",
                         "shaped"),
     "vsc_rigid": Entry(VSC, "position", ("vsc",),
                        "VSC designed on the rigid-rod (n_modes = 0) model, applied to the flexible plant", "rigid"),
     "pid": Entry(PID, "position", ("pid",),
                  "PID on theta tracking the reference (47), designed on the rigid-crank approximation, anti-windup"),
     "lqr": Entry(LQR, "position", ("lqr",),
-                 "LQR (control.lqr) on the plant linearized at theta*, rigid-model reference feed-forward"),
+                 "LQR (control.lqr) on the plant linearized at rest, gain-scheduled over theta, rigid-model reference "
+                 "feed-forward; weights bryson (default) or reward"),
+    "lqr_reward": Entry(LQR, "position", ("lqr",),
+                        "lqr with the v1 reward's weights (weights: reward; a sampled-data design with an input-rate "
+                        "state)", "reward"),
     "mpc": Entry(MPC, "position", ("mpc",),
                  "nonlinear real-time-iteration MPC on the nominal CasADi model (v1 cost, Riccati terminal cost, "
                  "soft CFM contact; needs the oracle extra, Python path only)"),
@@ -115,6 +125,12 @@ REGISTRY = {
                              "speed VSC designed on the rigid-rod (n_modes = 0) model, applied to the flexible plant",
                              "rigid"),
     "pid_speed": Entry(PISpeed, "speed", ("pid_speed",), "PI on theta' tracking the speed reference (46), anti-windup"),
+    "lqr_speed": Entry(LQRSpeed, "speed", ("lqr_speed",),
+                       "LQR on the plant linearized along the constant-speed motion, with the modal states and the "
+                       "angle error (the integral of the speed error), gain-scheduled over theta, rigid-model "
+                       "feed-forward; weights reward (default) or bryson"),
+    "lqr_speed_bryson": Entry(LQRSpeed, "speed", ("lqr_speed",), "lqr_speed with Bryson's weights (weights: bryson)",
+                              "bryson"),
     "mpc_speed": Entry(MPCSpeed, "speed", ("mpc",),
                        "nonlinear real-time-iteration MPC of the speed task on the nominal CasADi model (as mpc)"),
 }
@@ -144,6 +160,25 @@ def names(task: Optional[str] = None) -> list:
     if task is not None and task not in ("position", "speed"):
         raise ConfigError(f"task = {task!r}: must be 'position' or 'speed'")
     return [n for n, e in REGISTRY.items() if task is None or e.task == task]
+
+
+def needs_extra(name: str) -> str:
+    """The optional extra a controller needs (``"oracle"``: CasADi, ``pip install 'sc-gym[oracle]'``)
+    or "" when it needs none."""
+    _check_name(name)
+    return REGISTRY[name].extra
+
+
+def extra_missing(name: str) -> Optional[str]:
+    """None when the controller can be built here, else a one-line reason naming the extra to install."""
+    extra = needs_extra(name)
+    if not extra:
+        return None
+    import importlib.util
+
+    if importlib.util.find_spec("casadi") is None:
+        return f"needs CasADi (the '{extra}' extra: pip install 'sc-gym[{extra}]')"
+    return None
 
 
 def describe(name: str) -> str:
@@ -188,7 +223,7 @@ def _check_gain(name: str, gain: str, value, default) -> None:
     naming the gain, its value and what is allowed.  Ranges are the designs' own checks; the
     few the designs leave open are checked here (docs/controllers.md)."""
     where = f"controller '{name}' gain {gain} = {value!r}"
-    if isinstance(default, str):  # poles ('paper' or a list), shaper ('zv' | 'zvd'): checked by the design
+    if isinstance(default, str):  # poles ('paper' or a list), shaper ('zv' | 'zvd'), shaper_lead: checked by the design
         return
     if isinstance(default, bool):
         if not isinstance(value, (bool, np.bool_)):
@@ -216,7 +251,8 @@ def make(name: str, model: SliderCrankModel, scenario=None, current_limit: Optio
     ----------
     name : str
         One of :func:`names` (position: vsc, vsc_stabilizer, stabilizer_from_start, pid, lqr,
-        vsc_shaped, vsc_rigid; speed: vsc_speed, pid_speed, vsc_speed_rigid).
+        lqr_reward, vsc_shaped, vsc_rigid; speed: vsc_speed, pid_speed, vsc_speed_rigid, lqr_speed,
+        lqr_speed_bryson).
     model : SliderCrankModel
         The nominal model the controller is designed on (the plant may differ).
     scenario : Scenario or str, optional
@@ -256,6 +292,13 @@ def make(name: str, model: SliderCrankModel, scenario=None, current_limit: Optio
     reference = dict(kappa=scenario.reference_time_scale, form=scenario.reference_form,
                      **{k: p.pop(k) for k in REFERENCE_PARAMETERS})
     common = dict(reference=reference, current_limit=current_limit, description=entry.description)
+    if entry.cls in (LQR, LQRSpeed):  # weights: reward prices the current rate per control step
+        common["control_dt"] = scenario.control_dt
+        if entry.variant:  # the name fixes the weighting
+            if gains.get("weights", entry.variant) != entry.variant:
+                raise ConfigError(f"controller '{name}' has weights = {entry.variant!r} by definition (got "
+                                  f"{gains['weights']!r}); use '{name.rsplit('_', 1)[0]}' with weights=...")
+            p["weights"] = entry.variant
     if entry.cls is not VSC:
         return entry.cls(name, model, target, **p, **common)
     return _vsc(name, entry.variant, model, target, scenario, p, common)
@@ -282,7 +325,8 @@ def _vsc(name, variant, model, target, scenario, p, common) -> VSC:
         kind = p.pop("shaper")
         if kind not in ("zv", "zvd"):
             raise ConfigError(f"controller 'vsc_shaped' shaper = {kind!r}: must be 'zv' or 'zvd'")
-        options["shaping"] = dict(kind=kind, modes=int(p.pop("shaper_modes")), zeta=float(p.pop("shaper_zeta")))
+        options["shaping"] = dict(kind=kind, modes=int(p.pop("shaper_modes")), zeta=float(p.pop("shaper_zeta")),
+                                  lead=p.pop("shaper_lead"))
     if p:  # pragma: no cover - every section key is consumed above
         raise ConfigError(f"controller '{name}': gains {sorted(p)} are not used")
     return VSC(name, nominal, scenario.task, target, **gains, **options, **common)

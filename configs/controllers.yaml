@@ -17,10 +17,12 @@ stabilizer:         # paper eq. (28)-(43)
   mode_pole_real: -1.0
   tau_switch: null    # tau_t; null = the scenario's tau_switch (the paper's 10 if it has none)
 
-shaper:             # vsc_shaped: input shaping of the step theta* that drives the reference model
-  shaper: zvd         # zv | zvd
-  shaper_modes: 2     # shape for modes 1..shaper_modes at the rig's pinned-pinned frequencies
+shaper:             # vsc_shaped: the task's reference theta_rm convolved with a ZV/ZVD shaper (baselines/shaping.py)
+  shaper: zv          # zv | zvd (ZVD's longer spread costs more tracking than it saves: docs/controllers.md)
+  shaper_modes: 1     # shape for modes 1..shaper_modes at the rig's pinned-pinned frequencies
   shaper_zeta: 0.0    # design damping ratio (the rod is undamped)
+  shaper_lead: mean   # tau the command leads the causal shaped reference by: mean = the shaper's mean
+                      #  delay sum A_i t_i (centred); 0 = causal (lags theta_rm by that delay); or a time in tau
 
 pid:                # PID on theta (designed on the rigid-crank approximation, see baselines/pid.py)
   bandwidth: 0.5      # rad/tau, closed-loop poles -w, w(-zeta +- j sqrt(1-zeta^2))
@@ -35,7 +37,10 @@ pid_speed:          # PI on theta'
   kp: null            # A tau/rad
   ki: null            # A/rad
 
-lqr:                # LQR on the plant linearized at rest (Bryson weights: 1/x_max^2, 1/u_max^2)
+lqr:                # LQR on the plant linearized at rest (baselines/lqr.py)
+  weights: bryson     # bryson: Q = 1/x_max^2, R = 1/u_max^2 from the scales below; reward: Q, R from the v1
+                      #  reward's terms (configs/env.yaml) with an input-rate state for w_du (z keeps 1/z_max^2).
+                      #  The shipped agents over lqr were trained on bryson
   theta_max: 0.02     # rad
   g_max: 1.0e-3       # m
   dtheta_max: 0.2     # rad/tau
@@ -46,6 +51,18 @@ lqr:                # LQR on the plant linearized at rest (Bryson weights: 1/x_m
                       #  along the stroke); false = one LQR designed at theta*
   grid_deg: 2.0       # spacing of the design grid, degrees
   design_damping: 0.01  # modal damping ratio of the design model (makes every frozen theta stabilizable)
+
+lqr_speed:          # LQR along the constant-speed motion (baselines/lqr.py), states e, g, theta' - omega_rm, g'
+  weights: reward     # reward: Q, R from the v1 reward's terms (configs/env.yaml), input-rate state for w_du;
+                      #  bryson: 1/x_max^2, 1/u_max^2 from the scales below
+  e_max: 0.05         # rad, the angle error e = int (theta' - omega_rm) dtau (Bryson scale)
+  g_max: 1.0e-3       # m
+  dtheta_max: 0.01    # rad/tau, the speed error
+  dg_max: 1.0e-2      # m/tau
+  u_max: 1.0          # A
+  schedule: true      # K(theta) from frozen-theta linearizations along the motion; false = one design at theta = 0
+  grid_deg: 2.0       # spacing of the design grid, degrees
+  design_damping: 0.01  # modal damping ratio of the design model
 
 mpc:                # mpc and mpc_speed: nonlinear real-time-iteration MPC (baselines/mpc.py, needs the oracle extra)
   n_fine: 10          # number of shooting intervals of fine_dt at the horizon's start
