@@ -119,7 +119,7 @@ REGISTRY = {
                         "state)", "reward"),
     "mpc": Entry(MPC, "position", ("mpc",),
                  "nonlinear real-time-iteration MPC on the nominal CasADi model (v1 cost, Riccati terminal cost, "
-                 "soft CFM contact; needs the oracle extra, Python path only)"),
+                 "soft CFM contact; needs the oracle extra, Python path only)", extra="oracle"),
     "vsc_speed": Entry(VSC, "speed", ("vsc",), "paper's speed VSC (eq. 44-45) tracking the speed reference (46)"),
     "vsc_speed_rigid": Entry(VSC, "speed", ("vsc",),
                              "speed VSC designed on the rigid-rod (n_modes = 0) model, applied to the flexible plant",
@@ -132,7 +132,8 @@ REGISTRY = {
     "lqr_speed_bryson": Entry(LQRSpeed, "speed", ("lqr_speed",), "lqr_speed with Bryson's weights (weights: bryson)",
                               "bryson"),
     "mpc_speed": Entry(MPCSpeed, "speed", ("mpc",),
-                       "nonlinear real-time-iteration MPC of the speed task on the nominal CasADi model (as mpc)"),
+                       "nonlinear real-time-iteration MPC of the speed task on the nominal CasADi model (as mpc)",
+                       extra="oracle"),
 }
 
 _DEFAULTS = {"position": "vsc_stabilizer", "speed": "vsc_speed"}
