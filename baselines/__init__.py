@@ -115,8 +115,8 @@ REGISTRY = {
                  "LQR (control.lqr) on the plant linearized at rest, gain-scheduled over theta, rigid-model reference "
                  "feed-forward; weights bryson (default) or reward"),
     "lqr_reward": Entry(LQR, "position", ("lqr",),
-                        "lqr with the v1 reward's weights (weights: reward; a sampled-data design with an input-rate "
-                        "state)", "reward"),
+                        "lqr with the v1 reward's weights (weights: reward; a sampled-data design with the previous "
+                        "step's current as a state)", "reward"),
     "mpc": Entry(MPC, "position", ("mpc",),
                  "nonlinear real-time-iteration MPC on the nominal CasADi model (v1 cost, Riccati terminal cost, "
                  "soft CFM contact; needs the oracle extra, Python path only)", extra="oracle"),
@@ -175,9 +175,9 @@ def extra_missing(name: str) -> Optional[str]:
     extra = needs_extra(name)
     if not extra:
         return None
-    import importlib.util
-
-    if importlib.util.find_spec("casadi") is None:
+    try:
+        import casadi  # noqa: F401 - only whether it imports
+    except ImportError:
         return f"needs CasADi (the '{extra}' extra: pip install 'sc-gym[{extra}]')"
     return None
 
@@ -300,6 +300,8 @@ def make(name: str, model: SliderCrankModel, scenario=None, current_limit: Optio
                 raise ConfigError(f"controller '{name}' has weights = {entry.variant!r} by definition (got "
                                   f"{gains['weights']!r}); use '{name.rsplit('_', 1)[0]}' with weights=...")
             p["weights"] = entry.variant
+    if entry.cls in (MPC, MPCSpeed):  # predict_contact: auto follows the scenario's impact model
+        common["scenario_impact"] = scenario.impact
     if entry.cls is not VSC:
         return entry.cls(name, model, target, **p, **common)
     return _vsc(name, entry.variant, model, target, scenario, p, common)

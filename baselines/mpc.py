@@ -130,8 +130,12 @@ class MPC(TrackingController):
         Gauss-Newton steps per control step (1: real-time iteration).
     regularization : float
         Levenberg-Marquardt term added to the QP's Hessian, per A^2 of a step (dimensionless cost / A^2).
-    predict_contact : bool
-        Predict the contact with P (false for a plant without P: impact "none").
+    predict_contact : bool or "auto"
+        Predict the contact with P; ``"auto"`` (the default): unless ``scenario_impact`` is "none"
+        (a plant without P).
+    scenario_impact : str
+        The impact model of the scenario the controller is made for (``baselines.make`` passes the
+        scenario's; an env's residual base gets the env's own).
     reference : dict
         The reference model's parameters.
     current_limit : float
@@ -145,7 +149,7 @@ class MPC(TrackingController):
     def __init__(self, name, model, target, *, reference, n_fine, fine_dt, n_coarse, coarse_dt, substep,
                  fine_substep, contact_penetration_m, contact_smoothing_rel, contact_resolution,
                  contact_tracking_rate, grid_deg, design_damping, sqp_iterations, regularization, predict_contact,
-                 current_limit, description=""):
+                 current_limit, scenario_impact="cfm", description=""):
         where = f"controller '{name}'"
         for g, lo in _INTEGER_GAINS.items():
             v = locals()[g]
@@ -172,8 +176,10 @@ class MPC(TrackingController):
         self.sqp_iterations = int(sqp_iterations)
         self.regularization = float(regularization)
         self.limit = float(current_limit)
+        if predict_contact == "auto":  # the plant has P unless the scenario (the env's) has no impact
+            predict_contact = scenario_impact != "none"
         if not isinstance(predict_contact, (bool, np.bool_)):
-            raise ConfigError(f"{where} gain predict_contact = {predict_contact!r}: must be True or False")
+            raise ConfigError(f"{where} gain predict_contact = {predict_contact!r}: must be True, False or 'auto'")
         self.predict_contact = bool(predict_contact)
         self.contact_resolution = float(contact_resolution)
         self._smoothing_rel = float(contact_smoothing_rel)

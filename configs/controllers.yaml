@@ -75,7 +75,7 @@ mpc:                # mpc and mpc_speed: nonlinear real-time-iteration MPC (base
   contact_resolution: 0.8         # largest contact frequency x RK4 sub-step (dimensionless): softens the law per interval
   contact_smoothing_rel: 0.02     # softplus width of the penetration, relative to each interval's design penetration
   contact_tracking_rate: 1.0      # 1/tau, rate at which the held onset speed follows the closing speed
-  predict_contact: true           # predict the contact with P (false: the prediction ignores P; for impact "none" cells)
+  predict_contact: auto           # predict the contact with P; auto: unless the scenario's (the env's) impact is none
   grid_deg: 5.0       # degrees, spacing of the terminal cost's table P(theta)
   design_damping: 0.01  # modal damping ratio of the terminal cost's design model
   sqp_iterations: 1   # Gauss-Newton steps per control step (1 = real-time iteration)

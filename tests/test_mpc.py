@@ -229,7 +229,7 @@ def test_import_baselines_is_casadi_free():
 @pytest.mark.parametrize("gain, value, allowed", [
     ("n_fine", 0, "whole number >= 1"), ("n_coarse", 2.5, "whole number >= 0"), ("fine_dt", -0.1, "> 0"),
     ("contact_resolution", float("nan"), "finite"), ("design_damping", 1.0, r"\[0, 1\)"),
-    ("predict_contact", "yes", "True or False"), ("sqp_iterations", True, "finite real number"),
+    ("predict_contact", "yes", "True, False or 'auto'"), ("sqp_iterations", True, "finite real number"),
     ("sqp_iterations", 0, "whole number >= 1"), ("substep", 0.0, "> 0")])
 def test_bad_gains(model, gain, value, allowed):
     with pytest.raises(ConfigError, match=rf"{gain} = .*{allowed}"):
@@ -249,3 +249,13 @@ def test_P_dropped_only_where_the_plant_ignores_it(model, impact, absent):
     ctrl = baselines.make("mpc", model)
     _episode(ctrl, 150, impact=impact)
     assert ctrl._p_absent is absent
+
+
+@pytest.mark.parametrize("impact, predicted", [("none", False), ("cfm", True), ("gmb", True)])
+def test_predict_contact_auto_follows_the_env_impact(impact, predicted):
+    """``predict_contact: auto`` (the default): the residual base of an env predicts the contact
+    unless the env has no impact, whatever its scenario file says (the lab scenario's is cfm)."""
+    env = ResidualWrapper(gym.make("SliderCrankImpact-v1", task="speed", impact=impact, disable_env_checker=True),
+                          base="mpc_speed")
+    assert env.unwrapped.scenario.impact == "cfm"
+    assert env.base.predict_contact is predicted

@@ -271,10 +271,22 @@ def residual_base(core_env, base):
 
     if isinstance(base, str):
         name = baselines.default_for(core_env.task) if base == "default" else base
-        base = baselines.make(name, core_env.model, scenario=core_env.scenario, current_limit=core_env.current_limit)
+        base = baselines.make(name, core_env.model, scenario=env_scenario(core_env), current_limit=core_env.current_limit)
     if getattr(base, "task", core_env.task) not in (None, core_env.task):
         raise ConfigError(f"base controller '{base.name}' is for the {base.task} task; the env's task is {core_env.task}")
     return base
+
+
+def env_scenario(core_env):
+    """The scenario as the env runs it: its own, with the env's impact model and control step (the
+    env's arguments override the scenario's), for a base controller built by name."""
+    sc = core_env.scenario
+    changes = {}
+    if core_env.impact != sc.impact:
+        changes["impact"] = core_env.impact
+    if float(core_env.spec_.control_dt) != float(sc.control_dt):
+        changes["control_dt"] = float(core_env.spec_.control_dt)
+    return sc.replace(**changes) if changes else sc
 
 
 def residual_scale(scale, current_limit: float) -> float:
