@@ -145,7 +145,8 @@ def patched():
                              (oracle, "solve_cell", _record_solve_cell), (paper, "reproduce", _record_reproduce),
                              (demo, "print_demo", _record_demo), (evaluate, "_make_folder", _record_evaluate),
                              (evaluate, "check_agent", check_agent_once), (optuna, "create_study", _record_study),
-                             (curves, "plot_learning_curves", _record_curves)):
+                             (curves, "plot_learning_curves", _record_curves),
+                             (oracle, "oracle_cost", lambda *a, **k: None)):  # --resume: nothing cached, every cell solved
         mp.setattr(module, name, fn)
     yield
     mp.undo()

@@ -59,3 +59,20 @@ def test_optimality_section_means_over_the_solved_draws():
     text = "\n".join(optimality_section(rows))
     assert "| oracle cost | 2 / 2 (2) |" in text  # 4/2; the draws' oracle costs 3/1.5 and 5/2.5
     assert "| c | 2.00 / 2.00 (2) |" in text
+
+
+def test_oracle_resume_skips_the_cached_cells(tmp_path, monkeypatch, capsys):
+    """``sc-gym oracle --seeds N --resume`` solves only the cells with no cached solution."""
+    import sc_gym.apps.commands.oracle as command
+    from agents.oracle.cache import cache_path
+
+    solved = []
+    monkeypatch.setattr(command, "solve_cell", lambda task, impact, seed, **kw: solved.append(seed))
+    cached = cache_path("speed", "none", 1_000_001, tmp_path)
+    cached.write_text(json.dumps({"cost": 2.5}))
+    assert command.main(["--task", "speed", "--impact", "none", "--seeds", "3", "--resume", "--out", str(tmp_path)]) == 0
+    assert solved == [1_000_000, 1_000_002]
+    assert "speed/none/1000001: cached" in capsys.readouterr().out
+    solved.clear()
+    assert command.main(["--task", "speed", "--impact", "none", "--seeds", "3", "--out", str(tmp_path)]) == 0
+    assert solved == [1_000_000, 1_000_001, 1_000_002]  # without --resume every cell is solved again

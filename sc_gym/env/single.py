@@ -282,7 +282,7 @@ def env_scenario(core_env):
     env's arguments override the scenario's), for a base controller built by name."""
     sc = core_env.scenario
     changes = {}
-    if core_env.impact != sc.impact:
+    if core_env.impact != sc.impact and core_env.impact in IMPACT_MODELS:  # not a per-episode mix ("random")
         changes["impact"] = core_env.impact
     if float(core_env.spec_.control_dt) != float(sc.control_dt):
         changes["control_dt"] = float(core_env.spec_.control_dt)
