@@ -300,8 +300,10 @@ def make(name: str, model: SliderCrankModel, scenario=None, current_limit: Optio
                 raise ConfigError(f"controller '{name}' has weights = {entry.variant!r} by definition (got "
                                   f"{gains['weights']!r}); use '{name.rsplit('_', 1)[0]}' with weights=...")
             p["weights"] = entry.variant
-    if entry.cls in (MPC, MPCSpeed):  # predict_contact: auto follows the scenario's impact model
+    if entry.cls in (MPC, MPCSpeed) or entry.cls is LQRSpeed:  # auto options follow the scenario's impact model
         common["scenario_impact"] = scenario.impact
+    if entry.cls is LQRSpeed:
+        common["side"] = scenario.side if scenario.side is not None else 1.0
     if entry.cls is not VSC:
         return entry.cls(name, model, target, **p, **common)
     return _vsc(name, entry.variant, model, target, scenario, p, common)

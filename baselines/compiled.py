@@ -76,8 +76,13 @@ N_PI = 6
     LQR_A2,  # reference-model coefficients: (47) a0..a2 (position), (46) a0, a1 (speed; LQR_A2 unused)
     LQR_TASK,  # 0: position (lqr), 1: speed (lqr_speed)
     LQR_PREV,  # 1: the table's last column multiplies u_prev - U_ff, the previous step's current (weights: reward)
-) = range(12)
-N_LQR = 12
+    LQR_IMPACT,  # 1: the impact feed-forward (vsc_kernels.impact_pulse) is on
+    LQR_SIDE,  # the side of P (+-1)
+    LQR_RESTITUTION,  # the nominal restitution of the pulse's estimate
+    LQR_MP,  # the nominal mass of P (kg)
+    LQR_DT,  # the control step (tau) the pulse is held over
+) = range(17)
+N_LQR = 17
 
 
 @dataclass(frozen=True, eq=False)
@@ -121,11 +126,11 @@ class CompiledLaw:
     reference_a: np.ndarray
     target: float
 
-    def current(self, tau: float, xc, q, dq, u_prev: float = 0.0) -> float:
+    def current(self, tau: float, xc, q, dq, u_prev: float = 0.0, x_P: float = 0.0, v_P: float = 0.0) -> float:
         """:func:`law_current` of this law from Python (A, before the limit); ``u_prev`` (A) the
-        current applied over the previous control step."""
-        return law_current(self.code, float(tau), _f64(xc), _f64(q), _f64(dq), float(u_prev), self.cp, self.vec,
-                           self.table, self.model_args, self.aux_args)
+        current applied over the previous control step, ``x_P`` (m) and ``v_P`` (m/tau) P's state."""
+        return law_current(self.code, float(tau), _f64(xc), _f64(q), _f64(dq), float(u_prev), float(x_P), float(v_P),
+                           self.cp, self.vec, self.table, self.model_args, self.aux_args)
 
     def derivative(self, tau: float, xc, q, dq, u_applied: float) -> np.ndarray:
         """:func:`law_derivative` of this law from Python (d xc / d tau, a new array)."""
@@ -282,16 +287,21 @@ def lqr_feedforward(xc, q, cp, rkm):
 
 
 @njit(cache=True, error_model="numpy")
-def lqr_current(xc, q, dq, u_prev, cp, gstar, table, rkm):
+def lqr_current(xc, q, dq, u_prev, x_P, v_P, cp, gstar, table, mkm, rkm):
     """LQR current (A): ``U_ff - K(theta) x`` (:func:`lqr_design_state`, :func:`lqr_feedforward`),
-    ``x`` ending in ``u_prev - U_ff`` when the law prices the current rate (``LQR_PREV``)."""
+    ``x`` ending in ``u_prev - U_ff`` when the law prices the current rate (``LQR_PREV``), plus the
+    impact feed-forward (``LQR_IMPACT``, :func:`baselines.vsc_kernels.impact_pulse`, from P's state)."""
     u_ff = lqr_feedforward(xc, q, cp, rkm)
     n = table.shape[1]
     x = np.empty(n)
     lqr_design_state(xc, q, dq, cp, gstar, x)
     if cp[LQR_PREV] != 0.0:
         x[n - 1] = u_prev - u_ff
-    return u_ff - lqr_gain_product(q[0], x, cp, table)
+    u = u_ff - lqr_gain_product(q[0], x, cp, table)
+    if cp[LQR_IMPACT] != 0.0:
+        u += F.impact_pulse(q, dq, x_P, v_P, cp[LQR_SIDE], cp[LQR_RESTITUTION], cp[LQR_MP], cp[LQR_DT],
+                            cp[LQR_OMEGA], mkm)
+    return u
 
 
 @njit(cache=True, error_model="numpy")
@@ -316,7 +326,7 @@ def lqr_derivative(xc, q, dq, u_applied, cp, table, out):
 # dispatch
 # ----------------------------------------------------------------------------------------
 @njit(cache=True, error_model="numpy")
-def law_current(code, tau, xc, q, dq, u_prev, cp, vec, table, mkm, akm):
+def law_current(code, tau, xc, q, dq, u_prev, x_P, v_P, cp, vec, table, mkm, akm):
     """Demanded current (A, before the limit) of a compiled law.
 
     Parameters
@@ -331,6 +341,8 @@ def law_current(code, tau, xc, q, dq, u_prev, cp, vec, table, mkm, akm):
         ``[theta, g]`` (rad, m) and ``d/dtau`` of it.
     u_prev : float
         The current applied over the previous control step (A; 0 at the start).
+    x_P, v_P : float
+        The free slider P's position (m) and speed (m/tau).
     cp, vec, table : ndarray
         The law's packed parameters (:class:`CompiledLaw`).
     mkm : KernelModel
@@ -346,7 +358,7 @@ def law_current(code, tau, xc, q, dq, u_prev, cp, vec, table, mkm, akm):
     if code == LAW_PI_SPEED:
         return pi_current(xc, dq, cp)
     if code == LAW_LQR:
-        return lqr_current(xc, q, dq, u_prev, cp, vec, table, akm)
+        return lqr_current(xc, q, dq, u_prev, x_P, v_P, cp, vec, table, mkm, akm)
     return 0.0
 
 

@@ -299,6 +299,10 @@ class _ScheduledLQR(TrackingController):
         if self.task == "position":
             cp[C.LQR_A2] = self.reference.a[2]
         cp[C.LQR_TASK] = 0.0 if self.task == "position" else 1.0
+        pulse = getattr(self, "impact", None)
+        if pulse is not None:  # the impact feed-forward (lqr_speed)
+            cp[C.LQR_IMPACT] = 1.0
+            cp[C.LQR_SIDE], cp[C.LQR_RESTITUTION], cp[C.LQR_MP], cp[C.LQR_DT] = pulse
         cp[C.LQR_PREV] = 1.0 if self.rate else 0.0
         n_shared = 3  # the reference model's states (position), or (46)'s two and e (speed)
         return C.make_law(C.LAW_LQR, cp, self.g_star, table, self.model.kernel_args, self._rargs, self.n_states,
@@ -374,13 +378,17 @@ class LQR(_ScheduledLQR):
 
 class LQRSpeed(_ScheduledLQR):
     """LQR speed tracking of the reference model (46) that damps the rod: states ``[omega_rm,
-    omega_rm', e]`` (the env tracker's, e the angle error of eq. 44)."""
+    omega_rm', e]`` (the env tracker's, e the angle error of eq. 44).  ``impact_feedforward``
+    (``auto``: unless the scenario's impact is "none") adds, in the control step in which B will
+    reach P, the current that gives the crank back the speed the impact takes
+    (:func:`baselines.vsc_kernels.impact_pulse`, a rigid-body GMB estimate from P's state with the
+    nominal restitution and masses)."""
 
     task = "speed"
 
     def __init__(self, name, model, target, *, reference, e_max, g_max, dtheta_max, dg_max, u_max,
                  schedule, grid_deg, design_damping, current_limit, weights="reward", control_dt=0.1,
-                 description=""):
+                 impact_feedforward="auto", scenario_impact="cfm", side=1.0, description=""):
         check_positive(f"controller '{name}'", e_max=e_max, g_max=g_max, dtheta_max=dtheta_max, dg_max=dg_max,
                        u_max=u_max)
         super().__init__(name, model, "speed", target, reference, current_limit, description)
@@ -389,6 +397,16 @@ class LQRSpeed(_ScheduledLQR):
         self._design_angle = 0.0
         self.g_star = np.zeros(n)
         self._setup(name, model, weights, schedule, grid_deg, design_damping, control_dt, (self.target,))
+        if impact_feedforward == "auto":  # on unless the scenario (the env's) has no impact
+            impact_feedforward = scenario_impact != "none"
+        if not isinstance(impact_feedforward, (bool, np.bool_)):
+            raise ConfigError(f"controller '{name}' gain impact_feedforward = {impact_feedforward!r}: must be True, "
+                              "False or 'auto'")
+        if side not in (1, -1, 1.0, -1.0):
+            raise ConfigError(f"controller '{name}' side = {side!r}: must be +1 or -1 (the side of P)")
+        #: (side, restitution, m_P (kg), dt (tau)) of the impact feed-forward, None when it is off
+        self.impact = ((float(side), float(model.rig.restitution), float(model.rig.free_slider_mass),
+                        float(control_dt)) if impact_feedforward else None)
         self.n_states = 3
         self.state_names = ["omega_rm", "domega_rm", "e"]
 
@@ -427,4 +445,9 @@ class LQRSpeed(_ScheduledLQR):
 
     def current(self, tau, xc, plant):
         u_ff = F.rigid_inverse_dynamics(plant.q[0] - xc[2], xc[0], xc[1], self._w, self._rargs)
-        return self._feedback(u_ff, xc, plant)
+        u = self._feedback(u_ff, xc, plant)
+        if self.impact is not None:
+            side, r, m_P, dt = self.impact
+            u += F.impact_pulse(np.ascontiguousarray(plant.q, float), np.ascontiguousarray(plant.dq, float),
+                                float(plant.x_P), float(plant.v_P), side, r, m_P, dt, self._w, self.model.kernel_args)
+        return u

@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit
 
 from sc_gym.physics.fused_rhs import rhs_free
-from sc_gym.physics.terms import AXIAL_, KT_, OMEGA_, effective_reduced, reduced, solve_small
+from sc_gym.physics.terms import AXIAL_, KT_, OMEGA_, effective_reduced, kinematics, reduced, solve_small
 
 from .antiwindup import conditional_rate
 
@@ -202,3 +202,28 @@ def rigid_inverse_dynamics(theta, dtheta, ddtheta, omega, km):
     qd[0] = omega * dtheta
     Mh, Nh, _, _, _ = reduced(q, qd, km)
     return (Mh[0, 0] * omega * omega * ddtheta + Nh[0]) / prm[KT_]
+
+
+@njit(cache=True, error_model="numpy")
+def impact_pulse(q, dq, x_P, v_P, side, restitution, m_P, dt, omega, km):
+    """The current (A) that, held over a control step of ``dt`` (tau), gives the crank back the speed
+    an impact of slider B on P takes, when the contact comes within that step; 0 otherwise.
+
+    Rigid-body estimate at the step's start (tau units: ``dq`` rad/tau, ``v_P`` m/tau): B closes the
+    gap ``-xi = side (x_P - x_B)`` (m) at ``xi' = side (x_B' - v_P)``; the mechanism's effective mass at
+    B is ``m_e = 1 / (Mhat^-1[0, 0] (dx_B/dtheta)^2)`` (kg); the GMB exchange with restitution r takes
+    ``dv_B = -(1 + r) m_P / (m_e + m_P) (v_B - v_P)``, i.e. ``dtheta' = dv_B / (dx_B/dtheta)``; the pulse
+    is ``-dtheta' / (bq dt)`` with ``bq`` the input gain (rad/tau^2 per A, :func:`theta_terms`)."""
+    prm = km[0]
+    nq = q.shape[0]
+    _, _, _, xB, dxB = kinematics(q[0], omega * dq[0], prm)
+    xi = side * (xB - x_P)
+    vB = dxB * dq[0]
+    xid = side * (vB - v_P)
+    if not (xi < 0.0 and xid > 0.0 and -xi < xid * dt) or dxB == 0.0:
+        return 0.0
+    bq, _ = theta_terms(q, dq, nq, omega, km)
+    a1 = bq * omega * omega / prm[KT_]
+    m_e = 1.0 / (a1 * dxB * dxB)
+    dvB = -(1.0 + restitution) * m_P / (m_e + m_P) * (vB - v_P)
+    return -(dvB / dxB) / (bq * dt)

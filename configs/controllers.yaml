@@ -53,7 +53,9 @@ lqr:                # LQR on the plant linearized at rest (baselines/lqr.py)
   design_damping: 0.01  # modal damping ratio of the design model (makes every frozen theta stabilizable)
 
 lqr_speed:          # LQR along the constant-speed motion (baselines/lqr.py), states e, g, theta' - omega_rm, g'
-  weights: reward     # reward: Q, R from the v1 reward's terms (configs/env.yaml), input-rate state for w_du;
+  impact_feedforward: auto  # the current pulse that gives back the speed an impact takes, in the step B reaches P
+                      #  (rigid GMB estimate from P's state); auto: on unless the scenario's (env's) impact is none
+  weights: reward     # reward: Q, R from the v1 reward's terms (configs/env.yaml), previous current for w_du;
                       #  bryson: 1/x_max^2, 1/u_max^2 from the scales below
   e_max: 0.05         # rad, the angle error e = int (theta' - omega_rm) dtau (Bryson scale)
   g_max: 1.0e-3       # m

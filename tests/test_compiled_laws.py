@@ -65,11 +65,15 @@ def _check_law(ctrl, n_q, seed, windup=True):
     assert math.isfinite(law.cp[0]) and law.cp.dtype == np.float64
     rng = np.random.default_rng(seed)
     frozen = integrating = 0
-    for tau, xc, q, dq, u in _random_states(rng, ctrl, n_q):
+    for i, (tau, xc, q, dq, u) in enumerate(_random_states(rng, ctrl, n_q)):
         u_prev = rng.uniform(-20.0, 20.0)  # the previous step's applied current (read by lqr_reward, lqr_speed)
-        plant = sc_gym.PlantState(tau, q, dq, 0.0, 0.0, u_prev)
+        # P just ahead of B half the time (lqr_speed's impact feed-forward fires when B reaches it within a step)
+        x_B = sc_gym.physics.terms.kinematics(q[0], 0.0, ctrl.model.kernel_args.prm)[3]
+        x_P = x_B + rng.uniform(0.0, 0.02) if i % 2 else rng.uniform(0.1, 0.4)
+        v_P = rng.normal(0.0, 0.01)
+        plant = sc_gym.PlantState(tau, q, dq, x_P, v_P, u_prev)
         want_u = ctrl.current(tau, xc, plant)
-        got_u = law_current(law.code, tau, xc, q, dq, u_prev, law.cp, law.vec, law.table, law.model_args,
+        got_u = law_current(law.code, tau, xc, q, dq, u_prev, x_P, v_P, law.cp, law.vec, law.table, law.model_args,
                             law.aux_args)
         np.testing.assert_allclose(got_u, want_u, **TOL)
         want_d = ctrl.derivative(tau, xc, plant, u)
@@ -178,7 +182,7 @@ def test_law_none():
     z = np.zeros(1)
     out = np.full(1, 7.0)
     km = KernelModel(z, z, z, z, z)
-    assert law_current(LAW_NONE, 0.0, z, z, z, 0.0, z, z, np.zeros((1, 1)), km, km) == 0.0
+    assert law_current(LAW_NONE, 0.0, z, z, z, 0.0, 0.0, 0.0, z, z, np.zeros((1, 1)), km, km) == 0.0
     law_derivative(LAW_NONE, 0.0, z, z, z, 0.0, z, z, np.zeros((1, 1)), out)
     assert out[0] == 7.0
 
@@ -189,7 +193,7 @@ def _batch(codes, xcs, qs, dqs, us, cp, vec, table, mkm, akm):
     cur = np.empty(n)
     der = np.zeros((n, xcs.shape[1]))
     for i in prange(n):
-        cur[i] = law_current(codes[i], 50.0, xcs[i], qs[i], dqs[i], 1.5, cp, vec, table, mkm, akm)
+        cur[i] = law_current(codes[i], 50.0, xcs[i], qs[i], dqs[i], 1.5, 0.3, 0.0, cp, vec, table, mkm, akm)
         law_derivative(codes[i], 50.0, xcs[i], qs[i], dqs[i], us[i], cp, vec, table, der[i])
     return cur, der
 
@@ -208,6 +212,38 @@ def test_callable_in_prange(model, name):
     cur, der = _batch(np.full(n, law.code), xcs, qs, dqs, us, law.cp, law.vec, law.table, law.model_args,
                       law.aux_args)
     for i in range(n):
-        p = sc_gym.PlantState(50.0, qs[i], dqs[i], 0.0, 0.0, 1.5)
+        p = sc_gym.PlantState(50.0, qs[i], dqs[i], 0.3, 0.0, 1.5)
         np.testing.assert_allclose(cur[i], ctrl.current(50.0, xcs[i], p), **TOL)
         np.testing.assert_allclose(der[i], ctrl.derivative(50.0, xcs[i], p, us[i]), **TOL)
+
+
+def test_impact_pulse_is_the_rigid_gmb_exchange(model):
+    """lqr_speed's impact feed-forward: zero unless B reaches P within the step; then the current
+    that gives back the crank speed a GMB exchange of the rigid mechanism takes, from Mhat and Qhat
+    (independently of the compiled input gain)."""
+    from baselines.vsc_kernels import impact_pulse
+    from sc_gym.physics.terms import kinematics
+
+    ctrl = baselines.make("lqr_speed", model)
+    side, r, m_P, dt = ctrl.impact
+    w = model.omega_ref
+    km = model.kernel_args
+    q, dq = np.array([1.2, 2e-4, -1e-4]), np.array([0.1, 0.003, 0.0])
+    _, _, _, x_B, dx_B = kinematics(q[0], w * dq[0], km.prm)
+    v_B = dx_B * dq[0]  # m/tau
+    closing = side * v_B
+    assert closing > 0  # B moves towards P's side here
+    far = impact_pulse(q, dq, x_B + side * 2 * closing * dt, 0.0, side, r, m_P, dt, w, km)
+    behind = impact_pulse(q, dq, x_B - side * 1e-3, 0.0, side, r, m_P, dt, w, km)
+    assert far == 0.0 and behind == 0.0
+    x_P = x_B + side * 0.5 * closing * dt  # reached in half a step
+    got = impact_pulse(q, dq, x_P, 0.0, side, r, m_P, dt, w, km)
+    Mi = np.linalg.inv(model.M_hat(q))
+    m_e = 1.0 / (Mi[0, 0] * dx_B**2)
+    dth = -(1 + r) * m_P / (m_e + m_P) * v_B / dx_B  # rad/tau
+    b = (Mi @ model.Q_hat())[0] / w**2
+    assert got == pytest.approx(-dth / (b * dt), rel=1e-9) and got * dq[0] > 0  # it pushes the crank on
+    plant = sc_gym.PlantState(10.0, q, dq, x_P, 0.0, 0.0)
+    xc = np.array([0.1, 0.0, 0.0])
+    off = baselines.make("lqr_speed", model, impact_feedforward=False)
+    assert ctrl.current(10.0, xc, plant) - off.current(10.0, xc, plant) == pytest.approx(got, rel=1e-12)

@@ -214,3 +214,21 @@ def test_laws_reading_the_previous_current_equal_simulate(task, name):
     np.testing.assert_allclose(np.array(run["theta"]), traj.q, rtol=0, atol=1e-10)
     np.testing.assert_allclose([i["current"] for i in run["info"][1:]], traj.u[:-1], rtol=0, atol=1e-9)
     assert sum(len(i["impacts"]) for i in run["info"]) == len(traj.impacts) >= 1
+
+
+@pytest.mark.parametrize("impact", ["gmb", "cfm"])
+def test_lqr_speed_impact_feedforward_lowers_the_cost(impact):
+    """The impact feed-forward answers the contact in its own step: the episode costs less than the
+    same law without it, and the speed term (the dip the impact causes) is what it cuts."""
+    def episode(**gains):
+        env = gym.make(sc_gym.ENV_ID_V1, task="speed", impact=impact, disable_env_checker=True)
+        ctrl = baselines.make("lqr_speed", env.unwrapped.model, scenario=env.unwrapped.scenario, **gains)
+        env = ResidualWrapper(env, base=ctrl)
+        run = _rollout(env, policy=lambda obs: np.zeros(1, dtype=np.float32))
+        speed = -sum(i["reward_terms"]["speed"] for i in run["info"][1:])
+        return -sum(run["rew"]), speed, ctrl
+
+    on, speed_on, ctrl = episode()
+    off, speed_off, _ = episode(impact_feedforward=False)
+    assert ctrl.impact is not None
+    assert on < 0.8 * off and speed_on < 0.7 * speed_off

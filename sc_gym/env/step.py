@@ -286,7 +286,8 @@ def step_envs(lo, hi, mask, ACT, UB, table, arrays):
                 u_base = vsc_law(t0, xcv, yq, yd, cp, L_v, gstar_v, bq, cn)
             else:
                 _compose(xr, xo, n_shared, xcv)
-                u_base = law_current(law, t0, xcv, yq, yd, row[lay[LY_UP]], cp, vec, tab, mkm, akm)
+                u_base = law_current(law, t0, xcv, yq, yd, row[lay[LY_UP]], y[2 * yq.shape[0]], y[2 * yq.shape[0] + 1],
+                                     cp, vec, tab, mkm, akm)
             u_res = cfg[CF_SCALE] * ACT[i]
             u_cmd = u_base + u_res
         else:
