@@ -12,8 +12,10 @@ For a shipped agent config (default ``configs/agents/ppo_position_lqr.yaml``, th
 * ``env raw``: the native vector env alone (``env.step`` of the Gymnasium vector face).
 
 The issue's target (issue 20) is ``learn`` >= 25 000 env steps/s with the shipped
-hyperparameters.  Run: ``python bench/train_speed.py [--config PATH] [--steps N] [--n-envs K]``;
-``--n-envs`` overrides the config's (the rollout length ``n_steps`` is kept per sub-env).
+hyperparameters.  Run: ``python bench/train_speed.py [--config PATH] [--steps N] [--n-envs K]
+[--batch-size B]``;
+``--n-envs`` and ``--batch-size`` override the config's (the rollout length ``n_steps`` is kept per
+sub-env).
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ def main(argv=None) -> None:
     ap.add_argument("--config", default=str(ROOT / "configs" / "agents" / "ppo_position_lqr.yaml"))
     ap.add_argument("--steps", type=int, default=65536, help="env steps timed in learn() (after a one-rollout warm-up)")
     ap.add_argument("--n-envs", type=int, default=None, help="override the config's n_envs")
+    ap.add_argument("--batch-size", type=int, default=None, help="override the config's minibatch size")
     args = ap.parse_args(argv)
 
     import torch
@@ -50,6 +53,8 @@ def main(argv=None) -> None:
     cfg = copy.deepcopy(load_config(args.config))
     if args.n_envs is not None:
         cfg["n_envs"] = int(args.n_envs)
+    if args.batch_size is not None:
+        cfg["hyperparameters"]["batch_size"] = int(args.batch_size)
     n_envs = int(cfg["n_envs"])
     rollout = n_envs * int(cfg["hyperparameters"]["n_steps"])
     with tempfile.TemporaryDirectory() as tb:
