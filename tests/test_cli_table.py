@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pytest
 
+from argv_work import expand, make_paths, snapshot
 from sc_gym.apps import cli
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -39,10 +40,7 @@ def _guard(name):
 def work(tmp_path, monkeypatch):
     """The working folder (the cwd, so the default --out paths land in it): a text file, a folder
     with a previous output, a run folder whose validation curve is fine; the commands' work guarded."""
-    (tmp_path / "afile").write_text("hi\n")
-    (tmp_path / "adir").mkdir()
-    (tmp_path / "adir" / "old.txt").write_text("previous output\n")
-    (tmp_path / "loop").symlink_to(tmp_path / "loop")
+    make_paths(tmp_path)
     (tmp_path / "dangling").symlink_to(tmp_path / "nowhere")
     (tmp_path / "oracle_out").mkdir()
     (tmp_path / "oracle_out" / "position_none_nominal_lab_v1_x.json").mkdir()
@@ -74,22 +72,9 @@ def work(tmp_path, monkeypatch):
     return tmp_path
 
 
-def _snapshot(folder: Path) -> dict:
-    """Every path under ``folder``: relative path -> its bytes (None for a folder, the target for a link)."""
-    return {str(p.relative_to(folder)): (os.readlink(p) if p.is_symlink() else None if p.is_dir() else p.read_bytes())
-            for p in sorted(folder.rglob("*"))}
-
 
 def _expand(argv, work: Path):
-    subs = {"{file}": str(work / "afile"), "{dir}": str(work / "adir"), "{absent}": str(work / "absent" / "x"),
-            "{under}": str(work / "afile" / "sub" / "x"), "{oracle_out}": str(work / "oracle_out"),
-            "{loop}": str(work / "loop"), "{dangling}": str(work / "dangling")}
-    out = []
-    for a in argv:
-        for k, v in subs.items():
-            a = a.replace(k, v)
-        out.append(a)
-    return out
+    return expand(argv, work, {"{oracle_out}": "oracle_out", "{dangling}": "dangling"})
 
 
 def _run(entry, argv, capsys):
@@ -257,26 +242,26 @@ PROG = {"train": "sc-gym train", "sweep": "sc-gym sweep", "evaluate": "sc-gym ev
 @pytest.mark.parametrize("name, entry, head, argv, message", TABLE,
                          ids=[f"{n}{'' if h else ' main'} {' '.join(a) or '(none)'}"[:90] for n, _, h, a, _ in TABLE])
 def test_a_bad_argument_is_one_line_and_changes_nothing(name, entry, head, argv, message, work, capsys):
-    before = _snapshot(work)
+    before = snapshot(work)
     code, out, err = _run(entry, head + _expand(argv, work), capsys)
     assert code == 2, (code, out, err)
     assert "Traceback" not in err and err.count("\n") == 1 and out == "", (out, err)
     assert err.startswith(f"{PROG[name]}: error: ") and err.rstrip().endswith(f"(see '{PROG[name]} --help')"), err
     assert _expand([message], work)[0] in err, err
-    assert _snapshot(work) == before  # nothing written, changed or removed; no new path
+    assert snapshot(work) == before  # nothing written, changed or removed; no new path
     assert not (work / "absent").exists() and not (work / "runs").exists() and not (work / "results").exists()
 
 
 def test_a_run_folder_that_is_a_file_is_refused_before_training(work, capsys):
     (work / "runs").mkdir()
     (work / "runs" / "ppo_position_residual_seed3").write_text("not a folder\n")
-    before = _snapshot(work)
+    before = snapshot(work)
     for argv in (["train", "--algo", "ppo", "--config", CONFIG, "--seed", "3"],
                  ["sweep", "--configs", CONFIG, "--seeds", "2", "3"]):
         code, _, err = _run(cli.main, argv, capsys)
         assert code == 2 and err.count("\n") == 1, err
         assert "--out runs: the run folder runs/ppo_position_residual_seed3 is a file, not a folder" in err, err
-    assert _snapshot(work) == before
+    assert snapshot(work) == before
 
 
 def test_an_oracle_cache_file_that_is_a_folder_is_refused_before_solving(work, capsys, monkeypatch):
@@ -284,11 +269,11 @@ def test_an_oracle_cache_file_that_is_a_folder_is_refused_before_solving(work, c
 
     monkeypatch.setattr(oracle, "cache_path", lambda task, impact, seed, out, version:
                         Path(out) / "position_none_nominal_lab_v1_x.json")
-    before = _snapshot(work)
+    before = snapshot(work)
     code, _, err = _run(cli.main, ["oracle", "--task", "position", "--impact", "none", "--out", "oracle_out"], capsys)
     assert code == 2 and err.count("\n") == 1, err
     assert "--out oracle_out: oracle_out/position_none_nominal_lab_v1_x.json is a folder" in err, err
-    assert _snapshot(work) == before
+    assert snapshot(work) == before
 
 
 def test_curves_draws_a_good_run(work, capsys, monkeypatch):
@@ -320,7 +305,7 @@ PROCESSES = [
 def test_no_traceback_reaches_a_user(tmp_path):
     (tmp_path / "afile").write_text("hi\n")
     (tmp_path / "adir").mkdir()
-    before = _snapshot(tmp_path)
+    before = snapshot(tmp_path)
     env = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
     procs = [subprocess.Popen([sys.executable, "-m"] + _expand(argv, tmp_path), cwd=tmp_path, env=env,
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for argv, _ in PROCESSES]
@@ -328,7 +313,7 @@ def test_no_traceback_reaches_a_user(tmp_path):
         out, err = p.communicate(timeout=240)
         assert p.returncode == 2 and "Traceback" not in err, (argv, err)
         assert err.count("\n") == 1 and err.startswith(_expand([message], tmp_path)[0]), (argv, err)
-    assert _snapshot(tmp_path) == before
+    assert snapshot(tmp_path) == before
 
 
 # ------------------------------------------------------------------------------------------

@@ -12,7 +12,6 @@ each time."""
 
 import contextlib
 import io
-import os
 import shutil
 from pathlib import Path
 
@@ -20,6 +19,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from argv_work import expand, make_paths, snapshot
 from sc_gym.apps import cli
 from sc_gym.apps.commands.parser import OneLineErrorParser, check_out_folder
 
@@ -38,10 +38,7 @@ class Reached(Exception):
 @pytest.fixture(scope="module")
 def work(tmp_path_factory):
     w = tmp_path_factory.mktemp("fuzz")
-    (w / "afile").write_text("hi\n")
-    (w / "adir").mkdir()
-    (w / "adir" / "old.txt").write_text("previous output\n")
-    (w / "loop").symlink_to(w / "loop")
+    make_paths(w)
     (w / "run_seed0" / "validation").mkdir(parents=True)
     (w / "run_seed0" / "validation" / "costs.csv").write_text("env_steps,mean_cost\n0,2.0\n100,1.0\n")
     (w / "bad_seed0" / "validation").mkdir(parents=True)
@@ -244,10 +241,6 @@ def argvs(draw, name):
 # ------------------------------------------------------------------------------------------
 # the property
 # ------------------------------------------------------------------------------------------
-def _snapshot(folder: Path) -> dict:
-    return {str(p.relative_to(folder)): (os.readlink(p) if p.is_symlink() else None if p.is_dir() else p.read_bytes())
-            for p in sorted(folder.rglob("*"))}
-
 
 def _restore(folder: Path, before: dict) -> None:
     """Remove what an accepted argv made (e.g. tune's --out folder), so each example starts alike."""
@@ -256,21 +249,11 @@ def _restore(folder: Path, before: dict) -> None:
             shutil.rmtree(p) if p.is_dir() and not p.is_symlink() else p.unlink()
 
 
-def _expand(argv, work: Path):
-    subs = {"{file}": str(work / "afile"), "{dir}": str(work / "adir"), "{absent}": str(work / "absent" / "x"),
-            "{under}": str(work / "afile" / "sub"), "{loop}": str(work / "loop")}
-    out = []
-    for a in argv:
-        for k, v in subs.items():
-            a = a.replace(k, v)
-        out.append(a)
-    return out
-
 
 def check_argv(name, argv, work):
     parser, entry, head, prog = COMMANDS[name]
-    argv = _expand(argv, work)
-    before = _snapshot(work)
+    argv = expand(argv, work)
+    before = snapshot(work)
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         try:
@@ -287,7 +270,7 @@ def check_argv(name, argv, work):
     assert outcome == 2, (argv, outcome, err)  # neither returned without its work nor another exit code
     assert "Traceback" not in err and err.count("\n") == 1, (argv, err)
     assert err.startswith(f"{prog}: error: ") and err.endswith(f"(see '{prog} --help')\n"), (argv, err)
-    assert _snapshot(work) == before, argv  # a rejected argv writes nothing
+    assert snapshot(work) == before, argv  # a rejected argv writes nothing
     return "refused"
 
 
