@@ -61,7 +61,8 @@ from .base import TrackingController, check_positive
 from .stabilizer import equilibrium, jacobians
 from .vsc import rigid_model
 
-__all__ = ["LQR", "LQRSpeed", "plant_linearization", "motion_linearization", "reward_weights", "WEIGHTS"]
+__all__ = ["LQR", "LQRSpeed", "plant_linearization", "motion_linearization", "v1_reward", "reward_weights",
+           "sampled_lqr", "WEIGHTS"]
 
 #: the ``weights`` options of lqr and lqr_speed
 WEIGHTS = ("bryson", "reward")
@@ -120,6 +121,13 @@ def motion_linearization(model, theta0: float, speed: float):
     return A, B
 
 
+def v1_reward() -> dict:
+    """The v1 reward's weights and scales as floats: ``configs/env.yaml``'s sections ``reward`` and
+    ``reward_v1`` (docs/env.md), read where a controller prices its design by the reward."""
+    cfg = read_yaml(config_dir() / "env.yaml", "env settings")
+    return {**{k: float(v) for k, v in cfg["reward"].items()}, **{k: float(v) for k, v in cfg["reward_v1"].items()}}
+
+
 def reward_weights(task: str, control_dt: float, current_limit) -> dict:
     """LQR weights (tau units) from the terms of the v1 reward in ``configs/env.yaml`` (docs/env.md).
 
@@ -135,40 +143,49 @@ def reward_weights(task: str, control_dt: float, current_limit) -> dict:
     if current_limit is None:
         raise ConfigError("weights = 'reward' prices the current relative to the current limit; this controller "
                           "has none (give a current_limit)")
-    cfg = read_yaml(config_dir() / "env.yaml", "env settings")
-    rw, v1 = cfg["reward"], cfg["reward_v1"]
+    rw = v1_reward()
     lim2 = float(current_limit) ** 2
     out = dict(q_e=rw["w_e"] / rw["e_scale"] ** 2, q_G=rw["w_G"] / rw["G_scale"] ** 2,
-               r_u=rw["w_u"] / lim2, r_du=v1["w_du"] / lim2)
+               r_u=rw["w_u"] / lim2, r_du=rw["w_du"] / lim2)
     if task == "speed":
-        out["v_scale_rel"] = v1["v_scale_rel"]
-        out["w_v"] = v1["w_v"]
+        out["v_scale_rel"] = rw["v_scale_rel"]
+        out["w_v"] = rw["w_v"]
     return out
+
+
+def sampled_lqr(A, B, Q, R, dt: float, r_du: float = 0.0):
+    """``control.dlqr`` of the plant ``x' = A x + B u`` (1-D ``B``) held over steps of ``dt`` (tau):
+    the zero-order-hold discretisation, the running costs ``Q dt``, ``R dt`` per step and, with
+    ``r_du > 0`` (1/A^2 per step), the previous step's input p appended to the state with the cost
+    ``r_du (u - p)^2`` (dlqr's cross term N; the last entry of K multiplies p).  Returns
+    ``(K, P, E)``: the gain, the cost-to-go matrix and the closed-loop poles (z-plane).  The sampled
+    design of ``lqr_reward`` / ``lqr_speed`` and the terminal cost of the MPC (docs/controllers.md)."""
+    import control
+
+    sys_d = control.c2d(control.ss(A, B[:, None], np.eye(A.shape[0]), 0.0), dt, method="zoh")
+    Ad, Bd, Qd, Rd = sys_d.A, sys_d.B, Q * dt, R * dt
+    N = np.zeros((A.shape[0], 1))
+    if r_du > 0:  # z = [x; p], p_{k+1} = u_k
+        n = A.shape[0]
+        Ad = np.block([[Ad, np.zeros((n, 1))], [np.zeros((1, n + 1))]])
+        Bd = np.vstack([Bd, [[1.0]]])
+        Qd = np.block([[Qd, np.zeros((n, 1))], [np.zeros((1, n)), np.array([[r_du]])]])
+        Rd = Rd + r_du
+        N = np.zeros((n + 1, 1))
+        N[n, 0] = -r_du
+    return control.dlqr(Ad, Bd, Qd, Rd, N)
 
 
 def _lqr_gain(name, A, B, Q, R, where, dt=None, r_du=0.0):
     """K and the closed-loop poles of ``control.lqr`` (continuous), or with ``dt`` (tau) of
-    ``control.dlqr`` on the zero-order-hold discretisation of (A, B) with the cost ``Q dt``, ``R dt``
-    per step (poles then in the z-plane); ``r_du > 0`` (1/A^2 per step) appends the previous
-    step's current p to the state and prices ``r_du (u - p)^2`` (K's last entry multiplies p)."""
+    :func:`sampled_lqr` (poles then in the z-plane)."""
     import control
 
     try:
         if dt is None:
             K, _, E = control.lqr(A, B[:, None], Q, R)
         else:
-            sys_d = control.c2d(control.ss(A, B[:, None], np.eye(A.shape[0]), 0.0), dt, method="zoh")
-            Ad, Bd, Qd, Rd = sys_d.A, sys_d.B, Q * dt, R * dt
-            N = np.zeros((A.shape[0], 1))
-            if r_du > 0:  # z = [x; p], p_{k+1} = u_k
-                n = A.shape[0]
-                Ad = np.block([[Ad, np.zeros((n, 1))], [np.zeros((1, n + 1))]])
-                Bd = np.vstack([Bd, [[1.0]]])
-                Qd = np.block([[Qd, np.zeros((n, 1))], [np.zeros((1, n)), np.array([[r_du]])]])
-                Rd = Rd + r_du
-                N = np.zeros((n + 1, 1))
-                N[n, 0] = -r_du
-            K, _, E = control.dlqr(Ad, Bd, Qd, Rd, N)
+            K, _, E = sampled_lqr(A, B, Q, R, dt, r_du)
     except Exception as exc:  # the Riccati solver fails on an unstabilizable pair
         raise ConfigError(f"controller '{name}': LQR design failed at {where} ({exc}); the linearized plant is "
                           "not stabilizable there") from None

@@ -59,9 +59,10 @@ import math
 import numpy as np
 from scipy.linalg import cho_factor, cho_solve, expm
 
-from sc_gym.physics.params import ConfigError, config_dir, read_yaml
+from sc_gym.physics.params import ConfigError
 
 from .base import TrackingController
+from .lqr import plant_linearization, sampled_lqr, v1_reward
 
 __all__ = ["MPC", "MPCSpeed"]
 
@@ -82,12 +83,6 @@ def _import_casadi():
         return import_casadi()
     except ImportError as exc:
         raise ConfigError(f"controller 'mpc': {exc}") from None
-
-
-def _reward_weights() -> dict:
-    """The v1 reward's weights (configs/env.yaml ``reward`` and ``reward_v1``)."""
-    data = read_yaml(config_dir() / "env.yaml", "env settings")
-    return {**{k: float(v) for k, v in data["reward"].items()}, **{k: float(v) for k, v in data["reward_v1"].items()}}
 
 
 #: terminal-cost tables (C(theta), g*(theta)) by design: deterministic, and tests and env episodes make
@@ -184,7 +179,7 @@ class MPC(TrackingController):
         self.contact_resolution = float(contact_resolution)
         self._smoothing_rel = float(contact_smoothing_rel)
         self._kappa_pred = 0.0
-        self.reward = _reward_weights()
+        self.reward = v1_reward()
         rig = model.rig
         m_star = rig.slider_mass * rig.free_slider_mass / (rig.slider_mass + rig.free_slider_mass)
         from sc_gym.physics.impact import cfm_damping_ratio
@@ -260,9 +255,6 @@ class MPC(TrackingController):
     def _build_terminal(self, grid_deg, design_damping):
         """The table P(theta) of the discrete LQR's cost-to-go (``control.dlqr``) on the linearized
         plant with the previous current as a state."""
-        import control
-
-        from .lqr import plant_linearization
 
         k, model, L = self._k, self.model, self.limit
         rw = self.reward
@@ -281,28 +273,11 @@ class MPC(TrackingController):
             return
         n = 2 * k + 1
         Ps, self._g_star = [], []
+        R = np.array([[rw["w_u"] / L**2]])
         for th in self._grid:
             A, B, qs = plant_linearization(model, th)
-            A = A[:2 * k, :2 * k] + Dd
-            B = B[:2 * k]
-            M = np.zeros((2 * k + 1, 2 * k + 1))
-            M[:2 * k, :2 * k] = A
-            M[:2 * k, 2 * k] = B
-            Md = expm(M * dt)
-            Ad, Bd = Md[:2 * k, :2 * k], Md[:2 * k, 2 * k]
-            As = np.zeros((n, n))
-            As[:2 * k, :2 * k] = Ad
-            Bs = np.zeros((n, 1))
-            Bs[:2 * k, 0] = Bd
-            Bs[2 * k, 0] = 1.0
-            Qs = np.zeros((n, n))
-            Qs[:2 * k, :2 * k] = Q * dt
-            Qs[2 * k, 2 * k] = rw["w_du"] / L**2
-            R = np.array([[(rw["w_u"] * dt + rw["w_du"]) / L**2]])
-            N = np.zeros((n, 1))
-            N[2 * k, 0] = -rw["w_du"] / L**2
-            try:
-                _, P, _ = control.dlqr(As, Bs, Qs, R, N)
+            try:  # the previous current as a state, the rate cost w_du per step (as lqr_reward)
+                _, P, _ = sampled_lqr(A[:2 * k, :2 * k] + Dd, B[:2 * k], Q, R, dt, rw["w_du"] / L**2)
             except Exception as exc:
                 raise ConfigError(f"controller '{self.name}': the terminal cost's Riccati equation failed at theta = "
                                   f"{th:.4g} rad ({exc}); give the design model some design_damping (in (0, 1))") from None
