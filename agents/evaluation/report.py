@@ -222,6 +222,125 @@ def ladder_section(rows) -> List[str]:
     return lines
 
 
+def configuration_of(label: str) -> str:
+    """An agent's configuration from its label: ``agent:<config>_seed<N>`` -> ``<config>`` (a
+    controller's label is its own configuration)."""
+    import re
+
+    return re.sub(r"_seed\d+$", "", label[len("agent:"):]) if label.startswith("agent:") else label
+
+
+def _cell_value(rs) -> tuple:
+    """(mean cost, mean gap or nan) of rows."""
+    gaps = [float(r["optimality_gap"]) for r in rs if _finite(r.get("optimality_gap"))]
+    return float(np.mean([float(r["cost"]) for r in rs])), float(np.mean(gaps)) if gaps else math.nan
+
+
+def _text(value) -> str:
+    cost, gap = value
+    return f"{cost:.3f} ({gap:.2f})" if math.isfinite(gap) else f"{cost:.3f} (–)"
+
+
+def agents_ladder_section(rows) -> List[str]:
+    """summary.md lines: per task and impact, the classical controllers and every agent
+    configuration side by side (docs/agents.md, "Agents on the ladder").  A controller's cell is
+    its nominal cost (gap) / its randomized mean cost (mean gap) over the seeds that every entry
+    of the task ran there; an agent configuration's is its median training seed's value of each
+    (the seeds' spread in the line below the table).  Nothing without agents."""
+    out = []
+    for task in sorted({r["task"] for r in rows}):
+        trows = [r for r in rows if r["task"] == task]
+        configs = sorted({configuration_of(r["controller"]) for r in trows if r["controller"].startswith("agent:")})
+        if not configs:
+            continue
+        impacts = [i for i in IMPACTS if any(r["impact"] == i for r in trows)]
+        labels = sorted({r["controller"] for r in trows})
+        common = {i: set.intersection(*[{r["seed"] for r in trows if r["controller"] == w and r["impact"] == i
+                                          and int(r["randomized"]) == 1} for w in labels]) for i in impacts}
+
+        def values(label_rows, impact):
+            nom = [r for r in label_rows if r["impact"] == impact and int(r["randomized"]) == 0]
+            rnd = [r for r in label_rows if r["impact"] == impact and int(r["randomized"]) == 1
+                   and r["seed"] in common[impact]]
+            return (_cell_value(nom) if nom else None), (_cell_value(rnd) if rnd else None)
+
+        entries = []  # (name, [cell text per impact], nominal mean for the order)
+        for who in sorted({r["controller"] for r in trows if not r["controller"].startswith("agent:")}):
+            mine = [r for r in trows if r["controller"] == who]
+            cells = [values(mine, i) for i in impacts]
+            entries.append((who, [f"{_text(n) if n else '–'} / {_text(m) if m else '–'}" for n, m in cells],
+                            np.mean([n[0] for n, _ in cells if n]) if any(n for n, _ in cells) else math.inf))
+        for cfg in configs:
+            seeds = sorted({r["controller"] for r in trows if configuration_of(r["controller"]) == cfg})
+            cells, order = [], []
+            for i in impacts:
+                per_seed = [values([r for r in trows if r["controller"] == s], i) for s in seeds]
+                parts = []
+                for k in (0, 1):
+                    got = [v[k] for v in per_seed if v[k] is not None]
+                    if not got:
+                        parts.append("–")
+                        continue
+                    med = sorted(got, key=lambda v: v[0])[(len(got) - 1) // 2]  # the median seed (lower median)
+                    parts.append(_text(med))
+                    if k == 0:
+                        order.append(med[0])
+                cells.append(" / ".join(parts))
+            entries.append((f"{cfg} ({len(seeds)} seeds, median)", cells, np.mean(order) if order else math.inf))
+        out += [f"### {task}: agents on the ladder", "",
+                "| entry | " + " | ".join(f"{i} ({len(common[i])} seeds)" for i in impacts) + " |",
+                "|---" * (len(impacts) + 1) + "|"]
+        out += [f"| {name} | " + " | ".join(cells) + " |" for name, cells, _ in sorted(entries, key=lambda e: e[2])]
+        out.append("")
+    if out:
+        out = ["## Agents on the ladder", "",
+               "Per impact: nominal cost (gap) / randomized mean cost (mean gap) over the seeds that every entry of the "
+               "task ran (their number in the header); an agent configuration shows its median training seed's values. "
+               "Gap = cost / the oracle's cost of the same plant.", ""] + out
+    return out
+
+
+def start_section(rows) -> List[str]:
+    """summary.md lines: every training seed of a fine-tuned configuration against its own start
+    (the configuration ``<config>_start``, the distilled policy it was fine-tuned from), per impact
+    on the nominal plant and as the randomized mean over the common seeds: the change in cost and
+    whether the seed is at or below its start everywhere, or ships its start unchanged."""
+    labels = {r["controller"] for r in rows if r["controller"].startswith("agent:")}
+    pairs = []
+    for lab in sorted(labels):
+        cfg, seed = configuration_of(lab), lab.rsplit("_seed", 1)[-1]
+        start = f"agent:{cfg}_start_seed{seed}"
+        if not cfg.endswith("_start") and start in labels:
+            pairs.append((lab, start))
+    if not pairs:
+        return []
+    lines = ["## Fine-tuned seeds against their start", "",
+             "Relative change in cost of each fine-tuned seed against the distilled policy it started from, per impact: "
+             "nominal / randomized mean over the seeds both ran. \"same\": the seed ships its start unchanged.", "",
+             "| agent | " + " | ".join(IMPACTS) + " | at or below its start everywhere |", "|---" * (len(IMPACTS) + 2) + "|"]
+    for lab, start in pairs:
+        cells, ok, same = [], True, True
+        for i in IMPACTS:
+            parts = []
+            for rnd in (0, 1):
+                a = {r["seed"]: float(r["cost"]) for r in rows if r["controller"] == lab and r["impact"] == i
+                     and int(r["randomized"]) == rnd}
+                b = {r["seed"]: float(r["cost"]) for r in rows if r["controller"] == start and r["impact"] == i
+                     and int(r["randomized"]) == rnd}
+                common = sorted(set(a) & set(b))
+                if not common:
+                    parts.append("–")
+                    continue
+                ca, cb = np.mean([a[s] for s in common]), np.mean([b[s] for s in common])
+                ok &= bool(ca <= cb)
+                same &= bool(ca == cb)
+                parts.append(f"{ca / cb - 1:+.2%}")
+            cells.append(" / ".join(parts))
+        verdict = "same (not learned)" if same else ("yes" if ok else "no")
+        lines.append(f"| {lab[len('agent:'):]} | " + " | ".join(cells) + f" | {verdict} |")
+    return lines + [""]
+
+
 def _finite(x) -> bool:
     try:
         return x is not None and x != "" and math.isfinite(float(x))

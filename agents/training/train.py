@@ -179,6 +179,26 @@ def make_validation_env(cfg: dict, n_seeds: int):
     return make_env(cfg) if venv is None else venv
 
 
+def _check_distill(cfg: dict) -> bool:
+    """Whether the config starts from a distilled expert (a ``distill`` section), its sections
+    checked (ConfigError before any run folder is made)."""
+    from agents.training.distill import DistillSettings
+    from agents.training.fine_tune import fine_tune_settings
+
+    if cfg.get("fine_tune") and cfg["algo"] != "ppo":
+        raise ConfigError(f"config '{cfg['name']}': fine_tune (the value warm-up) needs algo: ppo, not {cfg['algo']!r}")
+    fine_tune_settings(cfg)
+    if not cfg.get("distill"):
+        return False
+    if cfg["algo"] != "ppo":
+        raise ConfigError(f"config '{cfg['name']}': distill needs algo: ppo (the student is PPO's policy), not "
+                          f"{cfg['algo']!r}")
+    if not (cfg.get("wrapper") or {}).get("residual") or not cfg.get("normalize_obs", False):
+        raise ConfigError(f"config '{cfg['name']}': distill needs a residual wrapper and normalize_obs: true")
+    DistillSettings.of(cfg)
+    return True
+
+
 def train(cfg: dict, seed: int, out_root: Path = Path("runs"), progress: bool = True) -> Path:
     """Train one agent; returns its run folder."""
     import shutil
@@ -199,6 +219,7 @@ def train(cfg: dict, seed: int, out_root: Path = Path("runs"), progress: bool = 
     try:
         eval_env = make_validation_env(cfg, len(seeds))
         model = build_model(cfg, env, seed, run / "tb")
+        distilled = _check_distill(cfg)
     except ConfigError:
         env.close()
         if eval_env is not None:
@@ -206,6 +227,16 @@ def train(cfg: dict, seed: int, out_root: Path = Path("runs"), progress: bool = 
         raise
     run.mkdir(parents=True, exist_ok=True)
     (run / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False), encoding="utf-8")
+    if distilled:  # the start is the MPC's distilled student (agents.training.fine_tune)
+        from agents.training.fine_tune import start_from_distilled
+
+        start_from_distilled(cfg, model, env, seed, run)
+    if distilled or cfg.get("fine_tune"):  # the critic warmed up on the start before any policy update
+        from agents.training.fine_tune import fine_tune_settings, warm_up_value
+
+        ft = fine_tune_settings(cfg)
+        warm = warm_up_value(model, ft["value_warmup_rollouts"], ft["value_warmup_epochs"], ft["value_warmup_lr"])
+        print(f"{run.name}: value warm-up on {warm} env steps of the start", flush=True)
     per_call = lambda steps: max(int(steps) // n_envs, 1)  # noqa: E731  callbacks count vector steps
     callbacks = [
         CheckpointCallback(save_freq=per_call(cfg.get("checkpoint_freq", 10000)), save_path=str(run / "checkpoints"),

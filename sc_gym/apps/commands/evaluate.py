@@ -25,7 +25,7 @@ from agents.evaluation.evaluate import (
     suite_jobs,
 )
 from agents.evaluation.executor import EXECUTORS
-from agents.evaluation.report import ladder_section, optimality_section, plot_costs, plot_episodes, summarize, write_csv
+from agents.evaluation.report import agents_ladder_section, ladder_section, optimality_section, start_section, plot_costs, plot_episodes, summarize, write_csv
 from agents.evaluation.rollout import IMPACTS, TASKS, EvalEntry
 from agents.evaluation.statistics import agent_bases, plot_profiles, rliable_section
 from agents.evaluation.suite_run import RowLog, SuiteRecord, row_key, run_episodes, scan_rows, write_atomic
@@ -404,7 +404,8 @@ def _run_locked(args, out: Path, n_seeds: int, agents: dict, jobs: list, keys: l
 
     output("metrics.csv", lambda p: write_csv(rows, p))
     bases = agent_bases(entries.values())
-    text = summarize(rows, n_seeds, env_id=args.env_id) + "\n".join(["", *ladder_section(rows), *optimality_section(rows),
+    text = summarize(rows, n_seeds, env_id=args.env_id) + "\n".join(["", *ladder_section(rows), *agents_ladder_section(rows),
+                                                                    *start_section(rows), *optimality_section(rows),
                                                                     *rliable_section(rows, bases)])
     output("summary.md", lambda p: p.write_text(text, encoding="utf-8"))
     output("cost.png", lambda p: plot_costs(rows, p))

@@ -1,0 +1,347 @@
+"""Expert distillation: behaviour cloning, then DAgger, from the MPC into a residual PPO policy
+(docs/agents.md, "Distillation").
+
+The student is the SB3 policy of the fine-tuning config, a residual over the config's base (e.g.
+``lqr_reward``): its action ``a`` gives the current ``clip(u_base + scale a)``.  The label of a
+visited state is the residual that makes the student's current the expert's,
+``clip((u_expert - u_base) / scale, -1, 1)``; behaviour cloning fits the policy's mean (its
+deterministic action) to it by least squares, on observations normalized with the statistics of
+the first round's data (saved with the model, :class:`agents.agent.ObsNormalizer`).
+
+DAgger (Ross et al. 2011): round 0 rolls out the expert (the residual that reproduces it), every
+later round rolls out the current student, labels the states it visits with the expert and
+aggregates; the student is refitted on everything after every round.  The expert and the base
+are evaluated together at every step by :class:`ExpertShadow`, a controller of the
+docs/simulation.md protocol that the env runs as its (slow-path) residual base, so the expert sees
+exactly the plant state, the reference states and the previous applied current of the student's
+episode.  The episodes cycle through the impact models on randomized plants; their seeds are
+training seeds (below the validation range), and each episode's labels are cached as one
+``.npz`` (written atomically), so an interrupted labelling job resumes where it stopped.
+
+At inference a distilled agent never calls the expert: it is an ordinary residual PPO agent.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Optional, Sequence
+
+import numpy as np
+
+from sc_gym.physics.params import ConfigError
+
+__all__ = ["EXPERTS", "ExpertShadow", "DistillSettings", "episode_seeds", "impact_cycle", "label_episode", "label_round",
+           "load_labels", "obs_statistics", "fit_policy", "policy_mean", "distill"]
+
+#: the expert of each task (``baselines.make`` names)
+EXPERTS = {"position": "mpc", "speed": "mpc_speed"}
+#: labelling episodes' seeds: 200,000 + 10,000 seed + 1,000 round + i (training seeds, below validation's)
+LABEL_SEED0 = 200_000
+
+
+class ExpertShadow:
+    """A residual base that also evaluates an expert at every step.
+
+    ``current`` returns the base's current; :meth:`labels` gives ``(u_base, u_expert)`` (A) at an
+    instant, each solved once per instant (the env calls ``current`` again inside its step: the
+    cached values are returned, so the expert's warm start moves one step per control step).  The
+    states are the base's followed by the expert's; both see the applied current in ``derivative``.
+    """
+
+    def __init__(self, base, expert):
+        self.base, self.expert = base, expert
+        self.task = base.task
+        self.name = f"{base.name}+{expert.name}"
+        self.nb = int(base.n_states)
+        self.n_states = self.nb + int(expert.n_states)
+        self._tau = None
+        self._u = (0.0, 0.0)
+
+    def initial_state(self, plant):
+        self._tau = None
+        return np.concatenate([np.asarray(self.base.initial_state(plant), float).reshape(-1),
+                               np.asarray(self.expert.initial_state(plant), float).reshape(-1)])
+
+    def derivative(self, tau, xc, plant, u_applied):
+        xc = np.asarray(xc, float)
+        return np.concatenate([np.asarray(self.base.derivative(tau, xc[:self.nb], plant, u_applied), float).reshape(-1),
+                               np.asarray(self.expert.derivative(tau, xc[self.nb:], plant, u_applied), float).reshape(-1)])
+
+    def labels(self, tau, xc, plant) -> tuple:
+        """``(u_base, u_expert)`` in A at ``tau`` (each computed once per instant)."""
+        if self._tau != float(tau):
+            xc = np.asarray(xc, float)
+            self._u = (float(self.base.current(tau, xc[:self.nb], plant)),
+                       float(self.expert.current(tau, xc[self.nb:], plant)))
+            self._tau = float(tau)
+        return self._u
+
+    def current(self, tau, xc, plant):
+        return self.labels(tau, xc, plant)[0]
+
+
+@dataclass(frozen=True)
+class DistillSettings:
+    """A config's ``distill`` section.
+
+    Attributes
+    ----------
+    expert : str
+        ``baselines.make`` name of the expert (default: the task's MPC, :data:`EXPERTS`).
+    rounds : int
+        DAgger rounds after the expert's round 0.
+    episodes : int
+        Episodes per round (each 1000 steps on the lab task), cycling through the impact models.
+    epochs : int
+        Behaviour-cloning epochs after each round (over the aggregated data).
+    batch_size : int
+    learning_rate : float
+        Adam's step size of the behaviour cloning.
+    beta : float
+        DAgger's mixture: round r >= 1 executes ``beta**r a_expert + (1 - beta**r) a_student``
+        (0: the student alone, as in round 1 of plain DAgger), so the early students, fitted on
+        the expert's states only, do not drive the plant far from them.
+    """
+
+    expert: str
+    rounds: int = 3
+    episodes: int = 16
+    epochs: int = 60
+    batch_size: int = 1024
+    learning_rate: float = 1e-3
+    beta: float = 0.0
+
+    @classmethod
+    def of(cls, cfg: dict) -> "DistillSettings":
+        d = dict(cfg.get("distill") or {})
+        allowed = {f for f in cls.__dataclass_fields__}
+        unknown = sorted(set(d) - allowed)
+        if unknown:
+            raise ConfigError(f"config '{cfg.get('name')}': distill field(s) {unknown} unknown; allowed: {sorted(allowed)}")
+        d.setdefault("expert", EXPERTS[cfg["task"]])
+        for key in ("rounds", "episodes", "epochs", "batch_size"):
+            v = d.get(key, getattr(cls, key))
+            low = 0 if key == "rounds" else 1
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
+                raise ConfigError(f"config '{cfg.get('name')}': distill.{key} = {v!r}: must be a whole number >= {low}")
+        lr = d.get("learning_rate", cls.learning_rate)
+        if isinstance(lr, bool) or not isinstance(lr, (int, float)) or not lr > 0:
+            raise ConfigError(f"config '{cfg.get('name')}': distill.learning_rate = {lr!r}: must be a number > 0")
+        beta = d.get("beta", cls.beta)
+        if isinstance(beta, bool) or not isinstance(beta, (int, float)) or not 0 <= beta < 1:
+            raise ConfigError(f"config '{cfg.get('name')}': distill.beta = {beta!r}: must be a number in [0, 1)")
+        return cls(**d)
+
+
+def episode_seeds(seed: int, round_: int, episodes: int) -> list:
+    """The labelling episodes' seeds of a training seed's round (training seeds, < 500,000)."""
+    if not (0 <= round_ < 10 and episodes <= 1000 and 0 <= seed < 30):
+        raise ConfigError(f"distill: seed {seed}, round {round_}, {episodes} episodes: labelling seeds need seed < 30, "
+                          "round < 10 and episodes <= 1000 (they stay below the validation seeds)")
+    return [LABEL_SEED0 + 10_000 * seed + 1_000 * round_ + i for i in range(episodes)]
+
+
+def _shadow_env(cfg: dict, impact: str, expert_name: str):
+    """The config's env with one impact model, run as a residual over :class:`ExpertShadow`."""
+    import gymnasium as gym
+
+    import baselines
+    from agents.agent import env_id_of
+    from sc_gym.env.single import env_scenario, residual_base
+    from sc_gym.env.wrappers import ResidualWrapper
+
+    w = cfg.get("wrapper") or {}
+    if not w.get("residual"):
+        raise ConfigError(f"config '{cfg['name']}': distillation needs a residual config (wrapper.residual: true)")
+    env = gym.make(env_id_of(cfg), **{**cfg["env_kwargs"], "task": cfg["task"], "impact": impact})
+    core = env.unwrapped
+    base = residual_base(core, w.get("base", "default"))
+    expert = baselines.make(expert_name, core.model, scenario=env_scenario(core), current_limit=core.current_limit)
+    shadow = ExpertShadow(base, expert)
+    return ResidualWrapper(env, base=shadow, scale=w.get("scale")), shadow
+
+
+def label_episode(cfg: dict, impact: str, seed: int, expert_name: str, policy: Optional[Callable] = None,
+                  beta: float = 0.0) -> dict:
+    """One labelled episode.  ``policy(obs) -> action`` drives it (None: the expert, through the
+    residual that reproduces it), mixed with the expert's action by ``beta`` (the executed action
+    is ``beta a_expert + (1 - beta) a_policy``); every visited state is labelled.
+
+    Returns a dict of arrays: ``obs`` (raw observations), ``u_base``, ``u_expert`` (A), and the
+    scalars ``cost`` (-return), ``seed``, ``impact``."""
+    env, shadow = _shadow_env(cfg, impact, expert_name)
+    core = env.unwrapped
+    scale = env.scale
+    obs, _ = env.reset(seed=int(seed))
+    rows_obs, ub, ue = [], [], []
+    ret, done = 0.0, False
+    while not done:
+        u_b, u_e = shadow.labels(core.tau, core.controller_state, core.plant_state)
+        rows_obs.append(obs)
+        ub.append(u_b)
+        ue.append(u_e)
+        a = np.array([np.clip((u_e - u_b) / scale, -1.0, 1.0)], np.float32)
+        if policy is not None:
+            a = (beta * a + (1.0 - beta) * np.asarray(policy(obs), np.float32).reshape(1)).astype(np.float32)
+        obs, r, term, trunc, _ = env.step(a)
+        ret += r
+        done = term or trunc
+    env.close()
+    return dict(obs=np.asarray(rows_obs, np.float32), u_base=np.asarray(ub), u_expert=np.asarray(ue),
+                cost=-ret, seed=int(seed), impact=impact, scale=scale)
+
+
+def _save_atomic(path: Path, arrays: dict) -> None:
+    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+    with open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)
+    os.replace(tmp, path)
+
+
+def _label_job(job):
+    cfg, impact, seed, expert_name, path, policy_file, norm_file, beta = job
+    import torch
+
+    torch.set_num_threads(1)
+    policy = None
+    if policy_file is not None:
+        from stable_baselines3 import PPO
+
+        from agents.agent import ObsNormalizer
+
+        model = PPO.load(policy_file, device="cpu")
+        norm = ObsNormalizer.load(Path(norm_file).parent) if norm_file else None
+        policy = lambda obs: model.predict(norm(obs) if norm else obs, deterministic=True)[0]  # noqa: E731
+    ep = label_episode(cfg, impact, seed, expert_name, policy, beta)
+    _save_atomic(Path(path), ep)
+    return path
+
+
+def impact_cycle(cfg: dict) -> tuple:
+    """The impact models the labelling episodes cycle through: the config env's one model, its
+    list, or all four for ``impact: random``."""
+    from sc_gym.env.single import impact_choices
+
+    return impact_choices(cfg["env_kwargs"].get("impact", "random"))
+
+
+def label_round(cfg: dict, folder: Path, round_: int, seeds: Sequence[int], expert_name: str,
+                policy_file: Optional[Path] = None, workers: int = 1, beta: float = 0.0) -> list:
+    """Label one DAgger round (resumable): one ``round<r>/seed<s>.npz`` per episode in ``folder``;
+    episodes already on disk are kept.  Episode i runs impact model ``cycle[i % len(cycle)]`` of
+    :func:`impact_cycle`."""
+    cycle = impact_cycle(cfg)
+    out = Path(folder) / f"round{round_}"
+    out.mkdir(parents=True, exist_ok=True)
+    jobs, paths = [], []
+    norm_file = None
+    if policy_file is not None:
+        from agents.agent import ObsNormalizer
+
+        cand = Path(policy_file).parent / ObsNormalizer.FILE
+        norm_file = str(cand) if cand.is_file() else None
+    for i, s in enumerate(seeds):
+        p = out / f"seed{s}.npz"
+        paths.append(p)
+        if not p.is_file():
+            jobs.append((cfg, cycle[i % len(cycle)], int(s), expert_name, str(p),
+                         None if policy_file is None else str(policy_file), norm_file, float(beta)))
+    if jobs:
+        if workers > 1:
+            import multiprocessing as mp
+
+            with mp.get_context("spawn").Pool(min(workers, len(jobs))) as pool:
+                for _ in pool.imap_unordered(_label_job, jobs):
+                    pass
+        else:
+            for job in jobs:
+                _label_job(job)
+    return paths
+
+
+def load_labels(paths: Sequence[Path]) -> dict:
+    """The aggregated data of labelled episodes: ``obs``, ``u_base``, ``u_expert``, ``cost`` (per
+    episode), ``scale``."""
+    parts = [np.load(p, allow_pickle=False) for p in paths]
+    scale = float(parts[0]["scale"])
+    return dict(obs=np.concatenate([z["obs"] for z in parts]), u_base=np.concatenate([z["u_base"] for z in parts]),
+                u_expert=np.concatenate([z["u_expert"] for z in parts]),
+                cost=np.array([float(z["cost"]) for z in parts]), scale=scale)
+
+
+def obs_statistics(obs: np.ndarray, clip: float, eps: float = 1e-8):
+    """An :class:`agents.agent.ObsNormalizer` of the data's per-feature mean and variance."""
+    from agents.agent import ObsNormalizer
+
+    obs = np.asarray(obs, np.float64)
+    return ObsNormalizer(obs.mean(axis=0), obs.var(axis=0), clip, eps)
+
+
+def policy_mean(policy, obs_t):
+    """The SB3 actor-critic policy's action mean (its deterministic action before the Box clip)."""
+    features = policy.extract_features(obs_t, policy.pi_features_extractor)
+    return policy.action_net(policy.mlp_extractor.forward_actor(features))
+
+
+def fit_policy(policy, obs_n: np.ndarray, target: np.ndarray, epochs: int, batch_size: int, learning_rate: float,
+               seed: int = 0) -> float:
+    """Behaviour cloning: fit ``policy``'s action mean to ``target`` (rows of actions in [-1, 1])
+    on normalized observations by Adam on the mean squared error; the critic and ``log_std`` are
+    left alone.  Returns the final epoch's mean loss."""
+    import torch
+
+    gen = torch.Generator().manual_seed(int(seed))
+    x = torch.as_tensor(obs_n, dtype=torch.float32)
+    y = torch.as_tensor(np.asarray(target, np.float32).reshape(len(target), -1))
+    params = (list(policy.mlp_extractor.policy_net.parameters()) + list(policy.action_net.parameters())
+              + list(policy.pi_features_extractor.parameters()))
+    opt = torch.optim.Adam(params, lr=learning_rate)
+    n = len(x)
+    loss_epoch = float("nan")
+    for epoch in range(int(epochs)):
+        lr = learning_rate * (1.0 - epoch / max(int(epochs), 1)) + 0.05 * learning_rate * epoch / max(int(epochs), 1)
+        for group in opt.param_groups:
+            group["lr"] = lr
+        perm = torch.randperm(n, generator=gen)
+        total = 0.0
+        for k in range(0, n, batch_size):
+            idx = perm[k:k + batch_size]
+            loss = ((policy_mean(policy, x[idx]) - y[idx]) ** 2).mean()
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            total += float(loss.detach()) * len(idx)
+        loss_epoch = total / n
+    return loss_epoch
+
+
+def distill(cfg: dict, model, seed: int, folder: Path, workers: int = 1, log: Callable = print):
+    """BC + DAgger of ``model``'s policy (an SB3 PPO built by ``agents.training.train.build_model``)
+    from the config's expert; labels cached under ``folder/labels``.  Returns the observation
+    normalizer the policy was fitted with; the model's policy is changed in place."""
+    from agents.training.train import CLIP_OBS
+
+    st = DistillSettings.of(cfg)
+    folder = Path(folder)
+    labels = folder / "labels"
+    paths = []
+    norm = None
+    policy_file = None
+    for r in range(st.rounds + 1):
+        seeds = episode_seeds(seed, r, st.episodes)
+        paths += label_round(cfg, labels, r, seeds, st.expert, policy_file, workers, beta=st.beta ** r if r else 0.0)
+        data = load_labels(paths)
+        if norm is None:
+            norm = obs_statistics(data["obs"], CLIP_OBS)
+        target = np.clip((data["u_expert"] - data["u_base"]) / data["scale"], -1.0, 1.0)
+        loss = fit_policy(model.policy, norm(data["obs"]), target, st.epochs, st.batch_size, st.learning_rate,
+                          seed=seed + 17 * r)
+        this = load_labels(paths[-len(seeds):])
+        log(f"distill round {r}: {len(seeds)} episodes (mean cost {this['cost'].mean():.4f}), {len(data['obs'])} "
+            f"labels, BC mse {loss:.3e}")
+        policy_file = folder / f"student_round{r}.zip"
+        model.save(str(policy_file))
+        norm.save(folder / "obs_normalizer.npz")
+    return norm

@@ -1,0 +1,96 @@
+"""Copy finished runs into the shipped-agent layout (``agents/pretrained/``, docs/agents.md).
+
+    python -m agents.training.ship runs/sweep20/ppo_position_distill_seed* [--to agents/pretrained]
+
+Each run folder ``<config>_seed<N>`` gives ``<to>/<config>_seed<N>/`` with ``model.zip``,
+``config.yaml``, ``obs_normalizer.npz`` (when trained with normalized observations) and the
+learning curve ``validation/costs.csv``.  A run that started from a distilled policy
+(``<run>/distill/distilled.zip``) also gives its start as an agent of its own,
+``<to>/<config>_start_seed<N>/`` (the distilled policy and its normalizer, the config renamed
+``<config>_start``), and ``distill/rounds.csv``, the DAgger curve: per round the mixture weight,
+the episodes, the labels so far and the mean cost of the round's rollouts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import shutil
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import yaml
+
+__all__ = ["ship_run", "dagger_rounds", "main"]
+
+
+def dagger_rounds(distill_folder: Path) -> list:
+    """Rows (round, beta, episodes, labels so far, mean rollout cost) of a run's labelled rounds."""
+    from agents.training.distill import DistillSettings
+
+    folder = Path(distill_folder)
+    cfg = yaml.safe_load((folder.parent / "config.yaml").read_text(encoding="utf-8"))
+    beta = DistillSettings.of(cfg).beta
+    rows, total = [], 0
+    r = 0
+    while (folder / "labels" / f"round{r}").is_dir():
+        costs, n = [], 0
+        for f in sorted((folder / "labels" / f"round{r}").glob("*.npz")):
+            with np.load(f, allow_pickle=False) as z:
+                costs.append(float(z["cost"]))
+                n += len(z["obs"])
+        total += n
+        rows.append(dict(round=r, beta=1.0 if r == 0 else beta ** r, episodes=len(costs), labels=total,
+                         mean_rollout_cost=float(np.mean(costs)) if costs else float("nan")))
+        r += 1
+    return rows
+
+
+def _copy_agent(src_model: Path, src_norm: Path, cfg: dict, dest: Path) -> None:
+    dest.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(src_model, dest / "model.zip")
+    if src_norm.is_file():
+        shutil.copyfile(src_norm, dest / "obs_normalizer.npz")
+    (dest / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False), encoding="utf-8")
+
+
+def ship_run(run: Path, to: Path) -> list:
+    """Ship one finished run (and its distilled start, if any); returns the folders written."""
+    run, to = Path(run), Path(to)
+    if not (run / "model.zip").is_file() or not (run / "config.yaml").is_file():
+        raise SystemExit(f"{run}: not a finished run (model.zip and config.yaml expected)")
+    cfg = yaml.safe_load((run / "config.yaml").read_text(encoding="utf-8"))
+    out = to / run.name
+    _copy_agent(run / "model.zip", run / "obs_normalizer.npz", cfg, out)
+    (out / "validation").mkdir(exist_ok=True)
+    shutil.copyfile(run / "validation" / "costs.csv", out / "validation" / "costs.csv")
+    written = [out]
+    start = run / "distill" / "distilled.zip"
+    if start.is_file():
+        rows = dagger_rounds(run / "distill")
+        (out / "distill").mkdir(exist_ok=True)
+        with open(out / "distill" / "rounds.csv", "w", newline="", encoding="utf-8") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+        start_cfg = {**cfg, "name": f"{cfg['name']}_start", "start_of": cfg["name"]}
+        dest = to / f"{cfg['name']}_start_seed{cfg['seed']}"
+        _copy_agent(start, run / "distill" / "obs_normalizer.npz", start_cfg, dest)
+        written.append(dest)
+    return written
+
+
+def main(argv: Sequence[str] = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m agents.training.ship", description=__doc__.splitlines()[0])
+    ap.add_argument("runs", nargs="+", help="finished run folders (runs/<config>_seed<N>)")
+    ap.add_argument("--to", default=str(Path(__file__).resolve().parents[1] / "pretrained"))
+    args = ap.parse_args(argv)
+    for run in args.runs:
+        for folder in ship_run(Path(run), Path(args.to)):
+            print(folder)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

@@ -1,0 +1,213 @@
+"""Expert distillation (agents.training.distill) and the fine-tuning start (agents.training.fine_tune).
+
+The small case: the teacher is ``lqr_reward`` and the student a residual over ``lqr`` (Bryson
+weights), position task without impact, on short episodes.  Ground truth is the teacher's own
+episode cost, run by the env as a plain residual base: the shadow must reproduce it exactly when
+it drives, and the distilled student must come close to it and far from its base.
+"""
+
+import numpy as np
+import pytest
+
+from agents.agent import ObsNormalizer, load_config, make_env, make_native_vec_env
+from agents.evaluation.rollout import rollout, vector_rollout
+from agents.training import distill as dm
+from agents.training.train import VALIDATION_SEED_OFFSET, build_model, train
+from agents.training.validation import read_curve, validation_costs
+from sc_gym import ConfigError
+
+TAU_END = 40.0  # a short position episode: 400 steps of 0.1 tau (the reference reaches its target)
+
+
+def small_config(**changes) -> dict:
+    cfg = load_config("configs/agents/ppo_position_distill.yaml")
+    cfg.update(name="tiny_distill", n_envs=4, total_timesteps=2048, eval={"freq": 1024, "episodes": 2},
+               checkpoint_freq=4096)
+    cfg["env_kwargs"] = {"task": "position", "impact": "none", "scenario": "lab", "randomize": True, "tau_end": TAU_END}
+    cfg["wrapper"] = {"residual": True, "base": "lqr", "scale": 2.0}
+    cfg["distill"] = {"expert": "lqr_reward", "rounds": 1, "episodes": 3, "epochs": 150, "batch_size": 256,
+                      "learning_rate": 2e-3}
+    cfg["fine_tune"] = {"value_warmup_rollouts": 2, "value_warmup_epochs": 2}
+    cfg["hyperparameters"] = {**cfg["hyperparameters"], "n_steps": 128, "batch_size": 256, "n_epochs": 2,
+                              "policy_kwargs": {"net_arch": [64, 64], "log_std_init": -4.0}}
+    cfg.update(changes)
+    return cfg
+
+
+def base_cost(cfg, base, seed) -> float:
+    """The episode cost of controller ``base`` run as the env's residual base with a zero residual."""
+    env = make_env({**cfg, "wrapper": {**cfg["wrapper"], "base": base}})
+    return -rollout(env, lambda obs: np.zeros(1, np.float32), seed).ret
+
+
+def test_the_shadow_driven_by_its_expert_is_the_expert():
+    """Round 0 drives the env with the residual that reproduces the expert: the episode is the
+    expert's own (same cost to round-off), and every label's residual is within the scale."""
+    cfg = small_config()
+    seed = 123
+    ep = dm.label_episode(cfg, "none", seed, "lqr_reward")
+    assert ep["cost"] == pytest.approx(base_cost(cfg, "lqr_reward", seed), rel=1e-9)
+    assert ep["obs"].shape == (int(TAU_END / 0.1), 17)
+    assert np.abs(ep["u_expert"] - ep["u_base"]).max() < cfg["wrapper"]["scale"]
+    # the base's labels are its own currents: the zero-residual episode of lqr gives the same
+    lq = dm.label_episode(cfg, "none", seed, "lqr_reward", policy=lambda obs: np.zeros(1))
+    assert lq["cost"] == pytest.approx(base_cost(cfg, "lqr", seed), rel=1e-9)
+    assert lq["cost"] > 1.2 * ep["cost"]  # the teacher is worth imitating
+
+
+@pytest.fixture(scope="module")
+def distilled(tmp_path_factory):
+    """BC + one DAgger round of lqr_reward into a residual PPO policy over lqr."""
+    import torch
+
+    torch.set_num_threads(1)
+    cfg = small_config()
+    folder = tmp_path_factory.mktemp("distill")
+    model = build_model(cfg, make_env(cfg), 0, folder / "tb")
+    norm = dm.distill(cfg, model, 0, folder, log=lambda s: None)
+    return cfg, model, norm, folder
+
+
+def test_distillation_reproduces_its_teacher(distilled):
+    """On held-out plants (validation seeds) the student's cost is within 3 % of the teacher's and
+    far below its base's, whose cost is 1.2x or more the teacher's."""
+    cfg, model, norm, _ = distilled
+    seeds = [VALIDATION_SEED_OFFSET + 40 + i for i in range(3)]
+    venv = make_native_vec_env(cfg, len(seeds))
+    student = np.mean(validation_costs(model, venv, seeds, norm))
+    teacher = np.mean([base_cost(cfg, "lqr_reward", s) for s in seeds])
+    base = np.mean([-e.ret for e in vector_rollout(venv, lambda o: np.zeros((len(o), 1), np.float32), seeds)])
+    assert base > 1.2 * teacher
+    assert student == pytest.approx(teacher, rel=0.03)
+
+
+def test_labels_are_cached_and_a_run_resumes_without_relabelling(distilled):
+    cfg, _, _, folder = distilled
+    files = sorted((folder / "labels").rglob("*.npz"))
+    assert len(files) == 2 * cfg["distill"]["episodes"]
+    stamps = [f.stat().st_mtime_ns for f in files]
+    seeds = dm.episode_seeds(0, 0, cfg["distill"]["episodes"])
+    again = dm.label_round(cfg, folder / "labels", 0, seeds, "lqr_reward")
+    assert [f.stat().st_mtime_ns for f in files] == stamps and set(again) <= set(files)
+    # a missing episode (a job stopped before its file was written) is labelled again, alone
+    files[0].unlink()
+    dm.label_round(cfg, folder / "labels", 0, seeds, "lqr_reward")
+    assert files[0].is_file() and [f.stat().st_mtime_ns for f in files[1:]] == stamps[1:]
+    assert not list((folder / "labels").rglob("*.tmp*"))
+    data = dm.load_labels(files)
+    assert len(data["obs"]) == len(files) * int(TAU_END / 0.1) and data["scale"] == cfg["wrapper"]["scale"]
+
+
+def test_labelling_seeds_are_training_seeds():
+    seeds = [s for r in range(10) for s in dm.episode_seeds(29, r, 1000)]
+    assert max(seeds) < VALIDATION_SEED_OFFSET and len(set(seeds)) == len(seeds)
+    with pytest.raises(ConfigError, match="round"):
+        dm.episode_seeds(0, 10, 16)
+
+
+@pytest.mark.parametrize("field, value, match", [
+    ("rounds", -1, "distill.rounds = -1: must be a whole number >= 0"),
+    ("episodes", 0, "distill.episodes = 0"),
+    ("learning_rate", "fast", "distill.learning_rate = 'fast'"),
+    ("teacher", "mpc", "distill field\\(s\\) \\['teacher'\\] unknown"),
+])
+def test_a_bad_distill_section_is_refused_before_any_run_folder(tmp_path, field, value, match):
+    cfg = small_config()
+    cfg["distill"] = {**cfg["distill"], field: value}
+    with pytest.raises(ConfigError, match=match):
+        train(cfg, 0, tmp_path, progress=False)
+    assert not any(tmp_path.iterdir())
+
+
+@pytest.fixture(scope="module")
+def tuned_run(tmp_path_factory):
+    """A smoke-size distill + fine-tune run."""
+    return train(small_config(), 0, tmp_path_factory.mktemp("runs"), progress=False)
+
+
+def test_fine_tuning_from_the_distilled_start_does_not_lose_it(tuned_run):
+    """The run's first validation is the distilled student (the start), its critic warmed up with
+    the actor untouched; the shipped model is never worse on validation than that start."""
+    cfg, run = small_config(), tuned_run
+    curve = read_curve(run)
+    from stable_baselines3 import PPO
+
+    student = PPO.load(run / "distill" / "distilled.zip", device="cpu")
+    norm = ObsNormalizer.load(run / "distill")
+    seeds = [VALIDATION_SEED_OFFSET + i for i in range(cfg["eval"]["episodes"])]
+    venv = make_native_vec_env(cfg, len(seeds))
+    start = np.mean(validation_costs(student, venv, seeds, norm))
+    assert curve[0, 0] == 0 and curve[0, 1] == pytest.approx(start, rel=1e-9)
+    shipped = PPO.load(run / "model.zip", device="cpu")
+    saved = ObsNormalizer.load(run)
+    assert np.array_equal(saved.mean, norm.mean) and np.array_equal(saved.var, norm.var)  # frozen statistics
+    assert np.mean(validation_costs(shipped, venv, seeds, saved)) <= start + 1e-12
+    assert np.mean(validation_costs(shipped, venv, seeds, saved)) == pytest.approx(curve[:, 1].min(), rel=1e-9)
+    teacher = np.mean([base_cost(cfg, "lqr_reward", s) for s in seeds])
+    assert start == pytest.approx(teacher, rel=0.03)
+
+
+def test_the_value_warm_up_fits_the_critic_and_leaves_the_actor(tmp_path):
+    """After the warm-up the critic predicts the start policy's discounted returns on a fresh
+    rollout better than the fresh critic did; the actor (mean and log-std) is bit for bit the same."""
+    import copy
+
+    import torch
+
+    from agents.training.fine_tune import warm_up_value
+    from agents.training.train import make_training_env
+
+    torch.set_num_threads(1)
+    cfg = small_config()
+    cfg.pop("distill")
+    env = make_training_env(cfg, 3)
+    model = build_model(cfg, env, 3, tmp_path / "tb")
+    actor = copy.deepcopy([p.detach().clone() for p in
+                           [*model.policy.mlp_extractor.policy_net.parameters(), *model.policy.action_net.parameters(),
+                            model.policy.log_std]])
+
+    def value_error():
+        model.rollout_buffer.gae_lambda = 1.0
+        model._setup_learn(1, callback=None, reset_num_timesteps=True)
+        from stable_baselines3.common.callbacks import CallbackList
+
+        cb = CallbackList([])
+        cb.init_callback(model)
+        model.collect_rollouts(model.env, cb, model.rollout_buffer, n_rollout_steps=model.n_steps)
+        b = model.rollout_buffer
+        with torch.no_grad():
+            v = model.policy.predict_values(torch.as_tensor(b.observations.reshape(-1, b.observations.shape[-1])))
+        model.rollout_buffer.gae_lambda = cfg["hyperparameters"]["gae_lambda"]
+        return float(np.mean((v.numpy().ravel() - b.returns.ravel()) ** 2))
+
+    before = value_error()
+    steps = warm_up_value(model, 4, 5)
+    after = value_error()
+    assert steps == 4 * cfg["hyperparameters"]["n_steps"] * cfg["n_envs"]
+    assert after < 0.5 * before
+    now = [*model.policy.mlp_extractor.policy_net.parameters(), *model.policy.action_net.parameters(),
+           model.policy.log_std]
+    assert all(torch.equal(a, b.detach()) for a, b in zip(actor, now))
+
+
+def test_a_shipped_run_brings_its_start_as_an_agent(tuned_run, tmp_path):
+    """agents.training.ship: the fine-tuned agent and its distilled start load as agents; the
+    start's validation episodes give the first point of the run's learning curve; the DAgger
+    curve lists every labelled round."""
+    from agents import load_agent
+    from agents.training.ship import ship_run
+
+    written = ship_run(tuned_run, tmp_path)
+    assert [p.name for p in written] == ["tiny_distill_seed0", "tiny_distill_start_seed0"]
+    tuned, start = load_agent(written[0]), load_agent(written[1])
+    assert start.config["name"] == "tiny_distill_start" and start.config["start_of"] == "tiny_distill"
+    seeds = [VALIDATION_SEED_OFFSET + i for i in range(tuned.config["eval"]["episodes"])]
+    venv = make_native_vec_env(start.config, len(seeds))  # as the validation ran: all seeds in one batch
+    costs = validation_costs(start.model, venv, seeds, start.obs_normalizer)
+    assert np.mean(costs) == pytest.approx(read_curve(tuned_run)[0, 1], rel=1e-12)
+    import csv
+
+    with open(written[0] / "distill" / "rounds.csv", newline="") as fh:
+        rounds = list(csv.DictReader(fh))
+    assert [int(r["round"]) for r in rounds] == [0, 1] and float(rounds[0]["beta"]) == 1.0
+    assert int(rounds[-1]["labels"]) == 2 * 3 * int(TAU_END / 0.1)
