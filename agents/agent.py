@@ -25,9 +25,10 @@ from sc_gym.physics.params import ConfigError, read_yaml
 from sc_gym.env.wrappers import ResidualWrapper
 
 __all__ = ["Agent", "ObsNormalizer", "check_agent", "load_agent", "make_env", "make_vec_env", "make_native_vec_env", "load_config", "algorithm_classes", "ALGOS",
-           "PRETRAINED_DIR", "VECTORIZATION_MODES"]
+           "PRETRAINED_DIR", "VECTORIZATION_MODES", "CLIP_OBS"]
 
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
+CLIP_OBS = 10.0  # normalized observations are clipped to +-10 (SB3's VecNormalize default)
 
 
 def algorithm_classes() -> dict:

@@ -321,7 +321,7 @@ def distill(cfg: dict, model, seed: int, folder: Path, workers: int = 1, log: Ca
     """BC + DAgger of ``model``'s policy (an SB3 PPO built by ``agents.training.train.build_model``)
     from the config's expert; labels cached under ``folder/labels``.  Returns the observation
     normalizer the policy was fitted with; the model's policy is changed in place."""
-    from agents.training.train import CLIP_OBS
+    from agents.agent import CLIP_OBS
 
     st = DistillSettings.of(cfg)
     folder = Path(folder)

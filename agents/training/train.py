@@ -29,6 +29,7 @@ import numpy as np
 import yaml
 
 from agents.agent import (
+    CLIP_OBS,
     VECTORIZATION_MODES,
     ObsNormalizer,
     algorithm_classes,
@@ -46,7 +47,6 @@ __all__ = ["CLIP_OBS", "VALIDATION_SEED_OFFSET", "check_seed", "schedule", "buil
 
 DESCRIPTION = __doc__.splitlines()[0]
 VALIDATION_SEED_OFFSET = 500_000  # validation seeds: 500,000 + ..., below the evaluation range
-CLIP_OBS = 10.0  # normalized observations are clipped to +-10 (SB3's VecNormalize default)
 
 
 def schedule(value, name: str = "learning_rate"):
