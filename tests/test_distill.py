@@ -211,3 +211,25 @@ def test_a_shipped_run_brings_its_start_as_an_agent(tuned_run, tmp_path):
         rounds = list(csv.DictReader(fh))
     assert [int(r["round"]) for r in rounds] == [0, 1] and float(rounds[0]["beta"]) == 1.0
     assert int(rounds[-1]["labels"]) == 2 * 3 * int(TAU_END / 0.1)
+
+
+def test_a_rerun_with_another_scale_refits_on_the_cached_labels(distilled):
+    """Labels are currents (A), so a config with another residual scale refits on the states
+    already labelled: no episode is labelled again, one fit is made (the last round's; the
+    earlier ones are skipped because their successors are labelled), and the new student still
+    reproduces the teacher."""
+    import torch
+
+    cfg0, _, _, folder = distilled
+    files = sorted((folder / "labels").rglob("*.npz"))
+    stamps = [f.stat().st_mtime_ns for f in files]
+    cfg = small_config(wrapper={**cfg0["wrapper"], "scale": 1.0})
+    model = build_model(cfg, make_env(cfg), 0, folder / "tb")
+    lines = []
+    norm = dm.distill(cfg, model, 0, folder, log=lines.append)
+    assert sorted((folder / "labels").rglob("*.npz")) == files and [f.stat().st_mtime_ns for f in files] == stamps
+    assert "labelled before" in lines[0] and "BC mse" in lines[1] and len(lines) == 2
+    seeds = [VALIDATION_SEED_OFFSET + 40 + i for i in range(3)]
+    venv = make_native_vec_env(cfg, len(seeds))
+    teacher = np.mean([base_cost(cfg, "lqr_reward", s) for s in seeds])
+    assert np.mean(validation_costs(model, venv, seeds, norm)) == pytest.approx(teacher, rel=0.03)

@@ -319,13 +319,20 @@ def fit_policy(policy, obs_n: np.ndarray, target: np.ndarray, epochs: int, batch
 
 def distill(cfg: dict, model, seed: int, folder: Path, workers: int = 1, log: Callable = print):
     """BC + DAgger of ``model``'s policy (an SB3 PPO built by ``agents.training.train.build_model``)
-    from the config's expert; labels cached under ``folder/labels``.  Returns the observation
+    from the config's expert; labels cached under ``folder/labels``.  A resumed run skips the fits
+    whose students' rounds are labelled already (the labels do not depend on the scale: a config
+    whose scale changed refits on the same states).  Returns the observation
     normalizer the policy was fitted with; the model's policy is changed in place."""
     from agents.agent import CLIP_OBS
+
+    from agents.agent import make_env
 
     st = DistillSettings.of(cfg)
     folder = Path(folder)
     labels = folder / "labels"
+    env = make_env(cfg)
+    scale = float(env.scale)  # the config's A per unit action (the labels' own may be an earlier config's)
+    env.close()
     paths = []
     norm = None
     policy_file = None
@@ -335,13 +342,18 @@ def distill(cfg: dict, model, seed: int, folder: Path, workers: int = 1, log: Ca
         data = load_labels(paths)
         if norm is None:
             norm = obs_statistics(data["obs"], CLIP_OBS)
-        target = np.clip((data["u_expert"] - data["u_base"]) / data["scale"], -1.0, 1.0)
+            norm.save(folder / "obs_normalizer.npz")
+        this = load_labels(paths[-len(seeds):])
+        nxt = [labels / f"round{r + 1}" / f"seed{s}.npz" for s in episode_seeds(seed, r + 1, st.episodes)] \
+            if r < st.rounds else []
+        if nxt and all(p.is_file() for p in nxt):  # a resumed run: the next round is labelled already
+            log(f"distill round {r}: {len(seeds)} episodes (mean cost {this['cost'].mean():.4f}), labelled before")
+            continue
+        target = np.clip((data["u_expert"] - data["u_base"]) / scale, -1.0, 1.0)
         loss = fit_policy(model.policy, norm(data["obs"]), target, st.epochs, st.batch_size, st.learning_rate,
                           seed=seed + 17 * r)
-        this = load_labels(paths[-len(seeds):])
         log(f"distill round {r}: {len(seeds)} episodes (mean cost {this['cost'].mean():.4f}), {len(data['obs'])} "
             f"labels, BC mse {loss:.3e}")
         policy_file = folder / f"student_round{r}.zip"
         model.save(str(policy_file))
-        norm.save(folder / "obs_normalizer.npz")
     return norm

@@ -5,8 +5,8 @@ algo: ppo
 task: speed
 env_id: SliderCrankImpact-v1
 env_kwargs: {task: speed, impact: random, scenario: lab, randomize: true}   # every impact model, randomized plants
-wrapper: {residual: true, base: lqr_speed, scale: 2.5}   # current = clip(base + scale [A] * action); 2.5 A covers max |u_mpc_speed - u_base| (2.0 A)
-distill: {expert: mpc_speed, rounds: 4, episodes: 12, epochs: 30, batch_size: 1024, learning_rate: 1.0e-3, beta: 0.5}   # round r mixes in the expert by 0.5^r
+wrapper: {residual: true, base: lqr_speed, scale: 1.0}   # current = clip(base + scale [A] * action); 1.0 A covers 99.93 % of |u_mpc_speed - u_base| (2.5 A, the max, left a 0.056 A RMS fit error: the speed rippled past the 1 % success band)
+distill: {expert: mpc_speed, rounds: 5, episodes: 12, epochs: 60, batch_size: 1024, learning_rate: 1.0e-3, beta: 0.5}   # round r mixes in the expert by 0.5^r
 n_envs: 256
 vectorization_mode: vector_entry_point
 normalize_obs: true        # statistics of the distillation's first round, frozen during fine-tuning
@@ -21,6 +21,6 @@ hyperparameters:
   gamma: 0.998
   gae_lambda: 0.95
   target_kl: 0.01
-  policy_kwargs: {net_arch: [128, 128], log_std_init: -4.0}   # exploration std 0.018 x 2.5 A = 0.046 A
+  policy_kwargs: {net_arch: [128, 128], log_std_init: -4.0}   # exploration std 0.018 x 1.0 A = 0.018 A
 eval: {freq: 50000, episodes: 8}
 checkpoint_freq: 500000
