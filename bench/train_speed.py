@@ -1,7 +1,7 @@
 """Benchmark: PPO's training throughput on the native vector face beside the env-only rate.
 
-For a shipped agent config (default ``configs/agents/ppo_position_lqr.yaml``, the residual over
-``lqr``), in this one process with one torch thread and one numba thread (set before the imports):
+For a shipped agent config (default ``configs/agents/ppo_position_distill.yaml``, the fine-tuning
+of the distilled MPC; its network is the largest shipped), in this one process with one torch thread and one numba thread (set before the imports):
 
 * ``learn``: env steps per second of wall time of ``model.learn(total_timesteps=N)`` with the
   config's own hyperparameters and training env (``agents.training.train.make_training_env``:
@@ -38,7 +38,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--config", default=str(ROOT / "configs" / "agents" / "ppo_position_lqr.yaml"))
+    ap.add_argument("--config", default=str(ROOT / "configs" / "agents" / "ppo_position_distill.yaml"))
     ap.add_argument("--steps", type=int, default=65536, help="env steps timed in learn() (after a one-rollout warm-up)")
     ap.add_argument("--n-envs", type=int, default=None, help="override the config's n_envs")
     ap.add_argument("--batch-size", type=int, default=None, help="override the config's minibatch size")

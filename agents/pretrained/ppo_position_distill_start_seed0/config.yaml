@@ -1,0 +1,47 @@
+name: ppo_position_distill_start
+algo: ppo
+task: position
+env_id: SliderCrankImpact-v1
+env_kwargs:
+  task: position
+  impact: random
+  scenario: lab
+  randomize: true
+wrapper:
+  residual: true
+  base: lqr_reward
+  scale: 3.5
+distill:
+  expert: mpc
+  rounds: 3
+  episodes: 16
+  epochs: 60
+  batch_size: 1024
+  learning_rate: 0.001
+n_envs: 256
+vectorization_mode: vector_entry_point
+normalize_obs: true
+total_timesteps: 500000
+fine_tune:
+  value_warmup_rollouts: 8
+  value_warmup_epochs: 10
+policy: MlpPolicy
+hyperparameters:
+  learning_rate: lin_1.0e-5
+  n_steps: 32
+  batch_size: 4096
+  n_epochs: 4
+  gamma: 0.998
+  gae_lambda: 0.95
+  target_kl: 0.01
+  policy_kwargs:
+    net_arch:
+    - 128
+    - 128
+    log_std_init: -4.0
+eval:
+  freq: 50000
+  episodes: 8
+checkpoint_freq: 500000
+seed: 0
+start_of: ppo_position_distill
