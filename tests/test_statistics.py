@@ -79,3 +79,15 @@ def test_configurations_group_seeds_and_profiles_are_written(tmp_path):
     assert (tmp_path / "profiles.png").stat().st_size > 10_000
     st.plot_profiles([r for r in rows if not r["controller"].startswith("agent:")], {}, tmp_path / "none.png")
     assert not (tmp_path / "none.png").exists()
+
+
+def test_cells_bootstrapped_in_two_processes_give_the_same_section():
+    """rliable_section(workers=2) runs its cells in a process pool: every bootstrap is seeded, so
+    the lines are identical to the serial run's, in the same order."""
+    rng = np.random.default_rng(3)
+    rows = (_rows(impact="cfm", rng=rng) + _rows(impact="none", rng=rng) + _rows(impact="gmb", randomized=0, rng=rng)
+            + _rows(task="speed", impact="cfm", rng=rng))
+    bases = {"agent:cfgA": "vsc_stabilizer"}
+    serial = st.rliable_section(rows, bases)
+    assert st.rliable_section(rows, bases, workers=2) == serial
+    assert sum(line.startswith("| ") and "agent:cfgA" in line for line in serial) == 4

@@ -150,15 +150,24 @@ def progress_bar(total: int, on: bool):
 
 def episode_histories(agents: Dict[str, List[EvalEntry]], impact: str = "cfm", env_id: str = sc_gym.ENV_ID_V1) -> dict:
     """One nominal-plant episode (seed :data:`EVAL_SEED0`) of each task's default controller and of
-    its agents: task -> [(label, Episode)], for the tasks with agents."""
+    one agent per configuration (its lowest training seed's): task -> [(label, Episode)], for the
+    tasks with agents."""
     import baselines
+
+    from agents.evaluation.statistics import configuration
+
+    def first_of_each(entries):
+        kept = {}
+        for e in sorted(entries, key=lambda e: (configuration(e.label), len(e.label), e.label)):
+            kept.setdefault(configuration(e.label), e)
+        return list(kept.values())
 
     out = {}
     for task in TASKS:
         if not agents.get(task):
             continue
         out[task] = []
-        for entry in [EvalEntry.controller(baselines.default_for(task))] + list(agents[task]):
+        for entry in [EvalEntry.controller(baselines.default_for(task))] + first_of_each(agents[task]):
             env, policy = entry.open(task, impact, randomized=False, env_id=env_id)
             out[task].append((entry.label, rollout(env, policy, EVAL_SEED0)))
             env.close()

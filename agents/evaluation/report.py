@@ -16,6 +16,7 @@ import numpy as np
 
 from agents.evaluation.metrics import METRICS, mean_ci
 from agents.evaluation.rollout import AGENT, EVAL_SEED0, IMPACTS, TASKS, Episode
+from agents.evaluation.statistics import configuration
 
 #: metrics.csv's columns
 CSV_COLUMNS = (["task", "impact", "randomized", "controller", "seed", "cost", "optimality_gap"]
@@ -222,14 +223,6 @@ def ladder_section(rows) -> List[str]:
     return lines
 
 
-def configuration_of(label: str) -> str:
-    """An agent's configuration from its label: ``agent:<config>_seed<N>`` -> ``<config>`` (a
-    controller's label is its own configuration)."""
-    import re
-
-    return re.sub(r"_seed\d+$", "", label[len("agent:"):]) if label.startswith("agent:") else label
-
-
 def _cell_value(rs) -> tuple:
     """(mean cost, mean gap or nan) of rows."""
     gaps = [float(r["optimality_gap"]) for r in rs if _finite(r.get("optimality_gap"))]
@@ -250,7 +243,7 @@ def agents_ladder_section(rows) -> List[str]:
     out = []
     for task in sorted({r["task"] for r in rows}):
         trows = [r for r in rows if r["task"] == task]
-        configs = sorted({configuration_of(r["controller"]) for r in trows if r["controller"].startswith("agent:")})
+        configs = sorted({configuration(r["controller"]) for r in trows if r["controller"].startswith("agent:")})
         if not configs:
             continue
         impacts = [i for i in IMPACTS if any(r["impact"] == i for r in trows)]
@@ -271,7 +264,7 @@ def agents_ladder_section(rows) -> List[str]:
             entries.append((who, [f"{_text(n) if n else '–'} / {_text(m) if m else '–'}" for n, m in cells],
                             np.mean([n[0] for n, _ in cells if n]) if any(n for n, _ in cells) else math.inf))
         for cfg in configs:
-            seeds = sorted({r["controller"] for r in trows if configuration_of(r["controller"]) == cfg})
+            seeds = sorted({r["controller"] for r in trows if configuration(r["controller"]) == cfg})
             cells, order = [], []
             for i in impacts:
                 per_seed = [values([r for r in trows if r["controller"] == s], i) for s in seeds]
@@ -286,7 +279,7 @@ def agents_ladder_section(rows) -> List[str]:
                     if k == 0:
                         order.append(med[0])
                 cells.append(" / ".join(parts))
-            entries.append((f"{cfg} ({len(seeds)} seeds, median)", cells, np.mean(order) if order else math.inf))
+            entries.append((f"{cfg[len('agent:'):]} ({len(seeds)} seeds, median)", cells, np.mean(order) if order else math.inf))
         out += [f"### {task}: agents on the ladder", "",
                 "| entry | " + " | ".join(f"{i} ({len(common[i])} seeds)" for i in impacts) + " |",
                 "|---" * (len(impacts) + 1) + "|"]
@@ -308,8 +301,8 @@ def start_section(rows) -> List[str]:
     labels = {r["controller"] for r in rows if r["controller"].startswith("agent:")}
     pairs = []
     for lab in sorted(labels):
-        cfg, seed = configuration_of(lab), lab.rsplit("_seed", 1)[-1]
-        start = f"agent:{cfg}_start_seed{seed}"
+        cfg, seed = configuration(lab), lab.rsplit("_seed", 1)[-1]
+        start = f"{cfg}_start_seed{seed}"
         if not cfg.endswith("_start") and start in labels:
             pairs.append((lab, start))
     if not pairs:

@@ -104,38 +104,66 @@ def _poi(x, y):
     return np.array([metrics.probability_of_improvement(-x, -y)])  # P(cost x < cost y)
 
 
-def rliable_section(rows, bases: Dict[str, str], seed: int = 0) -> List[str]:
+def _cell_lines(job) -> List[str]:
+    """The rliable table rows of one cell (``job``: its rows, task, impact, randomized, the
+    configurations, the bases and the bootstrap seed); a top-level function, so a process pool can
+    run the cells."""
+    rows, task, impact, randomized, configs, bases, seed = job
+    scores = {c: score_matrix(rows, task, impact, randomized, c) for c in configs}
+    scores = {c: s for c, s in scores.items() if s.size}
+    point, ci = _interval(scores, _iqm, seed)
+    lines = []
+    for c in sorted(scores):
+        poi = rel = ""
+        base = bases.get(c)
+        if base in scores and scores[c].shape[1] == scores[base].shape[1]:
+            p, pci = _interval({c: (scores[c], scores[base])}, _poi, seed, POI_REPS)
+            poi = f"{p[c][0]:.2f} [{pci[c][0, 0]:.2f}, {pci[c][1, 0]:.2f}] over `{base}`"
+            d, dci = _interval({c: (scores[c], scores[base])}, _relative, seed)
+            rel = f"{100 * d[c][0]:+.1f} % [{100 * dci[c][0, 0]:+.1f}, {100 * dci[c][1, 0]:+.1f}]"
+        plant = "randomized" if randomized else "nominal"
+        lines.append(f"| {impact} | {plant} | {c} | {scores[c].shape[0]} | {point[c][0]:.4g} "
+                     f"[{ci[c][0, 0]:.4g}, {ci[c][1, 0]:.4g}] | {rel} | {poi} |")
+    return lines
+
+
+def rliable_section(rows, bases: Dict[str, str], seed: int = 0, workers: int = 1) -> List[str]:
     """summary.md lines: per task and cell the IQM cost [95 % CI] of every configuration, and each
     agent configuration's relative IQM change over its base and probability of improvement over it
     (``bases``: agent configuration -> base controller name) [95 % CIs; a pair is bootstrapped
-    independently over each one's runs]."""
+    independently over each one's runs].  ``workers`` > 1 bootstraps the cells in that many
+    processes (the same numbers: every bootstrap is seeded with ``seed``)."""
     lines = ["## RL statistics (rliable: IQM, stratified-bootstrap 95 % CIs, probability of improvement)", "",
              f"Per task: every agent configuration, its base and the task's best classical controller (lowest "
              f"mean cost over the suite). Runs = training seeds of an agent configuration (one run for a "
              f"controller, whose CI is then a point: the plants are fixed); {REPS} bootstrap replications "
              f"({POI_REPS} for P(improvement)); "
              "P(improvement) = P(cost of the agent < cost of its base).", ""]
+    jobs, heads = [], {}
     for task in sorted({r["task"] for r in rows}):
         agents = sorted({configuration(r["controller"]) for r in rows if r["task"] == task
                          and configuration(r["controller"]) in bases})
         configs = sorted((set(agents) | {bases[a] for a in agents} | {best_classical(rows, task, bases)}) - {None})
+        mine = [r for r in rows if r["task"] == task and configuration(r["controller"]) in configs]
+        heads[task] = (len(jobs), agents)
+        for impact, randomized in _cells(rows, task):
+            cell = [r for r in mine if r["impact"] == impact and int(r["randomized"]) == randomized]
+            jobs.append((cell, task, impact, randomized, configs, bases, seed))
+    if workers > 1 and len(jobs) > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(min(workers, len(jobs))) as pool:
+            done = list(pool.map(_cell_lines, jobs))
+    else:
+        done = [_cell_lines(j) for j in jobs]
+    tasks = sorted(heads)
+    for k, task in enumerate(tasks):
+        first, agents = heads[task]
+        last = heads[tasks[k + 1]][0] if k + 1 < len(tasks) else len(jobs)
         lines += [f"### {task}", "", "| impact | plant | configuration | runs | IQM cost [95 % CI] | "
                   "IQM change vs base [95 % CI] | P(improvement over base) |", "|---|---|---|---|---|---|---|"]
-        for impact, randomized in _cells(rows, task):
-            scores = {c: score_matrix(rows, task, impact, randomized, c) for c in configs}
-            scores = {c: s for c, s in scores.items() if s.size}
-            point, ci = _interval(scores, _iqm, seed)
-            for c in sorted(scores):
-                poi = rel = ""
-                base = bases.get(c)
-                if base in scores and scores[c].shape[1] == scores[base].shape[1]:
-                    p, pci = _interval({c: (scores[c], scores[base])}, _poi, seed, POI_REPS)
-                    poi = f"{p[c][0]:.2f} [{pci[c][0, 0]:.2f}, {pci[c][1, 0]:.2f}] over `{base}`"
-                    d, dci = _interval({c: (scores[c], scores[base])}, _relative, seed)
-                    rel = f"{100 * d[c][0]:+.1f} % [{100 * dci[c][0, 0]:+.1f}, {100 * dci[c][1, 0]:+.1f}]"
-                plant = "randomized" if randomized else "nominal"
-                lines.append(f"| {impact} | {plant} | {c} | {scores[c].shape[0]} | {point[c][0]:.4g} "
-                             f"[{ci[c][0, 0]:.4g}, {ci[c][1, 0]:.4g}] | {rel} | {poi} |")
+        for cell_lines in done[first:last]:
+            lines += cell_lines
         if not agents:
             lines.append("")
             lines.append(f"(no agent configuration of the {task} task in this run)")

@@ -406,7 +406,7 @@ def _run_locked(args, out: Path, n_seeds: int, agents: dict, jobs: list, keys: l
     bases = agent_bases(entries.values())
     text = summarize(rows, n_seeds, env_id=args.env_id) + "\n".join(["", *ladder_section(rows), *agents_ladder_section(rows),
                                                                     *start_section(rows), *optimality_section(rows),
-                                                                    *rliable_section(rows, bases)])
+                                                                    *rliable_section(rows, bases, workers=args.workers)])
     output("summary.md", lambda p: p.write_text(text, encoding="utf-8"))
     output("cost.png", lambda p: plot_costs(rows, p))
     output("profiles.png", lambda p: plot_profiles(rows, bases, p))
