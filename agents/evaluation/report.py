@@ -193,22 +193,14 @@ def ladder_section(rows) -> List[str]:
         impacts = [i for i in IMPACTS if any(r["impact"] == i for r in trows)]
 
         def part(rs):
-            if not rs:
-                return "–"
-            gaps = [float(r["optimality_gap"]) for r in rs if _finite(r.get("optimality_gap"))]
-            cost = float(np.mean([float(r["cost"]) for r in rs]))
-            return f"{cost:.3f} ({np.mean(gaps):.2f})" if gaps else f"{cost:.3f} (–)"
+            return _text(_cell_value(rs)) if rs else "–"
 
         def nominal_mean(who):
             c = [float(r["cost"]) for r in trows if r["controller"] == who and int(r["randomized"]) == 0]
             return float(np.mean(c)) if c else math.inf
 
         whos = sorted({r["controller"] for r in trows}, key=nominal_mean)
-        common = {}
-        for i in impacts:
-            seeds = [{r["seed"] for r in trows if r["controller"] == w and r["impact"] == i and int(r["randomized"]) == 1}
-                     for w in whos]
-            common[i] = set.intersection(*seeds) if seeds else set()
+        common = _common_seeds(trows, whos, impacts)
         lines += [f"### {task}", "", "| controller | " + " | ".join(f"{i} ({len(common[i])} seeds)" for i in impacts)
                   + " |", "|---" * (len(impacts) + 1) + "|"]
         for who in whos:
@@ -221,6 +213,16 @@ def ladder_section(rows) -> List[str]:
             lines.append(f"| {who} | " + " | ".join(cells) + " |")
         lines.append("")
     return lines
+
+
+def _common_seeds(trows, labels, impacts) -> dict:
+    """impact -> the randomized seeds that every entry of ``labels`` ran in that cell."""
+    out = {}
+    for i in impacts:
+        seeds = [{r["seed"] for r in trows if r["controller"] == w and r["impact"] == i and int(r["randomized"]) == 1}
+                 for w in labels]
+        out[i] = set.intersection(*seeds) if seeds else set()
+    return out
 
 
 def _cell_value(rs) -> tuple:
@@ -239,7 +241,7 @@ def agents_ladder_section(rows) -> List[str]:
     configuration side by side (docs/agents.md, "Agents on the ladder").  A controller's cell is
     its nominal cost (gap) / its randomized mean cost (mean gap) over the seeds that every entry
     of the task ran there; an agent configuration's is its median training seed's value of each
-    (the seeds' spread in the line below the table).  Nothing without agents."""
+    (the lower median for an even number of seeds).  Nothing without agents."""
     out = []
     for task in sorted({r["task"] for r in rows}):
         trows = [r for r in rows if r["task"] == task]
@@ -247,9 +249,7 @@ def agents_ladder_section(rows) -> List[str]:
         if not configs:
             continue
         impacts = [i for i in IMPACTS if any(r["impact"] == i for r in trows)]
-        labels = sorted({r["controller"] for r in trows})
-        common = {i: set.intersection(*[{r["seed"] for r in trows if r["controller"] == w and r["impact"] == i
-                                          and int(r["randomized"]) == 1} for w in labels]) for i in impacts}
+        common = _common_seeds(trows, sorted({r["controller"] for r in trows}), impacts)
 
         def values(label_rows, impact):
             nom = [r for r in label_rows if r["impact"] == impact and int(r["randomized"]) == 0]

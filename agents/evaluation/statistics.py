@@ -139,13 +139,13 @@ def rliable_section(rows, bases: Dict[str, str], seed: int = 0, workers: int = 1
              f"controller, whose CI is then a point: the plants are fixed); {REPS} bootstrap replications "
              f"({POI_REPS} for P(improvement)); "
              "P(improvement) = P(cost of the agent < cost of its base).", ""]
-    jobs, heads = [], {}
+    jobs, agents_of = [], {}
     for task in sorted({r["task"] for r in rows}):
         agents = sorted({configuration(r["controller"]) for r in rows if r["task"] == task
                          and configuration(r["controller"]) in bases})
         configs = sorted((set(agents) | {bases[a] for a in agents} | {best_classical(rows, task, bases)}) - {None})
         mine = [r for r in rows if r["task"] == task and configuration(r["controller"]) in configs]
-        heads[task] = (len(jobs), agents)
+        agents_of[task] = agents
         for impact, randomized in _cells(rows, task):
             cell = [r for r in mine if r["impact"] == impact and int(r["randomized"]) == randomized]
             jobs.append((cell, task, impact, randomized, configs, bases, seed))
@@ -156,14 +156,12 @@ def rliable_section(rows, bases: Dict[str, str], seed: int = 0, workers: int = 1
             done = list(pool.map(_cell_lines, jobs))
     else:
         done = [_cell_lines(j) for j in jobs]
-    tasks = sorted(heads)
-    for k, task in enumerate(tasks):
-        first, agents = heads[task]
-        last = heads[tasks[k + 1]][0] if k + 1 < len(tasks) else len(jobs)
+    for task, agents in agents_of.items():
         lines += [f"### {task}", "", "| impact | plant | configuration | runs | IQM cost [95 % CI] | "
                   "IQM change vs base [95 % CI] | P(improvement over base) |", "|---|---|---|---|---|---|---|"]
-        for cell_lines in done[first:last]:
-            lines += cell_lines
+        for job, cell_lines in zip(jobs, done):
+            if job[1] == task:
+                lines += cell_lines
         if not agents:
             lines.append("")
             lines.append(f"(no agent configuration of the {task} task in this run)")

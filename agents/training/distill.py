@@ -23,7 +23,6 @@ At inference a distilled agent never calls the expert: it is an ordinary residua
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Optional, Sequence
@@ -193,15 +192,8 @@ def label_episode(cfg: dict, impact: str, seed: int, expert_name: str, policy: O
                 cost=-ret, seed=int(seed), impact=impact, scale=scale)
 
 
-def _save_atomic(path: Path, arrays: dict) -> None:
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    with open(tmp, "wb") as fh:
-        np.savez(fh, **arrays)
-    os.replace(tmp, path)
-
-
 def _label_job(job):
-    cfg, impact, seed, expert_name, path, policy_file, norm_file, beta = job
+    cfg, impact, seed, expert_name, path, policy_file, beta = job
     import torch
 
     torch.set_num_threads(1)
@@ -212,10 +204,12 @@ def _label_job(job):
         from agents.agent import ObsNormalizer
 
         model = PPO.load(policy_file, device="cpu")
-        norm = ObsNormalizer.load(Path(norm_file).parent) if norm_file else None
+        norm = ObsNormalizer.load(Path(policy_file).parent)  # None: a student without normalization
         policy = lambda obs: model.predict(norm(obs) if norm else obs, deterministic=True)[0]  # noqa: E731
     ep = label_episode(cfg, impact, seed, expert_name, policy, beta)
-    _save_atomic(Path(path), ep)
+    from agents.evaluation.suite_run import write_atomic
+
+    write_atomic(Path(path), lambda tmp: np.savez(tmp, **ep))  # a stopped job leaves no half file
     return path
 
 
@@ -236,18 +230,12 @@ def label_round(cfg: dict, folder: Path, round_: int, seeds: Sequence[int], expe
     out = Path(folder) / f"round{round_}"
     out.mkdir(parents=True, exist_ok=True)
     jobs, paths = [], []
-    norm_file = None
-    if policy_file is not None:
-        from agents.agent import ObsNormalizer
-
-        cand = Path(policy_file).parent / ObsNormalizer.FILE
-        norm_file = str(cand) if cand.is_file() else None
     for i, s in enumerate(seeds):
         p = out / f"seed{s}.npz"
         paths.append(p)
         if not p.is_file():
             jobs.append((cfg, cycle[i % len(cycle)], int(s), expert_name, str(p),
-                         None if policy_file is None else str(policy_file), norm_file, float(beta)))
+                         None if policy_file is None else str(policy_file), float(beta)))
     if jobs:
         if workers > 1:
             import multiprocessing as mp

@@ -58,6 +58,9 @@ def start_from_distilled(cfg: dict, model, env, seed: int, run: Path, workers: i
     from agents.agent import ObsNormalizer
     from agents.training.distill import distill
 
+    if not isinstance(env, VecNormalize) or not env.norm_obs:
+        raise ConfigError(f"config '{cfg['name']}': a distilled start needs normalize_obs: true (the student is "
+                          "fitted on normalized observations)")
     folder = Path(run) / "distill"
     done = folder / "distilled.zip"
     if done.is_file() and (folder / ObsNormalizer.FILE).is_file():
@@ -69,9 +72,6 @@ def start_from_distilled(cfg: dict, model, env, seed: int, run: Path, workers: i
         folder.mkdir(parents=True, exist_ok=True)
         norm = distill(cfg, model, seed, folder, workers=workers, log=log)
         model.save(str(done))
-    if not isinstance(env, VecNormalize) or not env.norm_obs:
-        raise ConfigError(f"config '{cfg['name']}': a distilled start needs normalize_obs: true (the student is "
-                          "fitted on normalized observations)")
     env.obs_rms.mean = norm.mean.copy()
     env.obs_rms.var = norm.var.copy()
     env.clip_obs, env.epsilon = norm.clip, norm.eps
@@ -85,17 +85,13 @@ def warm_up_value(model, rollouts: int, epochs: int, learning_rate: float = 1e-3
     model's ``num_timesteps``)."""
     import torch
     import torch.nn.functional as F
-    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.callbacks import CallbackList
 
     if rollouts == 0:
         return 0
     actor = [p.detach().clone() for p in model.policy.action_net.parameters()]
     model._setup_learn(rollouts * model.n_steps * model.n_envs, callback=None, reset_num_timesteps=True)
-    class _Continue(BaseCallback):
-        def _on_step(self) -> bool:
-            return True
-
-    cb = _Continue()
+    cb = CallbackList([])  # no callback: the rollouts always run to their end
     cb.init_callback(model)
     buffer = model.rollout_buffer
     lam = buffer.gae_lambda
@@ -113,10 +109,10 @@ def warm_up_value(model, rollouts: int, epochs: int, learning_rate: float = 1e-3
                 for batch in buffer.get(model.batch_size):
                     values = model.policy.predict_values(batch.observations).flatten()
                     loss = F.mse_loss(batch.returns, values)
-                    model.policy.optimizer.zero_grad(set_to_none=True)
+                    opt.zero_grad(set_to_none=True)
                     loss.backward()
                     torch.nn.utils.clip_grad_norm_(model.policy.parameters(), model.max_grad_norm)
-                    model.policy.optimizer.step()
+                    opt.step()
     finally:
         buffer.gae_lambda = lam
         for g, lr in zip(opt.param_groups, lrs):

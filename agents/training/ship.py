@@ -22,6 +22,8 @@ from typing import Sequence
 import numpy as np
 import yaml
 
+from agents.agent import load_config
+
 __all__ = ["ship_run", "dagger_rounds", "main"]
 
 
@@ -30,13 +32,12 @@ def dagger_rounds(distill_folder: Path) -> list:
     from agents.training.distill import DistillSettings
 
     folder = Path(distill_folder)
-    cfg = yaml.safe_load((folder.parent / "config.yaml").read_text(encoding="utf-8"))
-    beta = DistillSettings.of(cfg).beta
+    beta = DistillSettings.of(load_config(folder.parent / "config.yaml")).beta
     rows, total = [], 0
     r = 0
     while (folder / "labels" / f"round{r}").is_dir():
         costs, n = [], 0
-        for f in sorted((folder / "labels" / f"round{r}").glob("*.npz")):
+        for f in sorted((folder / "labels" / f"round{r}").glob("seed*.npz")):  # not a stopped write's temporary
             with np.load(f, allow_pickle=False) as z:
                 costs.append(float(z["cost"]))
                 n += len(z["obs"])
@@ -60,7 +61,7 @@ def ship_run(run: Path, to: Path) -> list:
     run, to = Path(run), Path(to)
     if not (run / "model.zip").is_file() or not (run / "config.yaml").is_file():
         raise SystemExit(f"{run}: not a finished run (model.zip and config.yaml expected)")
-    cfg = yaml.safe_load((run / "config.yaml").read_text(encoding="utf-8"))
+    cfg = load_config(run / "config.yaml")
     out = to / run.name
     _copy_agent(run / "model.zip", run / "obs_normalizer.npz", cfg, out)
     (out / "validation").mkdir(exist_ok=True)
