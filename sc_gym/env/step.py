@@ -1,23 +1,34 @@
 """The compiled step of the env core (``sc_gym.env.core``): :func:`step_envs` advances a range of
 envs by one control interval each (the slot layouts of its arrays: ``sc_gym.env.step_layout``).
 
-One call advances every env of the range with no Python inside it, in five phases marked in
-the loop over envs: the held current (raw, or a compiled base law + the residual), the interval
-(the RK4 sub-steps: the fused right-hand side of ``fused_rhs`` in the common sub-step, the physics
-kernel's ``_kernels.advance_step`` around a contact, with the reference, error integrals and base
-states integrated along the same stages), reward and end (the reward terms, divergence,
-success), the observation and info figures, and the write-back into the shared tables.  All
-arrays are the ``EnvCore``'s (see its docstring for the layout), bound once as a
+One call advances every env of the range with no Python inside it.  Each env's step is five
+phases, each a named function called from the loop over envs:
+
+1. ``held_current``: the current held over the interval (raw, or a compiled base law + the
+   residual), clipped at the limit;
+2. ``interval``: the RK4 sub-steps of the plant (the fused right-hand side of ``fused_rhs`` in
+   the common sub-step, the physics kernel's ``advance_step`` around a contact), with the
+   tracker's and the base's states, v1's running-cost integrals and the recorded stages carried
+   along the same stages;
+3. ``reward_and_end``: the reward terms, divergence, the speed task's tail, success;
+4. the observation (``_observe_env``) and ``info_figures``;
+5. ``write_back``: the private rows into the shared tables.
+
+All arrays are the ``EnvCore``'s (see its docstring for the layout), bound once as a
 :class:`~sc_gym.env.step_layout.StepArrays`; tau units, SI otherwise.
 
-Why the phases are written into one loop and not split into helpers: under numba every array
-passed to a call with branches counts a reference (an atomic operation) on the way in and out,
-about 30 ns an array here, and the per-env step and its interval took 42 and 41 arrays.
-Written into the loop over envs, on private rows whose views are made once per range, one
-env-step of the lab task went from 4.4 to 2.3 us on one core (N = 256, best of 25 runs).  Split
-into inlined phase helpers (``inline="always"``, the arrays passed one by one, commit 5d8ea9e)
-the step was still 10-14% slower (``bench/compare_revisions.py --clock cpu``, 30 rounds:
-new/old 0.86-0.94 on the N = 256, N = 16 and single-env figures), the loop as written 0.96-1.03.
+Why the phases are closures inside :func:`step_envs` and not module-level helpers: numba
+counts a reference (an atomic operation, a call into its runtime) on every array passed as an
+argument to an inlined function whose body calls a compiled function that can raise, on the way
+in and on the way out, and its reference-count pruning cannot remove them there.  The phases
+take 6 to 40 arrays each.  As module-level ``inline="always"`` helpers taking their arrays one
+by one, the vector face ran at 0.78-0.86 of the loop written out at N = 64 and 256, 0.87-0.89
+at N = 16 (``bench/compare_revisions.py --clock cpu --processes 5``, median of the paired ratios;
+0.97-0.99 at N = 1, where Python's share dominates).  A closure reads the arrays of the enclosing
+function as its own variables and takes scalars only, so numba inlines it with no reference
+counting: 1.00-1.03 of the loop written out (single env raw and residual, N = 16 residual, N = 256
+raw and residual).  A phase that needs another array gets it from the
+enclosing function, never as an argument.
 """
 
 from __future__ import annotations
@@ -182,7 +193,8 @@ def step_envs(lo, hi, mask, ACT, UB, table, arrays):
     copied in and out element by element: an array view of a shared table counts a reference
     on the table, an atomic operation that the threads stepping other rows of it contend for
     (measured: 2 threads gave 1.5x one thread's throughput with views of the shared tables, ~1.9x
-    without).  ``WK``, ``STG``, ``KX`` are then only the shapes of the work rows."""
+    without; and one env-step of the lab task went from 4.4 to 2.3 us on one core, N = 256, best of
+    25 runs).  ``WK``, ``STG``, ``KX`` are then only the shapes of the work rows."""
     (S, P, lay, npr, n, cfg, a, b, grid, rp, tp, sp, law, n_shared, cp, vec, mkm, akm, OBS, REW, TERMS, INFO, EV, TR,
      REC, CNT, WK, STG, KX) = arrays
     ws = kern.workspace(n)  # the physics kernel's work arrays, one set for the range
@@ -209,7 +221,6 @@ def step_envs(lo, hi, mask, ACT, UB, table, arrays):
     S_p = np.empty((1, S.shape[1]))
     P_p = np.empty((1, P.shape[1]))
     OBS_p = np.empty((1, OBS.shape[1]), dtype=OBS.dtype)
-    REW_p = np.empty(1)
     TERMS_p = np.empty((1, TERMS.shape[1]))
     INFO_p = np.empty((1, INFO.shape[1]))
     EV_p = np.empty((1, EV.shape[1], EV.shape[2]))
@@ -261,22 +272,35 @@ def step_envs(lo, hi, mask, ACT, UB, table, arrays):
     row = S_p[0]
     yq = y[:k]
     yd = y[k:2 * k]
-    for i in range(lo, hi):
-        if not mask[i]:
-            continue
+    kk = ws.kk
+    yt = ws.yt
+    cnt = CNT_p[0]
+    terms = TERMS_p[0]
+    inf = INFO_p[0]
+    v1 = cfg[CF_VERSION] >= 1.0
+    record = cfg[CF_RECORD] != 0.0
+    vsc = law == LAW_VSC and n_shared == VSC_OWN_SHARED and no == 1  # the compiled VSC's own state z_s
+    n_steps = grid.shape[0] - 1
+
+    # The phases of one env's step, on the private rows above.  They are closures: numba inlines
+    # them into the loop with the arrays they read as the loop's own variables, where helpers
+    # that took the arrays as arguments count a reference on each at every call (see the module
+    # docstring).  They take and return scalars only.
+
+    def copy_in(i):
+        """Env i's state and plant rows into the private rows; its integrated state also into
+        ``save``, restored if the step fails."""
         for j in range(S.shape[1]):
             S_p[0, j] = S[i, j]
         for j in range(P.shape[1]):
             P_p[0, j] = P[i, j]
-        # ---- env i on its private rows; the phases: the held current, the interval, reward and
-        # end, observation and info, write-back
         for j in range(lay[LY_W]):
             save[j] = row[j]
-        step = int(row[lay[LY_K]])
-        t0 = grid[step]
-        t1 = grid[step + 1]
-        dtau = t1 - t0
-        # ---- phase 1, the current held over the interval (clipped at the limit: the only clipping)
+
+    def held_current(i, t0):
+        """Phase 1: (u_base, u_res, u_cmd, u), the base's current at t0, the residual's, the
+        demanded one and the held one, clipped at the limit (the only clipping).  Without a
+        residual base the action is the current in units of the limit (A)."""
         if cfg[CF_RESIDUAL] != 0.0:
             if table is None:  # LAW_EXTERNAL: a Python base's current
                 u_base = UB[i]
@@ -286,22 +310,25 @@ def step_envs(lo, hi, mask, ACT, UB, table, arrays):
                 u_base = vsc_law(t0, xcv, yq, yd, cp, L_v, gstar_v, bq, cn)
             else:
                 _compose(xr, xo, n_shared, xcv)
-                u_base = law_current(law, t0, xcv, yq, yd, row[lay[LY_UP]], y[2 * yq.shape[0]], y[2 * yq.shape[0] + 1],
-                                     cp, vec, tab, mkm, akm)
+                u_base = law_current(law, t0, xcv, yq, yd, row[lay[LY_UP]], y[2 * k], y[2 * k + 1], cp, vec, tab, mkm,
+                                     akm)
             u_res = cfg[CF_SCALE] * ACT[i]
             u_cmd = u_base + u_res
         else:
             u_base = 0.0
             u_res = 0.0
             u_cmd = ACT[i] * limit
-        u = min(max(u_cmd, -limit), limit)
-        cnt = CNT_p[0]
+        return u_base, u_res, u_cmd, min(max(u_cmd, -limit), limit)
+
+    def interval(t0, t1, u):
+        """Phase 2, [t0, t1] at the held current u: RK4 sub-steps of the plant (the fused
+        right-hand side while free of contact and axial stiffening, the physics kernel's
+        ``advance_step`` around a contact) and, along the same four stages, the tracker's and the
+        base's states (coupled RK4: the plant does not depend on them inside a zero-order-hold
+        interval), v1's running-cost integrals (trapezoid over the sub-steps) and the recorded
+        stages.  A failure is left in ``cnt[CT_STATUS]``."""
         for j in range(cnt.shape[0]):
             cnt[j] = 0
-        # ---- phase 2, the interval: RK4 sub-steps of the plant, the tracker's and the base's states
-        # along the same stages, v1's running-cost integrals, the recorded stages
-        k = a.shape[0] + 1
-        ny = y.shape[0]
         model = int(pl[PL_CODE])
         side = cfg[CF_SIDE]
         span = t1 - t0
@@ -311,18 +338,14 @@ def step_envs(lo, hi, mask, ACT, UB, table, arrays):
         if abs(ratio - round(ratio)) > 1e-9:  # not a whole number of sub-steps: equal sub-steps of < substep
             h_free = span / math.ceil(ratio)
         h_U = kern.motor_substep(u, h_free, prm, cfg[CF_MAXDDTH])
-        record = cfg[CF_RECORD] != 0.0
-        v1 = cfg[CF_VERSION] >= 1.0
         fast = prm[AXIAL_] == 0.0
-        vsc = law == LAW_VSC and n_shared == VSC_OWN_SHARED and xo.shape[0] == 1
-        kk = ws.kk
-        yt = ws.yt
         if v1:
             for j in range(N_RUN):
                 acc[j] = 0.0
             _running(position, xr, y, k, rp, cnow)
         tau = t0
         while t1 - tau > 1e-12 * span:
+            # the plant's sub-step, of length hs
             hs = -1.0
             if fast and cs[kern.CS_ACTIVE] == 0.0:
                 h = min(h_free, h_U, t1 - tau)
@@ -330,29 +353,30 @@ def step_envs(lo, hi, mask, ACT, UB, table, arrays):
                 if spin * h > max_dth:
                     h = max_dth / spin
                 rk4_free(y, tau, h, u, side, False, 0.0, 0.0, prm, a, b, kmod, cmod, y1, stg, kk, yt)
-                if model == 0 or gap(y1, side, prm, k) <= 0.0:
+                if model == 0 or gap(y1, side, prm, k) <= 0.0:  # no contact begins in it: accepted
                     finite = True
                     for j in range(ny):
                         y[j] = y1[j]
                         if not math.isfinite(y1[j]):
                             finite = False
                     if not finite:
-                        counts[kern.CT_STATUS] = kern.ERR_NONFINITE
+                        cnt[kern.CT_STATUS] = kern.ERR_NONFINITE
                         break
                     hs = h
             if hs < 0.0:
                 hs = kern.advance_step(y, tau, t1, u, h_free, h_U, max_dth, model, side, pl[PL_RE], pl[PL_CRATIO],
-                                       cfg[CF_XIM], pl[PL_MB], cs, km, trace, events, counts, y1, ytmp, stg, ws)
-                if counts[kern.CT_STATUS] != kern.OK:
+                                       cfg[CF_XIM], pl[PL_MB], cs, km, trace, events, cnt, y1, ytmp, stg, ws)
+                if cnt[kern.CT_STATUS] != kern.OK:
                     break
-            if xo.shape[0] > 0:
+            # the states carried along its stages
+            if no > 0:
                 for j in range(4):
                     xr0[j] = xr[j]  # the tracker's states at the sub-step's start, for the base
             _tracker_rk4(stg, hs, xr, position, k, cfg, kx, xs, dxc)
             if table is not None:
                 if vsc:
                     _vsc_rk4(stg, hs, u, xr0, xo, kx, xcv, cp)
-                elif xo.shape[0] > 0:
+                elif no > 0:
                     _base_rk4(stg, hs, u, xr0, xo, k, law, n_shared, cp, vec, tab, kx, xcv, dxc, qs)
             if v1:
                 for j in range(N_RUN):
@@ -361,14 +385,17 @@ def step_envs(lo, hi, mask, ACT, UB, table, arrays):
                 for j in range(N_RUN):
                     acc[j] += 0.5 * hs * cnow[j]
             if record:
-                nrec = kern.record_stages(stg, hs, rec, counts[kern.CT_REC], rec.shape[0])
+                nrec = kern.record_stages(stg, hs, rec, cnt[kern.CT_REC], rec.shape[0])
                 if nrec < 0:
-                    counts[kern.CT_STATUS] = kern.ERR_STAGE_BUFFER
+                    cnt[kern.CT_STATUS] = kern.ERR_STAGE_BUFFER
                     break
-                counts[kern.CT_REC] = nrec
+                cnt[kern.CT_REC] = nrec
             tau = tau + hs
-        # ---- phase 3, reward and end: a failed step restores the state; step index, reward terms,
-        # divergence (c_max for every step left), the speed tail, success
+
+    def reward_and_end(t0, t1, u):
+        """Phase 3: a failed step restores the state; then the step index, the reward terms,
+        divergence (c_max for every step left), the speed task's tail, success.  Returns
+        (reward, e, ||G||, diverged, truncated, success)."""
         bad = cnt[kern.CT_STATUS] != kern.OK
         if not bad:
             for j in range(lay[LY_CS]):
@@ -378,23 +405,21 @@ def step_envs(lo, hi, mask, ACT, UB, table, arrays):
         if bad:  # the step failed: the state stays as it was
             for j in range(lay[LY_W]):
                 row[j] = save[j]
-        step += 1
+        step = int(row[lay[LY_K]]) + 1
         row[lay[LY_K]] = step
+        dtau = t1 - t0
         e, _ = _tracking_error(position, xr, y, k)
         G = _g_norm(y, k)
         div = bad or tmm.diverged(e, G, tp)
-        terms = TERMS_p[0]
-        if cfg[CF_VERSION] >= 1.0:
+        if v1:
             r = rwm.step_terms_v1(acc, u, row[lay[LY_UP]], dtau, rp, terms)
         else:
             r = rwm.step_terms(e, G, u, dtau, rp, terms)
         row[lay[LY_UP]] = u  # the applied current, the next step's u_prev (the v1 reward's and the base law's)
-        n_steps = grid.shape[0] - 1
         terms[rwm.TERM_DIVERGENCE] = 0.0
         if div:
             terms[rwm.TERM_DIVERGENCE] = -(n_steps - step) * rwm.c_max(dtau, rp)
             r += terms[rwm.TERM_DIVERGENCE]
-        REW_p[0] = r
         trunc = (not div) and step >= n_steps
         if not position and step >= tmm.TAIL_FRACTION * n_steps:
             row[lay[LY_TN]] += 1.0
@@ -408,9 +433,10 @@ def step_envs(lo, hi, mask, ACT, UB, table, arrays):
                     success = tmm.position_success(y[0], cfg[CF_TARGET], tp)
                 else:
                     success = row[lay[LY_TN]] > 0.0 and row[lay[LY_TOK]] != 0.0
-        # ---- phase 4, the observation and the info figures (columns ``INFO_NAMES``)
-        _observe_env(0, S_p, P_p, lay, npr, n, cfg, sp, grid, OBS_p)
-        inf = INFO_p[0]
+        return r, e, G, div, trunc, success
+
+    def info_figures(t1, e, G, u, u_cmd, u_base, u_res, div, trunc, success):
+        """Phase 4's info figures into the info row (columns ``INFO_NAMES``)."""
         active = cs[kern.CS_ACTIVE] != 0.0
         inf[IN_TAU] = t1
         inf[IN_REF] = xr[0]
@@ -422,16 +448,19 @@ def step_envs(lo, hi, mask, ACT, UB, table, arrays):
         inf[IN_URES] = u_res
         inf[IN_CONTACT] = 1.0 if active else 0.0
         inf[IN_RATIO] = axial_ratio_state(y, u, cfg[CF_SIDE], active, cs[kern.CS_K], cs[kern.CS_MU], prm, a, b, kmod,
-                                          cmod, ws.yt)
+                                          cmod, yt)
         inf[IN_TERM] = 1.0 if div else 0.0
         inf[IN_TRUNC] = 1.0 if trunc else 0.0
         inf[IN_SUCCESS] = 1.0 if success else 0.0
-        # ---- phase 5, write-back: the private rows into the shared tables
+
+    def write_back(i, r):
+        """Phase 5: env i's private rows into the shared tables, with its reward r (the impacts
+        and contact samples up to their counts)."""
         for j in range(S.shape[1]):
             S[i, j] = S_p[0, j]
         for j in range(OBS.shape[1]):
             OBS[i, j] = OBS_p[0, j]
-        REW[i] = REW_p[0]
+        REW[i] = r
         for j in range(TERMS.shape[1]):
             TERMS[i, j] = TERMS_p[0, j]
         for j in range(INFO.shape[1]):
@@ -444,6 +473,19 @@ def step_envs(lo, hi, mask, ACT, UB, table, arrays):
         for m in range(min(CNT_p[0, kern.CT_TRACE], TR.shape[1])):
             for j in range(TR.shape[2]):
                 TR[i, m, j] = TR_p[0, m, j]
+
+    for i in range(lo, hi):
+        if not mask[i]:
+            continue
+        copy_in(i)
+        t0 = grid[int(row[lay[LY_K]])]
+        t1 = grid[int(row[lay[LY_K]]) + 1]
+        u_base, u_res, u_cmd, u = held_current(i, t0)
+        interval(t0, t1, u)
+        r, e, G, div, trunc, success = reward_and_end(t0, t1, u)
+        _observe_env(0, S_p, P_p, lay, npr, n, cfg, sp, grid, OBS_p)  # phase 4, the observation
+        info_figures(t1, e, G, u, u_cmd, u_base, u_res, div, trunc, success)
+        write_back(i, r)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
