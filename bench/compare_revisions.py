@@ -7,7 +7,17 @@ is imported) builds the workloads of ``bench/env_speed.py`` and ``bench/vector_s
 at a time when asked.  A round asks both workers for every figure in turn, the two trees
 alternating which goes first; each figure is the best of ``--rounds`` rounds (as ``timeit``
 takes the best of its repeats: a shared machine's speed drifts by up to 2-3x over minutes, so the
-two trees are measured next to each other), and the table gives new/old per figure.
+two trees are measured next to each other), and the table gives new/old per figure.  Beside it,
+``paired`` is the median over rounds of new/old within a round, where the two timings of a figure
+are back to back (a drift of the machine's speed slower than that cancels), and its interquartile
+range; on this machine a run of a tree against itself gives paired medians of 0.96-1.05 per
+figure, the best-of ratios 0.86-1.19.
+
+The rounds are run in ``--processes`` blocks, each with a fresh pair of workers (their start
+order alternating): one process can run 10-20 % slower than another of the same code for its
+whole life on this 2-vCPU machine (measured: the same tree, best of 40 rounds, 44 k against
+55 k steps/s in two processes 5 min apart), so the best of one process per tree compares the
+processes as much as the code.
 
 Figures:
 
@@ -24,7 +34,7 @@ Figures:
 other jobs load, the time they hold the cores is then left out (a 2-thread figure counts both
 threads' time, spinning included, so it reads as throughput per CPU second).
 
-Run: ``python bench/compare_revisions.py [--against REV] [--rounds 7] [--budget 0.3]
+Run: ``python bench/compare_revisions.py [--against REV] [--rounds 7] [--processes 1] [--budget 0.3]
 [--clock wall|cpu] [--only TEXT] [--out results/bench/compare_revisions.txt]``.
 """
 
@@ -38,6 +48,8 @@ import sys
 import tarfile
 import tempfile
 import time
+
+import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SIZES = (1, 16, 64, 256)
@@ -184,6 +196,8 @@ def main(argv=None) -> int:
     ap.add_argument("--against", default="7fb4965", help="the old revision (git rev)")
     ap.add_argument("--old-tree", default=None, help="an exported old tree to reuse (its numba cache stays warm)")
     ap.add_argument("--rounds", type=int, default=7)
+    ap.add_argument("--processes", type=int, default=1,
+                    help="blocks of rounds, each with a fresh worker pair (a process's own speed averages out)")
     ap.add_argument("--budget", type=float, default=0.3, help="seconds of stepping per timing")
     ap.add_argument("--only", default=None, help="only figures whose name contains this (comma-separated: any of them)")
     ap.add_argument("--clock", choices=("wall", "cpu"), default="wall",
@@ -203,36 +217,50 @@ def main(argv=None) -> int:
                            text=True).stdout.strip()
     new_label = head.strip() + ("+dirty" if dirty else "")
     t_start = time.time()
-    trees = [Tree("old", old_path, args.budget, args.clock), Tree("new", ROOT, args.budget, args.clock)]
+    best = {"old": {}, "new": {}}
+    paired = {}  # name -> new/old of each round's back-to-back pair
+    names = None
+    blocks = max(1, min(args.processes, args.rounds))
+    done = 0
     try:
-        for t in trees:  # one at a time: the compiles do not fight for the cores
-            t.ready()
-        names = trees[1].ask("names").split("\t")
-        if args.only:
-            names = [n for n in names if any(part in n for part in args.only.split(","))]
-        best = {t.label: {} for t in trees}
-        for r in range(args.rounds):
-            order = trees if r % 2 == 0 else trees[::-1]
-            for name in names:
-                for t in order:
-                    v = float(t.ask(name))
-                    best[t.label][name] = max(best[t.label].get(name, 0.0), v)
+        for blk in range(blocks):
+            rounds = (args.rounds - done) // (blocks - blk)  # the rounds spread over the blocks
+            done += rounds
+            trees = [Tree("old", old_path, args.budget, args.clock), Tree("new", ROOT, args.budget, args.clock)]
+            try:
+                for t in (trees if blk % 2 == 0 else trees[::-1]):  # one at a time: compiles do not fight
+                    t.ready()
+                if names is None:
+                    names = trees[1].ask("names").split("\t")
+                    if args.only:
+                        names = [n for n in names if any(part in n for part in args.only.split(","))]
+                for r in range(rounds):
+                    order = trees if r % 2 == 0 else trees[::-1]
+                    for name in names:
+                        got = {}
+                        for t in order:
+                            got[t.label] = v = float(t.ask(name))
+                            best[t.label][name] = max(best[t.label].get(name, 0.0), v)
+                        paired.setdefault(name, []).append(got["new"] / got["old"])
+            finally:
+                for t in trees:
+                    t.close()
     finally:
-        for t in trees:
-            t.close()
         if tmp is not None:
             tmp.cleanup()
     load = os.getloadavg()
-    lines = [f"# compare_revisions: new = {new_label} vs old = {args.against}; {args.rounds} interleaved rounds, "
-             f"best of each, {args.budget:g} s a timing, {args.clock} clock; {time.strftime('%Y-%m-%d %H:%M')}, "
+    lines = [f"# compare_revisions: new = {new_label} vs old = {args.against}; {args.rounds} interleaved rounds in "
+             f"{blocks} worker pair(s), best of each, {args.budget:g} s a timing, {args.clock} clock; {time.strftime('%Y-%m-%d %H:%M')}, "
              f"{time.time() - t_start:.0f} s, load average at the end {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}",
-             f"{'figure':28s} {'old /s':>11s} {'new /s':>11s} {'new/old':>8s}"]
-    ratios = []
+             f"{'figure':28s} {'old /s':>11s} {'new /s':>11s} {'new/old':>8s} {'paired':>8s} {'IQR':>13s}"]
+    ratios, medians = [], []
     for name in names:
         o, n = best["old"][name], best["new"][name]
+        q1, med, q3 = np.percentile(paired[name], [25, 50, 75])
         ratios.append(n / o)
-        lines.append(f"{name:28s} {o:11.0f} {n:11.0f} {n / o:8.3f}")
-    lines.append(f"{'lowest new/old':28s} {'':11s} {'':11s} {min(ratios):8.3f}")
+        medians.append(med)
+        lines.append(f"{name:28s} {o:11.0f} {n:11.0f} {n / o:8.3f} {med:8.3f}   {q1:.3f}-{q3:.3f}")
+    lines.append(f"{'lowest new/old':28s} {'':11s} {'':11s} {min(ratios):8.3f} {min(medians):8.3f}")
     text = "\n".join(lines)
     print(text)
     if args.out:
