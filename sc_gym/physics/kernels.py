@@ -21,6 +21,10 @@ theta'' consistently without a Python call.  ``theta`` and ``theta'`` in the sta
 profile at every stage and step end; the g-rows give g'' (``solve_accel_prescribed``).  Without
 ``prof`` (``None``, the default) numba prunes the branch at compile time: the free path is
 unchanged.
+
+Array copies on the env's path are written element by element: one array-to-array slice
+assignment (``y[:] = y1``) makes numba compile its shape-mismatch error message, about 37
+functions (string formatting, ``repr``) that add seconds to a cold first step.
 """
 
 from __future__ import annotations
@@ -186,7 +190,8 @@ def rk4_step_w(y, tau, h, U, side, active, K, mu, km, yout, stages, w):
     kk = w.kk
     yt = w.yt
     stages[0, 0] = tau
-    stages[0, 1:] = y
+    for i in range(ny):  # element by element (module docstring)
+        stages[0, 1 + i] = y[i]
     rhs_w(y, U, side, active, K, mu, km, kk[0], w)
     for st in range(1, 4):
         c = 0.5 * h if st < 3 else h
@@ -309,7 +314,8 @@ def record_stages(stages, h, rec, nrec, cap):
     for s in range(4):
         rec[nrec + s, 0] = stages[s, 0]
         rec[nrec + s, 1] = h
-        rec[nrec + s, 2:] = stages[s, 1:]
+        for j in range(stages.shape[1] - 1):  # element by element (module docstring)
+            rec[nrec + s, 2 + j] = stages[s, 1 + j]
     return nrec + 4
 
 
@@ -422,7 +428,8 @@ def _contact_onset(y, tau, h, U, model, side, r_e, c_ratio, xi_m, m_B, cs, km,
     active = cs[CS_ACTIVE] != 0.0  # False (no contact yet), as a run-time bool: see _locate
     hs, _ = _locate(y, tau, h, U, side, active, 0.0, 0.0, km, k, ytmp, stg, prof, w)
     _step(y, tau, hs, U, side, active, 0.0, 0.0, km, y1, stg, prof, w)
-    y[:] = y1
+    for j in range(y.shape[0]):  # element by element (module docstring)
+        y[j] = y1[j]
     t = tau + hs
     qd = w.qd  # the step is done: its work arrays are free
     for i in range(k):
@@ -467,7 +474,8 @@ def _contact_end(y, tau, h, U, model, side, cs, km, trace, events, counts, y1, y
     active = cs[CS_ACTIVE] != 0.0  # True (the contact lasts), as a run-time bool: see _locate
     _, hs = _locate(y, tau, h, U, side, active, K, mu, km, k, ytmp, stg, prof, w)
     _step(y, tau, hs, U, side, active, K, mu, km, y1, stg, prof, w)
-    y[:] = y1
+    for j in range(y.shape[0]):
+        y[j] = y1[j]
     t = tau + hs
     ne = counts[CT_EVENTS]
     if ne >= events.shape[0]:
@@ -521,7 +529,8 @@ def advance_step(y, tau, tau1, U, h_free, h_U, max_dtheta, model, side, r_e, c_r
     if active and gap(y1, side, prm, k) <= 0.0:
         return _contact_end(y, tau, h, U, model, side, cs, km, trace, events, counts, y1,
                             ytmp, stg, prof, w)
-    y[:] = y1
+    for j in range(y.shape[0]):
+        y[j] = y1[j]
     if active:
         if not _push_trace(trace, counts, tau + h, contact_force(y, side, K, mu, prm, k)):
             return h
