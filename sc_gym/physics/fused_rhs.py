@@ -134,14 +134,10 @@ def rk4_free(y, tau, h, U, side, active, K, mu, prm, a, b, kmod, cmod, yout, sta
     """:func:`rk4_step` of a model without the axial stiffening on :func:`rhs_free` (the model's
     arrays passed apart; ``kk`` (4, ny) and ``yt`` (ny) work arrays)."""
     ny = y.shape[0]
-    stages[0, 0] = tau
-    for i in range(ny):
-        stages[0, 1 + i] = y[i]
-    rhs_free(y, U, side, active, K, mu, prm, a, b, kmod, cmod, kk[0])
-    for st in range(1, 4):
-        c = 0.5 * h if st < 3 else h
+    for st in range(4):  # one call site: numba inlines rhs_free once, not twice (compile time)
+        c = 0.0 if st == 0 else (0.5 * h if st < 3 else h)
         for i in range(ny):
-            yt[i] = y[i] + c * kk[st - 1, i]
+            yt[i] = y[i] + c * kk[st - 1, i] if st > 0 else y[i]
             stages[st, 1 + i] = yt[i]
         stages[st, 0] = tau + c
         rhs_free(yt, U, side, active, K, mu, prm, a, b, kmod, cmod, kk[st])
