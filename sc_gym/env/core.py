@@ -102,7 +102,7 @@ from sc_gym.simulation.integrate_rk4 import impact_events
 from sc_gym.env import warmup
 
 __all__ = ["StateLayout", "CoreSpec", "EnvCore", "LAW_EXTERNAL", "N_INFO", "INFO_NAMES", "MIN_ENVS_PER_THREAD",
-           "InfoField", "InfoGroup", "STEP_INFO", "RESIDUAL_INFO", "END_INFO", "VALIDITY_INFO", "write_start_figures",
+           "InfoField", "InfoGroup", "info_reader", "STEP_INFO", "RESIDUAL_INFO", "END_INFO", "VALIDITY_INFO", "write_start_figures",
            # the info table's columns (sc_gym.env.step), for the faces
            "IN_TAU", "IN_REF", "IN_E", "IN_G", "IN_U", "IN_UCMD", "IN_UBASE", "IN_URES", "IN_CONTACT", "IN_RATIO",
            "IN_TERM", "IN_TRUNC", "IN_SUCCESS"]
@@ -143,11 +143,34 @@ class InfoGroup:
 
     def __init__(self, *fields: InfoField):
         self.fields = fields
-        items = ", ".join(f"{f.key!r}: " + f.transform.format(v=f"values[{int(f.column)}]") for f in fields)
-        scope: dict = {}
-        exec(f"def read(values, rod_length):\n    return {{{items}}}\n", scope)  # noqa: S102 - our own fields
-        self.read = scope["read"]
-        self.read.__doc__ = "The info keys " + ", ".join(f.key for f in fields) + " from an info row."
+        #: the group's part of a dict display (``info_reader``)
+        self.items = ", ".join(f"{f.key!r}: " + f.transform.format(v=f"values[{int(f.column)}]") for f in fields)
+        self.read = info_reader(self)
+
+
+def info_reader(*parts):
+    """One function ``read(values, rod_length, *args)`` that reads info groups into one dict, a
+    single dict display (the single env builds its info once per step: one call instead of one a
+    group).  ``parts``, in the dict's key order: an :class:`InfoGroup` (its keys), a string (a key
+    whose value is the reader's next argument) or a pair ``(key, InfoGroup)`` (a nested dict)."""
+    items, args = [], []
+    for part in parts:
+        if isinstance(part, InfoGroup):
+            items.append(part.items)
+        elif isinstance(part, str):
+            items.append(f"{part!r}: {part}")
+            args.append(part)
+        else:
+            key, group = part
+            items.append(f"{key!r}: {{{group.items}}}")
+    scope: dict = {}
+    signature = ", ".join(["values", "rod_length", *args])
+    exec(f"def read({signature}):\n    return {{{', '.join(items)}}}\n", scope)  # noqa: S102 - our own fields
+    read = scope["read"]
+    read.__doc__ = "The info keys " + ", ".join(str(p) if isinstance(p, str) else
+                                                 (p[0] if isinstance(p, tuple) else ", ".join(f.key for f in p.fields))
+                                                 for p in parts) + " from an info row."
+    return read
 
 
 #: the keys of every step's and reset's info, in order

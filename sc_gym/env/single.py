@@ -117,6 +117,7 @@ from sc_gym.env.core import (
     VALIDITY_INFO,
     CoreSpec,
     EnvCore,
+    info_reader,
     write_start_figures,
 )
 from sc_gym.physics.dynamics import SliderCrankModel, resolve_substep
@@ -137,6 +138,12 @@ from sc_gym.env.sizes import check_episode
 from sc_gym.env.randomization import DEFAULT_RANDOMIZE_RANGES, draw_plant, resolve_ranges, shown
 from sc_gym.env.tracking import TrackingReference
 from sc_gym.simulation.trajectory import grid_of
+
+#: the single env's info of a step and of a reset: one dict display each (``core.info_reader``), with
+#: the finished impacts and the reward terms as arguments; a residual run's steps add the base's
+#: and the residual's currents
+_READ_STEP = info_reader(STEP_INFO, "impacts", "reward_terms", ("validity", VALIDITY_INFO))
+_READ_RESIDUAL_STEP = info_reader(STEP_INFO, "impacts", "reward_terms", ("validity", VALIDITY_INFO), RESIDUAL_INFO)
 
 #: env versions: 0 = SliderCrankImpact-v0 (its reward and observation frozen), 1 = -v1 (docs/env.md)
 ENV_VERSIONS = (0, 1)
@@ -482,28 +489,17 @@ class SliderCrankImpactEnv(gym.Env):
     def _info_reset(self) -> dict:
         values = [0.0] * N_INFO
         write_start_figures(values, self.spec_.start_figures(self._core, 0))
-        return self._read_info(values, [], {}, self.rig.rod_length)
+        return _READ_STEP(values, self.rig.rod_length, [], {})
 
     def _info(self, term: bool, trunc: bool) -> dict:
         core = self._core
         values = core.info[0].tolist()
         terms = core.terms[0].tolist()
         rt = {name: terms[c] for name, c in self.spec_.term_columns.items() if name != "divergence" or term}
-        rod = self.rig.rod_length
-        info = self._read_info(values, core.finished_impacts(0), rt, rod)
-        if self._residual:
-            info.update(RESIDUAL_INFO.read(values, rod))
+        read = _READ_RESIDUAL_STEP if self._residual else _READ_STEP
+        info = read(values, self.rig.rod_length, core.finished_impacts(0), rt)
         if term or trunc:
-            info.update(END_INFO.read(values, rod))
-        return info
-
-    @staticmethod
-    def _read_info(values, impacts, reward_terms, rod_length) -> dict:
-        """The info keys of every step and reset (``sc_gym.env.core.STEP_INFO``) from an info row."""
-        info = STEP_INFO.read(values, rod_length)
-        info["impacts"] = impacts
-        info["reward_terms"] = reward_terms
-        info["validity"] = VALIDITY_INFO.read(values, rod_length)
+            info.update(END_INFO.read(values, self.rig.rod_length))
         return info
 
     # ----------------------------------------------------------------------------------
