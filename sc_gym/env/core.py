@@ -153,23 +153,24 @@ def info_reader(*parts):
     single dict display (the single env builds its info once per step: one call instead of one a
     group).  ``parts``, in the dict's key order: an :class:`InfoGroup` (its keys), a string (a key
     whose value is the reader's next argument) or a pair ``(key, InfoGroup)`` (a nested dict)."""
-    items, args = [], []
+    items, args, keys = [], [], []
     for part in parts:
         if isinstance(part, InfoGroup):
             items.append(part.items)
+            keys += [f.key for f in part.fields]
         elif isinstance(part, str):
             items.append(f"{part!r}: {part}")
             args.append(part)
+            keys.append(part)
         else:
             key, group = part
             items.append(f"{key!r}: {{{group.items}}}")
+            keys.append(key)
     scope: dict = {}
     signature = ", ".join(["values", "rod_length", *args])
     exec(f"def read({signature}):\n    return {{{', '.join(items)}}}\n", scope)  # noqa: S102 - our own fields
     read = scope["read"]
-    read.__doc__ = "The info keys " + ", ".join(str(p) if isinstance(p, str) else
-                                                 (p[0] if isinstance(p, tuple) else ", ".join(f.key for f in p.fields))
-                                                 for p in parts) + " from an info row."
+    read.__doc__ = "The info keys " + ", ".join(keys) + " from an info row."
     return read
 
 

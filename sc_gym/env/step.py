@@ -24,7 +24,7 @@ in and on the way out, and its reference-count pruning cannot remove them there.
 take 6 to 40 arrays each.  As module-level ``inline="always"`` helpers taking their arrays one
 by one, the vector face ran at 0.78-0.86 of the loop written out at N = 64 and 256, 0.87-0.89
 at N = 16 (``bench/compare_revisions.py --clock cpu --processes 5``, median of the paired ratios;
-0.97-0.99 at N = 1, where Python's share dominates).  A closure reads the arrays of the enclosing
+0.97-1.00 at N = 1, where Python's share dominates).  A closure reads the arrays of the enclosing
 function as its own variables and takes scalars only, so numba inlines it with no reference
 counting: 1.00-1.03 of the loop written out (single env raw and residual, N = 16 residual, N = 256
 raw and residual).  A phase that needs another array gets it from the
@@ -478,8 +478,9 @@ def step_envs(lo, hi, mask, ACT, UB, table, arrays):
         if not mask[i]:
             continue
         copy_in(i)
-        t0 = grid[int(row[lay[LY_K]])]
-        t1 = grid[int(row[lay[LY_K]]) + 1]
+        step = int(row[lay[LY_K]])
+        t0 = grid[step]
+        t1 = grid[step + 1]
         u_base, u_res, u_cmd, u = held_current(i, t0)
         interval(t0, t1, u)
         r, e, G, div, trunc, success = reward_and_end(t0, t1, u)
