@@ -42,6 +42,7 @@ def main(argv=None) -> None:
     ap.add_argument("--steps", type=int, default=65536, help="env steps timed in learn() (after a one-rollout warm-up)")
     ap.add_argument("--n-envs", type=int, default=None, help="override the config's n_envs")
     ap.add_argument("--batch-size", type=int, default=None, help="override the config's minibatch size")
+    ap.add_argument("--n-steps", type=int, default=None, help="override the config's steps per sub-env per rollout")
     args = ap.parse_args(argv)
 
     import torch
@@ -55,6 +56,8 @@ def main(argv=None) -> None:
         cfg["n_envs"] = int(args.n_envs)
     if args.batch_size is not None:
         cfg["hyperparameters"]["batch_size"] = int(args.batch_size)
+    if args.n_steps is not None:
+        cfg["hyperparameters"]["n_steps"] = int(args.n_steps)
     n_envs = int(cfg["n_envs"])
     rollout = n_envs * int(cfg["hyperparameters"]["n_steps"])
     with tempfile.TemporaryDirectory() as tb:

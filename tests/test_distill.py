@@ -55,6 +55,37 @@ def test_the_shadow_driven_by_its_expert_is_the_expert():
     assert lq["cost"] > 1.2 * ep["cost"]  # the teacher is worth imitating
 
 
+def test_a_state_the_expert_cannot_label_ends_the_episode_there(monkeypatch, tmp_path):
+    """An early student can drive the plant where the MPC's solve fails (a non-finite Gauss-Newton
+    system raises in the Cholesky factorization): the episode's labels end at that state, the ones
+    before it are the unfailing episode's, and the labelling job still writes its file."""
+    cfg = small_config()
+    seed, fail_at = 123, 57
+    full = dm.label_episode(cfg, "none", seed, "lqr_reward")
+    calls = {"n": 0}
+    labels = dm.ExpertShadow.labels
+
+    def failing(self, tau, xc, plant):
+        if self._tau != float(tau):
+            calls["n"] += 1
+        if calls["n"] > fail_at:
+            raise ValueError("array must not contain infs or NaNs")
+        return labels(self, tau, xc, plant)
+
+    monkeypatch.setattr(dm.ExpertShadow, "labels", failing)
+    with pytest.warns(RuntimeWarning, match=f"could not label step {fail_at} "):
+        cut = dm.label_episode(cfg, "none", seed, "lqr_reward")
+    assert cut["expert_failed_at"] == fail_at and full["expert_failed_at"] == -1
+    assert cut["obs"].shape == (fail_at, 17)
+    np.testing.assert_array_equal(cut["obs"], full["obs"][:fail_at])
+    np.testing.assert_array_equal(cut["u_expert"], full["u_expert"][:fail_at])
+    assert 0 < cut["cost"] < full["cost"]  # the return of the steps taken
+    calls["n"] = 0
+    with pytest.warns(RuntimeWarning):
+        paths = dm.label_round(cfg, tmp_path, 0, [seed], "lqr_reward")
+    assert len(dm.load_labels(paths)["obs"]) == fail_at
+
+
 @pytest.fixture(scope="module")
 def distilled(tmp_path_factory):
     """BC + one DAgger round of lqr_reward into a residual PPO policy over lqr."""

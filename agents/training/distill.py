@@ -168,16 +168,26 @@ def label_episode(cfg: dict, impact: str, seed: int, expert_name: str, policy: O
     residual that reproduces it), mixed with the expert's action by ``beta`` (the executed action
     is ``beta a_expert + (1 - beta) a_policy``); every visited state is labelled.
 
+    A student of an early round can drive the plant so far off course that the expert cannot solve
+    there (the MPC's linearization overflows): the episode then ends at the first state the expert
+    cannot label, and ``expert_failed_at`` gives that step (-1: every state was labelled).
+
     Returns a dict of arrays: ``obs`` (raw observations), ``u_base``, ``u_expert`` (A), and the
-    scalars ``cost`` (-return), ``seed``, ``impact``."""
+    scalars ``cost`` (-return so far), ``seed``, ``impact``, ``expert_failed_at``."""
     env, shadow = _shadow_env(cfg, impact, expert_name)
     core = env.unwrapped
     scale = env.scale
     obs, _ = env.reset(seed=int(seed))
     rows_obs, ub, ue = [], [], []
-    ret, done = 0.0, False
+    ret, done, failed_at = 0.0, False, -1
     while not done:
-        u_b, u_e = shadow.labels(core.tau, core.controller_state, core.plant_state)
+        try:
+            u_b, u_e = shadow.labels(core.tau, core.controller_state, core.plant_state)
+        except (ValueError, ArithmeticError):  # incl. LinAlgError: no label off course
+            u_b = u_e = float("nan")
+        if not (np.isfinite(u_b) and np.isfinite(u_e)):
+            failed_at = len(ub)
+            break
         rows_obs.append(obs)
         ub.append(u_b)
         ue.append(u_e)
@@ -188,8 +198,14 @@ def label_episode(cfg: dict, impact: str, seed: int, expert_name: str, policy: O
         ret += r
         done = term or trunc
     env.close()
-    return dict(obs=np.asarray(rows_obs, np.float32), u_base=np.asarray(ub), u_expert=np.asarray(ue),
-                cost=-ret, seed=int(seed), impact=impact, scale=scale)
+    if failed_at >= 0:
+        import warnings
+
+        warnings.warn(f"distill: expert {expert_name!r} could not label step {failed_at} of episode seed {seed} "
+                      f"({impact}); the episode's labels end there", RuntimeWarning, stacklevel=2)
+    return dict(obs=np.asarray(rows_obs, np.float32).reshape(len(rows_obs), -1), u_base=np.asarray(ub, float),
+                u_expert=np.asarray(ue, float), cost=-ret, seed=int(seed), impact=impact, scale=scale,
+                expert_failed_at=failed_at)
 
 
 def _label_job(job):
