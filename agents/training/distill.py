@@ -203,7 +203,7 @@ def label_episode(cfg: dict, impact: str, seed: int, expert_name: str, policy: O
 
         warnings.warn(f"distill: expert {expert_name!r} could not label step {failed_at} of episode seed {seed} "
                       f"({impact}); the episode's labels end there", RuntimeWarning, stacklevel=2)
-    return dict(obs=np.asarray(rows_obs, np.float32).reshape(len(rows_obs), -1), u_base=np.asarray(ub, float),
+    return dict(obs=np.asarray(rows_obs, np.float32).reshape((len(rows_obs),) + np.shape(obs)), u_base=np.asarray(ub, float),
                 u_expert=np.asarray(ue, float), cost=-ret, seed=int(seed), impact=impact, scale=scale,
                 expert_failed_at=failed_at)
 

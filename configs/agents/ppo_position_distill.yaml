@@ -6,8 +6,8 @@ task: position
 env_id: SliderCrankImpact-v1
 env_kwargs: {task: position, impact: random, scenario: lab, randomize: true}   # every impact model, randomized plants
 wrapper: {residual: true, base: lqr_reward, scale: 3.5}   # current = clip(base + scale [A] * action); 3.5 A covers max |u_mpc - u_base| (2.9 A)
-distill: {expert: mpc, rounds: 3, episodes: 16, epochs: 60, batch_size: 1024, learning_rate: 1.0e-3}
-n_envs: 256
+distill: {expert: mpc, rounds: 3, episodes: 16, epochs: 60, batch_size: 256, learning_rate: 1.0e-3}   # batch 256 (not 1024): held-out RMS error over the last 300 steps 0.053 A, not 0.082 A (seed 0)
+n_envs: 512                # 512 x 16 steps: the same 8192-step rollout in half the Python round trips
 vectorization_mode: vector_entry_point
 normalize_obs: true        # statistics of the distillation's first round, frozen during fine-tuning
 total_timesteps: 500000
@@ -15,12 +15,12 @@ fine_tune: {value_warmup_rollouts: 8, value_warmup_epochs: 10}   # critic fitted
 policy: MlpPolicy
 hyperparameters:
   learning_rate: lin_1.0e-5   # small steps: the start is near the optimum
-  n_steps: 32               # per sub-env: a rollout is 8192 env steps
+  n_steps: 16               # per sub-env: a rollout is 8192 env steps
   batch_size: 4096
   n_epochs: 4
   gamma: 0.998
   gae_lambda: 0.95
   target_kl: 0.01
-  policy_kwargs: {net_arch: [128, 128], log_std_init: -4.0}   # exploration std 0.018 x 3.5 A = 0.064 A
+  policy_kwargs: {net_arch: {pi: [128, 128], vf: [64, 64]}, log_std_init: -4.0}   # exploration std 0.018 x 3.5 A = 0.064 A; critic 64 x 64 (learn 28k env steps/s, not 18k, bench/train_speed.py)
 eval: {freq: 50000, episodes: 8}
 checkpoint_freq: 500000
