@@ -99,6 +99,29 @@ def distilled(tmp_path_factory):
     return cfg, model, norm, folder
 
 
+def test_the_distilled_policy_is_the_round_that_validates_best(distilled):
+    """validation.csv has every round's student; the model is the cheapest succeeding one, and its
+    validation cost, recomputed, is that row's."""
+    import csv
+
+    import torch
+    from stable_baselines3 import PPO
+
+    cfg, model, norm, folder = distilled
+    with open(folder / "validation.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [int(r["round"]) for r in rows] == [0, 1]
+    ok = [r for r in rows if float(r["success"]) == 1.0] or rows
+    best = min(ok, key=lambda r: float(r["mean_cost"]))
+    chosen = PPO.load(str(folder / f"student_round{best['round']}.zip"), device="cpu")
+    for a, b in zip(model.policy.state_dict().values(), chosen.policy.state_dict().values()):
+        assert torch.equal(a, b)
+    ev = cfg["eval"]["episodes"]
+    venv = make_native_vec_env(cfg, ev)
+    again = np.mean(validation_costs(model, venv, [VALIDATION_SEED_OFFSET + i for i in range(ev)], norm))
+    assert again == pytest.approx(float(best["mean_cost"]), rel=1e-9)
+
+
 def test_distillation_reproduces_its_teacher(distilled):
     """On held-out plants (validation seeds) the student's cost is within 3 % of the teacher's and
     far below its base's, whose cost is 1.2x or more the teacher's."""
@@ -259,7 +282,10 @@ def test_a_rerun_with_another_scale_refits_on_the_cached_labels(distilled):
     lines = []
     norm = dm.distill(cfg, model, 0, folder, log=lines.append)
     assert sorted((folder / "labels").rglob("*.npz")) == files and [f.stat().st_mtime_ns for f in files] == stamps
-    assert "labelled before" in lines[0] and "BC mse" in lines[1] and len(lines) == 2
+    assert "labelled before" in lines[0] and "BC mse" in lines[1] and len(lines) == 3
+    # round 0's student was fitted for the old scale: only the refitted round is a candidate
+    assert "round 1's student validates best" in lines[2]
+    assert [r.split(",")[0] for r in (folder / "validation.csv").read_text().split()[1:]] == ["1"]
     seeds = [VALIDATION_SEED_OFFSET + 40 + i for i in range(3)]
     venv = make_native_vec_env(cfg, len(seeds))
     teacher = np.mean([base_cost(cfg, "lqr_reward", s) for s in seeds])

@@ -10,7 +10,9 @@ the first round's data (saved with the model, :class:`agents.agent.ObsNormalizer
 
 DAgger (Ross et al. 2011): round 0 rolls out the expert (the residual that reproduces it), every
 later round rolls out the current student, labels the states it visits with the expert and
-aggregates; the student is refitted on everything after every round.  The expert and the base
+aggregates; the student is refitted on everything after every round.  The distilled policy is
+the round's student that validates best (:func:`select_round`): a later round is not always a
+better one.  The expert and the base
 are evaluated together at every step by :class:`ExpertShadow`, a controller of the
 docs/simulation.md protocol that the env runs as its (slow-path) residual base, so the expert sees
 exactly the plant state, the reference states and the previous applied current of the student's
@@ -23,6 +25,7 @@ At inference a distilled agent never calls the expert: it is an ordinary residua
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Optional, Sequence
@@ -32,7 +35,7 @@ import numpy as np
 from sc_gym.physics.params import ConfigError
 
 __all__ = ["EXPERTS", "ExpertShadow", "DistillSettings", "episode_seeds", "impact_cycle", "label_episode", "label_round",
-           "load_labels", "obs_statistics", "fit_policy", "policy_mean", "distill"]
+           "load_labels", "obs_statistics", "fit_policy", "policy_mean", "select_round", "distill"]
 
 #: the expert of each task (``baselines.make`` names)
 EXPERTS = {"position": "mpc", "speed": "mpc_speed"}
@@ -360,4 +363,61 @@ def distill(cfg: dict, model, seed: int, folder: Path, workers: int = 1, log: Ca
             f"labels, BC mse {loss:.3e}")
         policy_file = folder / f"student_round{r}.zip"
         model.save(str(policy_file))
+        _residual_of(policy_file).write_text(json.dumps(_residual(cfg)), encoding="utf-8")
+    select_round(cfg, model, folder, st.rounds, norm, log)
     return norm
+
+
+def _residual(cfg: dict) -> dict:
+    w = cfg.get("wrapper") or {}
+    return {"base": w.get("base", "default"), "scale": w.get("scale")}
+
+
+def _residual_of(policy_file: Path) -> Path:
+    """The sidecar naming the residual (base, scale) a round's student was fitted for."""
+    return Path(policy_file).with_suffix(".residual.json")
+
+
+def select_round(cfg: dict, model, folder: Path, rounds: int, norm, log: Callable = print) -> int:
+    """DAgger's output: the round's student with the best validation (Ross et al. 2011 return the
+    best policy of the rounds, not the last).  Each ``student_round<r>.zip`` in ``folder`` is run on
+    the training's validation seeds; "best" is the fine-tuning's rule
+    (:class:`agents.training.validation.BestValidation`): success on every validation episode
+    first, then the lower mean cost.  The chosen student's weights are loaded into ``model``; the
+    costs go to ``folder/validation.csv``.  Only students fitted for the config's residual (base and
+    scale, in each student's ``.residual.json``) are candidates; the last round's always is.
+    Returns the chosen round."""
+    import csv
+
+    from stable_baselines3 import PPO
+
+    from agents.training.train import VALIDATION_SEED_OFFSET, make_validation_env
+    from agents.training.validation import validation_episodes
+
+    seeds = [VALIDATION_SEED_OFFSET + i for i in range(int((cfg.get("eval") or {}).get("episodes", 2)))]
+    venv = make_validation_env(cfg, len(seeds))
+    rows, best = [], None
+    try:
+        for r in range(rounds + 1):
+            f = folder / f"student_round{r}.zip"
+            side = _residual_of(f)
+            if not (f.is_file() and side.is_file() and json.loads(side.read_text(encoding="utf-8")) == _residual(cfg)):
+                continue  # fitted for another residual (a rerun with a changed scale): not a candidate
+            student = PPO.load(str(f), device="cpu")
+            episodes = validation_episodes(student, venv, seeds, norm)
+            mean = float(np.mean([-ep.ret for ep in episodes]))
+            success = float(np.mean([ep.success for ep in episodes]))
+            rows.append([r, repr(mean), repr(success)])
+            key = (success != 1.0, mean)
+            if best is None or key < best[0]:
+                best = (key, r, student)
+    finally:
+        venv.close()
+    with open(folder / "validation.csv", "w", newline="", encoding="utf-8") as fh:
+        csv.writer(fh).writerows([["round", "mean_cost", "success"]] + rows)
+    _, r_best, student = best
+    model.policy.load_state_dict(student.policy.state_dict())
+    row = next(x for x in rows if x[0] == r_best)
+    log(f"distill: round {r_best}'s student validates best (mean cost {float(row[1]):.4f}, success "
+        f"{float(row[2]):.2f}; last round {float(rows[-1][1]):.4f})")
+    return r_best
