@@ -152,6 +152,27 @@ def test_labels_are_cached_and_a_run_resumes_without_relabelling(distilled):
     assert len(data["obs"]) == len(files) * int(TAU_END / 0.1) and data["scale"] == cfg["wrapper"]["scale"]
 
 
+def test_a_resumed_distillation_is_the_first_one(distilled, tmp_path):
+    """Rerun on the same folder: nothing is labelled, round 0's student is reloaded instead of
+    refitted, the last round is refitted from its weights, and the policy is the first run's."""
+    import shutil
+
+    import torch
+
+    cfg, model, _, folder = distilled
+    copy = tmp_path / "d"
+    shutil.copytree(folder, copy, ignore=shutil.ignore_patterns("tb"))
+    files = sorted((copy / "labels").rglob("*.npz"))
+    stamps = [f.stat().st_mtime_ns for f in files]
+    again = build_model(cfg, make_env(cfg), 0, tmp_path / "tb")
+    lines = []
+    dm.distill(cfg, again, 0, copy, log=lines.append)
+    assert "fitted before" in lines[0] and "BC mse" in lines[1]
+    assert [f.stat().st_mtime_ns for f in sorted((copy / "labels").rglob("*.npz"))] == stamps
+    for a, b in zip(again.policy.state_dict().values(), model.policy.state_dict().values()):
+        assert torch.allclose(a, b, atol=1e-6)
+
+
 def test_labelling_seeds_are_training_seeds():
     seeds = [s for r in range(10) for s in dm.episode_seeds(29, r, 1000)]
     assert max(seeds) < VALIDATION_SEED_OFFSET and len(set(seeds)) == len(seeds)
@@ -269,9 +290,9 @@ def test_a_shipped_run_brings_its_start_as_an_agent(tuned_run, tmp_path):
 
 def test_a_rerun_with_another_scale_refits_on_the_cached_labels(distilled):
     """Labels are currents (A), so a config with another residual scale refits on the states
-    already labelled: no episode is labelled again, one fit is made (the last round's; the
-    earlier ones are skipped because their successors are labelled), and the new student still
-    reproduces the teacher."""
+    already labelled: no episode is labelled again, every round is refitted (the old students were
+    fitted for the old scale and are not candidates), and the new student still reproduces the
+    teacher."""
     import torch
 
     cfg0, _, _, folder = distilled
@@ -282,10 +303,8 @@ def test_a_rerun_with_another_scale_refits_on_the_cached_labels(distilled):
     lines = []
     norm = dm.distill(cfg, model, 0, folder, log=lines.append)
     assert sorted((folder / "labels").rglob("*.npz")) == files and [f.stat().st_mtime_ns for f in files] == stamps
-    assert "labelled before" in lines[0] and "BC mse" in lines[1] and len(lines) == 3
-    # round 0's student was fitted for the old scale: only the refitted round is a candidate
-    assert "round 1's student validates best" in lines[2]
-    assert [r.split(",")[0] for r in (folder / "validation.csv").read_text().split()[1:]] == ["1"]
+    assert "BC mse" in lines[0] and "BC mse" in lines[1] and "validates best" in lines[2] and len(lines) == 3
+    assert [r.split(",")[0] for r in (folder / "validation.csv").read_text().split()[1:]] == ["0", "1"]
     seeds = [VALIDATION_SEED_OFFSET + 40 + i for i in range(3)]
     venv = make_native_vec_env(cfg, len(seeds))
     teacher = np.mean([base_cost(cfg, "lqr_reward", s) for s in seeds])

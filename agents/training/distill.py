@@ -326,9 +326,12 @@ def fit_policy(policy, obs_n: np.ndarray, target: np.ndarray, epochs: int, batch
 
 def distill(cfg: dict, model, seed: int, folder: Path, workers: int = 1, log: Callable = print):
     """BC + DAgger of ``model``'s policy (an SB3 PPO built by ``agents.training.train.build_model``)
-    from the config's expert; labels cached under ``folder/labels``.  A resumed run skips the fits
-    whose students' rounds are labelled already (the labels do not depend on the scale: a config
-    whose scale changed refits on the same states).  Returns the observation
+    from the config's expert; labels cached under ``folder/labels``.  A resumed run labels only
+    what is missing and reloads a round's student instead of refitting it where that student was
+    fitted for the config's residual and the next round is labelled, so its fits start from the
+    same weights as the first time; a config whose scale changed refits every round on the same
+    states (the labels are currents and do not depend on the scale).  The policy is then the
+    round's student that validates best (:func:`select_round`).  Returns the observation
     normalizer the policy was fitted with; the model's policy is changed in place."""
     from agents.agent import CLIP_OBS
 
@@ -353,8 +356,15 @@ def distill(cfg: dict, model, seed: int, folder: Path, workers: int = 1, log: Ca
         this = load_labels(paths[-len(seeds):])
         nxt = [labels / f"round{r + 1}" / f"seed{s}.npz" for s in episode_seeds(seed, r + 1, st.episodes)] \
             if r < st.rounds else []
-        if nxt and all(p.is_file() for p in nxt):  # a resumed run: the next round is labelled already
-            log(f"distill round {r}: {len(seeds)} episodes (mean cost {this['cost'].mean():.4f}), labelled before")
+        student_file = folder / f"student_round{r}.zip"
+        if nxt and all(p.is_file() for p in nxt) and _fitted_for(student_file, cfg):
+            # a resumed run: this round's student exists and labelled the next round; the next fit
+            # starts from its weights, as it did the first time
+            from stable_baselines3 import PPO
+
+            model.policy.load_state_dict(PPO.load(str(student_file), device="cpu").policy.state_dict())
+            policy_file = student_file
+            log(f"distill round {r}: {len(seeds)} episodes (mean cost {this['cost'].mean():.4f}), fitted before")
             continue
         target = np.clip((data["u_expert"] - data["u_base"]) / scale, -1.0, 1.0)
         loss = fit_policy(model.policy, norm(data["obs"]), target, st.epochs, st.batch_size, st.learning_rate,
@@ -376,6 +386,13 @@ def _residual(cfg: dict) -> dict:
 def _residual_of(policy_file: Path) -> Path:
     """The sidecar naming the residual (base, scale) a round's student was fitted for."""
     return Path(policy_file).with_suffix(".residual.json")
+
+
+def _fitted_for(policy_file: Path, cfg: dict) -> bool:
+    """A round's student exists and was fitted for the config's residual."""
+    side = _residual_of(policy_file)
+    return (Path(policy_file).is_file() and side.is_file()
+            and json.loads(side.read_text(encoding="utf-8")) == _residual(cfg))
 
 
 def select_round(cfg: dict, model, folder: Path, rounds: int, norm, log: Callable = print) -> int:
@@ -400,8 +417,7 @@ def select_round(cfg: dict, model, folder: Path, rounds: int, norm, log: Callabl
     try:
         for r in range(rounds + 1):
             f = folder / f"student_round{r}.zip"
-            side = _residual_of(f)
-            if not (f.is_file() and side.is_file() and json.loads(side.read_text(encoding="utf-8")) == _residual(cfg)):
+            if not _fitted_for(f, cfg):
                 continue  # fitted for another residual (a rerun with a changed scale): not a candidate
             student = PPO.load(str(f), device="cpu")
             episodes = validation_episodes(student, venv, seeds, norm)
