@@ -286,6 +286,8 @@ def test_a_shipped_run_brings_its_start_as_an_agent(tuned_run, tmp_path):
         rounds = list(csv.DictReader(fh))
     assert [int(r["round"]) for r in rounds] == [0, 1] and float(rounds[0]["beta"]) == 1.0
     assert int(rounds[-1]["labels"]) == 2 * 3 * int(TAU_END / 0.1)
+    chosen = [r for r in rounds if r["selected"] == "1"]
+    assert len(chosen) == 1 and float(chosen[0]["validation_cost"]) == pytest.approx(np.mean(costs), rel=1e-12)
 
 
 def test_a_rerun_with_another_scale_refits_on_the_cached_labels(distilled):

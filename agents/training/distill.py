@@ -430,7 +430,8 @@ def select_round(cfg: dict, model, folder: Path, rounds: int, norm, log: Callabl
     finally:
         venv.close()
     with open(folder / "validation.csv", "w", newline="", encoding="utf-8") as fh:
-        csv.writer(fh).writerows([["round", "mean_cost", "success"]] + rows)
+        csv.writer(fh).writerows([["round", "mean_cost", "success", "selected"]]
+                                 + [row + [int(row[0] == best[1])] for row in rows])
     _, r_best, student = best
     model.policy.load_state_dict(student.policy.state_dict())
     row = next(x for x in rows if x[0] == r_best)

@@ -8,7 +8,8 @@ learning curve ``validation/costs.csv``.  A run that started from a distilled po
 (``<run>/distill/distilled.zip``) also gives its start as an agent of its own,
 ``<to>/<config>_start_seed<N>/`` (the distilled policy and its normalizer, the config renamed
 ``<config>_start``), and ``distill/rounds.csv``, the DAgger curve: per round the mixture weight,
-the episodes, the labels so far and the mean cost of the round's rollouts.
+the episodes, the labels so far, the mean cost of the round's rollouts, and the validation of the
+student fitted after it (``selected``: the round shipped as the start).
 """
 
 from __future__ import annotations
@@ -28,7 +29,9 @@ __all__ = ["ship_run", "dagger_rounds", "main"]
 
 
 def dagger_rounds(distill_folder: Path) -> list:
-    """Rows (round, beta, episodes, labels so far, mean rollout cost) of a run's labelled rounds."""
+    """Rows of a run's labelled rounds: round, beta, episodes, labels so far, the mean cost of the
+    round's rollouts, and the validation cost and success of the student fitted after it, with
+    ``selected`` = 1 on the distilled policy's round (``distill/validation.csv``)."""
     from agents.training.distill import DistillSettings
 
     folder = Path(distill_folder)
@@ -45,6 +48,14 @@ def dagger_rounds(distill_folder: Path) -> list:
         rows.append(dict(round=r, beta=1.0 if r == 0 else beta ** r, episodes=len(costs), labels=total,
                          mean_rollout_cost=float(np.mean(costs)) if costs else float("nan")))
         r += 1
+    val = {}
+    if (folder / "validation.csv").is_file():  # the rounds' students on the validation seeds
+        with open(folder / "validation.csv", newline="", encoding="utf-8") as fh:
+            val = {int(v["round"]): v for v in csv.DictReader(fh)}
+    for row in rows:
+        v = val.get(row["round"], {})
+        row.update(validation_cost=float(v.get("mean_cost", "nan")), validation_success=float(v.get("success", "nan")),
+                   selected=int(v.get("selected", 0)))
     return rows
 
 
