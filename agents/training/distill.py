@@ -408,10 +408,9 @@ def select_round(cfg: dict, model, folder: Path, rounds: int, norm, log: Callabl
 
     from stable_baselines3 import PPO
 
-    from agents.training.train import VALIDATION_SEED_OFFSET, make_validation_env
-    from agents.training.validation import validation_episodes
+    from agents.training.validation import make_validation_env, validation_episodes, validation_seeds
 
-    seeds = [VALIDATION_SEED_OFFSET + i for i in range(int((cfg.get("eval") or {}).get("episodes", 2)))]
+    seeds = validation_seeds(cfg)
     venv = make_validation_env(cfg, len(seeds))
     rows, best = [], None
     try:

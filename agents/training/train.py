@@ -8,7 +8,8 @@ config's ``vectorization_mode`` (default ``vector_entry_point``, the env's batch
 ``async`` for Gymnasium's vectorizers) behind ``agents.training.vec_env.Sb3VecEnv``; env i is seeded
 ``seed * n_envs + i``, so runs of different seeds never share an env seed (a sweep's runs are
 independent).  ``eval.freq`` and ``checkpoint_freq`` stay in env steps (all envs together).
-Validation runs all its seeds at once on the native vector env (:func:`make_validation_env`).
+Validation runs all its seeds at once on the native vector env
+(:func:`agents.training.validation.make_validation_env`).
 
 Writes ``runs/<name>_seed<seed>/``: ``model.zip`` (the checkpoint with the best validation cost,
 the untrained start included: :mod:`agents.training.validation`), ``final_model.zip``, with
@@ -34,11 +35,10 @@ from agents.agent import (
     ObsNormalizer,
     algorithm_classes,
     make_env,
-    make_native_vec_env,
     make_vec_env,
 )
 from agents.training.residual import zero_init_actor
-from agents.training.validation import BestValidation
+from agents.training.validation import VALIDATION_SEED_OFFSET, BestValidation, make_validation_env, validation_seeds
 from sc_gym.physics.params import ConfigError
 
 #: one line for ``--help`` and the command tree
@@ -46,7 +46,6 @@ __all__ = ["CLIP_OBS", "VALIDATION_SEED_OFFSET", "check_seed", "schedule", "buil
            "obs_normalizer_of", "make_validation_env", "train"]
 
 DESCRIPTION = __doc__.splitlines()[0]
-VALIDATION_SEED_OFFSET = 500_000  # validation seeds: 500,000 + ..., below the evaluation range
 
 
 def schedule(value, name: str = "learning_rate"):
@@ -171,14 +170,6 @@ def obs_normalizer_of(env) -> Optional[ObsNormalizer]:
     return ObsNormalizer.of(env) if isinstance(env, VecNormalize) and env.norm_obs else None
 
 
-def make_validation_env(cfg: dict, n_seeds: int):
-    """The validation env: the config's native vector env of one sub-env per validation seed (all
-    episodes at once, the same as on the single env), or its single env where the config has no
-    vector face (a base without a compiled law)."""
-    venv = make_native_vec_env(cfg, n_seeds)
-    return make_env(cfg) if venv is None else venv
-
-
 def _check_distill(cfg: dict) -> bool:
     """Whether the config starts from a distilled expert (a ``distill`` section), its sections
     checked (ConfigError before any run folder is made)."""
@@ -212,7 +203,7 @@ def train(cfg: dict, seed: int, out_root: Path = Path("runs"), progress: bool = 
     run = Path(out_root) / f"{cfg['name']}_seed{seed}"
     cfg = {**cfg, "seed": int(seed)}
     ev = cfg.get("eval") or {}
-    seeds = [VALIDATION_SEED_OFFSET + i for i in range(int(ev.get("episodes", 2)))]  # one validation set for all runs
+    seeds = validation_seeds(cfg)  # one validation set for all runs
     # the envs and the model first: a config they refuse leaves no run folder behind
     env = make_training_env(cfg, seed)
     eval_env = None

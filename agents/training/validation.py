@@ -19,7 +19,26 @@ import numpy as np
 
 from agents.evaluation.rollout import rollout, vector_rollout
 
-__all__ = ["BestValidation", "episode_cost", "validation_episodes", "validation_costs", "read_curve"]
+__all__ = ["VALIDATION_SEED_OFFSET", "validation_seeds", "make_validation_env", "BestValidation", "episode_cost",
+           "validation_episodes", "validation_costs", "read_curve"]
+
+VALIDATION_SEED_OFFSET = 500_000  # validation seeds: 500,000 + ..., below the evaluation range
+
+
+def validation_seeds(cfg: dict) -> list:
+    """A config's validation seeds: ``eval.episodes`` of them from :data:`VALIDATION_SEED_OFFSET`
+    (default 2), the same plants for every run and every checkpoint."""
+    return [VALIDATION_SEED_OFFSET + i for i in range(int((cfg.get("eval") or {}).get("episodes", 2)))]
+
+
+def make_validation_env(cfg: dict, n_seeds: int):
+    """The validation env: the config's native vector env of one sub-env per validation seed (all
+    episodes at once, the same as on the single env), or its single env where the config has no
+    vector face (a base without a compiled law)."""
+    from agents.agent import make_env, make_native_vec_env
+
+    venv = make_native_vec_env(cfg, n_seeds)
+    return make_env(cfg) if venv is None else venv
 
 
 def episode_cost(model, env, seed: int) -> float:
