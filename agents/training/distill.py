@@ -371,7 +371,7 @@ def distill(cfg: dict, model, seed: int, folder: Path, workers: int = 1, log: Ca
                           seed=seed + 17 * r)
         log(f"distill round {r}: {len(seeds)} episodes (mean cost {this['cost'].mean():.4f}), {len(data['obs'])} "
             f"labels, BC mse {loss:.3e}")
-        policy_file = folder / f"student_round{r}.zip"
+        policy_file = student_file
         model.save(str(policy_file))
         _residual_of(policy_file).write_text(json.dumps(_residual(cfg)), encoding="utf-8")
     select_round(cfg, model, folder, st.rounds, norm, log)
@@ -399,16 +399,16 @@ def select_round(cfg: dict, model, folder: Path, rounds: int, norm, log: Callabl
     """DAgger's output: the round's student with the best validation (Ross et al. 2011 return the
     best policy of the rounds, not the last).  Each ``student_round<r>.zip`` in ``folder`` is run on
     the training's validation seeds; "best" is the fine-tuning's rule
-    (:class:`agents.training.validation.BestValidation`): success on every validation episode
-    first, then the lower mean cost.  The chosen student's weights are loaded into ``model``; the
-    costs go to ``folder/validation.csv``.  Only students fitted for the config's residual (base and
+    (:func:`agents.training.validation.selection_key`): success on every validation episode first,
+    then the lower mean cost.  The chosen student's weights are loaded into ``model``; the costs go
+    to ``folder/validation.csv``.  Only students fitted for the config's residual (base and
     scale, in each student's ``.residual.json``) are candidates; the last round's always is.
     Returns the chosen round."""
     import csv
 
     from stable_baselines3 import PPO
 
-    from agents.training.validation import make_validation_env, validation_episodes, validation_seeds
+    from agents.training.validation import make_validation_env, selection_key, validation_episodes, validation_seeds
 
     seeds = validation_seeds(cfg)
     venv = make_validation_env(cfg, len(seeds))
@@ -423,7 +423,7 @@ def select_round(cfg: dict, model, folder: Path, rounds: int, norm, log: Callabl
             mean = float(np.mean([-ep.ret for ep in episodes]))
             success = float(np.mean([ep.success for ep in episodes]))
             rows.append([r, repr(mean), repr(success)])
-            key = (success != 1.0, mean)
+            key = selection_key(mean, success)
             if best is None or key < best[0]:
                 best = (key, r, student)
     finally:

@@ -19,8 +19,8 @@ import numpy as np
 
 from agents.evaluation.rollout import rollout, vector_rollout
 
-__all__ = ["VALIDATION_SEED_OFFSET", "validation_seeds", "make_validation_env", "BestValidation", "episode_cost",
-           "validation_episodes", "validation_costs", "read_curve"]
+__all__ = ["VALIDATION_SEED_OFFSET", "validation_seeds", "make_validation_env", "selection_key", "BestValidation",
+           "episode_cost", "validation_episodes", "validation_costs", "read_curve"]
 
 VALIDATION_SEED_OFFSET = 500_000  # validation seeds: 500,000 + ..., below the evaluation range
 
@@ -29,6 +29,13 @@ def validation_seeds(cfg: dict) -> list:
     """A config's validation seeds: ``eval.episodes`` of them from :data:`VALIDATION_SEED_OFFSET`
     (default 2), the same plants for every run and every checkpoint."""
     return [VALIDATION_SEED_OFFSET + i for i in range(int((cfg.get("eval") or {}).get("episodes", 2)))]
+
+
+def selection_key(mean: float, success: float) -> tuple:
+    """The order in which validated models are kept (the lower key is better): success on every
+    validation episode first (``success`` is the fraction of episodes that succeed), then the
+    lower mean cost."""
+    return (success != 1.0, mean)
 
 
 def make_validation_env(cfg: dict, n_seeds: int):
@@ -132,7 +139,7 @@ class BestValidation(_callback_base()):
             csv.writer(fh).writerow([self.num_timesteps, repr(mean), repr(success)] + [repr(c) for c in costs])
         self.last = self.num_timesteps
         succeeds = success == 1.0
-        if (not succeeds, mean) < (not self.best_succeeds, self.best):  # succeeding first, then the lower cost
+        if selection_key(mean, success) < selection_key(self.best, float(self.best_succeeds)):
             self.best, self.best_succeeds = mean, succeeds
             self.model.save(str(self.folder / "best_model.zip"))
             if norm is not None:
