@@ -185,6 +185,10 @@ def test_labelling_seeds_are_training_seeds():
     ("episodes", 0, "distill.episodes = 0"),
     ("learning_rate", "fast", "distill.learning_rate = 'fast'"),
     ("teacher", "mpc", "distill field\\(s\\) \\['teacher'\\] unknown"),
+    ("input_noise", -0.1, "distill.input_noise = -0.1: must be a number >= 0"),
+    ("input_noise", "much", "distill.input_noise = 'much'"),
+    ("hold_weight", 0, "distill.hold_weight = 0: must be a number > 0"),
+    ("hold_weight", float("nan"), "distill.hold_weight = nan"),
 ])
 def test_a_bad_distill_section_is_refused_before_any_run_folder(tmp_path, field, value, match):
     cfg = small_config()
@@ -311,3 +315,78 @@ def test_a_rerun_with_another_scale_refits_on_the_cached_labels(distilled):
     venv = make_native_vec_env(cfg, len(seeds))
     teacher = np.mean([base_cost(cfg, "lqr_reward", s) for s in seeds])
     assert np.mean(validation_costs(model, venv, seeds, norm)) == pytest.approx(teacher, rel=0.03)
+
+
+def _tiny_policy():
+    import torch
+
+    torch.manual_seed(0)
+    cfg = small_config()
+    return build_model(cfg, make_env(cfg), 0, None).policy
+
+
+def test_hold_weights_weight_the_holding_half_of_each_episode_by_least_squares():
+    """With the same observation everywhere the policy can only output one action, and the
+    weighted least squares' minimiser is the weighted mean of the targets: a first half at -0.2
+    and a second half at +0.4, the second weighted 3x, give (0.5 (-0.2) + 1.5 (0.4)) / 2 = 0.25
+    (equal weights: 0.1)."""
+    import torch
+
+    n = 400
+    obs = np.zeros((n, 17), np.float32)
+    obs[:, 2] = np.linspace(0.0, 1.0, n, endpoint=False)  # tau_frac: the first half <= 0.5
+    target = np.where(obs[:, 2] > 0.5, 0.4, -0.2)
+    w = dm.hold_weights(obs, 2, 3.0)
+    assert w[n // 2 - 1] == 1.0 and w[n // 2 + 1] == 3.0 and dm.hold_weights(obs, 2, 1.0) is None
+    for weights, expected in [(w, 0.25), (None, 0.1)]:
+        policy = _tiny_policy()
+        flat = np.zeros_like(obs)  # the policy sees nothing that tells the halves apart
+        dm.fit_policy(policy, flat, target, epochs=600, batch_size=n, learning_rate=1e-2, weights=weights)
+        with torch.no_grad():
+            out = dm.policy_mean(policy, torch.zeros((1, 17))).item()
+        assert out == pytest.approx(expected, abs=5e-3)
+
+
+def test_input_noise_smooths_the_fit():
+    """Training with input noise is a penalty on the fit's gradient (Bishop 1995): fitted to a
+    trend with a wiggle along one feature, the noiseless fit follows the wiggle and the noisy one
+    (std 0.5, more than the wiggle's 1/4 rad scale) has half its mean |d action / d input| or
+    less, while it still follows the trend."""
+    import torch
+
+    rng = np.random.default_rng(0)
+    n = 2000
+    obs = np.zeros((n, 17), np.float32)
+    obs[:, 3] = rng.uniform(-2.0, 2.0, n)
+    target = 0.3 * np.tanh(obs[:, 3]) + 0.1 * np.sin(4.0 * obs[:, 3])
+    slopes, mse, at = [], [], []
+    for noise in (0.0, 0.5):
+        policy = _tiny_policy()
+        dm.fit_policy(policy, obs, target, epochs=300, batch_size=200, learning_rate=3e-3, input_noise=noise, seed=1)
+        x = torch.tensor(obs, requires_grad=True)
+        dm.policy_mean(policy, x).sum().backward()
+        slopes.append(float(x.grad[:, 3].abs().mean()))
+        with torch.no_grad():
+            mse.append(float(((dm.policy_mean(policy, torch.as_tensor(obs)).numpy().ravel() - target) ** 2).mean()))
+            at.append(float(dm.policy_mean(policy, torch.as_tensor(1.5 * np.eye(17, dtype=np.float32)[[3]]))))
+    assert mse[0] < 1e-3 < mse[1] < 0.01  # the wiggle's mean square is 0.005
+    assert slopes[1] < 0.6 * slopes[0]
+    assert at[1] == pytest.approx(0.3 * np.tanh(1.5), abs=0.05)
+
+
+def test_a_rerun_with_other_fit_settings_refits_every_round(distilled, tmp_path):
+    """A student is reused only if it was fitted with the config's fit settings: with input noise
+    every round is fitted again on the cached labels (nothing is relabelled)."""
+    import shutil
+
+    cfg0, _, _, folder = distilled
+    copy = tmp_path / "d"
+    shutil.copytree(folder, copy, ignore=shutil.ignore_patterns("tb"))
+    stamps = [f.stat().st_mtime_ns for f in sorted((copy / "labels").rglob("*.npz"))]
+    cfg = small_config(distill={**cfg0["distill"], "input_noise": 0.05, "hold_weight": 2.0})
+    lines = []
+    dm.distill(cfg, build_model(cfg, make_env(cfg), 0, tmp_path / "tb"), 0, copy, log=lines.append)
+    assert "BC mse" in lines[0] and "BC mse" in lines[1]
+    assert [f.stat().st_mtime_ns for f in sorted((copy / "labels").rglob("*.npz"))] == stamps
+    side = __import__("json").loads((copy / "student_round1.residual.json").read_text())
+    assert side["fit"]["input_noise"] == 0.05 and side["fit"]["hold_weight"] == 2.0

@@ -35,7 +35,7 @@ import numpy as np
 from sc_gym.physics.params import ConfigError
 
 __all__ = ["EXPERTS", "ExpertShadow", "DistillSettings", "episode_seeds", "impact_cycle", "label_episode", "label_round",
-           "load_labels", "obs_statistics", "fit_policy", "policy_mean", "select_round", "distill"]
+           "load_labels", "obs_statistics", "fit_policy", "hold_weights", "policy_mean", "select_round", "distill"]
 
 #: the expert of each task (``baselines.make`` names)
 EXPERTS = {"position": "mpc", "speed": "mpc_speed"}
@@ -105,6 +105,15 @@ class DistillSettings:
         DAgger's mixture: round r >= 1 executes ``beta**r a_expert + (1 - beta**r) a_student``
         (0: the student alone, as in round 1 of plain DAgger), so the early students, fitted on
         the expert's states only, do not drive the plant far from them.
+    input_noise : float
+        Standard deviation of the Gaussian noise added to every minibatch's normalized
+        observations in the behaviour cloning (0: none).  Training with input noise is a
+        Tikhonov penalty on the fit's gradient (Bishop 1995): it smooths the student where the
+        data leave it free, e.g. along the rod's modal features of the holding phase.
+    hold_weight : float
+        Weight of the labels of an episode's second half (``tau_frac > 0.5``: the crank holds its
+        target, or its speed) relative to the first half's in the least squares (1: equal).  The
+        holding phase's labels are small, and its fit error is what ripples the current there.
     """
 
     expert: str
@@ -114,6 +123,8 @@ class DistillSettings:
     batch_size: int = 1024
     learning_rate: float = 1e-3
     beta: float = 0.0
+    input_noise: float = 0.0
+    hold_weight: float = 1.0
 
     @classmethod
     def of(cls, cfg: dict) -> "DistillSettings":
@@ -134,6 +145,12 @@ class DistillSettings:
         beta = d.get("beta", cls.beta)
         if isinstance(beta, bool) or not isinstance(beta, (int, float)) or not 0 <= beta < 1:
             raise ConfigError(f"config '{cfg.get('name')}': distill.beta = {beta!r}: must be a number in [0, 1)")
+        for key, low in (("input_noise", 0.0), ("hold_weight", 0.0)):
+            v = d.get(key, getattr(cls, key))
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < low \
+                    or (key == "hold_weight" and v == 0):
+                what = "a number >= 0" if key == "input_noise" else "a number > 0"
+                raise ConfigError(f"config '{cfg.get('name')}': distill.{key} = {v!r}: must be {what}")
         return cls(**d)
 
 
@@ -293,15 +310,18 @@ def policy_mean(policy, obs_t):
 
 
 def fit_policy(policy, obs_n: np.ndarray, target: np.ndarray, epochs: int, batch_size: int, learning_rate: float,
-               seed: int = 0) -> float:
+               seed: int = 0, input_noise: float = 0.0, weights: Optional[np.ndarray] = None) -> float:
     """Behaviour cloning: fit ``policy``'s action mean to ``target`` (rows of actions in [-1, 1])
-    on normalized observations by Adam on the mean squared error; the critic and ``log_std`` are
-    left alone.  Returns the final epoch's mean loss."""
+    on normalized observations by Adam on the (``weights``-weighted, mean 1) mean squared error,
+    with Gaussian noise of std ``input_noise`` added to each minibatch's observations; the critic
+    and ``log_std`` are left alone.  Returns the final epoch's mean loss."""
     import torch
 
     gen = torch.Generator().manual_seed(int(seed))
     x = torch.as_tensor(obs_n, dtype=torch.float32)
     y = torch.as_tensor(np.asarray(target, np.float32).reshape(len(target), -1))
+    w = torch.ones((len(y), 1)) if weights is None else torch.as_tensor(np.asarray(weights, np.float32).reshape(-1, 1))
+    w = w / w.mean()
     params = (list(policy.mlp_extractor.policy_net.parameters()) + list(policy.action_net.parameters())
               + list(policy.pi_features_extractor.parameters()))
     opt = torch.optim.Adam(params, lr=learning_rate)
@@ -315,7 +335,10 @@ def fit_policy(policy, obs_n: np.ndarray, target: np.ndarray, epochs: int, batch
         total = 0.0
         for k in range(0, n, batch_size):
             idx = perm[k:k + batch_size]
-            loss = ((policy_mean(policy, x[idx]) - y[idx]) ** 2).mean()
+            xb = x[idx]
+            if input_noise > 0:
+                xb = xb + float(input_noise) * torch.randn(xb.shape, generator=gen)
+            loss = (w[idx] * (policy_mean(policy, xb) - y[idx]) ** 2).mean()
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -324,12 +347,20 @@ def fit_policy(policy, obs_n: np.ndarray, target: np.ndarray, epochs: int, batch
     return loss_epoch
 
 
+def hold_weights(obs: np.ndarray, tau_frac: int, hold_weight: float) -> Optional[np.ndarray]:
+    """Per-label weights: ``hold_weight`` where the raw observation's feature ``tau_frac`` (its
+    column) exceeds 0.5, 1 before (None where ``hold_weight`` is 1: equal weights)."""
+    if hold_weight == 1.0:
+        return None
+    return np.where(np.asarray(obs)[:, tau_frac] > 0.5, float(hold_weight), 1.0)
+
+
 def distill(cfg: dict, model, seed: int, folder: Path, workers: int = 1, log: Callable = print):
     """BC + DAgger of ``model``'s policy (an SB3 PPO built by ``agents.training.train.build_model``)
     from the config's expert; labels cached under ``folder/labels``.  A resumed run labels only
     what is missing and reloads a round's student instead of refitting it where that student was
     fitted for the config's residual and the next round is labelled, so its fits start from the
-    same weights as the first time; a config whose scale changed refits every round on the same
+    same weights as the first time; a config whose scale or fit settings changed refits every round on the same
     states (the labels are currents and do not depend on the scale).  The policy is then the
     round's student that validates best (:func:`select_round`).  Returns the observation
     normalizer the policy was fitted with; the model's policy is changed in place."""
@@ -342,6 +373,7 @@ def distill(cfg: dict, model, seed: int, folder: Path, workers: int = 1, log: Ca
     labels = folder / "labels"
     env = make_env(cfg)
     scale = float(env.scale)  # the config's A per unit action (the labels' own may be an earlier config's)
+    tau_frac = env.unwrapped.observation_names.index("tau_frac")
     env.close()
     paths = []
     norm = None
@@ -368,7 +400,8 @@ def distill(cfg: dict, model, seed: int, folder: Path, workers: int = 1, log: Ca
             continue
         target = np.clip((data["u_expert"] - data["u_base"]) / scale, -1.0, 1.0)
         loss = fit_policy(model.policy, norm(data["obs"]), target, st.epochs, st.batch_size, st.learning_rate,
-                          seed=seed + 17 * r)
+                          seed=seed + 17 * r, input_noise=st.input_noise,
+                          weights=hold_weights(data["obs"], tau_frac, st.hold_weight))
         log(f"distill round {r}: {len(seeds)} episodes (mean cost {this['cost'].mean():.4f}), {len(data['obs'])} "
             f"labels, BC mse {loss:.3e}")
         policy_file = student_file
@@ -379,12 +412,17 @@ def distill(cfg: dict, model, seed: int, folder: Path, workers: int = 1, log: Ca
 
 
 def _residual(cfg: dict) -> dict:
+    """What a round's student was fitted for: the residual (base, scale) and the behaviour
+    cloning's settings."""
     w = cfg.get("wrapper") or {}
-    return {"base": w.get("base", "default"), "scale": w.get("scale")}
+    st = DistillSettings.of(cfg)
+    fit = {k: getattr(st, k) for k in ("epochs", "batch_size", "learning_rate", "input_noise", "hold_weight")}
+    return {"base": w.get("base", "default"), "scale": w.get("scale"), "fit": fit}
 
 
 def _residual_of(policy_file: Path) -> Path:
-    """The sidecar naming the residual (base, scale) a round's student was fitted for."""
+    """The sidecar naming the residual (base, scale) and the fit settings a round's student was
+    fitted for."""
     return Path(policy_file).with_suffix(".residual.json")
 
 
