@@ -6,7 +6,7 @@ task: position
 env_id: SliderCrankImpact-v1
 env_kwargs: {task: position, impact: random, scenario: lab, randomize: true}   # every impact model, randomized plants
 wrapper: {residual: true, base: lqr_reward, scale: 3.5}   # current = clip(base + scale [A] * action); 3.5 A covers max |u_mpc - u_base| (2.9 A)
-distill: {expert: mpc, rounds: 5, episodes: 16, epochs: 60, batch_size: 256, learning_rate: 1.0e-3}   # batch 256 (not 1024): held-out RMS error over the last 300 steps 0.053 A, not 0.082 A (seed 0)
+distill: {expert: mpc, rounds: 5, episodes: 16, epochs: 60, batch_size: 256, learning_rate: 1.0e-3, input_noise: 0.3, hold_weight: 5.0}   # batch 256 (not 1024): held-out RMS error over the last 300 steps 0.053 A, not 0.082 A (seed 0); input noise and the holding phase weighted 5x: see docs/agents.md
 n_envs: 512                # 512 x 16 steps: the same 8192-step rollout in half the Python round trips
 vectorization_mode: vector_entry_point
 normalize_obs: true        # statistics of the distillation's first round, frozen during fine-tuning

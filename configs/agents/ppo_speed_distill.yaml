@@ -6,8 +6,8 @@ task: speed
 env_id: SliderCrankImpact-v1
 env_kwargs: {task: speed, impact: random, scenario: lab, randomize: true}   # every impact model, randomized plants
 wrapper: {residual: true, base: lqr_speed, scale: 1.0}   # current = clip(base + scale [A] * action); 1.0 A covers 99.93 % of |u_mpc_speed - u_base| (2.5 A, the max, left a 0.056 A RMS fit error: the speed rippled past the 1 % success band)
-distill: {expert: mpc_speed, rounds: 5, episodes: 12, epochs: 60, batch_size: 1024, learning_rate: 1.0e-3, beta: 0.5}   # round r mixes in the expert by 0.5^r
-n_envs: 256
+distill: {expert: mpc_speed, rounds: 5, episodes: 12, epochs: 60, batch_size: 1024, learning_rate: 1.0e-3, beta: 0.5, input_noise: 0.3, hold_weight: 5.0}   # round r mixes in the expert by 0.5^r; input noise and the holding phase weighted 5x: see docs/agents.md
+n_envs: 512              # 512 x 16 steps: an 8192-step rollout in half the Python round trips
 vectorization_mode: vector_entry_point
 normalize_obs: true        # statistics of the distillation's first round, frozen during fine-tuning
 total_timesteps: 500000
@@ -15,12 +15,12 @@ fine_tune: {value_warmup_rollouts: 8, value_warmup_epochs: 10}   # critic fitted
 policy: MlpPolicy
 hyperparameters:
   learning_rate: lin_1.0e-5   # small steps: the start is near the optimum
-  n_steps: 32               # per sub-env: a rollout is 8192 env steps
+  n_steps: 16               # per sub-env: a rollout is 8192 env steps
   batch_size: 4096
   n_epochs: 4
   gamma: 0.998
   gae_lambda: 0.95
   target_kl: 0.01
-  policy_kwargs: {net_arch: [128, 128], log_std_init: -4.0}   # exploration std 0.018 x 1.0 A = 0.018 A
+  policy_kwargs: {net_arch: {pi: [128, 128], vf: [64, 64]}, log_std_init: -4.0}   # exploration std 0.018 x 1.0 A = 0.018 A; critic 64 x 64 (as the position config, for learn()'s speed)
 eval: {freq: 50000, episodes: 8}
 checkpoint_freq: 500000

@@ -18,6 +18,8 @@ distill:
   epochs: 60
   batch_size: 256
   learning_rate: 0.001
+  input_noise: 0.3
+  hold_weight: 5.0
 n_envs: 512
 vectorization_mode: vector_entry_point
 normalize_obs: true

@@ -19,7 +19,9 @@ distill:
   batch_size: 1024
   learning_rate: 0.001
   beta: 0.5
-n_envs: 256
+  input_noise: 0.3
+  hold_weight: 5.0
+n_envs: 512
 vectorization_mode: vector_entry_point
 normalize_obs: true
 total_timesteps: 500000
@@ -29,7 +31,7 @@ fine_tune:
 policy: MlpPolicy
 hyperparameters:
   learning_rate: lin_1.0e-5
-  n_steps: 32
+  n_steps: 16
   batch_size: 4096
   n_epochs: 4
   gamma: 0.998
@@ -37,8 +39,12 @@ hyperparameters:
   target_kl: 0.01
   policy_kwargs:
     net_arch:
-    - 128
-    - 128
+      pi:
+      - 128
+      - 128
+      vf:
+      - 64
+      - 64
     log_std_init: -4.0
 eval:
   freq: 50000
