@@ -22,5 +22,5 @@ hyperparameters:
   gae_lambda: 0.95
   target_kl: 0.01
   policy_kwargs: {net_arch: {pi: [128, 128], vf: [64, 64]}, log_std_init: -4.0}   # exploration std 0.018 x 3.5 A = 0.064 A; critic 64 x 64 (learn 28k env steps/s, not 18k, bench/train_speed.py)
-eval: {freq: 50000, episodes: 8}
+eval: {freq: 50000, episodes: 32}   # 32 validation episodes (500 000-500 031): 8 ranked the DAgger rounds wrongly (docs/agents.md)
 checkpoint_freq: 500000

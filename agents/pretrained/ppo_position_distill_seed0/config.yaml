@@ -47,6 +47,6 @@ hyperparameters:
     log_std_init: -4.0
 eval:
   freq: 50000
-  episodes: 8
+  episodes: 32
 checkpoint_freq: 500000
 seed: 0

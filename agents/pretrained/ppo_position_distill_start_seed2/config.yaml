@@ -47,7 +47,7 @@ hyperparameters:
     log_std_init: -4.0
 eval:
   freq: 50000
-  episodes: 8
+  episodes: 32
 checkpoint_freq: 500000
 seed: 2
 start_of: ppo_position_distill
