@@ -145,12 +145,10 @@ class DistillSettings:
         beta = d.get("beta", cls.beta)
         if isinstance(beta, bool) or not isinstance(beta, (int, float)) or not 0 <= beta < 1:
             raise ConfigError(f"config '{cfg.get('name')}': distill.beta = {beta!r}: must be a number in [0, 1)")
-        for key, low in (("input_noise", 0.0), ("hold_weight", 0.0)):
+        for key, ok, bound in (("input_noise", lambda v: v >= 0, ">= 0"), ("hold_weight", lambda v: v > 0, "> 0")):
             v = d.get(key, getattr(cls, key))
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < low \
-                    or (key == "hold_weight" and v == 0):
-                what = "a number >= 0" if key == "input_noise" else "a number > 0"
-                raise ConfigError(f"config '{cfg.get('name')}': distill.{key} = {v!r}: must be {what}")
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or not ok(v):
+                raise ConfigError(f"config '{cfg.get('name')}': distill.{key} = {v!r}: must be a number {bound}")
         return cls(**d)
 
 
@@ -360,8 +358,8 @@ def distill(cfg: dict, model, seed: int, folder: Path, workers: int = 1, log: Ca
     from the config's expert; labels cached under ``folder/labels``.  A resumed run labels only
     what is missing and reloads a round's student instead of refitting it where that student was
     fitted for the config's residual and the next round is labelled, so its fits start from the
-    same weights as the first time; a config whose scale or fit settings changed refits every round on the same
-    states (the labels are currents and do not depend on the scale).  The policy is then the
+    same weights as the first time; a config whose scale or fit settings changed refits every
+    round on the same states (the labels are currents and do not depend on the scale).  The policy is then the
     round's student that validates best (:func:`select_round`).  Returns the observation
     normalizer the policy was fitted with; the model's policy is changed in place."""
     from agents.agent import CLIP_OBS
@@ -427,7 +425,7 @@ def _residual_of(policy_file: Path) -> Path:
 
 
 def _fitted_for(policy_file: Path, cfg: dict) -> bool:
-    """A round's student exists and was fitted for the config's residual."""
+    """A round's student exists and was fitted for the config's residual and fit settings."""
     side = _residual_of(policy_file)
     return (Path(policy_file).is_file() and side.is_file()
             and json.loads(side.read_text(encoding="utf-8")) == _residual(cfg))
@@ -440,7 +438,8 @@ def select_round(cfg: dict, model, folder: Path, rounds: int, norm, log: Callabl
     (:func:`agents.training.validation.selection_key`): success on every validation episode first,
     then the lower mean cost.  The chosen student's weights are loaded into ``model``; the costs go
     to ``folder/validation.csv``.  Only students fitted for the config's residual (base and
-    scale, in each student's ``.residual.json``) are candidates; the last round's always is.
+    scale) and fit settings, in each student's ``.residual.json``, are candidates; the last
+    round's always is.
     Returns the chosen round."""
     import csv
 
@@ -455,7 +454,7 @@ def select_round(cfg: dict, model, folder: Path, rounds: int, norm, log: Callabl
         for r in range(rounds + 1):
             f = folder / f"student_round{r}.zip"
             if not _fitted_for(f, cfg):
-                continue  # fitted for another residual (a rerun with a changed scale): not a candidate
+                continue  # fitted for another residual or fit (a rerun with a changed config): not a candidate
             student = PPO.load(str(f), device="cpu")
             episodes = validation_episodes(student, venv, seeds, norm)
             mean = float(np.mean([-ep.ret for ep in episodes]))

@@ -7,7 +7,7 @@ env_id: SliderCrankImpact-v1
 env_kwargs: {task: speed, impact: random, scenario: lab, randomize: true}   # every impact model, randomized plants
 wrapper: {residual: true, base: lqr_speed, scale: 1.0}   # current = clip(base + scale [A] * action); 1.0 A covers 99.93 % of |u_mpc_speed - u_base| (2.5 A, the max, left a 0.056 A RMS fit error: the speed rippled past the 1 % success band)
 distill: {expert: mpc_speed, rounds: 5, episodes: 12, epochs: 60, batch_size: 1024, learning_rate: 1.0e-3, beta: 0.5, input_noise: 0.3, hold_weight: 5.0}   # round r mixes in the expert by 0.5^r; input noise and the holding phase weighted 5x: see docs/agents.md
-n_envs: 512              # 512 x 16 steps: an 8192-step rollout in half the Python round trips
+n_envs: 512                # 512 x 16 steps: the same 8192-step rollout in half the Python round trips
 vectorization_mode: vector_entry_point
 normalize_obs: true        # statistics of the distillation's first round, frozen during fine-tuning
 total_timesteps: 500000
