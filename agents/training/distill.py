@@ -311,7 +311,8 @@ def fit_policy(policy, obs_n: np.ndarray, target: np.ndarray, epochs: int, batch
                seed: int = 0, input_noise: float = 0.0, weights: Optional[np.ndarray] = None) -> float:
     """Behaviour cloning: fit ``policy``'s action mean to ``target`` (rows of actions in [-1, 1])
     on normalized observations by Adam on the (``weights``-weighted, mean 1) mean squared error,
-    with Gaussian noise of std ``input_noise`` added to each minibatch's observations; the critic
+    with Gaussian noise of std ``input_noise`` added to each minibatch's input features (the
+    normalized observations, and a features extractor's added ones, :mod:`agents.features`); the critic
     and ``log_std`` are left alone.  Returns the final epoch's mean loss."""
     import torch
 
@@ -334,9 +335,11 @@ def fit_policy(policy, obs_n: np.ndarray, target: np.ndarray, epochs: int, batch
         for k in range(0, n, batch_size):
             idx = perm[k:k + batch_size]
             xb = x[idx]
-            if input_noise > 0:
-                xb = xb + float(input_noise) * torch.randn(xb.shape, generator=gen)
-            loss = (w[idx] * (policy_mean(policy, xb) - y[idx]) ** 2).mean()
+            features = policy.extract_features(xb, policy.pi_features_extractor)
+            if input_noise > 0:  # on the policy's input features (for SB3's flatten: the observation)
+                features = features + float(input_noise) * torch.randn(features.shape, generator=gen)
+            mean = policy.action_net(policy.mlp_extractor.forward_actor(features))
+            loss = (w[idx] * (mean - y[idx]) ** 2).mean()
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -362,9 +365,8 @@ def distill(cfg: dict, model, seed: int, folder: Path, workers: int = 1, log: Ca
     round on the same states (the labels are currents and do not depend on the scale).  The policy is then the
     round's student that validates best (:func:`select_round`).  Returns the observation
     normalizer the policy was fitted with; the model's policy is changed in place."""
-    from agents.agent import CLIP_OBS
-
-    from agents.agent import make_env
+    from agents.agent import CLIP_OBS, make_env
+    from agents.features import set_feature_statistics
 
     st = DistillSettings.of(cfg)
     folder = Path(folder)
@@ -383,6 +385,7 @@ def distill(cfg: dict, model, seed: int, folder: Path, workers: int = 1, log: Ca
         if norm is None:
             norm = obs_statistics(data["obs"], CLIP_OBS)
             norm.save(folder / "obs_normalizer.npz")
+            set_feature_statistics(model.policy, norm, data["obs"])  # a features extractor's (agents.features)
         this = load_labels(paths[-len(seeds):])
         nxt = [labels / f"round{r + 1}" / f"seed{s}.npz" for s in episode_seeds(seed, r + 1, st.episodes)] \
             if r < st.rounds else []
@@ -415,7 +418,11 @@ def _residual(cfg: dict) -> dict:
     w = cfg.get("wrapper") or {}
     st = DistillSettings.of(cfg)
     fit = {k: getattr(st, k) for k in ("epochs", "batch_size", "learning_rate", "input_noise", "hold_weight")}
-    return {"base": w.get("base", "default"), "scale": w.get("scale"), "fit": fit}
+    out = {"base": w.get("base", "default"), "scale": w.get("scale"), "fit": fit}
+    pk = (cfg.get("hyperparameters") or {}).get("policy_kwargs") or {}
+    if pk.get("features_extractor"):  # another input layer: a student of another extractor is not a candidate
+        out["features"] = {"name": pk["features_extractor"], "kwargs": pk.get("features_extractor_kwargs") or {}}
+    return out
 
 
 def _residual_of(policy_file: Path) -> Path:

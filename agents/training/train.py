@@ -122,6 +122,15 @@ def build_model(cfg: dict, env, seed: int, tb_dir: Path):
         hp["action_noise"] = NormalActionNoise(np.zeros(n), float(noise_std) * np.ones(n))
     cls = algorithm_classes()[cfg["algo"]]
     _check_hyperparameters(cfg, cls)
+    if (hp.get("policy_kwargs") or {}).get("features_extractor"):  # a named extractor (agents.features)
+        from agents.features import resolve_policy_kwargs
+        from sc_gym.env.single import env_config
+
+        single = make_env(cfg)
+        names = single.unwrapped.observation_names
+        single.close()
+        hp["policy_kwargs"] = resolve_policy_kwargs(hp["policy_kwargs"], names, env_config()["observation_scales"],
+                                                    f"config '{cfg['name']}'")
     model = cls(cfg.get("policy", "MlpPolicy"), env, seed=seed, tensorboard_log=str(tb_dir), verbose=0, device="cpu",
                 **hp)
     wrapper = cfg.get("wrapper") or {}
