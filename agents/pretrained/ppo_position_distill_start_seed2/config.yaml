@@ -45,6 +45,9 @@ hyperparameters:
       - 64
       - 64
     log_std_init: -4.0
+    features_extractor: fine_gap
+    features_extractor_kwargs:
+      scale: 0.003
 eval:
   freq: 50000
   episodes: 32
