@@ -70,7 +70,7 @@ def load_config(path) -> dict:
     if cfg.get("vectorization_mode", VECTORIZATION_MODES[0]) not in VECTORIZATION_MODES:
         raise ConfigError(f"agent config {p}: vectorization_mode = {cfg['vectorization_mode']!r}: must be one of "
                           f"{list(VECTORIZATION_MODES)}")
-    for key in ("normalize_obs", "normalize_reward"):
+    for key in ("normalize_obs", "normalize_reward", "observe_p_present"):
         if not isinstance(cfg.get(key, False), bool):
             raise ConfigError(f"agent config {p}: {key} = {cfg[key]!r}: must be true or false")
     return cfg
@@ -91,6 +91,10 @@ def make_env(cfg: dict, **env_overrides) -> gym.Env:
     w = cfg.get("wrapper") or {}
     if w.get("residual", False):
         env = ResidualWrapper(env, base=w.get("base", "default"), scale=w.get("scale"))
+    if cfg.get("observe_p_present", False):  # the scenario's "has P" bit, as the MPC is told (docs/agents.md)
+        from sc_gym.env.wrappers import PPresentObservation
+
+        env = PPresentObservation(env)
     return env
 
 
@@ -118,8 +122,17 @@ def make_vec_env(cfg: dict, num_envs: int, vectorization_mode: str = "vector_ent
                 raise ConfigError("a residual config with vectorization_mode = vector_entry_point needs "
                                   "sc_gym.env.wrappers.ResidualVectorWrapper; use vectorization_mode: sync") from None
             venv = ResidualVectorWrapper(venv, base=base, scale=scale)
+        if cfg.get("observe_p_present", False):
+            from sc_gym.env.wrappers import PPresentVectorObservation
+
+            venv = PPresentVectorObservation(venv)
         return venv
-    wrappers = [lambda e: ResidualWrapper(e, base=base, scale=scale)] if residual else None
+    wrappers = [lambda e: ResidualWrapper(e, base=base, scale=scale)] if residual else []
+    if cfg.get("observe_p_present", False):
+        from sc_gym.env.wrappers import PPresentObservation
+
+        wrappers.append(PPresentObservation)
+    wrappers = wrappers or None
     return gym.make_vec(env_id_of(cfg), num_envs=num_envs, vectorization_mode=vectorization_mode, wrappers=wrappers,
                         **kwargs)
 

@@ -177,7 +177,12 @@ def _shadow_env(cfg: dict, impact: str, expert_name: str):
     base = residual_base(core, w.get("base", "default"))
     expert = baselines.make(expert_name, core.model, scenario=env_scenario(core), current_limit=core.current_limit)
     shadow = ExpertShadow(base, expert)
-    return ResidualWrapper(env, base=shadow, scale=w.get("scale")), shadow
+    env = ResidualWrapper(env, base=shadow, scale=w.get("scale"))
+    if cfg.get("observe_p_present", False):  # the student's observation (agents.agent.make_env)
+        from sc_gym.env.wrappers import PPresentObservation
+
+        env = PPresentObservation(env)
+    return env, shadow
 
 
 def label_episode(cfg: dict, impact: str, seed: int, expert_name: str, policy: Optional[Callable] = None,
@@ -194,7 +199,7 @@ def label_episode(cfg: dict, impact: str, seed: int, expert_name: str, policy: O
     scalars ``cost`` (-return so far), ``seed``, ``impact``, ``expert_failed_at``."""
     env, shadow = _shadow_env(cfg, impact, expert_name)
     core = env.unwrapped
-    scale = env.scale
+    scale = env.get_wrapper_attr("scale")
     obs, _ = env.reset(seed=int(seed))
     rows_obs, ub, ue = [], [], []
     ret, done, failed_at = 0.0, False, -1
@@ -372,7 +377,7 @@ def distill(cfg: dict, model, seed: int, folder: Path, workers: int = 1, log: Ca
     folder = Path(folder)
     labels = folder / "labels"
     env = make_env(cfg)
-    scale = float(env.scale)  # the config's A per unit action (the labels' own may be an earlier config's)
+    scale = float(env.get_wrapper_attr("scale"))  # the config's A per unit action (the labels' own may be an earlier config's)
     tau_frac = env.unwrapped.observation_names.index("tau_frac")
     env.close()
     paths = []

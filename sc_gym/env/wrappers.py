@@ -1,5 +1,5 @@
-"""Wrappers of ``SliderCrankImpact-v0`` (docs/env.md): residual control on a classical base, for the
-single env and for the native vector env."""
+"""Wrappers of ``SliderCrankImpact-v0`` (docs/env.md): residual control on a classical base, and the
+``p_present`` observation feature, for the single env and for the native vector env."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import gymnasium as gym
 
 from sc_gym.physics.params import ConfigError
 
-__all__ = ["ResidualWrapper", "ResidualVectorWrapper"]
+__all__ = ["ResidualWrapper", "ResidualVectorWrapper", "PPresentObservation", "PPresentVectorObservation"]
 
 
 def _check_base(core, base, who: str) -> None:
@@ -94,3 +94,54 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
         self.base = residual_base(core, base)
         self.scale = residual_scale(scale, core.current_limit)
         core.set_residual(self.base, self.scale)
+
+
+def _p_present_space(space):
+    """The observation space with one more feature, ``p_present`` in [0, 1] (inside the env's box)."""
+    import numpy as np
+
+    return gym.spaces.Box(np.append(space.low, -1.0).astype(np.float32), np.append(space.high, 1.0).astype(np.float32),
+                          dtype=np.float32)
+
+
+class PPresentObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
+    """Append ``p_present`` to the observation: 1.0 when the running episode's impact model has the
+    free slider P (gmb, cfm, cfm_emc), 0.0 for ``none``.
+
+    In the impact ``none`` cells the plant ignores P, but the observation still gives the gap to its
+    place, and B runs through it; a controller made for the scenario is told whether it has P (the
+    MPC's contact prediction follows the scenario's impact model), and this feature tells a policy
+    the same, never which contact model it is.  With ``impact="random"`` it follows each episode's
+    draw (``env.unwrapped.episode_impact``).
+    """
+
+    def __init__(self, env: gym.Env):
+        gym.utils.RecordConstructorArgs.__init__(self)
+        gym.ObservationWrapper.__init__(self, env)
+        if not hasattr(env.unwrapped, "episode_impact"):
+            raise ConfigError("PPresentObservation needs a SliderCrankImpact env")
+        self.observation_space = _p_present_space(env.observation_space)
+
+    def observation(self, observation):
+        import numpy as np
+
+        flag = np.float32(self.env.unwrapped.episode_impact != "none")
+        return np.append(np.asarray(observation, np.float32), flag)
+
+
+class PPresentVectorObservation(gym.vector.VectorObservationWrapper):
+    """:class:`PPresentObservation` for the native vector env: one ``p_present`` per sub-env, from its
+    own episode's impact model (after an autoreset, the new episode's)."""
+
+    def __init__(self, env):
+        super().__init__(env)
+        if not hasattr(env.unwrapped, "episode_impacts"):
+            raise ConfigError("PPresentVectorObservation needs the native SliderCrankImpact vector env")
+        self.single_observation_space = _p_present_space(env.single_observation_space)
+        self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
+
+    def observations(self, observations):
+        import numpy as np
+
+        flags = np.array([imp != "none" for imp in self.env.unwrapped.episode_impacts], dtype=np.float32)
+        return np.column_stack([np.asarray(observations, np.float32), flags])
