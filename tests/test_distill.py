@@ -22,7 +22,7 @@ TAU_END = 40.0  # a short position episode: 400 steps of 0.1 tau (the reference 
 def small_config(**changes) -> dict:
     cfg = load_config("configs/agents/ppo_position_distill.yaml")
     cfg.update(name="tiny_distill", n_envs=4, total_timesteps=2048, eval={"freq": 1024, "episodes": 2},
-               checkpoint_freq=4096)
+               checkpoint_freq=4096, observe_p_present=False)  # the env's own observation (tests/test_p_present.py)
     cfg["env_kwargs"] = {"task": "position", "impact": "none", "scenario": "lab", "randomize": True, "tau_end": TAU_END}
     cfg["wrapper"] = {"residual": True, "base": "lqr", "scale": 2.0}
     cfg["distill"] = {"expert": "lqr_reward", "rounds": 1, "episodes": 3, "epochs": 150, "batch_size": 256,

@@ -1,4 +1,4 @@
-# MPC distilled into a residual PPO policy over lqr_reward (BC + DAgger), with a finer gap feature in the policy, then fine-tuned by PPO.
+# MPC distilled into a residual PPO policy over lqr_reward (BC + DAgger), with a finer gap feature and the p_present bit, then fine-tuned by PPO.
 # Trained with: sc-gym sweep --configs configs/agents/ppo_position_distill.yaml --seeds 0 1 2 3 4  (docs/agents.md)
 name: ppo_position_distill
 algo: ppo
@@ -10,6 +10,7 @@ distill: {expert: mpc, rounds: 5, episodes: 16, epochs: 60, batch_size: 256, lea
 n_envs: 512                # 512 x 16 steps: the same 8192-step rollout in half the Python round trips
 vectorization_mode: vector_entry_point
 normalize_obs: true        # statistics of the distillation's first round, frozen during fine-tuning
+observe_p_present: true    # 1.0 when the episode's impact model has P, 0.0 for none: the bit the MPC is told (sc_gym.env.wrappers.PPresentObservation)
 total_timesteps: 500000
 fine_tune: {value_warmup_rollouts: 8, value_warmup_epochs: 10}   # critic fitted on 8 rollouts of the start before any policy update
 policy: MlpPolicy

@@ -23,6 +23,7 @@ distill:
 n_envs: 512
 vectorization_mode: vector_entry_point
 normalize_obs: true
+observe_p_present: true
 total_timesteps: 500000
 fine_tune:
   value_warmup_rollouts: 8
