@@ -91,11 +91,18 @@ def make_env(cfg: dict, **env_overrides) -> gym.Env:
     w = cfg.get("wrapper") or {}
     if w.get("residual", False):
         env = ResidualWrapper(env, base=w.get("base", "default"), scale=w.get("scale"))
-    if cfg.get("observe_p_present", False):  # the scenario's "has P" bit, as the MPC is told (docs/agents.md)
-        from sc_gym.env.wrappers import PPresentObservation
+    return observed(cfg, env)
 
-        env = PPresentObservation(env)
-    return env
+
+def observed(cfg: dict, env: gym.Env) -> gym.Env:
+    """A single env of the config with the observation the config's policy sees: with
+    ``observe_p_present: true``, the scenario's "has P" bit appended (as the MPC is told;
+    ``sc_gym.env.wrappers.PPresentObservation``, docs/agents.md); else ``env`` itself."""
+    if not cfg.get("observe_p_present", False):
+        return env
+    from sc_gym.env.wrappers import PPresentObservation
+
+    return PPresentObservation(env)
 
 
 def make_vec_env(cfg: dict, num_envs: int, vectorization_mode: str = "vector_entry_point", **env_overrides):
@@ -129,9 +136,7 @@ def make_vec_env(cfg: dict, num_envs: int, vectorization_mode: str = "vector_ent
         return venv
     wrappers = [lambda e: ResidualWrapper(e, base=base, scale=scale)] if residual else []
     if cfg.get("observe_p_present", False):
-        from sc_gym.env.wrappers import PPresentObservation
-
-        wrappers.append(PPresentObservation)
+        wrappers.append(lambda e: observed(cfg, e))
     wrappers = wrappers or None
     return gym.make_vec(env_id_of(cfg), num_envs=num_envs, vectorization_mode=vectorization_mode, wrappers=wrappers,
                         **kwargs)

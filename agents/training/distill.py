@@ -165,7 +165,7 @@ def _shadow_env(cfg: dict, impact: str, expert_name: str):
     import gymnasium as gym
 
     import baselines
-    from agents.agent import env_id_of
+    from agents.agent import env_id_of, observed
     from sc_gym.env.single import env_scenario, residual_base
     from sc_gym.env.wrappers import ResidualWrapper
 
@@ -177,12 +177,7 @@ def _shadow_env(cfg: dict, impact: str, expert_name: str):
     base = residual_base(core, w.get("base", "default"))
     expert = baselines.make(expert_name, core.model, scenario=env_scenario(core), current_limit=core.current_limit)
     shadow = ExpertShadow(base, expert)
-    env = ResidualWrapper(env, base=shadow, scale=w.get("scale"))
-    if cfg.get("observe_p_present", False):  # the student's observation (agents.agent.make_env)
-        from sc_gym.env.wrappers import PPresentObservation
-
-        env = PPresentObservation(env)
-    return env, shadow
+    return observed(cfg, ResidualWrapper(env, base=shadow, scale=w.get("scale"))), shadow
 
 
 def label_episode(cfg: dict, impact: str, seed: int, expert_name: str, policy: Optional[Callable] = None,
@@ -306,9 +301,13 @@ def obs_statistics(obs: np.ndarray, clip: float, eps: float = 1e-8):
     return ObsNormalizer(obs.mean(axis=0), obs.var(axis=0), clip, eps)
 
 
-def policy_mean(policy, obs_t):
-    """The SB3 actor-critic policy's action mean (its deterministic action before the Box clip)."""
+def policy_mean(policy, obs_t, feature_noise: Optional[Callable] = None):
+    """The SB3 actor-critic policy's action mean (its deterministic action before the Box clip);
+    ``feature_noise(shape)``, if given, is added to the policy's input features (the normalized
+    observation, and a features extractor's added ones, :mod:`agents.features`)."""
     features = policy.extract_features(obs_t, policy.pi_features_extractor)
+    if feature_noise is not None:
+        features = features + feature_noise(features.shape)
     return policy.action_net(policy.mlp_extractor.forward_actor(features))
 
 
@@ -331,6 +330,8 @@ def fit_policy(policy, obs_n: np.ndarray, target: np.ndarray, epochs: int, batch
     opt = torch.optim.Adam(params, lr=learning_rate)
     n = len(x)
     loss_epoch = float("nan")
+    # on the policy's input features (for SB3's flatten extractor: the observation)
+    noise = (lambda shape: float(input_noise) * torch.randn(shape, generator=gen)) if input_noise > 0 else None
     for epoch in range(int(epochs)):
         lr = learning_rate * (1.0 - epoch / max(int(epochs), 1)) + 0.05 * learning_rate * epoch / max(int(epochs), 1)
         for group in opt.param_groups:
@@ -339,12 +340,7 @@ def fit_policy(policy, obs_n: np.ndarray, target: np.ndarray, epochs: int, batch
         total = 0.0
         for k in range(0, n, batch_size):
             idx = perm[k:k + batch_size]
-            xb = x[idx]
-            features = policy.extract_features(xb, policy.pi_features_extractor)
-            if input_noise > 0:  # on the policy's input features (for SB3's flatten: the observation)
-                features = features + float(input_noise) * torch.randn(features.shape, generator=gen)
-            mean = policy.action_net(policy.mlp_extractor.forward_actor(features))
-            loss = (w[idx] * (mean - y[idx]) ** 2).mean()
+            loss = (w[idx] * (policy_mean(policy, x[idx], noise) - y[idx]) ** 2).mean()
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
