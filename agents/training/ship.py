@@ -4,7 +4,8 @@
 
 Each run folder ``<config>_seed<N>`` gives ``<to>/<config>_seed<N>/`` with ``model.zip``,
 ``config.yaml``, ``obs_normalizer.npz`` (when trained with normalized observations) and the
-learning curve ``validation/costs.csv``.  A run that started from a distilled policy
+learning curve ``validation/costs.csv`` (and, after a policy search, ``search/`` with its curve
+``search/validation/costs.csv``, its generations and its result).  A run that started from a distilled policy
 (``<run>/distill/distilled.zip``) also gives its start as an agent of its own,
 ``<to>/<config>_start_seed<N>/`` (the distilled policy and its normalizer, the config renamed
 ``<config>_start``), and ``distill/rounds.csv``, the DAgger curve: per round the mixture weight,
@@ -78,6 +79,10 @@ def ship_run(run: Path, to: Path) -> list:
     (out / "validation").mkdir(exist_ok=True)
     shutil.copyfile(run / "validation" / "costs.csv", out / "validation" / "costs.csv")
     written = [out]
+    if (run / "search" / "result.json").is_file():  # the policy search's curve (agents.training.policy_search)
+        (out / "search" / "validation").mkdir(parents=True, exist_ok=True)
+        for name in ("result.json", "generations.csv", "validation/costs.csv"):
+            shutil.copyfile(run / "search" / name, out / "search" / name)
     start = run / "distill" / "distilled.zip"
     if start.is_file():
         rows = dagger_rounds(run / "distill")

@@ -184,10 +184,12 @@ def _check_distill(cfg: dict) -> bool:
     checked (ConfigError before any run folder is made)."""
     from agents.training.distill import DistillSettings
     from agents.training.fine_tune import fine_tune_settings
+    from agents.training.policy_search import search_settings
 
     if cfg.get("fine_tune") and cfg["algo"] != "ppo":
         raise ConfigError(f"config '{cfg['name']}': fine_tune (the value warm-up) needs algo: ppo, not {cfg['algo']!r}")
     fine_tune_settings(cfg)
+    search_settings(cfg)
     if not cfg.get("distill"):
         return False
     if cfg["algo"] != "ppo":
@@ -252,4 +254,9 @@ def train(cfg: dict, seed: int, out_root: Path = Path("runs"), progress: bool = 
         shutil.copyfile(run / f"best_{ObsNormalizer.FILE}", run / ObsNormalizer.FILE)
     env.close()
     eval_env.close()
+    if cfg.get("policy_search") is not None:  # CMA-ES on the output layer, from the run's model
+        from agents.training.policy_search import search_run
+
+        res = search_run(run, log=lambda s: print(f"{run.name}: {s}", flush=True))
+        print(f"{run.name}: policy search, validation {res['start']:.5f} -> {res['best']:.5f}", flush=True)
     return run

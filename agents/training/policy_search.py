@@ -1,0 +1,293 @@
+"""Fine-tuning by an evolution strategy on the policy's output layer (docs/agents.md, "Fine-tuning
+by CMA-ES").
+
+PPO fine-tuning of a distilled start drifts: its gradient noise is larger than the few hundredths
+of a percent the start leaves to gain, so no checkpoint validates below the start.  This is the
+low-noise alternative: CMA-ES (Hansen 2016, by ``pycma``) on the mean's output layer
+(``action_net``: weights and bias, 129 numbers for a 128-unit policy), the hidden layers frozen.
+
+* Every generation samples ``popsize`` output layers around the CMA-ES mean and scores each with
+  the deterministic policy (the evaluation's action: the mean, clipped to the action box).
+* **Stratified, common random numbers.** The generation draws ``episodes`` training plants (seeds
+  below :data:`~agents.training.validation.VALIDATION_SEED_OFFSET`, new ones every generation, so
+  no set of plants is fitted), and every candidate runs them under every impact model of the
+  config (:func:`impact_groups`), beside the start's layer on the same plants.
+* **The worst impact model ranks.** A candidate's score is the largest relative change of its
+  mean cost against the start's, over the impact models (:func:`worst_relative_change`): a
+  candidate that gains on the mix by losing on one model ranks behind one that gains on each.
+* Every ``validate_every`` generations, and at the start and the end, the CMA-ES mean is validated
+  on the config's validation seeds; the kept layer is the best validated one, the start included
+  (:func:`~agents.training.validation.selection_key`), as for PPO's checkpoints.
+
+All candidates and plants of one impact model run at once on one native vector env; the frozen
+layers run once per step for all of them.
+
+A config asks for it with a ``policy_search`` section (:data:`SEARCH_DEFAULTS`)::
+
+    policy_search: {generations: 30, episodes: 12, sigma: 5.0e-4}
+
+It runs after the config's PPO fine-tuning, from the run's model (its best validated checkpoint),
+inside :func:`agents.training.train.train`, or on finished runs::
+
+    python -m agents.training.policy_search runs/sweep/ppo_position_distill_seed*
+
+``sigma`` is CMA-ES's initial step in output-layer weights (the action is in units of the
+residual's scale).  The run's model before the search is kept as ``search/start_model.zip``; the
+learning curve is ``search/validation/costs.csv`` and the generations ``search/generations.csv``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import shutil
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from agents.training.validation import (VALIDATION_SEED_OFFSET, make_validation_env, selection_key,
+                                        validation_episodes, validation_seeds)
+from sc_gym.physics.params import ConfigError
+
+__all__ = ["SEARCH_DEFAULTS", "search_settings", "impact_groups", "output_layer", "set_output_layer",
+           "population_costs", "worst_relative_change", "cma_es_search", "search_run", "main"]
+
+#: the ``policy_search`` fields and their defaults (``popsize`` None: pycma's, 4 + 3 ln n)
+SEARCH_DEFAULTS = {"generations": 30, "episodes": 12, "sigma": 5e-4, "popsize": None, "validate_every": 10}
+
+
+def search_settings(cfg: dict):
+    """The config's ``policy_search`` section with its defaults, or None without one (ConfigError
+    naming a bad field, its value and what is allowed)."""
+    if cfg.get("policy_search") is None:
+        return None
+    name = cfg.get("name")
+    section = cfg["policy_search"]
+    if not isinstance(section, dict):
+        raise ConfigError(f"config '{name}': policy_search = {section!r}: must be a mapping of "
+                          f"{sorted(SEARCH_DEFAULTS)}")
+    unknown = sorted(set(section) - set(SEARCH_DEFAULTS))
+    if unknown:
+        raise ConfigError(f"config '{name}': policy_search field(s) {unknown} unknown; allowed: {sorted(SEARCH_DEFAULTS)}")
+    out = {**SEARCH_DEFAULTS, **section}
+    for key, v in out.items():
+        if key == "sigma":
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (np.isfinite(v) and v > 0):
+                raise ConfigError(f"config '{name}': policy_search.sigma = {v!r}: must be a number > 0")
+        elif key == "popsize" and v is None:
+            continue
+        elif isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (2 if key == "popsize" else 1):
+            least = 2 if key == "popsize" else 1
+            raise ConfigError(f"config '{name}': policy_search.{key} = {v!r}: must be a whole number >= {least}"
+                              + (" or null" if key == "popsize" else ""))
+    if cfg.get("algo") != "ppo":
+        raise ConfigError(f"config '{name}': policy_search needs algo: ppo (an SB3 policy with an action_net), "
+                          f"not {cfg.get('algo')!r}")
+    return out
+
+
+def impact_groups(cfg: dict) -> tuple:
+    """The impact models the search scores separately: each model of the config's ``impact``
+    (``"random"``: all four)."""
+    from sc_gym.env.single import impact_choices
+
+    return impact_choices((cfg.get("env_kwargs") or {}).get("impact", "none"))
+
+
+def output_layer(model) -> np.ndarray:
+    """The SB3 policy's output layer (``action_net``) as one vector: its weights row by row, then its bias."""
+    net = model.policy.action_net
+    return np.concatenate([net.weight.detach().cpu().numpy().ravel(), net.bias.detach().cpu().numpy()]).astype(
+        np.float64)
+
+
+def set_output_layer(model, w) -> None:
+    """Write the vector of :func:`output_layer` back into the policy (in place)."""
+    import torch
+
+    net = model.policy.action_net
+    w = np.asarray(w, np.float64)
+    n_w = net.weight.numel()
+    if w.shape != (n_w + net.bias.numel(),):
+        raise ValueError(f"output layer: {w.shape[0] if w.ndim == 1 else w.shape} numbers, the policy's has "
+                         f"{n_w + net.bias.numel()}")
+    with torch.no_grad():
+        net.weight.copy_(torch.as_tensor(w[:n_w].reshape(net.weight.shape), dtype=net.weight.dtype))
+        net.bias.copy_(torch.as_tensor(w[n_w:], dtype=net.bias.dtype))
+
+
+def population_costs(model, venv, normalizer, layers, seeds: Sequence[int]) -> tuple:
+    """Episode costs (-return) of ``model`` with each of the output ``layers`` (rows as
+    :func:`output_layer`) on the plants of ``seeds``: an array ``(len(layers), len(seeds))``, and
+    the env steps taken (all sub-envs together).
+
+    ``venv`` is a native vector env of ``len(layers) * len(seeds)`` sub-envs; sub-env ``p * K + k``
+    runs layer p on seed k.  The policy is deterministic (its mean, clipped to the action box, as
+    ``model.predict(..., deterministic=True)``); a finished sub-env's later rewards are not counted.
+    """
+    import torch
+
+    layers = np.atleast_2d(np.asarray(layers, np.float64))
+    P, K = len(layers), len(seeds)
+    if venv.num_envs != P * K:
+        raise ValueError(f"population_costs: {venv.num_envs} sub-envs for {P} layers x {K} seeds")
+    n_act = model.policy.action_net.out_features
+    weights = layers[:, :-n_act].reshape(P, n_act, -1).astype(np.float32)
+    bias = layers[:, -n_act:].astype(np.float32)
+    low, high = venv.single_action_space.low, venv.single_action_space.high
+    policy = model.policy
+    norm = normalizer or (lambda obs: np.asarray(obs, np.float32))
+    obs, _ = venv.reset(seed=[int(s) for s in np.tile(np.asarray(seeds), P)])
+    ret, running = np.zeros(P * K), np.ones(P * K, dtype=bool)
+    steps = 0
+    while running.any():
+        with torch.no_grad():
+            x = torch.as_tensor(norm(obs), dtype=torch.float32)
+            h = policy.mlp_extractor.forward_actor(policy.extract_features(x, policy.pi_features_extractor))
+        mean = np.einsum("pkh,pah->pka", h.numpy().reshape(P, K, -1), weights) + bias[:, None, :]
+        obs, r, term, trunc, _ = venv.step(np.clip(mean.reshape(P * K, n_act), low, high))
+        ret[running] += r[running]
+        steps += int(running.sum())
+        running &= ~(np.asarray(term) | np.asarray(trunc))
+    return -ret.reshape(P, K), steps
+
+
+def worst_relative_change(costs: dict, reference: int) -> np.ndarray:
+    """Per layer, the largest relative change of its mean cost against layer ``reference``'s over
+    the groups of ``costs`` (group -> array ``(layers, seeds)`` of :func:`population_costs`)."""
+    rel = [c.mean(axis=1) / c[reference].mean() - 1.0 for c in costs.values()]
+    return np.max(rel, axis=0)
+
+
+def cma_es_search(cfg: dict, settings: dict, model, normalizer, seed: int, val_env, val_seeds: Sequence[int],
+                  folder: Path, log=print) -> dict:
+    """Search ``model``'s output layer by CMA-ES (module docstring).  The model is left with the
+    best validated layer (the start's if none validated better).
+
+    Writes ``<folder>/validation/costs.csv`` (the learning curve: env steps of the search, mean
+    cost, success, per-seed costs) and ``<folder>/generations.csv`` (per generation: env steps, the
+    step size, the best candidate's score and the CMA-ES mean's relative change per impact model,
+    on that generation's plants).
+
+    Returns ``{"env_steps", "start", "best", "generation", "final_layer"}``: the search's env steps,
+    the start's and the kept layer's validation cost, the generation of the kept layer (0: the
+    start), and the last CMA-ES mean.
+    """
+    import cma
+
+    from agents.agent import make_native_vec_env
+
+    w0 = output_layer(model)
+    opts = {"seed": int(seed) + 1, "verbose": -9}  # pycma: seed 0 would mean "from the clock"
+    if settings["popsize"] is not None:
+        opts["popsize"] = int(settings["popsize"])
+    es = cma.CMAEvolutionStrategy(w0, float(settings["sigma"]), opts)
+    K, groups = int(settings["episodes"]), impact_groups(cfg)
+    n_layers = es.popsize + 2  # the candidates, the start and the current mean
+    venvs = {}
+    rng = np.random.default_rng([int(seed), 0xE5])  # the run's plants: its own stream of training seeds
+    folder = Path(folder)
+    (folder / "validation").mkdir(parents=True, exist_ok=True)
+    curve, gens_csv = folder / "validation" / "costs.csv", folder / "generations.csv"
+    with open(curve, "w", newline="", encoding="utf-8") as fh:
+        csv.writer(fh).writerow(["env_steps", "mean_cost", "success"] + [f"seed_{s}" for s in val_seeds])
+    with open(gens_csv, "w", newline="", encoding="utf-8") as fh:
+        csv.writer(fh).writerow(["generation", "env_steps", "sigma", "best_score"] + [f"mean_change_{g}" for g in groups])
+    best = {"key": (True, float("inf")), "layer": w0, "cost": float("nan"), "generation": 0}
+    steps = 0
+
+    def validate(layer, generation: int) -> float:
+        set_output_layer(model, layer)
+        episodes = validation_episodes(model, val_env, val_seeds, normalizer)
+        costs = [-ep.ret for ep in episodes]
+        mean, success = float(np.mean(costs)), float(np.mean([ep.success for ep in episodes]))
+        with open(curve, "a", newline="", encoding="utf-8") as fh:
+            csv.writer(fh).writerow([steps, repr(mean), repr(success)] + [repr(c) for c in costs])
+        if selection_key(mean, success) < best["key"]:
+            best.update(key=selection_key(mean, success), layer=np.array(layer), cost=mean, generation=generation)
+        return mean
+
+    start = validate(w0, 0)
+    try:
+        for g in range(1, int(settings["generations"]) + 1):
+            candidates = es.ask()
+            layers = list(candidates) + [w0, es.mean]
+            plants = rng.integers(0, VALIDATION_SEED_OFFSET, K)
+            costs = {}
+            for impact in groups:
+                if impact not in venvs:
+                    venvs[impact] = make_native_vec_env(cfg, n_layers * K, impact=impact)
+                costs[impact], taken = population_costs(model, venvs[impact], normalizer, layers, plants)
+                steps += taken
+            score = worst_relative_change(costs, reference=n_layers - 2)
+            es.tell(candidates, score[:-2].tolist())
+            change = [float(c[-1].mean() / c[-2].mean() - 1.0) for c in costs.values()]
+            with open(gens_csv, "a", newline="", encoding="utf-8") as fh:
+                csv.writer(fh).writerow([g, steps, repr(float(es.sigma)), repr(float(score[:-2].min()))]
+                                        + [repr(c) for c in change])
+            log(f"cma-es generation {g}: best score {100 * score[:-2].min():+.4f} %, mean's change "
+                + " ".join(f"{imp} {100 * c:+.4f} %" for imp, c in zip(groups, change)) + f", sigma {es.sigma:.3g}")
+            if g % int(settings["validate_every"]) == 0 or g == int(settings["generations"]):
+                log(f"cma-es generation {g}: validation {validate(es.mean, g):.5f} (start {start:.5f})")
+    finally:
+        for v in venvs.values():
+            v.close()
+    set_output_layer(model, best["layer"])
+    return {"env_steps": steps, "start": start, "best": best["cost"], "generation": best["generation"],
+            "final_layer": np.array(es.mean)}
+
+
+def search_run(run, log=print) -> dict:
+    """Run the config's policy search on the run folder ``run`` (its ``model.zip`` and
+    ``obs_normalizer.npz``); the kept model becomes ``model.zip``, the one before is kept as
+    ``search/start_model.zip``.  A run searched before (``search/result.json``) is left as it is.
+
+    Returns the search's result (``search/result.json``): env steps, the start's and the kept
+    model's validation cost, the kept generation."""
+    from agents.agent import load_agent, load_config
+
+    run = Path(run)
+    cfg = load_config(run / "config.yaml")
+    settings = search_settings(cfg)
+    if settings is None:
+        raise ConfigError(f"{run / 'config.yaml'}: no policy_search section (add e.g. policy_search: {{generations: 30}})")
+    folder = run / "search"
+    if (folder / "result.json").is_file():
+        return json.loads((folder / "result.json").read_text(encoding="utf-8"))
+    folder.mkdir(parents=True, exist_ok=True)
+    if not (folder / "start_model.zip").is_file():  # a search stopped part-way restarts from the same model
+        shutil.copyfile(run / "model.zip", folder / "start_model.zip")
+    shutil.copyfile(folder / "start_model.zip", run / "model.zip")
+    agent = load_agent(run)
+    seeds = validation_seeds(cfg)
+    val_env = make_validation_env(cfg, len(seeds))
+    try:
+        res = cma_es_search(cfg, settings, agent.model, agent.obs_normalizer, int(cfg.get("seed", 0)), val_env, seeds,
+                            folder, log=log)
+    finally:
+        val_env.close()
+    if res["generation"] > 0:
+        agent.model.save(str(folder / "searched_model.zip"))
+        shutil.copyfile(folder / "searched_model.zip", run / "model.zip")
+    result = {k: (int(v) if k in ("env_steps", "generation") else float(v)) for k, v in res.items() if k != "final_layer"}
+    np.save(folder / "final_layer.npy", res["final_layer"])
+    (folder / "result.json").write_text(json.dumps(result, indent=1) + "\n", encoding="utf-8")
+    return result
+
+
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(prog="python -m agents.training.policy_search", description=__doc__.splitlines()[0])
+    p.add_argument("runs", nargs="+", type=Path, help="run folders whose config has a policy_search section")
+    args = p.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(1)
+    for run in args.runs:
+        res = search_run(run, log=lambda s, r=run: print(f"{r.name}: {s}", flush=True))
+        print(f"{run.name}: validation {res['start']:.5f} -> {res['best']:.5f} (generation {res['generation']})", flush=True)
+
+
+if __name__ == "__main__":
+    main()
