@@ -110,6 +110,12 @@ def test_search_undoes_a_damaged_bias(tmp_path):
     assert len(curve) == 3 and curve["mean_cost"][0] == pytest.approx(res["start"])  # start, generations 3 and 6
     before = (run / "model.zip").read_bytes()
     assert ps.search_run(run, log=lambda s: None) == res and (run / "model.zip").read_bytes() == before
+    from agents.training.ship import ship_run
+
+    shipped = ship_run(run, tmp_path / "shipped")[0]  # the agent brings the search's curve
+    assert (shipped / "search" / "validation" / "costs.csv").read_bytes() == (
+        run / "search" / "validation" / "costs.csv").read_bytes()
+    assert (shipped / "model.zip").read_bytes() == before
 
 
 def test_search_run_needs_a_section(tmp_path):
@@ -117,3 +123,13 @@ def test_search_run_needs_a_section(tmp_path):
     shutil.copytree(SHIPPED, run)
     with pytest.raises(ConfigError, match="no policy_search section"):
         ps.search_run(run)
+
+
+def test_train_refuses_a_bad_section_before_any_run_folder(tmp_path):
+    from agents.training.train import train
+
+    cfg = load_config("configs/agents/ppo_position_distill.yaml")
+    cfg["policy_search"] = {"sigma": -1.0}
+    with pytest.raises(ConfigError, match=r"policy_search\.sigma = -1\.0: must be a number > 0"):
+        train(cfg, 0, tmp_path, progress=False)
+    assert not any(tmp_path.iterdir())
