@@ -30,6 +30,7 @@ def small_config(**changes) -> dict:
     cfg["fine_tune"] = {"value_warmup_rollouts": 2, "value_warmup_epochs": 2}
     cfg["hyperparameters"] = {**cfg["hyperparameters"], "n_steps": 128, "batch_size": 256, "n_epochs": 2,
                               "policy_kwargs": {"net_arch": [64, 64], "log_std_init": -4.0}}
+    cfg.pop("policy_search", None)  # PPO's fine-tuning alone; the search: tests/test_policy_search.py
     cfg.update(changes)
     return cfg
 

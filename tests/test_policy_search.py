@@ -24,6 +24,13 @@ def short(cfg: dict, impact) -> dict:
     return {**cfg, "env_kwargs": {**cfg["env_kwargs"], "impact": impact, "tau_end": TAU_END}}
 
 
+def copy_of_shipped(tmp_path):
+    """A run folder made of the shipped agent, without its search (a run before it)."""
+    run = tmp_path / "run"
+    shutil.copytree(SHIPPED, run, ignore=shutil.ignore_patterns("search"))
+    return run
+
+
 def test_settings_defaults_and_bad_fields():
     cfg = load_config("configs/agents/ppo_position_distill.yaml")
     assert ps.search_settings({**cfg, "policy_search": None}) is None
@@ -83,8 +90,7 @@ def test_search_undoes_a_damaged_bias(tmp_path):
     layer that validates below it and wins back at least half of what the damage cost against the
     undamaged model; the kept layer is model.zip (re-validated from disk), the model before it is
     kept, and a second call leaves the run as it is."""
-    run = tmp_path / "run"
-    shutil.copytree(SHIPPED, run)
+    run = copy_of_shipped(tmp_path)
     cfg = short(load_config(run / "config.yaml"), ["none", "cfm"])
     cfg.update(seed=0, eval={"freq": 1, "episodes": 4},
                policy_search={"generations": 6, "episodes": 2, "sigma": 2e-3, "popsize": 8, "validate_every": 3})
@@ -119,8 +125,10 @@ def test_search_undoes_a_damaged_bias(tmp_path):
 
 
 def test_search_run_needs_a_section(tmp_path):
-    run = tmp_path / "run"
-    shutil.copytree(SHIPPED, run)
+    run = copy_of_shipped(tmp_path)
+    cfg = load_config(run / "config.yaml")
+    cfg.pop("policy_search")
+    (run / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False), encoding="utf-8")
     with pytest.raises(ConfigError, match="no policy_search section"):
         ps.search_run(run)
 

@@ -91,7 +91,8 @@ def ship_run(run: Path, to: Path) -> list:
             w = csv.DictWriter(fh, fieldnames=list(rows[0]))
             w.writeheader()
             w.writerows(rows)
-        start_cfg = {**cfg, "name": f"{cfg['name']}_start", "start_of": cfg["name"]}
+        start_cfg = {**{k: v for k, v in cfg.items() if k != "policy_search"},  # the start is not searched
+                     "name": f"{cfg['name']}_start", "start_of": cfg["name"]}
         dest = to / f"{cfg['name']}_start_seed{cfg['seed']}"
         _copy_agent(start, run / "distill" / "obs_normalizer.npz", start_cfg, dest)
         written.append(dest)
