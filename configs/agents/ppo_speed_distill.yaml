@@ -1,4 +1,4 @@
-# The speed MPC distilled into a residual PPO policy over lqr_speed (BC + DAgger), then fine-tuned by PPO.
+# The speed MPC distilled into a residual PPO policy over lqr_speed (BC + DAgger), fine-tuned by PPO, then by CMA-ES on its output layer.
 # Trained with: sc-gym sweep --configs configs/agents/ppo_speed_distill.yaml --seeds 0 1 2 3 4  (docs/agents.md)
 name: ppo_speed_distill
 algo: ppo
@@ -24,3 +24,4 @@ hyperparameters:
   policy_kwargs: {net_arch: {pi: [128, 128], vf: [64, 64]}, log_std_init: -4.0}   # exploration std 0.018 x 1.0 A = 0.018 A; critic 64 x 64 (as the position config, for learn()'s speed)
 eval: {freq: 50000, episodes: 32}   # 32 validation episodes (500 000-500 031): 8 ranked the DAgger rounds wrongly (docs/agents.md)
 checkpoint_freq: 500000
+policy_search: {generations: 30, episodes: 12, sigma: 5.0e-4}   # CMA-ES on the output layer after PPO, scored by the worst impact model (agents/training/policy_search.py, docs/agents.md)

@@ -54,3 +54,7 @@ eval:
   episodes: 32
 checkpoint_freq: 500000
 seed: 4
+policy_search:
+  generations: 30
+  episodes: 12
+  sigma: 0.0005

@@ -51,3 +51,7 @@ eval:
   episodes: 32
 checkpoint_freq: 500000
 seed: 3
+policy_search:
+  generations: 30
+  episodes: 12
+  sigma: 0.0005
