@@ -237,6 +237,28 @@ def test_learning_curves_are_median_and_iqr_over_seeds(tmp_path, tiny_run):
     assert (tmp_path / "curves.png").stat().st_size > 10_000
 
 
+def test_learning_curves_carry_each_seed_forward_and_continue_with_the_search(tmp_path):
+    """Runs validated at different env steps: the band runs on the union of their steps, each run
+    at its last validation so far; a run's policy search continues its curve after training."""
+    from agents.training.curves import curve_bands, read_curves
+
+    def run(name, rows, search=None):
+        folder = tmp_path / name
+        for sub, data in (("", rows), ("search/", search)):
+            if data is not None:
+                (folder / sub / "validation").mkdir(parents=True, exist_ok=True)
+                text = "env_steps,mean_cost\n" + "".join(f"{s},{v!r}\n" for s, v in data)
+                (folder / sub / "validation" / "costs.csv").write_text(text)
+        return folder
+
+    a = run("cfg_seed0", [(0, 5.0), (100, 4.0), (200, 3.0)], search=[(0, 3.0), (50, 2.5), (90, 2.0)])
+    b = run("cfg_seed1", [(0, 7.0), (150, 6.0), (200, 5.0)], search=[(0, 5.0), (60, 4.0), (90, 3.5)])
+    np.testing.assert_array_equal(read_curves([a])[0], [[0, 5], [100, 4], [200, 3], [201, 3], [250, 2.5], [290, 2]])
+    band = curve_bands([a, b])["cfg"]
+    assert list(band["steps"]) == [0, 100, 150, 200, 201, 250, 260, 290]
+    np.testing.assert_allclose(band["median"], [6.0, 5.5, 5.0, 4.0, 4.0, 3.75, 3.25, 2.75])  # (a + b) / 2, carried
+
+
 def test_optuna_tune_runs_trials_into_sqlite_and_writes_the_summary(tmp_path):
     """Two tiny trials: each trains, returns its best validation cost; the SQLite study holds both
     (a second call adds to it) and the summary names the best."""

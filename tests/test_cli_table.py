@@ -224,7 +224,7 @@ CURVES = [
     (["short_seed0"], "a row's env_steps or mean_cost is missing or not a number"),
     (["empty_seed0"], "validation/costs.csv: no validation rows"),
     (["binary_seed0"], "validation/costs.csv: is not UTF-8 text"),
-    (["other_seed1", "other_seed2"], "the 2 runs of other share no validated env steps"),
+    (["other_seed1", "other_seed2"], "the 2 runs of other share no span of validated env steps"),
     (["ok_seed0", "--bogus"], "unrecognized arguments: --bogus"),
 ]
 

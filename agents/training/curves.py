@@ -1,6 +1,7 @@
 """Learning curves: validation cost against env steps, the median and interquartile band over the
 training seeds of each configuration (the runs ``<config>_seed<N>``, their ``validation/costs.csv``
-from :mod:`agents.training.validation`), as a PNG.
+from :mod:`agents.training.validation`, continued by the policy search's
+``search/validation/costs.csv`` where a run has one, :mod:`agents.training.policy_search`), as a PNG.
 
     python -m agents.training.curves runs/sweep/ppo_position_residual_seed* [--out curves.png]
 """
@@ -24,7 +25,10 @@ __all__ = ["read_curves", "curve_bands", "check_image_path", "plot_learning_curv
 
 
 def read_curves(runs: List[Path]) -> List[np.ndarray]:
-    """Each run's validation curve (:func:`agents.training.validation.read_curve`), checked.
+    """Each run's validation curve (:func:`agents.training.validation.read_curve`), checked; a run
+    with a policy search (``search/validation/costs.csv``) has the search's curve after it, its
+    env steps counted on from the last of the training's; its first point, the model the search
+    started from (the training's best validated one), stands one env step after the training's last.
 
     Raises
     ------
@@ -37,40 +41,62 @@ def read_curves(runs: List[Path]) -> List[np.ndarray]:
         path = Path(run) / "validation" / "costs.csv"
         if not path.is_file():
             raise ConfigError(f"{run}: no validation/costs.csv (a run folder of agents.training.train)")
-        try:
-            curve = read_curve(run)
-        except UnicodeDecodeError:
-            raise ConfigError(f"{path}: is not UTF-8 text (a CSV of agents.training.validation)") from None
-        except csv.Error as exc:
-            raise ConfigError(f"{path}: is not a readable CSV ({exc})") from None
-        except KeyError as exc:
-            raise ConfigError(f"{path}: no column {exc} (needs env_steps and mean_cost)") from None
-        except (TypeError, ValueError):  # a short row (None) or a cell that is not a number
-            raise ConfigError(f"{path}: a row's env_steps or mean_cost is missing or not a number") from None
-        except OSError as exc:
-            raise ConfigError(f"{path}: cannot be read ({exc.strerror})") from None
-        if not len(curve):
-            raise ConfigError(f"{path}: no validation rows")
+        curve = _checked_curve(Path(run), path)
+        if (Path(run) / "search" / "validation" / "costs.csv").is_file():
+            search = _checked_curve(Path(run) / "search", Path(run) / "search" / "validation" / "costs.csv")
+            search[0, 0] = 1.0  # the search's start, a step after the training's last validation
+            curve = np.vstack([curve, search + [curve[-1, 0], 0.0]])
         curves.append(curve)
     return curves
 
 
+def _checked_curve(run: Path, path: Path) -> np.ndarray:
+    """``read_curve(run)`` (the CSV ``path``), every failure a ConfigError naming the file."""
+    try:
+        curve = read_curve(run)
+    except UnicodeDecodeError:
+        raise ConfigError(f"{path}: is not UTF-8 text (a CSV of agents.training.validation)") from None
+    except csv.Error as exc:
+        raise ConfigError(f"{path}: is not a readable CSV ({exc})") from None
+    except KeyError as exc:
+        raise ConfigError(f"{path}: no column {exc} (needs env_steps and mean_cost)") from None
+    except (TypeError, ValueError):  # a short row (None) or a cell that is not a number
+        raise ConfigError(f"{path}: a row's env_steps or mean_cost is missing or not a number") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot be read ({exc.strerror})") from None
+    if not len(curve):
+        raise ConfigError(f"{path}: no validation rows")
+    return curve
+
+
 def curve_bands(runs: List[Path]) -> Dict[str, dict]:
-    """configuration -> {steps, median, q25, q75, n_runs} over its runs, on the env steps all its
-    runs have validated at."""
+    """configuration -> {steps, median, q25, q75, n_runs, search_from} over its runs (``search_from``:
+    where their policy search starts, NaN without one), on the env steps any of its
+    runs validated at between the latest first and the earliest last validation, each run's cost
+    carried forward from its last validation at or before the step (a policy search's validations
+    fall at env steps that differ a little between seeds)."""
     groups: Dict[str, list] = {}
     for run, curve in zip(runs, read_curves(runs)):
         groups.setdefault(configuration(Path(run).name), []).append(curve)
     out = {}
     for config, curves in groups.items():
-        steps = sorted(set.intersection(*[set(c[:, 0]) for c in curves]))
+        first, last = max(c[0, 0] for c in curves), min(c[-1, 0] for c in curves)
+        steps = sorted(s for s in set().union(*[set(c[:, 0]) for c in curves]) if first <= s <= last)
         if not steps:
-            raise ConfigError(f"the {len(curves)} runs of {config} share no validated env steps (runs of different "
-                              "eval.freq?); give runs of one configuration's sweep")
-        values = np.array([[dict(map(tuple, c))[s] for s in steps] for c in curves])
+            raise ConfigError(f"the {len(curves)} runs of {config} share no span of validated env steps (one "
+                              "ends before another starts); give runs of one configuration's sweep")
+        values = np.array([[c[np.searchsorted(c[:, 0], s, side="right") - 1, 1] for s in steps] for c in curves])
         q25, med, q75 = np.percentile(values, [25, 50, 75], axis=0)
-        out[config] = {"steps": np.array(steps), "median": med, "q25": q25, "q75": q75, "n_runs": len(curves)}
+        out[config] = {"steps": np.array(steps), "median": med, "q25": q25, "q75": q75, "n_runs": len(curves),
+                       "search_from": _search_start([r for r in runs if configuration(Path(r).name) == config])}
     return out
+
+
+def _search_start(runs) -> float:
+    """The env step where the runs' policy search starts (the latest end of their training), or NaN
+    where none of them has one."""
+    ends = [read_curve(Path(r))[-1, 0] for r in runs if (Path(r) / "search" / "validation" / "costs.csv").is_file()]
+    return float(max(ends)) if ends else float("nan")
 
 
 def plot_learning_curves(runs: List[Path], path: Path) -> Dict[str, dict]:
@@ -89,6 +115,8 @@ def plot_learning_curves(runs: List[Path], path: Path) -> Dict[str, dict]:
         ax.plot(b["steps"], b["median"], label=f"median of {b['n_runs']} seeds")
         ax.fill_between(b["steps"], b["q25"], b["q75"], alpha=0.25, label="interquartile band")
         ax.axhline(b["median"][0], color="0.4", lw=0.8, ls="--", label="at the start (a residual agent: its base)")
+        if np.isfinite(b["search_from"]):
+            ax.axvline(b["search_from"], color="C3", lw=0.8, ls=":", label="CMA-ES policy search, from the best checkpoint")
         log = b["median"].max() > 20 * max(b["median"].min(), 1e-12)
         ax.set(title=config, xlabel="env steps", ylabel="validation cost", yscale="log" if log else "linear")
         ax.legend(fontsize=7)
