@@ -141,3 +141,19 @@ def test_train_refuses_a_bad_section_before_any_run_folder(tmp_path):
     with pytest.raises(ConfigError, match=r"policy_search\.sigma = -1\.0: must be a number > 0"):
         train(cfg, 0, tmp_path, progress=False)
     assert not any(tmp_path.iterdir())
+
+
+def test_the_command_refuses_a_bad_run_in_one_line_and_touches_nothing(tmp_path, capsys):
+    good = copy_of_shipped(tmp_path)
+    before = (good / "model.zip").read_bytes()
+    for bad, words in [(tmp_path / "absent", "absent: no config.yaml"),
+                       (tmp_path / "run" / "validation", "validation: no config.yaml")]:
+        with pytest.raises(SystemExit) as exc:
+            ps.main([str(good), str(bad)])
+        assert exc.value.code == 2
+        err = capsys.readouterr().err
+        assert words in err and len(err.strip().splitlines()) == 1
+    assert (good / "model.zip").read_bytes() == before and not (good / "search").exists()
+    with pytest.raises(ConfigError, match="no model.zip"):
+        (good / "model.zip").unlink()
+        ps.search_run(good)

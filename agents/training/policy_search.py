@@ -249,6 +249,9 @@ def search_run(run, log=print) -> dict:
     from agents.agent import load_agent, load_config
 
     run = Path(run)
+    for name in ("config.yaml", "model.zip"):
+        if not (run / name).is_file() and not (name == "model.zip" and (run / "search" / "start_model.zip").is_file()):
+            raise ConfigError(f"{run}: no {name} (a run folder of agents.training.train, or a shipped agent's)")
     cfg = load_config(run / "config.yaml")
     settings = search_settings(cfg)
     if settings is None:
@@ -278,9 +281,22 @@ def search_run(run, log=print) -> dict:
 
 
 def main(argv=None) -> None:
+    """``python -m agents.training.policy_search RUN ...``: every run is checked before any is
+    searched; a bad one is one error line naming it, exit code 2."""
     p = argparse.ArgumentParser(prog="python -m agents.training.policy_search", description=__doc__.splitlines()[0])
     p.add_argument("runs", nargs="+", type=Path, help="run folders whose config has a policy_search section")
     args = p.parse_args(argv)
+    from agents.agent import load_config
+
+    for run in args.runs:
+        try:
+            if not (run / "config.yaml").is_file():
+                raise ConfigError(f"{run}: no config.yaml (a run folder of agents.training.train, or a shipped agent's)")
+            if search_settings(load_config(run / "config.yaml")) is None:
+                raise ConfigError(f"{run / 'config.yaml'}: no policy_search section (add e.g. policy_search: "
+                                  "{generations: 30})")
+        except ConfigError as exc:
+            p.exit(2, f"{p.prog}: error: {exc}\n")
     import torch
 
     torch.set_num_threads(1)
