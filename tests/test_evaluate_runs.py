@@ -71,6 +71,15 @@ def test_bad_agents_path_is_one_line_and_writes_nothing(tmp_path, capsys):
     assert not out.exists()
 
 
+def _as_from_a_shell() -> None:
+    """The child's SIGINT as a shell leaves it: default action, not blocked. Signal dispositions and
+    masks are inherited through fork and exec, so a test process that ignores or blocks SIGINT
+    (a library's doing, in the suite's worker) would otherwise hand that on and the run would never
+    see the Ctrl-C this test sends."""
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, [signal.SIGINT])
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_stops_run_and_workers_and_keeps_rows(tmp_path):
     """SIGINT to the run's process group (what Ctrl-C sends): the run ends within seconds with code
     130, no process of it is left, and the finished episodes are in metrics.csv."""
@@ -78,7 +87,7 @@ def test_ctrl_c_stops_run_and_workers_and_keeps_rows(tmp_path):
     args = [sys.executable, "-m", "agents.evaluate", "--tasks", "position", "--impacts", "none", "cfm", "--seeds", "8",
             "--controllers", "vsc", "lqr", "pid", "--agents", "--workers", "2", "--out", str(out), "--no-progress"]
     proc = subprocess.Popen(args, cwd=ROOT, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+                            text=True, preexec_fn=_as_from_a_shell)
     deadline = time.time() + 240
     while _data_rows(out / "metrics.csv") < 3 and time.time() < deadline and proc.poll() is None:
         time.sleep(0.2)
