@@ -36,18 +36,26 @@ def read_curves(runs: List[Path]) -> List[np.ndarray]:
         A run without ``validation/costs.csv``, or one that cannot be read (not UTF-8 text, a
         missing column, a cell that is not a number, no rows), naming the file.
     """
-    curves = []
-    for run in runs:
-        path = Path(run) / "validation" / "costs.csv"
-        if not path.is_file():
-            raise ConfigError(f"{run}: no validation/costs.csv (a run folder of agents.training.train)")
-        curve = _checked_curve(Path(run), path)
-        if (Path(run) / "search" / "validation" / "costs.csv").is_file():
-            search = _checked_curve(Path(run) / "search", Path(run) / "search" / "validation" / "costs.csv")
-            search[0, 0] = 1.0  # the search's start, a step after the training's last validation
-            curve = np.vstack([curve, search + [curve[-1, 0], 0.0]])
-        curves.append(curve)
-    return curves
+    return [_joined(*_training_and_search(Path(run))) for run in runs]
+
+
+def _training_and_search(run: Path) -> tuple:
+    """A run's training curve and its policy search's (None without one), checked."""
+    path = run / "validation" / "costs.csv"
+    if not path.is_file():
+        raise ConfigError(f"{run}: no validation/costs.csv (a run folder of agents.training.train)")
+    search = run / "search"
+    has_search = (search / "validation" / "costs.csv").is_file()
+    return _checked_curve(run, path), _checked_curve(search, search / "validation" / "costs.csv") if has_search else None
+
+
+def _joined(training: np.ndarray, search) -> np.ndarray:
+    """The training curve continued by the search's (:func:`read_curves`)."""
+    if search is None:
+        return training
+    search = search.copy()
+    search[0, 0] = 1.0  # the search's start, a step after the training's last validation
+    return np.vstack([training, search + [training[-1, 0], 0.0]])
 
 
 def _checked_curve(run: Path, path: Path) -> np.ndarray:
@@ -76,8 +84,13 @@ def curve_bands(runs: List[Path]) -> Dict[str, dict]:
     carried forward from its last validation at or before the step (a policy search's validations
     fall at env steps that differ a little between seeds)."""
     groups: Dict[str, list] = {}
-    for run, curve in zip(runs, read_curves(runs)):
-        groups.setdefault(configuration(Path(run).name), []).append(curve)
+    search_from: Dict[str, float] = {}  # where a configuration's search starts: the latest end of its training
+    for run in runs:
+        config = configuration(Path(run).name)
+        training, search = _training_and_search(Path(run))
+        groups.setdefault(config, []).append(_joined(training, search))
+        if search is not None:
+            search_from[config] = max(search_from.get(config, -np.inf), float(training[-1, 0]))
     out = {}
     for config, curves in groups.items():
         first, last = max(c[0, 0] for c in curves), min(c[-1, 0] for c in curves)
@@ -88,15 +101,8 @@ def curve_bands(runs: List[Path]) -> Dict[str, dict]:
         values = np.array([[c[np.searchsorted(c[:, 0], s, side="right") - 1, 1] for s in steps] for c in curves])
         q25, med, q75 = np.percentile(values, [25, 50, 75], axis=0)
         out[config] = {"steps": np.array(steps), "median": med, "q25": q25, "q75": q75, "n_runs": len(curves),
-                       "search_from": _search_start([r for r in runs if configuration(Path(r).name) == config])}
+                       "search_from": search_from.get(config, float("nan"))}
     return out
-
-
-def _search_start(runs) -> float:
-    """The env step where the runs' policy search starts (the latest end of their training), or NaN
-    where none of them has one."""
-    ends = [read_curve(Path(r))[-1, 0] for r in runs if (Path(r) / "search" / "validation" / "costs.csv").is_file()]
-    return float(max(ends)) if ends else float("nan")
 
 
 def plot_learning_curves(runs: List[Path], path: Path) -> Dict[str, dict]:

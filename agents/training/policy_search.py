@@ -47,8 +47,8 @@ from typing import Sequence
 
 import numpy as np
 
-from agents.training.validation import (VALIDATION_SEED_OFFSET, make_validation_env, selection_key,
-                                        validation_episodes, validation_seeds)
+from agents.training.validation import (VALIDATION_SEED_OFFSET, make_validation_env, new_curve, selection_key,
+                                        validate_into_curve, validation_seeds)
 from sc_gym.physics.params import ConfigError
 
 __all__ = ["SEARCH_DEFAULTS", "search_settings", "impact_groups", "output_layer", "set_output_layer",
@@ -189,10 +189,8 @@ def cma_es_search(cfg: dict, settings: dict, model, normalizer, seed: int, val_e
     venvs = {}
     rng = np.random.default_rng([int(seed), 0xE5])  # the run's plants: its own stream of training seeds
     folder = Path(folder)
-    (folder / "validation").mkdir(parents=True, exist_ok=True)
-    curve, gens_csv = folder / "validation" / "costs.csv", folder / "generations.csv"
-    with open(curve, "w", newline="", encoding="utf-8") as fh:
-        csv.writer(fh).writerow(["env_steps", "mean_cost", "success"] + [f"seed_{s}" for s in val_seeds])
+    new_curve(folder, val_seeds)
+    gens_csv = folder / "generations.csv"
     with open(gens_csv, "w", newline="", encoding="utf-8") as fh:
         csv.writer(fh).writerow(["generation", "env_steps", "sigma", "best_score"] + [f"mean_change_{g}" for g in groups])
     best = {"key": (True, float("inf")), "layer": w0, "cost": float("nan"), "generation": 0}
@@ -200,11 +198,7 @@ def cma_es_search(cfg: dict, settings: dict, model, normalizer, seed: int, val_e
 
     def validate(layer, generation: int) -> float:
         set_output_layer(model, layer)
-        episodes = validation_episodes(model, val_env, val_seeds, normalizer)
-        costs = [-ep.ret for ep in episodes]
-        mean, success = float(np.mean(costs)), float(np.mean([ep.success for ep in episodes]))
-        with open(curve, "a", newline="", encoding="utf-8") as fh:
-            csv.writer(fh).writerow([steps, repr(mean), repr(success)] + [repr(c) for c in costs])
+        mean, success = validate_into_curve(model, val_env, val_seeds, normalizer, folder, steps)
         if selection_key(mean, success) < best["key"]:
             best.update(key=selection_key(mean, success), layer=np.array(layer), cost=mean, generation=generation)
         return mean

@@ -20,7 +20,7 @@ import numpy as np
 from agents.evaluation.rollout import rollout, vector_rollout
 
 __all__ = ["VALIDATION_SEED_OFFSET", "validation_seeds", "make_validation_env", "selection_key", "BestValidation",
-           "episode_cost", "validation_episodes", "validation_costs", "read_curve"]
+           "episode_cost", "validation_episodes", "validation_costs", "new_curve", "validate_into_curve", "read_curve"]
 
 VALIDATION_SEED_OFFSET = 500_000  # validation seeds: 500,000 + ..., below the evaluation range
 
@@ -69,6 +69,25 @@ def validation_episodes(model, env, seeds: Sequence[int], obs_filter=None) -> li
 def validation_costs(model, env, seeds: Sequence[int], obs_filter=None) -> list:
     """The episode costs (-return) of :func:`validation_episodes`."""
     return [-ep.ret for ep in validation_episodes(model, env, seeds, obs_filter)]
+
+
+def new_curve(folder: Path, seeds: Sequence[int]) -> None:
+    """Start ``<folder>/validation/costs.csv``, the learning curve: its header (env steps, mean
+    cost, success fraction, the cost of each seed)."""
+    (Path(folder) / "validation").mkdir(parents=True, exist_ok=True)
+    with open(Path(folder) / "validation" / "costs.csv", "w", newline="", encoding="utf-8") as fh:
+        csv.writer(fh).writerow(["env_steps", "mean_cost", "success"] + [f"seed_{s}" for s in seeds])
+
+
+def validate_into_curve(model, env, seeds: Sequence[int], obs_filter, folder: Path, env_steps: int) -> tuple:
+    """Validate ``model`` (:func:`validation_episodes`) and append the row to the curve of
+    :func:`new_curve` at ``env_steps``; returns the mean cost and the success fraction."""
+    episodes = validation_episodes(model, env, seeds, obs_filter)
+    costs = [-ep.ret for ep in episodes]
+    mean, success = float(np.mean(costs)), float(np.mean([ep.success for ep in episodes]))
+    with open(Path(folder) / "validation" / "costs.csv", "a", newline="", encoding="utf-8") as fh:
+        csv.writer(fh).writerow([int(env_steps), repr(mean), repr(success)] + [repr(c) for c in costs])
+    return mean, success
 
 
 def read_curve(run: Path) -> np.ndarray:
@@ -120,9 +139,7 @@ class BestValidation(_callback_base()):
         self.last = -1
 
     def _on_training_start(self) -> None:
-        (self.folder / "validation").mkdir(parents=True, exist_ok=True)
-        with open(self.folder / "validation" / "costs.csv", "w", newline="", encoding="utf-8") as fh:
-            csv.writer(fh).writerow(["env_steps", "mean_cost", "success"] + [f"seed_{s}" for s in self.seeds])
+        new_curve(self.folder, self.seeds)
         self._validate()
 
     def _on_step(self) -> bool:
@@ -132,11 +149,7 @@ class BestValidation(_callback_base()):
 
     def _validate(self) -> None:
         norm = self.normalizer()
-        episodes = validation_episodes(self.model, self.env, self.seeds, norm)
-        costs = [-ep.ret for ep in episodes]
-        mean, success = float(np.mean(costs)), float(np.mean([ep.success for ep in episodes]))
-        with open(self.folder / "validation" / "costs.csv", "a", newline="", encoding="utf-8") as fh:
-            csv.writer(fh).writerow([self.num_timesteps, repr(mean), repr(success)] + [repr(c) for c in costs])
+        mean, success = validate_into_curve(self.model, self.env, self.seeds, norm, self.folder, self.num_timesteps)
         self.last = self.num_timesteps
         succeeds = success == 1.0
         if selection_key(mean, success) < selection_key(self.best, float(self.best_succeeds)):
