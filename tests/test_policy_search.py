@@ -39,7 +39,11 @@ def test_settings_defaults_and_bad_fields():
                            ({"sigma": "1e-3"}, "policy_search.sigma = '1e-3'"),
                            ({"episodes": 0}, "policy_search.episodes = 0"),
                            ({"popsize": 1}, "policy_search.popsize = 1"),
-                           ({"generations": True}, "policy_search.generations = True"), ([3], "must be a mapping")]:
+                           ({"generations": True}, "policy_search.generations = True"),
+                           ({"nominal": "yes"}, "policy_search.nominal = 'yes': must be true or false"),
+                           ({"tail": 0.0}, "policy_search.tail = 0.0: must be a fraction"),
+                           ({"tail": 1.5}, "policy_search.tail = 1.5"),
+                           ([3], "must be a mapping")]:
         with pytest.raises(ConfigError, match=words.replace(".", r"\.").replace("[", r"\[")):
             ps.search_settings({**cfg, "policy_search": section})
     with pytest.raises(ConfigError, match="needs algo: ppo"):
@@ -83,6 +87,18 @@ def test_worst_relative_change_ranks_by_the_worst_group():
     costs = {"a": np.vstack([[1.0, 1.0], [1.9, 1.9], ref]),  # layer 0 gains 50 % on a, loses 10 % on b
              "b": np.vstack([[4.4, 4.4], [3.8, 3.8], 2 * ref])}  # layer 1 gains 5 % on both
     np.testing.assert_allclose(ps.worst_relative_change(costs, reference=2), [0.1, -0.05, 0.0])
+
+
+def test_tail_ranks_a_regime_switch_on_one_plant_behind_a_small_gain_on_each():
+    """Four plants: layer 0 gains 10 % on three and loses 20 % on one (its mean cost falls by 2.5 %);
+    layer 1 gains 1 % on each.  The mean ranks layer 0 first; the worst half (tail 0.5, the mean of
+    the two largest per-plant changes, (-0.1 + 0.2) / 2) ranks layer 1 first."""
+    ref = np.array([[2.0, 2.0, 2.0, 2.0]])
+    costs = {"a": np.vstack([[1.8, 1.8, 1.8, 2.4], [1.98, 1.98, 1.98, 1.98], ref])}
+    np.testing.assert_allclose(ps.worst_relative_change(costs, reference=2), [-0.025, -0.01, 0.0])
+    np.testing.assert_allclose(ps.worst_relative_change(costs, reference=2, tail=0.5), [0.05, -0.01, 0.0])
+    np.testing.assert_allclose(ps.worst_relative_change(costs, reference=2, tail=0.25), [0.2, -0.01, 0.0])
+    np.testing.assert_allclose(ps.worst_relative_change(costs, reference=2, tail=1.0), [-0.025, -0.01, 0.0])
 
 
 def test_search_undoes_a_damaged_bias(tmp_path):
@@ -157,3 +173,89 @@ def test_the_command_refuses_a_bad_run_in_one_line_and_touches_nothing(tmp_path,
     with pytest.raises(ConfigError, match="no model.zip"):
         (good / "model.zip").unlink()
         ps.search_run(good)
+
+
+def nominal_search_run(tmp_path):
+    """The damaged-bias run of the test above, searched with the nominal rig in its groups."""
+    run = copy_of_shipped(tmp_path)
+    cfg = short(load_config(run / "config.yaml"), ["none", "cfm"])
+    cfg.update(seed=0, eval={"freq": 1, "episodes": 4},
+               policy_search={"generations": 4, "episodes": 2, "sigma": 2e-3, "popsize": 8, "validate_every": 2,
+                              "nominal": True})
+    (run / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False), encoding="utf-8")
+    agent = load_agent(run)
+    ps.set_output_layer(agent.model, ps.output_layer(agent.model) + np.r_[np.zeros(128), 0.03])
+    agent.model.save(str(run / "model.zip"))
+    return run, cfg
+
+
+def rig_costs(run, cfg) -> dict:
+    """The nominal episode's cost of the run's model.zip under each impact model, by model.predict."""
+    agent = load_agent(run)
+    out = {}
+    for imp in cfg["env_kwargs"]["impact"]:
+        env = make_native_vec_env(cfg, 1, impact=imp, randomize=False)
+        out[imp] = validation_costs(agent.model, env, [0], agent.obs_normalizer)[0]
+        env.close()
+    return out
+
+
+def test_nominal_groups_score_and_guard_the_rig(tmp_path):
+    """With ``nominal: true`` the generations carry a nominal group per impact model; nominal.csv's
+    first row is the start's own rig episodes (model.predict, any seed: the rig is deterministic)
+    and the kept model.zip costs no more than the start on the rig under any impact model."""
+    run, cfg = nominal_search_run(tmp_path)
+    start = rig_costs(run, cfg)
+    res = ps.search_run(run, log=lambda s: None)
+    gens = np.genfromtxt(run / "search" / "generations.csv", delimiter=",", names=True)
+    assert list(gens.dtype.names[-4:]) == ["mean_change_none", "mean_change_cfm", "mean_change_none_nominal",
+                                           "mean_change_cfm_nominal"]
+    rows = np.genfromtxt(run / "search" / "validation" / "nominal.csv", delimiter=",", names=True)
+    assert len(rows) == 3 and rows["keepable"][0] == 1  # the start, generations 2 and 4
+    for imp in ("none", "cfm"):
+        assert rows[f"nominal_{imp}"][0] == pytest.approx(start[imp], rel=1e-5)
+    kept = rig_costs(run, cfg)
+    assert res["generation"] > 0 and all(kept[imp] <= start[imp] * (1 + 1e-6) for imp in start)
+
+
+def test_nominal_guard_keeps_the_start_when_every_layer_loses_on_the_rig(tmp_path, monkeypatch):
+    """A rig on which every layer but the start's costs 1 more: no searched layer may be kept, so
+    the run keeps its start (model.zip unchanged), however much better they validate."""
+    run, cfg = nominal_search_run(tmp_path)
+    damaged = (run / "model.zip").read_bytes()
+    w0 = ps.output_layer(load_agent(run).model)
+    real = ps.population_costs
+
+    def rig_punished(model, venv, normalizer, layers, seeds):
+        costs, steps = real(model, venv, normalizer, layers, seeds)
+        if venv.num_envs == 1:  # the validation's rig episodes
+            costs = costs + (0.0 if np.array_equal(np.atleast_2d(layers)[0], w0) else 1.0)
+        return costs, steps
+
+    monkeypatch.setattr(ps, "population_costs", rig_punished)
+    res = ps.search_run(run, log=lambda s: None)
+    rows = np.genfromtxt(run / "search" / "validation" / "nominal.csv", delimiter=",", names=True)
+    assert list(rows["keepable"]) == [1, 0, 0]
+    assert res["generation"] == 0 and (run / "model.zip").read_bytes() == damaged
+    curve = np.genfromtxt(run / "search" / "validation" / "costs.csv", delimiter=",", names=True)
+    assert curve["mean_cost"][1:].min() < curve["mean_cost"][0]  # the searched layers did validate better
+
+
+def test_nominal_search_starts_from_the_distilled_policy_that_the_model_lost_to(tmp_path):
+    """A run whose model.zip (PPO's checkpoint) is the damaged layer and whose distilled policy is
+    the undamaged one: the search starts from the distilled policy, and the kept model.zip costs
+    no more than it on the rig under any impact model."""
+    run, cfg = nominal_search_run(tmp_path)
+    damaged = (run / "model.zip").read_bytes()
+    (run / "distill").mkdir(exist_ok=True)
+    shutil.copyfile(SHIPPED + "/model.zip", run / "distill" / "distilled.zip")
+    undamaged = tmp_path / "undamaged"  # the distilled policy as an agent folder of the run's config
+    shutil.copytree(SHIPPED, undamaged, ignore=shutil.ignore_patterns("search"))
+    shutil.copyfile(run / "config.yaml", undamaged / "config.yaml")
+    reference = rig_costs(undamaged, cfg)
+    assert all(v < rig_costs(run, cfg)[k] for k, v in reference.items())  # the damage costs on the rig
+    res = ps.search_run(run, log=lambda s: None)
+    assert res["start_from"] == "distilled" and (run / "model.zip").read_bytes() != damaged
+    assert (run / "search" / "start_model.zip").read_bytes() == damaged  # the model before the search is kept
+    kept = rig_costs(run, cfg)
+    assert all(kept[imp] <= reference[imp] * (1 + 1e-6) for imp in reference)

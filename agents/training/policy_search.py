@@ -15,9 +15,21 @@ low-noise alternative: CMA-ES (Hansen 2016, by ``pycma``) on the mean's output l
 * **The worst impact model ranks.** A candidate's score is the largest relative change of its
   mean cost against the start's, over the impact models (:func:`worst_relative_change`): a
   candidate that gains on the mix by losing on one model ranks behind one that gains on each.
+* **The tail** (``tail: q``, 0 < q <= 1). A group's change is then the mean of the worst
+  ``ceil(q K)`` per-plant relative changes of its K plants, instead of the change of the mean: a
+  candidate that gains on most plants by switching a few into a costlier regime (the speed task's
+  hard contact, docs/agents.md) ranks by those few.
 * Every ``validate_every`` generations, and at the start and the end, the CMA-ES mean is validated
   on the config's validation seeds; the kept layer is the best validated one, the start included
   (:func:`~agents.training.validation.selection_key`), as for PPO's checkpoints.
+* **The nominal rig** (``nominal: true``). The nominal plant is deterministic, one episode per
+  impact model. With ``nominal`` it is one more group per impact model in the score (a candidate
+  that gains on the randomized plants by losing on the rig ranks by that loss), and a validated
+  layer is kept only if its nominal episode under every impact model costs no more than the
+  configuration's start's (``search/validation/nominal.csv``): the distilled policy's for a distilled
+  run, whose search starts from the distilled policy instead of the PPO checkpoint where that
+  checkpoint costs more on the rig (:func:`search_run`). The rig is then a training plant of the search, as
+  the one plant of a fixed-plant env is; randomized plants stay the held-out part of the evaluation.
 
 All candidates and plants of one impact model run at once on one native vector env; the frozen
 layers run once per step for all of them.
@@ -52,10 +64,11 @@ from agents.training.validation import (VALIDATION_SEED_OFFSET, make_validation_
 from sc_gym.physics.params import ConfigError
 
 __all__ = ["SEARCH_DEFAULTS", "search_settings", "impact_groups", "output_layer", "set_output_layer",
-           "population_costs", "worst_relative_change", "cma_es_search", "search_run", "main"]
+           "population_costs", "rig_costs", "worst_relative_change", "cma_es_search", "search_run", "main"]
 
 #: the ``policy_search`` fields and their defaults (``popsize`` None: pycma's, 4 + 3 ln n)
-SEARCH_DEFAULTS = {"generations": 30, "episodes": 12, "sigma": 5e-4, "popsize": None, "validate_every": 10}
+SEARCH_DEFAULTS = {"generations": 30, "episodes": 12, "sigma": 5e-4, "popsize": None, "validate_every": 10,
+                   "nominal": False, "tail": None}
 
 
 def search_settings(cfg: dict):
@@ -73,11 +86,17 @@ def search_settings(cfg: dict):
         raise ConfigError(f"config '{name}': policy_search field(s) {unknown} unknown; allowed: {sorted(SEARCH_DEFAULTS)}")
     out = {**SEARCH_DEFAULTS, **section}
     for key, v in out.items():
-        if key == "sigma":
+        if key == "tail":
+            if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v <= 1):
+                raise ConfigError(f"config '{name}': policy_search.tail = {v!r}: must be a fraction in (0, 1] or null")
+        elif key == "sigma":
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not (np.isfinite(v) and v > 0):
                 raise ConfigError(f"config '{name}': policy_search.sigma = {v!r}: must be a number > 0")
         elif key == "popsize" and v is None:
             continue
+        elif key == "nominal":
+            if not isinstance(v, bool):
+                raise ConfigError(f"config '{name}': policy_search.nominal = {v!r}: must be true or false")
         elif isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (2 if key == "popsize" else 1):
             least = 2 if key == "popsize" else 1
             raise ConfigError(f"config '{name}': policy_search.{key} = {v!r}: must be a whole number >= {least}"
@@ -154,22 +173,47 @@ def population_costs(model, venv, normalizer, layers, seeds: Sequence[int]) -> t
     return -ret.reshape(P, K), steps
 
 
-def worst_relative_change(costs: dict, reference: int) -> np.ndarray:
-    """Per layer, the largest relative change of its mean cost against layer ``reference``'s over
-    the groups of ``costs`` (group -> array ``(layers, seeds)`` of :func:`population_costs`)."""
-    rel = [c.mean(axis=1) / c[reference].mean() - 1.0 for c in costs.values()]
+def rig_costs(cfg: dict, model, normalizer, layer, seed: int, venvs: dict) -> dict:
+    """The nominal plant's episode cost of ``model`` with output ``layer`` under each impact model of
+    :func:`impact_groups` (the plant is deterministic: ``seed`` does not change it).  ``venvs``
+    caches a one-sub-env nominal vector env per impact model (the caller closes them)."""
+    from agents.agent import make_native_vec_env
+
+    out = {}
+    for imp in impact_groups(cfg):
+        if imp not in venvs:
+            venvs[imp] = make_native_vec_env(cfg, 1, impact=imp, randomize=False)
+        out[imp] = float(population_costs(model, venvs[imp], normalizer, [layer], [int(seed)])[0][0, 0])
+    return out
+
+
+def worst_relative_change(costs: dict, reference: int, tail=None) -> np.ndarray:
+    """Per layer, the largest relative change against layer ``reference`` over the groups of
+    ``costs`` (group -> array ``(layers, seeds)`` of :func:`population_costs`).  A group's change is
+    that of its mean cost, or with ``tail`` (a fraction q) the mean of its worst ``ceil(q K)``
+    per-seed relative changes (K seeds)."""
+    rel = []
+    for c in costs.values():
+        if tail is None:
+            rel.append(c.mean(axis=1) / c[reference].mean() - 1.0)
+        else:
+            per_seed = np.sort(c / c[reference] - 1.0, axis=1)
+            rel.append(per_seed[:, -int(np.ceil(tail * c.shape[1] - 1e-9)):].mean(axis=1))
     return np.max(rel, axis=0)
 
 
 def cma_es_search(cfg: dict, settings: dict, model, normalizer, seed: int, val_env, val_seeds: Sequence[int],
-                  folder: Path, log=print) -> dict:
+                  folder: Path, log=print, rig_reference=None) -> dict:
     """Search ``model``'s output layer by CMA-ES (module docstring).  The model is left with the
-    best validated layer (the start's if none validated better).
+    best validated layer (the start's if none validated better).  With ``settings["nominal"]`` a
+    layer may be kept only if its rig costs (:func:`rig_costs`) are at or below ``rig_reference``
+    (impact model -> cost; None: the start layer's).
 
     Writes ``<folder>/validation/costs.csv`` (the learning curve: env steps of the search, mean
     cost, success, per-seed costs) and ``<folder>/generations.csv`` (per generation: env steps, the
-    step size, the best candidate's score and the CMA-ES mean's relative change per impact model,
-    on that generation's plants).
+    step size, the best candidate's score and the CMA-ES mean's relative change per group, on that
+    generation's plants); with ``settings["nominal"]`` also ``<folder>/validation/nominal.csv``
+    (per validation: env steps, the nominal episode's cost per impact model, whether it may be kept).
 
     Returns ``{"env_steps", "start", "best", "generation", "final_layer"}``: the search's env steps,
     the start's and the kept layer's validation cost, the generation of the kept layer (0: the
@@ -184,22 +228,38 @@ def cma_es_search(cfg: dict, settings: dict, model, normalizer, seed: int, val_e
     if settings["popsize"] is not None:
         opts["popsize"] = int(settings["popsize"])
     es = cma.CMAEvolutionStrategy(w0, float(settings["sigma"]), opts)
-    K, groups = int(settings["episodes"]), impact_groups(cfg)
+    K, impacts, nominal = int(settings["episodes"]), impact_groups(cfg), bool(settings["nominal"])
+    # the score's groups: (label, impact model, nominal plant?)
+    groups = [(imp, imp, False) for imp in impacts] + ([(f"{imp}_nominal", imp, True) for imp in impacts]
+                                                      if nominal else [])
     n_layers = es.popsize + 2  # the candidates, the start and the current mean
-    venvs = {}
+    venvs, nominal_venvs = {}, {}
     rng = np.random.default_rng([int(seed), 0xE5])  # the run's plants: its own stream of training seeds
     folder = Path(folder)
     new_curve(folder, val_seeds)
     gens_csv = folder / "generations.csv"
     with open(gens_csv, "w", newline="", encoding="utf-8") as fh:
-        csv.writer(fh).writerow(["generation", "env_steps", "sigma", "best_score"] + [f"mean_change_{g}" for g in groups])
+        csv.writer(fh).writerow(["generation", "env_steps", "sigma", "best_score"]
+                                + [f"mean_change_{label}" for label, _, _ in groups])
+    if nominal:
+        with open(folder / "validation" / "nominal.csv", "w", newline="", encoding="utf-8") as fh:
+            csv.writer(fh).writerow(["env_steps"] + [f"nominal_{imp}" for imp in impacts] + ["keepable"])
     best = {"key": (True, float("inf")), "layer": w0, "cost": float("nan"), "generation": 0}
+    reference = dict(rig_reference or {})
     steps = 0
 
     def validate(layer, generation: int) -> float:
         set_output_layer(model, layer)
         mean, success = validate_into_curve(model, val_env, val_seeds, normalizer, folder, steps)
-        if selection_key(mean, success) < best["key"]:
+        keepable = True
+        if nominal:
+            costs = rig_costs(cfg, model, normalizer, layer, val_seeds[0], nominal_venvs)
+            if not reference:
+                reference.update(costs)
+            keepable = all(costs[imp] <= reference[imp] for imp in impacts)
+            with open(folder / "validation" / "nominal.csv", "a", newline="", encoding="utf-8") as fh:
+                csv.writer(fh).writerow([steps] + [repr(costs[imp]) for imp in impacts] + [int(keepable)])
+        if keepable and selection_key(mean, success) < best["key"]:
             best.update(key=selection_key(mean, success), layer=np.array(layer), cost=mean, generation=generation)
         return mean
 
@@ -210,23 +270,26 @@ def cma_es_search(cfg: dict, settings: dict, model, normalizer, seed: int, val_e
             layers = list(candidates) + [w0, es.mean]
             plants = rng.integers(0, VALIDATION_SEED_OFFSET, K)
             costs = {}
-            for impact in groups:
-                if impact not in venvs:
-                    venvs[impact] = make_native_vec_env(cfg, n_layers * K, impact=impact)
-                costs[impact], taken = population_costs(model, venvs[impact], normalizer, layers, plants)
+            for label, impact, on_rig in groups:
+                if label not in venvs:
+                    venvs[label] = make_native_vec_env(cfg, n_layers * (1 if on_rig else K), impact=impact,
+                                                       **({"randomize": False} if on_rig else {}))
+                costs[label], taken = population_costs(model, venvs[label], normalizer, layers,
+                                                       plants[:1] if on_rig else plants)
                 steps += taken
-            score = worst_relative_change(costs, reference=n_layers - 2)
+            score = worst_relative_change(costs, reference=n_layers - 2, tail=settings["tail"])
             es.tell(candidates, score[:-2].tolist())
             change = [float(c[-1].mean() / c[-2].mean() - 1.0) for c in costs.values()]
             with open(gens_csv, "a", newline="", encoding="utf-8") as fh:
                 csv.writer(fh).writerow([g, steps, repr(float(es.sigma)), repr(float(score[:-2].min()))]
                                         + [repr(c) for c in change])
             log(f"cma-es generation {g}: best score {100 * score[:-2].min():+.4f} %, mean's change "
-                + " ".join(f"{imp} {100 * c:+.4f} %" for imp, c in zip(groups, change)) + f", sigma {es.sigma:.3g}")
+                + " ".join(f"{label} {100 * c:+.4f} %" for (label, _, _), c in zip(groups, change))
+                + f", sigma {es.sigma:.3g}")
             if g % int(settings["validate_every"]) == 0 or g == int(settings["generations"]):
                 log(f"cma-es generation {g}: validation {validate(es.mean, g):.5f} (start {start:.5f})")
     finally:
-        for v in venvs.values():
+        for v in list(venvs.values()) + list(nominal_venvs.values()):
             v.close()
     set_output_layer(model, best["layer"])
     return {"env_steps": steps, "start": start, "best": best["cost"], "generation": best["generation"],
@@ -238,8 +301,13 @@ def search_run(run, log=print) -> dict:
     ``obs_normalizer.npz``); the kept model becomes ``model.zip``, the one before is kept as
     ``search/start_model.zip``.  A run searched before (``search/result.json``) is left as it is.
 
+    With ``nominal: true`` and a distilled policy (``distill/distilled.zip``: the configuration's
+    start), the kept layer must cost no more than the distilled policy on the rig under every impact
+    model, and the search starts from the distilled policy where the run's model (PPO's checkpoint)
+    costs more there (``start_from``: ``"distilled"``, else ``"model"``).
+
     Returns the search's result (``search/result.json``): env steps, the start's and the kept
-    model's validation cost, the kept generation."""
+    model's validation cost, the kept generation, ``start_from``."""
     from agents.agent import load_agent, load_config
 
     run = Path(run)
@@ -259,16 +327,32 @@ def search_run(run, log=print) -> dict:
     shutil.copyfile(folder / "start_model.zip", run / "model.zip")
     agent = load_agent(run)
     seeds = validation_seeds(cfg)
+    model, start_from, reference = agent.model, "model", None
+    if settings["nominal"] and (run / "distill" / "distilled.zip").is_file():
+        distilled = type(agent.model).load(str(run / "distill" / "distilled.zip"), device="cpu")
+        venvs = {}
+        try:
+            reference = rig_costs(cfg, distilled, agent.obs_normalizer, output_layer(distilled), seeds[0], venvs)
+            own = rig_costs(cfg, agent.model, agent.obs_normalizer, output_layer(agent.model), seeds[0], venvs)
+        finally:
+            for v in venvs.values():
+                v.close()
+        if any(own[imp] > reference[imp] for imp in own):
+            model, start_from = distilled, "distilled"
+            log("the run's model costs more on the rig than its distilled start ("
+                + ", ".join(f"{imp} {own[imp]:.4f} > {reference[imp]:.4f}" for imp in own if own[imp] > reference[imp])
+                + "): the search starts from the distilled policy")
     val_env = make_validation_env(cfg, len(seeds))
     try:
-        res = cma_es_search(cfg, settings, agent.model, agent.obs_normalizer, int(cfg.get("seed", 0)), val_env, seeds,
-                            folder, log=log)
+        res = cma_es_search(cfg, settings, model, agent.obs_normalizer, int(cfg.get("seed", 0)), val_env, seeds,
+                            folder, log=log, rig_reference=reference)
     finally:
         val_env.close()
-    if res["generation"] > 0:
-        agent.model.save(str(folder / "searched_model.zip"))
+    if res["generation"] > 0 or start_from == "distilled":
+        model.save(str(folder / "searched_model.zip"))
         shutil.copyfile(folder / "searched_model.zip", run / "model.zip")
     result = {k: (int(v) if k in ("env_steps", "generation") else float(v)) for k, v in res.items() if k != "final_layer"}
+    result["start_from"] = start_from
     np.save(folder / "final_layer.npy", res["final_layer"])
     (folder / "result.json").write_text(json.dumps(result, indent=1) + "\n", encoding="utf-8")
     return result
