@@ -25,4 +25,4 @@ hyperparameters:
   policy_kwargs: {net_arch: {pi: [128, 128], vf: [64, 64]}, log_std_init: -4.0, features_extractor: fine_gap, features_extractor_kwargs: {scale: 0.003}}   # tanh(gap / 3 mm) added to the policy's input (agents/features.py, docs/agents.md); exploration std 0.018 x 3.5 A = 0.064 A; critic 64 x 64 (learn 28k env steps/s, not 18k, bench/train_speed.py)
 eval: {freq: 50000, episodes: 32}   # 32 validation episodes (500 000-500 031): 8 ranked the DAgger rounds wrongly (docs/agents.md)
 checkpoint_freq: 500000
-policy_search: {generations: 30, episodes: 12, sigma: 5.0e-4}   # CMA-ES on the output layer after PPO, scored by the worst impact model (agents/training/policy_search.py, docs/agents.md)
+policy_search: {generations: 30, episodes: 12, sigma: 5.0e-4, nominal: true}   # CMA-ES on the output layer after PPO, scored by the worst impact model and the rig, kept only if no costlier on the rig than the distilled start (agents/training/policy_search.py, docs/agents.md)

@@ -58,3 +58,4 @@ policy_search:
   generations: 30
   episodes: 12
   sigma: 0.0005
+  nominal: true
