@@ -216,6 +216,11 @@ def test_nominal_groups_score_and_guard_the_rig(tmp_path):
         assert rows[f"nominal_{imp}"][0] == pytest.approx(start[imp], rel=1e-5)
     kept = rig_costs(run, cfg)
     assert res["generation"] > 0 and all(kept[imp] <= start[imp] * (1 + 1e-6) for imp in start)
+    from agents.training.ship import ship_run
+
+    shipped = ship_run(run, tmp_path / "shipped")[0]  # the agent brings the rig's curve
+    assert (shipped / "search" / "validation" / "nominal.csv").read_bytes() == (
+        run / "search" / "validation" / "nominal.csv").read_bytes()
 
 
 def test_nominal_guard_keeps_the_start_when_every_layer_loses_on_the_rig(tmp_path, monkeypatch):
