@@ -308,16 +308,10 @@ def search_run(run, log=print) -> dict:
 
     Returns the search's result (``search/result.json``): env steps, the start's and the kept
     model's validation cost, the kept generation, ``start_from``."""
-    from agents.agent import load_agent, load_config
+    from agents.agent import load_agent
 
     run = Path(run)
-    for name in ("config.yaml", "model.zip"):
-        if not (run / name).is_file() and not (name == "model.zip" and (run / "search" / "start_model.zip").is_file()):
-            raise ConfigError(f"{run}: no {name} (a run folder of agents.training.train, or a shipped agent's)")
-    cfg = load_config(run / "config.yaml")
-    settings = search_settings(cfg)
-    if settings is None:
-        raise ConfigError(f"{run / 'config.yaml'}: no policy_search section (add e.g. policy_search: {{generations: 30}})")
+    cfg, settings = _checked_run(run, needs_model=True)
     folder = run / "search"
     if (folder / "result.json").is_file():
         return json.loads((folder / "result.json").read_text(encoding="utf-8"))
@@ -358,21 +352,31 @@ def search_run(run, log=print) -> dict:
     return result
 
 
+def _checked_run(run: Path, needs_model: bool) -> tuple:
+    """A run folder's config and its ``policy_search`` settings; a ConfigError names a missing
+    ``config.yaml`` (or, with ``needs_model``, ``model.zip``: a search stopped part-way has its
+    ``search/start_model.zip``) or a config without the section."""
+    from agents.agent import load_config
+
+    for name in ("config.yaml",) + (("model.zip",) if needs_model else ()):
+        if not (run / name).is_file() and not (name == "model.zip" and (run / "search" / "start_model.zip").is_file()):
+            raise ConfigError(f"{run}: no {name} (a run folder of agents.training.train, or a shipped agent's)")
+    cfg = load_config(run / "config.yaml")
+    settings = search_settings(cfg)
+    if settings is None:
+        raise ConfigError(f"{run / 'config.yaml'}: no policy_search section (add e.g. policy_search: {{generations: 30}})")
+    return cfg, settings
+
+
 def main(argv=None) -> None:
     """``python -m agents.training.policy_search RUN ...``: every run is checked before any is
     searched; a bad one is one error line naming it, exit code 2."""
     p = argparse.ArgumentParser(prog="python -m agents.training.policy_search", description=__doc__.splitlines()[0])
     p.add_argument("runs", nargs="+", type=Path, help="run folders whose config has a policy_search section")
     args = p.parse_args(argv)
-    from agents.agent import load_config
-
     for run in args.runs:
         try:
-            if not (run / "config.yaml").is_file():
-                raise ConfigError(f"{run}: no config.yaml (a run folder of agents.training.train, or a shipped agent's)")
-            if search_settings(load_config(run / "config.yaml")) is None:
-                raise ConfigError(f"{run / 'config.yaml'}: no policy_search section (add e.g. policy_search: "
-                                  "{generations: 30})")
+            _checked_run(run, needs_model=False)
         except ConfigError as exc:
             p.exit(2, f"{p.prog}: error: {exc}\n")
     import torch

@@ -81,8 +81,9 @@ def ship_run(run: Path, to: Path) -> list:
     written = [out]
     if (run / "search" / "result.json").is_file():  # the policy search's curve (agents.training.policy_search)
         (out / "search" / "validation").mkdir(parents=True, exist_ok=True)
-        for name in ("result.json", "generations.csv", "validation/costs.csv", "validation/nominal.csv"):
-            if name != "validation/nominal.csv" or (run / "search" / name).is_file():  # nominal: with `nominal: true`
+        optional = ("validation/nominal.csv",)  # the rig's costs: a search with `nominal: true`
+        for name in ("result.json", "generations.csv", "validation/costs.csv") + optional:
+            if name not in optional or (run / "search" / name).is_file():
                 shutil.copyfile(run / "search" / name, out / "search" / name)
     start = run / "distill" / "distilled.zip"
     if start.is_file():
