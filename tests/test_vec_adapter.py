@@ -250,3 +250,44 @@ def test_render_tiles_the_sub_envs_frames():
     img = venv.render()
     assert img.dtype == np.uint8 and img.ndim == 3 and img.size >= 2 * frames[0].size
     venv.close()
+
+
+def test_info_keys_keep_only_what_sb3_reads_and_learning_is_unchanged():
+    """``info_keys=()`` (the training env's): the per-env infos carry only ``TimeLimit.truncated``
+    and, at an episode's end, ``terminal_observation``, equal to the full adapter's; a named key
+    is carried as the full adapter carries it; PPO learns bit for bit the same parameters."""
+    import torch
+    from stable_baselines3 import PPO
+
+    cfg = load_config("configs/agents/ppo_position.yaml")
+
+    def adapter(keys):
+        venv = Sb3VecEnv(make_vec_env(cfg, 3, "vector_entry_point", tau_end=1.5), info_keys=keys)
+        venv.seed(7)
+        return venv
+
+    full, lean, one = adapter(None), adapter(()), adapter(["n_impacts"])
+    assert _same(full.reset(), lean.reset()) and _same(lean.reset_infos, [{}, {}, {}])
+    one.reset()
+    n_done = 0
+    for k in range(40):
+        a = _actions(k, 3)
+        (o1, r1, d1, i1), (o2, r2, d2, i2), (_, _, _, i3) = full.step(a), lean.step(a), one.step(a)
+        assert _same((o1, r1, d1), (o2, r2, d2))
+        for f, l, n in zip(i1, i2, i3):
+            assert set(l) == {"TimeLimit.truncated"} | ({"terminal_observation"} & set(f))
+            assert all(_same(l[key], f[key]) for key in l)
+            assert set(n) == set(l) | {"n_impacts"} and n["n_impacts"] == f["n_impacts"]
+        n_done += int(d1.sum())
+    assert n_done == 3 * 2 and len(i1[0]) > 5  # the full infos carry the env's keys
+    with pytest.raises(TypeError, match="info_keys = 'n_impacts': must be a sequence of info key names"):
+        Sb3VecEnv(make_vec_env(cfg, 1, "vector_entry_point"), info_keys="n_impacts")
+
+    def learned(keys):
+        torch.manual_seed(0)
+        model = PPO("MlpPolicy", adapter(keys), n_steps=16, batch_size=24, n_epochs=2, seed=0, device="cpu")
+        model.learn(96)
+        return [p.detach().numpy().copy() for p in model.policy.parameters()]
+
+    for a, b in zip(learned(None), learned(())):
+        np.testing.assert_array_equal(a, b)

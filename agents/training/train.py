@@ -159,7 +159,9 @@ def make_training_env(cfg: dict, seed: int):
         from agents.training.vec_env import make_sb3_vec_env
 
         mode = cfg.get("vectorization_mode", VECTORIZATION_MODES[0])
-        env = make_sb3_vec_env(make_vec_env(cfg, n_envs, mode))  # VecMonitor(Sb3VecEnv(...))
+        # VecMonitor(Sb3VecEnv(...)); nothing in training reads the env's info (validation and the
+        # evaluation run their own envs), so SB3's per-env infos carry only what SB3 reads
+        env = make_sb3_vec_env(make_vec_env(cfg, n_envs, mode), info_keys=())
         env.seed(seed * n_envs)  # env i: seed * n_envs + i, used at the first reset (model.learn)
         env.action_space.seed(seed)
     if norm_obs or norm_reward:

@@ -53,7 +53,7 @@ __all__ = ["Sb3VecEnv", "make_sb3_vec_env", "unbatch_info"]
 
 
 def make_sb3_vec_env(env="SliderCrankImpact-v1", num_envs: Optional[int] = None, monitor_kwargs: Optional[dict] = None,
-                     **env_kwargs):
+                     info_keys: Optional[Sequence[str]] = None, **env_kwargs):
     """A Stable-Baselines3 ``VecEnv`` with episode statistics over a Gymnasium vector env:
     ``VecMonitor(Sb3VecEnv(venv))``.
 
@@ -72,6 +72,8 @@ def make_sb3_vec_env(env="SliderCrankImpact-v1", num_envs: Optional[int] = None,
         The number of envs for an env id (default 1).
     monitor_kwargs : dict, optional
         Passed to ``VecMonitor`` (``filename``, ``info_keywords``).
+    info_keys : sequence of str, optional
+        Passed to :class:`Sb3VecEnv`: the env info keys SB3's per-env infos carry (default all).
     **env_kwargs
         The env's arguments for an env id (``task``, ``impact``, ``tau_end``, ...).
 
@@ -93,7 +95,7 @@ def make_sb3_vec_env(env="SliderCrankImpact-v1", num_envs: Optional[int] = None,
             raise TypeError("make_sb3_vec_env: num_envs and env arguments go with an env id, not with a vector env "
                             f"made already ({env!r})")
         venv = env
-    return VecMonitor(Sb3VecEnv(venv), **(monitor_kwargs or {}))
+    return VecMonitor(Sb3VecEnv(venv, info_keys=info_keys), **(monitor_kwargs or {}))
 
 
 def _is_next_step(mode) -> bool:
@@ -179,6 +181,12 @@ class Sb3VecEnv(VecEnv):
         E.g. ``gymnasium.make_vec("SliderCrankImpact-v0", num_envs=N, vectorization_mode=...)``;
         its ``metadata["autoreset_mode"]`` must be ``AutoresetMode.NEXT_STEP`` and its ``reset``
         must support ``options={"reset_mask": mask}`` (see the module docstring).
+    info_keys : sequence of str, optional
+        The top-level keys of the vector env's info that the per-env infos carry (their masks
+        kept); None (the default): every key.  Unbatching the info into one dict per env is Python
+        work per step and env; a training run that reads none of it passes ``()``, and its infos
+        then carry only ``TimeLimit.truncated`` and, at an episode's end, ``terminal_observation``
+        (all SB3's algorithms, ``VecMonitor`` and ``VecNormalize`` read).
 
     Notes
     -----
@@ -187,7 +195,7 @@ class Sb3VecEnv(VecEnv):
     continue each env's RNG.
     """
 
-    def __init__(self, venv: gym.vector.VectorEnv):
+    def __init__(self, venv: gym.vector.VectorEnv, info_keys: Optional[Sequence[str]] = None):
         mode = (getattr(venv, "metadata", None) or {}).get("autoreset_mode")
         if not _is_next_step(mode):
             raise ValueError(
@@ -195,6 +203,9 @@ class Sb3VecEnv(VecEnv):
                 f"{venv!r} has {mode!r}.  (SB3's same-step autoreset is rebuilt from next-step autoreset with "
                 "reset(options={'reset_mask': ...}); make the vector env with autoreset_mode=NEXT_STEP, the default.)")
         self.venv = venv
+        if info_keys is not None and (isinstance(info_keys, str) or not all(isinstance(k, str) for k in info_keys)):
+            raise TypeError(f"Sb3VecEnv: info_keys = {info_keys!r}: must be a sequence of info key names or None")
+        self.info_keys = None if info_keys is None else tuple(info_keys)
         self._actions: Optional[np.ndarray] = None
         super().__init__(int(venv.num_envs), venv.single_observation_space, venv.single_action_space)
 
@@ -210,7 +221,7 @@ class Sb3VecEnv(VecEnv):
         else:
             options = None
         obs, info = self.venv.reset(seed=seeds, options=options)
-        self.reset_infos = unbatch_info(info, self.num_envs)
+        self.reset_infos = unbatch_info(self._kept(info), self.num_envs)
         self._reset_seeds()
         self._reset_options()
         return _take(obs, self.observation_space, None)
@@ -230,18 +241,24 @@ class Sb3VecEnv(VecEnv):
         terminated = np.asarray(terminated, dtype=bool).reshape(self.num_envs)
         truncated = np.asarray(truncated, dtype=bool).reshape(self.num_envs)
         dones = terminated | truncated
-        infos = unbatch_info(info, self.num_envs)
-        for i in range(self.num_envs):
-            infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+        infos = unbatch_info(self._kept(info), self.num_envs)
+        for d, cut in zip(infos, (truncated & ~terminated).tolist()):
+            d["TimeLimit.truncated"] = cut
         if dones.any():
             for i in np.flatnonzero(dones):
                 infos[i]["terminal_observation"] = _row(obs, self.observation_space, i)
             reset_obs, reset_info = self.venv.reset(options={"reset_mask": dones.copy()})
             _splice(obs, _take(reset_obs, self.observation_space, None), self.observation_space, dones)
-            per_env = unbatch_info(reset_info, self.num_envs)
+            per_env = unbatch_info(self._kept(reset_info), self.num_envs)
             for i in np.flatnonzero(dones):
                 self.reset_infos[i] = per_env[i]
         return obs, np.asarray(rewards, dtype=np.float32).reshape(self.num_envs), dones, infos
+
+    def _kept(self, info: dict) -> dict:
+        """The part of a vector info dict that the per-env infos carry (``info_keys`` and their masks)."""
+        if self.info_keys is None:
+            return info
+        return {k: v for k, v in info.items() if k in self.info_keys or (k[:1] == "_" and k[1:] in self.info_keys)}
 
     # ------------------------------------------------------------------ the rest of the VecEnv API
     def close(self) -> None:
