@@ -43,6 +43,7 @@ def test_settings_defaults_and_bad_fields():
                            ({"nominal": "yes"}, "policy_search.nominal = 'yes': must be true or false"),
                            ({"tail": 0.0}, "policy_search.tail = 0.0: must be a fraction"),
                            ({"tail": 1.5}, "policy_search.tail = 1.5"),
+                           ({"reference": "best"}, "policy_search.reference = 'best': must be one of"),
                            ([3], "must be a mapping")]:
         with pytest.raises(ConfigError, match=words.replace(".", r"\.").replace("[", r"\[")):
             ps.search_settings({**cfg, "policy_search": section})
@@ -264,3 +265,70 @@ def test_nominal_search_starts_from_the_distilled_policy_that_the_model_lost_to(
     assert (run / "search" / "start_model.zip").read_bytes() == damaged  # the model before the search is kept
     kept = rig_costs(run, cfg)
     assert all(kept[imp] <= reference[imp] * (1 + 1e-6) for imp in reference)
+
+
+def test_reference_start_ranks_against_the_start_and_keeps_the_models_path(tmp_path):
+    """``reference: start`` with a distilled policy that equals the model scores every generation
+    exactly as the default reference (the same rows: the same CMA-ES path, with the start's
+    episodes counted in the env steps); with the damaged model
+    and the undamaged distilled policy the search starts from the model (not the distilled policy,
+    although the model costs more on the rig), and its candidates score against the distilled policy:
+    positive at first (the damage is not undone in one step), where the default reference (the
+    damaged model against itself, no distilled policy) scores its best candidate below zero."""
+    def search(reference, distilled, name):
+        run, cfg = nominal_search_run(tmp_path / name)
+        cfg["policy_search"].update(reference=reference, generations=2)
+        (run / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False), encoding="utf-8")
+        if distilled is not False:
+            (run / "distill").mkdir(exist_ok=True)
+            shutil.copyfile(distilled or run / "model.zip", run / "distill" / "distilled.zip")
+        res = ps.search_run(run, log=lambda s: None)
+        return res, np.genfromtxt(run / "search" / "generations.csv", delimiter=",", names=True), run
+
+    _, same_default, _ = search("search", None, "a")
+    _, same_start, _ = search("start", None, "b")
+    np.testing.assert_array_equal(same_start["sigma"], same_default["sigma"])  # the same ranking, the same step
+    for name in same_default.dtype.names[3:]:  # the start's row runs in its own float32 batch: 1e-7 of a change
+        np.testing.assert_allclose(same_start[name], same_default[name], rtol=0, atol=1e-7, err_msg=name)
+    assert (same_start["env_steps"] > same_default["env_steps"]).all()
+    res, gens, run = search("start", SHIPPED + "/model.zip", "c")
+    _, centred, _ = search("search", False, "d")  # the damaged model, against itself
+    assert res["start_from"] == "model"
+    assert (run / "search" / "start_model.zip").read_bytes() != (run / "distill" / "distilled.zip").read_bytes()
+    assert gens["best_score"][0] > 0 > centred["best_score"][0]
+
+
+def test_reference_start_needs_a_distilled_policy(tmp_path):
+    run, cfg = nominal_search_run(tmp_path)
+    cfg["policy_search"]["reference"] = "start"
+    (run / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False), encoding="utf-8")
+    with pytest.raises(ConfigError, match="reference = 'start' needs the configuration's start, distill/distilled.zip"):
+        ps.search_run(run)
+    assert not (run / "search").exists()
+
+
+def test_reference_start_keeps_the_model_when_no_layer_passes_the_rig(tmp_path, monkeypatch):
+    """Searching a damaged model against its undamaged distilled start, with a rig on which every
+    searched layer costs 1 more: the damaged start costs more on the rig than the distilled policy,
+    so no validated layer is keepable; the run keeps its model (model.zip unchanged) and reports
+    the start's validation cost as the kept one."""
+    run, cfg = nominal_search_run(tmp_path)
+    cfg["policy_search"].update(reference="start", generations=2)
+    (run / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False), encoding="utf-8")
+    (run / "distill").mkdir(exist_ok=True)
+    shutil.copyfile(SHIPPED + "/model.zip", run / "distill" / "distilled.zip")
+    damaged = (run / "model.zip").read_bytes()
+    unpunished = [ps.output_layer(load_agent(run).model), ps.output_layer(load_agent(SHIPPED).model)]
+    real = ps.population_costs
+
+    def rig_punished(model, venv, normalizer, layers, seeds):  # the start's and the distilled policy's layers cost as they do
+        costs, steps = real(model, venv, normalizer, layers, seeds)
+        if venv.num_envs == 1 and not any(np.array_equal(np.atleast_2d(layers)[0], w) for w in unpunished):
+            costs = costs + 1.0
+        return costs, steps
+
+    monkeypatch.setattr(ps, "population_costs", rig_punished)
+    res = ps.search_run(run, log=lambda s: None)
+    rows = np.genfromtxt(run / "search" / "validation" / "nominal.csv", delimiter=",", names=True)
+    assert list(rows["keepable"]) == [0, 0]  # the start, generation 2
+    assert res["generation"] == 0 and res["best"] == res["start"] and (run / "model.zip").read_bytes() == damaged

@@ -19,6 +19,12 @@ low-noise alternative: CMA-ES (Hansen 2016, by ``pycma``) on the mean's output l
   ``ceil(q K)`` per-plant relative changes of its K plants, instead of the change of the mean: a
   candidate that gains on most plants by switching a few into a costlier regime (the speed task's
   hard contact, docs/agents.md) ranks by those few.
+* **The reference** (``reference``). ``"search"`` (the default): the changes are against the
+  layer the search started from. ``"start"``: against the configuration's start (a distilled run's
+  distilled policy, run beside the candidates on the same plants), and the search starts from the
+  run's model whatever it costs on the rig. A search that continues from an already searched model
+  then ranks by the cell the model is worst in against the start: the target "every seed at or
+  below its start in every cell".
 * Every ``validate_every`` generations, and at the start and the end, the CMA-ES mean is validated
   on the config's validation seeds; the kept layer is the best validated one, the start included
   (:func:`~agents.training.validation.selection_key`), as for PPO's checkpoints.
@@ -68,7 +74,10 @@ __all__ = ["SEARCH_DEFAULTS", "search_settings", "impact_groups", "output_layer"
 
 #: the ``policy_search`` fields and their defaults (``popsize`` None: pycma's, 4 + 3 ln n)
 SEARCH_DEFAULTS = {"generations": 30, "episodes": 12, "sigma": 5e-4, "popsize": None, "validate_every": 10,
-                   "nominal": False, "tail": None}
+                   "nominal": False, "tail": None, "reference": "search"}
+
+#: what a candidate's change is measured against (``reference``)
+REFERENCES = ("search", "start")
 
 
 def search_settings(cfg: dict):
@@ -94,6 +103,9 @@ def search_settings(cfg: dict):
                 raise ConfigError(f"config '{name}': policy_search.sigma = {v!r}: must be a number > 0")
         elif key == "popsize" and v is None:
             continue
+        elif key == "reference":
+            if v not in REFERENCES:
+                raise ConfigError(f"config '{name}': policy_search.reference = {v!r}: must be one of {list(REFERENCES)}")
         elif key == "nominal":
             if not isinstance(v, bool):
                 raise ConfigError(f"config '{name}': policy_search.nominal = {v!r}: must be true or false")
@@ -203,11 +215,13 @@ def worst_relative_change(costs: dict, reference: int, tail=None) -> np.ndarray:
 
 
 def cma_es_search(cfg: dict, settings: dict, model, normalizer, seed: int, val_env, val_seeds: Sequence[int],
-                  folder: Path, log=print, rig_reference=None) -> dict:
+                  folder: Path, log=print, rig_reference=None, start_model=None) -> dict:
     """Search ``model``'s output layer by CMA-ES (module docstring).  The model is left with the
     best validated layer (the start's if none validated better).  With ``settings["nominal"]`` a
     layer may be kept only if its rig costs (:func:`rig_costs`) are at or below ``rig_reference``
-    (impact model -> cost; None: the start layer's).
+    (impact model -> cost; None: the start layer's).  With ``start_model`` (an SB3 model of the same
+    observation normalization: the configuration's start) every candidate's change is against that
+    model's cost on the same plants instead of the start layer's.
 
     Writes ``<folder>/validation/costs.csv`` (the learning curve: env steps of the search, mean
     cost, success, per-seed costs) and ``<folder>/generations.csv`` (per generation: env steps, the
@@ -233,7 +247,7 @@ def cma_es_search(cfg: dict, settings: dict, model, normalizer, seed: int, val_e
     groups = [(imp, imp, False) for imp in impacts] + ([(f"{imp}_nominal", imp, True) for imp in impacts]
                                                       if nominal else [])
     n_layers = es.popsize + 2  # the candidates, the start and the current mean
-    venvs, nominal_venvs = {}, {}
+    venvs, nominal_venvs, start_venvs = {}, {}, {}
     rng = np.random.default_rng([int(seed), 0xE5])  # the run's plants: its own stream of training seeds
     folder = Path(folder)
     new_curve(folder, val_seeds)
@@ -264,6 +278,8 @@ def cma_es_search(cfg: dict, settings: dict, model, normalizer, seed: int, val_e
         return mean
 
     start = validate(w0, 0)
+    if not np.isfinite(best["cost"]):  # a start the rig guard refuses is still what is kept if nothing is keepable
+        best["cost"] = start
     try:
         for g in range(1, int(settings["generations"]) + 1):
             candidates = es.ask()
@@ -277,7 +293,19 @@ def cma_es_search(cfg: dict, settings: dict, model, normalizer, seed: int, val_e
                 costs[label], taken = population_costs(model, venvs[label], normalizer, layers,
                                                        plants[:1] if on_rig else plants)
                 steps += taken
-            score = worst_relative_change(costs, reference=n_layers - 2, tail=settings["tail"])
+            scored = costs
+            if start_model is not None:  # the configuration's start on the same plants, as one more row
+                scored = {}
+                for label, impact, on_rig in groups:
+                    if label not in start_venvs:
+                        start_venvs[label] = make_native_vec_env(cfg, 1 if on_rig else K, impact=impact,
+                                                                 **({"randomize": False} if on_rig else {}))
+                    ref, taken = population_costs(start_model, start_venvs[label], normalizer,
+                                                  [output_layer(start_model)], plants[:1] if on_rig else plants)
+                    steps += taken
+                    scored[label] = np.vstack([costs[label], ref])
+            score = worst_relative_change(scored, reference=n_layers if start_model is not None else n_layers - 2,
+                                          tail=settings["tail"])[:n_layers]
             es.tell(candidates, score[:-2].tolist())
             change = [float(c[-1].mean() / c[-2].mean() - 1.0) for c in costs.values()]
             with open(gens_csv, "a", newline="", encoding="utf-8") as fh:
@@ -289,7 +317,7 @@ def cma_es_search(cfg: dict, settings: dict, model, normalizer, seed: int, val_e
             if g % int(settings["validate_every"]) == 0 or g == int(settings["generations"]):
                 log(f"cma-es generation {g}: validation {validate(es.mean, g):.5f} (start {start:.5f})")
     finally:
-        for v in list(venvs.values()) + list(nominal_venvs.values()):
+        for v in list(venvs.values()) + list(nominal_venvs.values()) + list(start_venvs.values()):
             v.close()
     set_output_layer(model, best["layer"])
     return {"env_steps": steps, "start": start, "best": best["cost"], "generation": best["generation"],
@@ -331,15 +359,18 @@ def search_run(run, log=print) -> dict:
         finally:
             for v in venvs.values():
                 v.close()
-        if any(own[imp] > reference[imp] for imp in own):
+        if settings["reference"] == "search" and any(own[imp] > reference[imp] for imp in own):
             model, start_from = distilled, "distilled"
             log("the run's model costs more on the rig than its distilled start ("
                 + ", ".join(f"{imp} {own[imp]:.4f} > {reference[imp]:.4f}" for imp in own if own[imp] > reference[imp])
                 + "): the search starts from the distilled policy")
+    start_model = None
+    if settings["reference"] == "start":
+        start_model = type(agent.model).load(str(run / "distill" / "distilled.zip"), device="cpu")
     val_env = make_validation_env(cfg, len(seeds))
     try:
         res = cma_es_search(cfg, settings, model, agent.obs_normalizer, int(cfg.get("seed", 0)), val_env, seeds,
-                            folder, log=log, rig_reference=reference)
+                            folder, log=log, rig_reference=reference, start_model=start_model)
     finally:
         val_env.close()
     if res["generation"] > 0 or start_from == "distilled":
@@ -365,6 +396,9 @@ def _checked_run(run: Path, needs_model: bool) -> tuple:
     settings = search_settings(cfg)
     if settings is None:
         raise ConfigError(f"{run / 'config.yaml'}: no policy_search section (add e.g. policy_search: {{generations: 30}})")
+    if settings["reference"] == "start" and not (run / "distill" / "distilled.zip").is_file():
+        raise ConfigError(f"{run}: policy_search.reference = 'start' needs the configuration's start, "
+                          f"distill/distilled.zip (a distilled run)")
     return cfg, settings
 
 
