@@ -9,7 +9,13 @@ of the distilled MPC; its network is the largest shipped), in this one process w
   and the first rollout's compile time is paid in a warm-up ``learn`` of one rollout;
 * ``env``: env steps per second of the same vector env (same ``n_envs``, residual base, obs
   normalization) stepped with zero actions through the SB3 interface, no learning;
-* ``env raw``: the native vector env alone (``env.step`` of the Gymnasium vector face).
+* ``env raw``: the native vector env alone (``env.step`` of the Gymnasium vector face);
+* ``learn, all infos``: ``learn`` on a second model and env whose SB3 adapter unbatches the env's
+  whole info into per-env dicts every step (``Sb3VecEnv(info_keys=None)``, the training env before
+  it passed ``info_keys=()``): the baseline of the ratio printed last.
+
+This machine's speed drifts by tens of percent within minutes, so the two ``learn`` rates are
+timed in alternation, ``--repeats`` times each, and their medians are printed.
 
 The issue's target (issue 20) is ``learn`` >= 25 000 env steps/s with the shipped
 hyperparameters.  Run: ``python bench/train_speed.py [--config PATH] [--steps N] [--n-envs K]
@@ -43,6 +49,7 @@ def main(argv=None) -> None:
     ap.add_argument("--n-envs", type=int, default=None, help="override the config's n_envs")
     ap.add_argument("--batch-size", type=int, default=None, help="override the config's minibatch size")
     ap.add_argument("--n-steps", type=int, default=None, help="override the config's steps per sub-env per rollout")
+    ap.add_argument("--repeats", type=int, default=3, help="alternating timings of each learn() (medians printed)")
     args = ap.parse_args(argv)
 
     import torch
@@ -60,16 +67,37 @@ def main(argv=None) -> None:
         cfg["hyperparameters"]["n_steps"] = int(args.n_steps)
     n_envs = int(cfg["n_envs"])
     rollout = n_envs * int(cfg["hyperparameters"]["n_steps"])
-    with tempfile.TemporaryDirectory() as tb:
+    steps = max(rollout, (args.steps // rollout) * rollout)
+
+    def warmed_model(all_infos: bool, tb: str):
+        """A fresh training env and model after a one-rollout warm-up; (the env, the model, the warm-up's seconds)."""
         env = make_training_env(cfg, seed=0)
+        if all_infos:
+            from agents.training.vec_env import Sb3VecEnv
+
+            inner = env
+            while not isinstance(inner, Sb3VecEnv):
+                inner = inner.venv
+            inner.info_keys = None
         model = build_model(cfg, env, seed=0, tb_dir=Path(tb))
         t0 = time.perf_counter()
         model.learn(total_timesteps=rollout)  # compile / first rollout, not timed
-        warm = time.perf_counter() - t0
-        steps = max(rollout, (args.steps // rollout) * rollout)
+        return env, model, time.perf_counter() - t0
+
+    def timed(model) -> float:
         t0 = time.perf_counter()
         model.learn(total_timesteps=steps, reset_num_timesteps=False)
-        learn_s = time.perf_counter() - t0
+        return time.perf_counter() - t0
+
+    with tempfile.TemporaryDirectory() as tb:
+        env, model, warm = warmed_model(False, tb)
+        full_env, full_model, _ = warmed_model(True, tb)
+        lean_times, full_times = [], []
+        for _ in range(max(1, args.repeats)):
+            lean_times.append(timed(model))
+            full_times.append(timed(full_model))
+        learn_s, full_s = float(np.median(lean_times)), float(np.median(full_times))
+        full_env.close()
 
         # the same SB3 vector env, zero actions, no learning
         env.reset()
@@ -96,10 +124,14 @@ def main(argv=None) -> None:
           f"batch {cfg['hyperparameters'].get('batch_size')}, epochs {cfg['hyperparameters'].get('n_epochs')}; "
           f"1 torch thread, NUMBA_NUM_THREADS={os.environ['NUMBA_NUM_THREADS']}; load {load[0]:.2f}")
     print(f"warm-up learn (one rollout, compile included): {warm:.1f} s")
-    print(f"learn    {steps / learn_s:10.0f} env steps/s  ({steps} steps in {learn_s:.1f} s)")
+    print(f"learn    {steps / learn_s:10.0f} env steps/s  ({steps} steps in {learn_s:.1f} s; median of "
+          + ", ".join(f"{steps / t:.0f}" for t in lean_times) + ")")
     print(f"env      {n * n_envs / env_s:10.0f} env steps/s  (SB3 VecEnv, zero actions)")
     print(f"env raw  {n * n_envs / raw_s:10.0f} env steps/s  (native vector face)")
-    print(f"learn / env = {steps / learn_s / (n * n_envs / env_s):.3f}; target (issue 20): learn >= 25000")
+    print(f"learn, all infos {steps / full_s:6.0f} env steps/s  (the adapter unbatching the env's info every step; "
+          "median of " + ", ".join(f"{steps / t:.0f}" for t in full_times) + ")")
+    print(f"learn / env = {steps / learn_s / (n * n_envs / env_s):.3f}; learn / learn with all infos = "
+          f"{full_s / learn_s:.2f}; target (issue 20): learn >= 25000")
 
 
 if __name__ == "__main__":

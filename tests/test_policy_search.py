@@ -44,6 +44,7 @@ def test_settings_defaults_and_bad_fields():
                            ({"tail": 0.0}, "policy_search.tail = 0.0: must be a fraction"),
                            ({"tail": 1.5}, "policy_search.tail = 1.5"),
                            ({"reference": "best"}, "policy_search.reference = 'best': must be one of"),
+                           ({"parameters": "all"}, "policy_search.parameters = 'all': must be one of"),
                            ([3], "must be a mapping")]:
         with pytest.raises(ConfigError, match=words.replace(".", r"\.").replace("[", r"\[")):
             ps.search_settings({**cfg, "policy_search": section})
@@ -232,8 +233,8 @@ def test_nominal_guard_keeps_the_start_when_every_layer_loses_on_the_rig(tmp_pat
     w0 = ps.output_layer(load_agent(run).model)
     real = ps.population_costs
 
-    def rig_punished(model, venv, normalizer, layers, seeds):
-        costs, steps = real(model, venv, normalizer, layers, seeds)
+    def rig_punished(model, venv, normalizer, layers, seeds, parameters="output"):
+        costs, steps = real(model, venv, normalizer, layers, seeds, parameters)
         if venv.num_envs == 1:  # the validation's rig episodes
             costs = costs + (0.0 if np.array_equal(np.atleast_2d(layers)[0], w0) else 1.0)
         return costs, steps
@@ -321,8 +322,8 @@ def test_reference_start_keeps_the_model_when_no_layer_passes_the_rig(tmp_path, 
     unpunished = [ps.output_layer(load_agent(run).model), ps.output_layer(load_agent(SHIPPED).model)]
     real = ps.population_costs
 
-    def rig_punished(model, venv, normalizer, layers, seeds):  # the start's and the distilled policy's layers cost as they do
-        costs, steps = real(model, venv, normalizer, layers, seeds)
+    def rig_punished(model, venv, normalizer, layers, seeds, parameters="output"):  # the start's and the distilled policy's layers cost as they do
+        costs, steps = real(model, venv, normalizer, layers, seeds, parameters)
         if venv.num_envs == 1 and not any(np.array_equal(np.atleast_2d(layers)[0], w) for w in unpunished):
             costs = costs + 1.0
         return costs, steps
@@ -332,3 +333,53 @@ def test_reference_start_keeps_the_model_when_no_layer_passes_the_rig(tmp_path, 
     rows = np.genfromtxt(run / "search" / "validation" / "nominal.csv", delimiter=",", names=True)
     assert list(rows["keepable"]) == [0, 0]  # the start, generation 2
     assert res["generation"] == 0 and res["best"] == res["start"] and (run / "model.zip").read_bytes() == damaged
+
+
+def test_output_and_bias_costs_are_the_policys_own_episodes():
+    """``parameters: output+bias`` (257 numbers: the output layer, then the last hidden layer's
+    bias): each row's costs equal ``model.predict``'s episodes with those numbers written in."""
+    agent = load_agent(SHIPPED)
+    cfg, model = short(agent.config, "cfm"), agent.model
+    w0 = ps.output_layer(model, "output+bias")
+    assert w0.shape == (257,) and np.array_equal(w0[:129], ps.output_layer(model))
+    shift = np.zeros(257)
+    shift[129:] = 0.05 * np.cos(np.arange(128))  # every hidden unit's bias moved
+    layers = [w0, w0 + shift]
+    seeds = [11, 12]
+    venv = make_native_vec_env(cfg, len(layers) * len(seeds))
+    costs, _ = ps.population_costs(model, venv, agent.obs_normalizer, layers, seeds, "output+bias")
+    val_env = make_validation_env(cfg, len(seeds))
+    for layer, row in zip(layers, costs):
+        ps.set_output_layer(model, layer, "output+bias")
+        np.testing.assert_allclose(row, validation_costs(model, val_env, seeds, agent.obs_normalizer), rtol=1e-5)
+    assert not np.allclose(costs[0], costs[1])  # the shift changes the episodes
+    ps.set_output_layer(model, w0, "output+bias")
+    with pytest.raises(ValueError, match="129 numbers, the policy's has 257"):
+        ps.set_output_layer(model, w0[:129], "output+bias")
+    with pytest.raises(ValueError, match="layers of 257 numbers, the output layer has 129"):
+        ps.population_costs(model, venv, agent.obs_normalizer, layers, seeds)
+
+
+def test_output_and_bias_search_undoes_a_damaged_bias_and_moves_the_hidden_bias(tmp_path):
+    """The damaged-bias run (output bias shifted by 0.03) searched with ``parameters: output+bias``:
+    the kept model validates below the damaged start, its last hidden bias has moved with the
+    output layer, and model.zip re-validated from disk costs what the search reported."""
+    run = copy_of_shipped(tmp_path)
+    cfg = short(load_config(run / "config.yaml"), ["none", "cfm"])
+    cfg.update(seed=0, eval={"freq": 1, "episodes": 4},
+               policy_search={"generations": 6, "episodes": 2, "sigma": 2e-3, "popsize": 8, "validate_every": 3,
+                              "parameters": "output+bias"})
+    (run / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False), encoding="utf-8")
+    agent = load_agent(run)
+    w0 = ps.output_layer(agent.model, "output+bias")
+    ps.set_output_layer(agent.model, w0 + np.r_[np.zeros(128), 0.03, np.zeros(128)], "output+bias")
+    agent.model.save(str(run / "model.zip"))
+
+    res = ps.search_run(run, log=lambda s: None)
+    assert res["generation"] > 0 and res["best"] < res["start"]
+    again = load_agent(run)
+    kept = ps.output_layer(again.model, "output+bias")
+    assert np.abs(kept[129:] - w0[129:]).max() > 1e-4  # the hidden bias was searched too
+    val_env = make_validation_env(cfg, 4)
+    cost = np.mean(validation_costs(again.model, val_env, validation_seeds(cfg), again.obs_normalizer))
+    assert cost == pytest.approx(res["best"], rel=1e-9)

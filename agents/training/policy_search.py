@@ -25,6 +25,10 @@ low-noise alternative: CMA-ES (Hansen 2016, by ``pycma``) on the mean's output l
   run's model whatever it costs on the rig. A search that continues from an already searched model
   then ranks by the cell the model is worst in against the start: the target "every seed at or
   below its start in every cell".
+* **The parameters** (``parameters``). ``"output"`` (the default): the output layer. ``"output+bias"``:
+  it and the last hidden layer's bias (257 numbers for 128 units), which moves the hidden units'
+  operating points; the layers before run once per step for all candidates, the last one's
+  activation once per candidate.
 * Every ``validate_every`` generations, and at the start and the end, the CMA-ES mean is validated
   on the config's validation seeds; the kept layer is the best validated one, the start included
   (:func:`~agents.training.validation.selection_key`), as for PPO's checkpoints.
@@ -74,10 +78,12 @@ __all__ = ["SEARCH_DEFAULTS", "search_settings", "impact_groups", "output_layer"
 
 #: the ``policy_search`` fields and their defaults (``popsize`` None: pycma's, 4 + 3 ln n)
 SEARCH_DEFAULTS = {"generations": 30, "episodes": 12, "sigma": 5e-4, "popsize": None, "validate_every": 10,
-                   "nominal": False, "tail": None, "reference": "search"}
+                   "nominal": False, "tail": None, "reference": "search", "parameters": "output"}
 
 #: what a candidate's change is measured against (``reference``)
 REFERENCES = ("search", "start")
+#: what the search moves (``parameters``): the output layer, or it and the last hidden layer's bias
+PARAMETERS = ("output", "output+bias")
 
 
 def search_settings(cfg: dict):
@@ -103,6 +109,9 @@ def search_settings(cfg: dict):
                 raise ConfigError(f"config '{name}': policy_search.sigma = {v!r}: must be a number > 0")
         elif key == "popsize" and v is None:
             continue
+        elif key == "parameters":
+            if v not in PARAMETERS:
+                raise ConfigError(f"config '{name}': policy_search.parameters = {v!r}: must be one of {list(PARAMETERS)}")
         elif key == "reference":
             if v not in REFERENCES:
                 raise ConfigError(f"config '{name}': policy_search.reference = {v!r}: must be one of {list(REFERENCES)}")
@@ -127,32 +136,51 @@ def impact_groups(cfg: dict) -> tuple:
     return impact_choices((cfg.get("env_kwargs") or {}).get("impact", "none"))
 
 
-def output_layer(model) -> np.ndarray:
-    """The SB3 policy's output layer (``action_net``) as one vector: its weights row by row, then its bias."""
+def _last_hidden(model) -> int:
+    """The index in the actor's ``policy_net`` of its last ``Linear``, which must be followed by one
+    activation only (SB3's MlpExtractor: Linear, activation, ..., Linear, activation)."""
+    import torch
+
+    net = model.policy.mlp_extractor.policy_net
+    idx = [i for i, m in enumerate(net) if isinstance(m, torch.nn.Linear)]
+    if not idx or len(net) - idx[-1] != 2:
+        raise ValueError(f"policy_search.parameters = 'output+bias': the actor {net} does not end in Linear, activation")
+    return idx[-1]
+
+
+def output_layer(model, parameters: str = "output") -> np.ndarray:
+    """The searched parameters of an SB3 policy as one vector: its output layer (``action_net``), the
+    weights row by row, then the bias; with ``parameters="output+bias"`` then the last hidden
+    layer's bias."""
     net = model.policy.action_net
-    return np.concatenate([net.weight.detach().cpu().numpy().ravel(), net.bias.detach().cpu().numpy()]).astype(
-        np.float64)
+    parts = [net.weight.detach().cpu().numpy().ravel(), net.bias.detach().cpu().numpy()]
+    if parameters == "output+bias":
+        parts.append(model.policy.mlp_extractor.policy_net[_last_hidden(model)].bias.detach().cpu().numpy())
+    return np.concatenate(parts).astype(np.float64)
 
 
-def set_output_layer(model, w) -> None:
+def set_output_layer(model, w, parameters: str = "output") -> None:
     """Write the vector of :func:`output_layer` back into the policy (in place)."""
     import torch
 
-    net = model.policy.action_net
+    tensors = [model.policy.action_net.weight, model.policy.action_net.bias]
+    if parameters == "output+bias":
+        tensors.append(model.policy.mlp_extractor.policy_net[_last_hidden(model)].bias)
     w = np.asarray(w, np.float64)
-    n_w = net.weight.numel()
-    if w.shape != (n_w + net.bias.numel(),):
-        raise ValueError(f"output layer: {w.shape[0] if w.ndim == 1 else w.shape} numbers, the policy's has "
-                         f"{n_w + net.bias.numel()}")
+    n = sum(t.numel() for t in tensors)
+    if w.shape != (n,):
+        raise ValueError(f"output layer: {w.shape[0] if w.ndim == 1 else w.shape} numbers, the policy's has {n}")
     with torch.no_grad():
-        net.weight.copy_(torch.as_tensor(w[:n_w].reshape(net.weight.shape), dtype=net.weight.dtype))
-        net.bias.copy_(torch.as_tensor(w[n_w:], dtype=net.bias.dtype))
+        at = 0
+        for t in tensors:
+            t.copy_(torch.as_tensor(w[at:at + t.numel()].reshape(t.shape), dtype=t.dtype))
+            at += t.numel()
 
 
-def population_costs(model, venv, normalizer, layers, seeds: Sequence[int]) -> tuple:
+def population_costs(model, venv, normalizer, layers, seeds: Sequence[int], parameters: str = "output") -> tuple:
     """Episode costs (-return) of ``model`` with each of the output ``layers`` (rows as
-    :func:`output_layer`) on the plants of ``seeds``: an array ``(len(layers), len(seeds))``, and
-    the env steps taken (all sub-envs together).
+    :func:`output_layer` with ``parameters``) on the plants of ``seeds``: an array
+    ``(len(layers), len(seeds))``, and the env steps taken (all sub-envs together).
 
     ``venv`` is a native vector env of ``len(layers) * len(seeds)`` sub-envs; sub-env ``p * K + k``
     runs layer p on seed k.  The policy is deterministic (its mean, clipped to the action box, as
@@ -164,9 +192,17 @@ def population_costs(model, venv, normalizer, layers, seeds: Sequence[int]) -> t
     P, K = len(layers), len(seeds)
     if venv.num_envs != P * K:
         raise ValueError(f"population_costs: {venv.num_envs} sub-envs for {P} layers x {K} seeds")
-    n_act = model.policy.action_net.out_features
-    weights = layers[:, :-n_act].reshape(P, n_act, -1).astype(np.float32)
-    bias = layers[:, -n_act:].astype(np.float32)
+    n_act, n_hid = model.policy.action_net.out_features, model.policy.action_net.in_features
+    n_out = n_act * (n_hid + 1)
+    weights = layers[:, :n_act * n_hid].reshape(P, n_act, n_hid).astype(np.float32)
+    bias = layers[:, n_act * n_hid:n_out].astype(np.float32)
+    hidden_shift = None
+    if parameters == "output+bias":  # each layer's last hidden bias, as a shift of the model's own
+        last = _last_hidden(model)
+        own = model.policy.mlp_extractor.policy_net[last].bias.detach().cpu().numpy()
+        hidden_shift = torch.as_tensor((layers[:, n_out:] - own).astype(np.float32)[:, None, :])
+    elif layers.shape[1] != n_out:
+        raise ValueError(f"population_costs: layers of {layers.shape[1]} numbers, the output layer has {n_out}")
     low, high = venv.single_action_space.low, venv.single_action_space.high
     policy = model.policy
     norm = normalizer or (lambda obs: np.asarray(obs, np.float32))
@@ -176,7 +212,13 @@ def population_costs(model, venv, normalizer, layers, seeds: Sequence[int]) -> t
     while running.any():
         with torch.no_grad():
             x = torch.as_tensor(norm(obs), dtype=torch.float32)
-            h = policy.mlp_extractor.forward_actor(policy.extract_features(x, policy.pi_features_extractor))
+            features = policy.extract_features(x, policy.pi_features_extractor)
+            if hidden_shift is None:
+                h = policy.mlp_extractor.forward_actor(features)
+            else:  # the last hidden layer's pre-activation once, then each layer's bias shift
+                net = policy.mlp_extractor.policy_net
+                z = net[:last + 1](features).reshape(P, K, -1)
+                h = net[last + 1:](z + hidden_shift)
         mean = np.einsum("pkh,pah->pka", h.numpy().reshape(P, K, -1), weights) + bias[:, None, :]
         obs, r, term, trunc, _ = venv.step(np.clip(mean.reshape(P * K, n_act), low, high))
         ret[running] += r[running]
@@ -185,7 +227,7 @@ def population_costs(model, venv, normalizer, layers, seeds: Sequence[int]) -> t
     return -ret.reshape(P, K), steps
 
 
-def rig_costs(cfg: dict, model, normalizer, layer, seed: int, venvs: dict) -> dict:
+def rig_costs(cfg: dict, model, normalizer, layer, seed: int, venvs: dict, parameters: str = "output") -> dict:
     """The nominal plant's episode cost of ``model`` with output ``layer`` under each impact model of
     :func:`impact_groups` (the plant is deterministic: ``seed`` does not change it).  ``venvs``
     caches a one-sub-env nominal vector env per impact model (the caller closes them)."""
@@ -195,7 +237,7 @@ def rig_costs(cfg: dict, model, normalizer, layer, seed: int, venvs: dict) -> di
     for imp in impact_groups(cfg):
         if imp not in venvs:
             venvs[imp] = make_native_vec_env(cfg, 1, impact=imp, randomize=False)
-        out[imp] = float(population_costs(model, venvs[imp], normalizer, [layer], [int(seed)])[0][0, 0])
+        out[imp] = float(population_costs(model, venvs[imp], normalizer, [layer], [int(seed)], parameters)[0][0, 0])
     return out
 
 
@@ -237,7 +279,8 @@ def cma_es_search(cfg: dict, settings: dict, model, normalizer, seed: int, val_e
 
     from agents.agent import make_native_vec_env
 
-    w0 = output_layer(model)
+    params = settings["parameters"]
+    w0 = output_layer(model, params)
     opts = {"seed": int(seed) + 1, "verbose": -9}  # pycma: seed 0 would mean "from the clock"
     if settings["popsize"] is not None:
         opts["popsize"] = int(settings["popsize"])
@@ -263,11 +306,11 @@ def cma_es_search(cfg: dict, settings: dict, model, normalizer, seed: int, val_e
     steps = 0
 
     def validate(layer, generation: int) -> float:
-        set_output_layer(model, layer)
+        set_output_layer(model, layer, params)
         mean, success = validate_into_curve(model, val_env, val_seeds, normalizer, folder, steps)
         keepable = True
         if nominal:
-            costs = rig_costs(cfg, model, normalizer, layer, val_seeds[0], nominal_venvs)
+            costs = rig_costs(cfg, model, normalizer, layer, val_seeds[0], nominal_venvs, params)
             if not reference:
                 reference.update(costs)
             keepable = all(costs[imp] <= reference[imp] for imp in impacts)
@@ -291,7 +334,7 @@ def cma_es_search(cfg: dict, settings: dict, model, normalizer, seed: int, val_e
                     venvs[label] = make_native_vec_env(cfg, n_layers * (1 if on_rig else K), impact=impact,
                                                        **({"randomize": False} if on_rig else {}))
                 costs[label], taken = population_costs(model, venvs[label], normalizer, layers,
-                                                       plants[:1] if on_rig else plants)
+                                                       plants[:1] if on_rig else plants, params)
                 steps += taken
             scored = costs
             if start_model is not None:  # the configuration's start on the same plants, as one more row
@@ -301,7 +344,8 @@ def cma_es_search(cfg: dict, settings: dict, model, normalizer, seed: int, val_e
                         start_venvs[label] = make_native_vec_env(cfg, 1 if on_rig else K, impact=impact,
                                                                  **({"randomize": False} if on_rig else {}))
                     ref, taken = population_costs(start_model, start_venvs[label], normalizer,
-                                                  [output_layer(start_model)], plants[:1] if on_rig else plants)
+                                                  [output_layer(start_model, params)], plants[:1] if on_rig else plants,
+                                                  params)
                     steps += taken
                     scored[label] = np.vstack([costs[label], ref])
             score = worst_relative_change(scored, reference=n_layers if start_model is not None else n_layers - 2,
@@ -319,7 +363,7 @@ def cma_es_search(cfg: dict, settings: dict, model, normalizer, seed: int, val_e
     finally:
         for v in list(venvs.values()) + list(nominal_venvs.values()) + list(start_venvs.values()):
             v.close()
-    set_output_layer(model, best["layer"])
+    set_output_layer(model, best["layer"], params)
     return {"env_steps": steps, "start": start, "best": best["cost"], "generation": best["generation"],
             "final_layer": np.array(es.mean)}
 
