@@ -376,7 +376,9 @@ def search_run(run, log=print) -> dict:
     With ``nominal: true`` and a distilled policy (``distill/distilled.zip``: the configuration's
     start), the kept layer must cost no more than the distilled policy on the rig under every impact
     model, and the search starts from the distilled policy where the run's model (PPO's checkpoint)
-    costs more there (``start_from``: ``"distilled"``, else ``"model"``).
+    costs more there (``start_from``: ``"distilled"``, else ``"model"``).  With ``reference: start``
+    the search always starts from the run's model, and the distilled policy runs beside the
+    candidates as the reference of their scores.
 
     Returns the search's result (``search/result.json``): env steps, the start's and the kept
     model's validation cost, the kept generation, ``start_from``."""
@@ -393,9 +395,10 @@ def search_run(run, log=print) -> dict:
     shutil.copyfile(folder / "start_model.zip", run / "model.zip")
     agent = load_agent(run)
     seeds = validation_seeds(cfg)
-    model, start_from, reference = agent.model, "model", None
-    if settings["nominal"] and (run / "distill" / "distilled.zip").is_file():
+    model, start_from, reference, distilled = agent.model, "model", None, None
+    if (settings["nominal"] or settings["reference"] == "start") and (run / "distill" / "distilled.zip").is_file():
         distilled = type(agent.model).load(str(run / "distill" / "distilled.zip"), device="cpu")
+    if settings["nominal"] and distilled is not None:
         venvs = {}
         try:
             reference = rig_costs(cfg, distilled, agent.obs_normalizer, output_layer(distilled), seeds[0], venvs)
@@ -408,9 +411,7 @@ def search_run(run, log=print) -> dict:
             log("the run's model costs more on the rig than its distilled start ("
                 + ", ".join(f"{imp} {own[imp]:.4f} > {reference[imp]:.4f}" for imp in own if own[imp] > reference[imp])
                 + "): the search starts from the distilled policy")
-    start_model = None
-    if settings["reference"] == "start":
-        start_model = type(agent.model).load(str(run / "distill" / "distilled.zip"), device="cpu")
+    start_model = distilled if settings["reference"] == "start" else None  # never searched itself: model is the run's
     val_env = make_validation_env(cfg, len(seeds))
     try:
         res = cma_es_search(cfg, settings, model, agent.obs_normalizer, int(cfg.get("seed", 0)), val_env, seeds,
