@@ -291,6 +291,15 @@ def cma_es_search(cfg: dict, settings: dict, model, normalizer, seed: int, val_e
                                                       if nominal else [])
     n_layers = es.popsize + 2  # the candidates, the start and the current mean
     venvs, nominal_venvs, start_venvs = {}, {}, {}
+    w_start = None if start_model is None else output_layer(start_model, params)
+
+    def group_env(cache: dict, label: str, rows: int, impact: str, on_rig: bool):
+        """The group's vector env of ``rows`` plants each (one on the rig), made once per label."""
+        if label not in cache:
+            cache[label] = make_native_vec_env(cfg, rows * (1 if on_rig else K), impact=impact,
+                                               **({"randomize": False} if on_rig else {}))
+        return cache[label]
+
     rng = np.random.default_rng([int(seed), 0xE5])  # the run's plants: its own stream of training seeds
     folder = Path(folder)
     new_curve(folder, val_seeds)
@@ -330,22 +339,16 @@ def cma_es_search(cfg: dict, settings: dict, model, normalizer, seed: int, val_e
             plants = rng.integers(0, VALIDATION_SEED_OFFSET, K)
             costs = {}
             for label, impact, on_rig in groups:
-                if label not in venvs:
-                    venvs[label] = make_native_vec_env(cfg, n_layers * (1 if on_rig else K), impact=impact,
-                                                       **({"randomize": False} if on_rig else {}))
-                costs[label], taken = population_costs(model, venvs[label], normalizer, layers,
+                costs[label], taken = population_costs(model, group_env(venvs, label, n_layers, impact, on_rig),
+                                                       normalizer, layers,
                                                        plants[:1] if on_rig else plants, params)
                 steps += taken
             scored = costs
             if start_model is not None:  # the configuration's start on the same plants, as one more row
                 scored = {}
                 for label, impact, on_rig in groups:
-                    if label not in start_venvs:
-                        start_venvs[label] = make_native_vec_env(cfg, 1 if on_rig else K, impact=impact,
-                                                                 **({"randomize": False} if on_rig else {}))
-                    ref, taken = population_costs(start_model, start_venvs[label], normalizer,
-                                                  [output_layer(start_model, params)], plants[:1] if on_rig else plants,
-                                                  params)
+                    ref, taken = population_costs(start_model, group_env(start_venvs, label, 1, impact, on_rig),
+                                                  normalizer, [w_start], plants[:1] if on_rig else plants, params)
                     steps += taken
                     scored[label] = np.vstack([costs[label], ref])
             score = worst_relative_change(scored, reference=n_layers if start_model is not None else n_layers - 2,
