@@ -21,10 +21,11 @@ import gymnasium as gym
 import numpy as np
 
 import sc_gym
+from agents.contact_gate import START_FILE as GATE_START_FILE, ContactGate, GatedModel, gate_settings
 from sc_gym.physics.params import ConfigError, read_yaml
 from sc_gym.env.wrappers import ResidualWrapper
 
-__all__ = ["Agent", "ObsNormalizer", "check_agent", "load_agent", "make_env", "make_vec_env", "make_native_vec_env", "load_config", "algorithm_classes", "ALGOS",
+__all__ = ["Agent", "ObsNormalizer", "check_agent", "contact_gate_of", "load_agent", "make_env", "make_vec_env", "make_native_vec_env", "load_config", "algorithm_classes", "ALGOS",
            "PRETRAINED_DIR", "VECTORIZATION_MODES", "CLIP_OBS"]
 
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
@@ -154,6 +155,23 @@ def make_native_vec_env(cfg: dict, num_envs: int, **env_overrides):
         return None
 
 
+def contact_gate_of(cfg: dict) -> Optional[ContactGate]:
+    """The contact gate of a config's ``contact_gate`` section (:mod:`agents.contact_gate`) on its
+    env's observation (the ``gap`` feature's index, built once, and its scale in
+    ``configs/env.yaml``), or None without the section."""
+    from sc_gym.env.single import env_config
+
+    settings = gate_settings(cfg)
+    if settings is None:
+        return None
+    env = make_env(cfg)
+    try:
+        names = env.unwrapped.observation_names
+    finally:
+        env.close()
+    return ContactGate.of(settings, names, float(env_config()["observation_scales"]["gap"]))
+
+
 class ObsNormalizer:
     """The observation normalization an agent was trained with (``normalize_obs: true``): SB3's
     ``VecNormalize`` formula ``clip((obs - mean) / sqrt(var + eps), -clip, clip)`` with the running
@@ -232,9 +250,18 @@ class Agent:
         The resolved training config (algo, env kwargs, wrapper, hyperparameters, seed).
     """
 
-    def __init__(self, model, config: dict, path: Path, obs_normalizer: Optional[ObsNormalizer] = None):
+    def __init__(self, model, config: dict, path: Path, obs_normalizer: Optional[ObsNormalizer] = None,
+                 start_model=None):
         self.model = model
         self.obs_normalizer = obs_normalizer
+        #: with a ``contact_gate`` config section: the policy and its start behind the gate
+        #: (:class:`agents.contact_gate.GatedModel`), which ``predict`` then uses; else None
+        self.gated = None
+        settings = gate_settings(config)
+        if settings is not None:
+            if start_model is None:
+                raise ConfigError(f"agent {Path(path)}: its config has a contact_gate section, so it needs its start's model")
+            self.gated = GatedModel(model, start_model, contact_gate_of(config), obs_normalizer)
         self.config = config
         self.path = Path(path)
         # the folder's name: unique per run (runs/<name>_seed<N>) and per shipped agent
@@ -247,7 +274,10 @@ class Agent:
         return make_env(self.config, **env_overrides)
 
     def predict(self, obs, deterministic: bool = True) -> np.ndarray:
-        """The action for an observation (or a batch), normalized as in training first."""
+        """The action for an observation (or a batch), normalized as in training first (behind the
+        contact gate, the start's action inside its window: docs/agents.md)."""
+        if self.gated is not None:
+            return self.gated.predict(obs, deterministic=deterministic)[0]
         if self.obs_normalizer is not None:
             obs = self.obs_normalizer(obs)
         action, _ = self.model.predict(obs, deterministic=deterministic)
@@ -337,6 +367,12 @@ def check_agent(path) -> tuple:
     normalizer = ObsNormalizer.load(p, shape=data["observation_space"].shape)
     if cfg.get("normalize_obs", False) and normalizer is None:
         raise ConfigError(f"agent folder {p}: its config has normalize_obs: true but {ObsNormalizer.FILE} is missing")
+    if gate_settings(cfg) is not None:  # the start behind the contact gate: the same checks as model.zip's
+        start = p / GATE_START_FILE
+        if not start.is_file():
+            raise ConfigError(f"agent folder {p}: its config has a contact_gate section but {GATE_START_FILE} "
+                              "(the start's model, docs/agents.md) is missing")
+        _check_fit(p, cfg, _saved_model_data(start), algorithm_classes())
     return cfg, normalizer
 
 
@@ -350,15 +386,22 @@ def load_agent(path) -> Agent:
     p = Path(path)
     cfg, normalizer = check_agent(p)
     torch.set_num_threads(1)
+    files = ["model.zip"] + ([GATE_START_FILE] if gate_settings(cfg) is not None else [])
+    models = [_load_model(p / f, cfg) for f in files]
+    return Agent(models[0], cfg, p, normalizer, start_model=models[1] if len(models) > 1 else None)
+
+
+def _load_model(path: Path, cfg: dict):
+    """The SB3 model of ``path`` (checked by :func:`check_agent`); ConfigError naming the file."""
     try:
-        model = algorithm_classes()[cfg["algo"]].load(str(p / "model.zip"), device="cpu")
+        model = algorithm_classes()[cfg["algo"]].load(str(path), device="cpu")
     except (pickle.UnpicklingError, EOFError) as exc:  # torch.load of a damaged .pth member
         first = str(exc).split(". ")[0].splitlines()[0] if str(exc) else type(exc).__name__
-        raise ConfigError(f"{p / 'model.zip'}: a parameter file (.pth) cannot be unpickled (corrupt?): {first}") from None
+        raise ConfigError(f"{path}: a parameter file (.pth) cannot be unpickled (corrupt?): {first}") from None
     except RuntimeError as exc:  # torch: a .pth that is not a torch archive, or weights of other shapes
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise ConfigError(f"{p / 'model.zip'}: its parameters cannot be loaded: {first}") from None
-    return Agent(model, cfg, p, normalizer)
+        raise ConfigError(f"{path}: its parameters cannot be loaded: {first}") from None
+    return model
 
 
 def shipped_agents(task: Optional[str] = None) -> list:

@@ -233,8 +233,8 @@ def test_nominal_guard_keeps_the_start_when_every_layer_loses_on_the_rig(tmp_pat
     w0 = ps.output_layer(load_agent(run).model)
     real = ps.population_costs
 
-    def rig_punished(model, venv, normalizer, layers, seeds, parameters="output"):
-        costs, steps = real(model, venv, normalizer, layers, seeds, parameters)
+    def rig_punished(model, venv, normalizer, layers, seeds, parameters="output", gate=None):
+        costs, steps = real(model, venv, normalizer, layers, seeds, parameters, gate)
         if venv.num_envs == 1:  # the validation's rig episodes
             costs = costs + (0.0 if np.array_equal(np.atleast_2d(layers)[0], w0) else 1.0)
         return costs, steps
@@ -322,8 +322,8 @@ def test_reference_start_keeps_the_model_when_no_layer_passes_the_rig(tmp_path, 
     unpunished = [ps.output_layer(load_agent(run).model), ps.output_layer(load_agent(SHIPPED).model)]
     real = ps.population_costs
 
-    def rig_punished(model, venv, normalizer, layers, seeds, parameters="output"):  # the start's and the distilled policy's layers cost as they do
-        costs, steps = real(model, venv, normalizer, layers, seeds, parameters)
+    def rig_punished(model, venv, normalizer, layers, seeds, parameters="output", gate=None):  # the start's and the distilled policy's layers cost as they do
+        costs, steps = real(model, venv, normalizer, layers, seeds, parameters, gate)
         if venv.num_envs == 1 and not any(np.array_equal(np.atleast_2d(layers)[0], w) for w in unpunished):
             costs = costs + 1.0
         return costs, steps

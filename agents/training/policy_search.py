@@ -29,6 +29,11 @@ low-noise alternative: CMA-ES (Hansen 2016, by ``pycma``) on the mean's output l
   it and the last hidden layer's bias (257 numbers for 128 units), which moves the hidden units'
   operating points; the layers before run once per step for all candidates, the last one's
   activation once per candidate.
+* **The contact gate** (``gated: true``, with a ``contact_gate`` config section): every candidate,
+  the rig guard and every validation run behind :mod:`agents.contact_gate`'s gate, the
+  configuration's start acting in B's last centimetres before P and in the contact; the run
+  ships the start as ``contact_gate/start.zip``.  A search that keeps generation 0 drops the gate
+  (its section leaves the run's ``config.yaml``): the run's model acts alone as before.
 * Every ``validate_every`` generations, and at the start and the end, the CMA-ES mean is validated
   on the config's validation seeds; the kept layer is the best validated one, the start included
   (:func:`~agents.training.validation.selection_key`), as for PPO's checkpoints.
@@ -69,6 +74,7 @@ from typing import Sequence
 
 import numpy as np
 
+from agents.contact_gate import START_FILE as GATE_START_FILE, GatedModel, gate_settings
 from agents.training.validation import (VALIDATION_SEED_OFFSET, make_validation_env, new_curve, selection_key,
                                         validate_into_curve, validation_seeds)
 from sc_gym.physics.params import ConfigError
@@ -78,7 +84,7 @@ __all__ = ["SEARCH_DEFAULTS", "search_settings", "impact_groups", "output_layer"
 
 #: the ``policy_search`` fields and their defaults (``popsize`` None: pycma's, 4 + 3 ln n)
 SEARCH_DEFAULTS = {"generations": 30, "episodes": 12, "sigma": 5e-4, "popsize": None, "validate_every": 10,
-                   "nominal": False, "tail": None, "reference": "search", "parameters": "output"}
+                   "nominal": False, "tail": None, "reference": "search", "parameters": "output", "gated": False}
 
 #: what a candidate's change is measured against (``reference``)
 REFERENCES = ("search", "start")
@@ -115,13 +121,16 @@ def search_settings(cfg: dict):
         elif key == "reference":
             if v not in REFERENCES:
                 raise ConfigError(f"config '{name}': policy_search.reference = {v!r}: must be one of {list(REFERENCES)}")
-        elif key == "nominal":
+        elif key in ("nominal", "gated"):
             if not isinstance(v, bool):
-                raise ConfigError(f"config '{name}': policy_search.nominal = {v!r}: must be true or false")
+                raise ConfigError(f"config '{name}': policy_search.{key} = {v!r}: must be true or false")
         elif isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (2 if key == "popsize" else 1):
             least = 2 if key == "popsize" else 1
             raise ConfigError(f"config '{name}': policy_search.{key} = {v!r}: must be a whole number >= {least}"
                               + (" or null" if key == "popsize" else ""))
+    if out["gated"] and gate_settings(cfg) is None:
+        raise ConfigError(f"config '{name}': policy_search.gated = true needs a contact_gate section "
+                          "(e.g. contact_gate: {distance_m: 0.05})")
     if cfg.get("algo") != "ppo":
         raise ConfigError(f"config '{name}': policy_search needs algo: ppo (an SB3 policy with an action_net), "
                           f"not {cfg.get('algo')!r}")
@@ -177,7 +186,8 @@ def set_output_layer(model, w, parameters: str = "output") -> None:
             at += t.numel()
 
 
-def population_costs(model, venv, normalizer, layers, seeds: Sequence[int], parameters: str = "output") -> tuple:
+def population_costs(model, venv, normalizer, layers, seeds: Sequence[int], parameters: str = "output",
+                     gate=None) -> tuple:
     """Episode costs (-return) of ``model`` with each of the output ``layers`` (rows as
     :func:`output_layer` with ``parameters``) on the plants of ``seeds``: an array
     ``(len(layers), len(seeds))``, and the env steps taken (all sub-envs together).
@@ -185,6 +195,8 @@ def population_costs(model, venv, normalizer, layers, seeds: Sequence[int], para
     ``venv`` is a native vector env of ``len(layers) * len(seeds)`` sub-envs; sub-env ``p * K + k``
     runs layer p on seed k.  The policy is deterministic (its mean, clipped to the action box, as
     ``model.predict(..., deterministic=True)``); a finished sub-env's later rewards are not counted.
+    With ``gate`` = ``(ContactGate, start_model)`` the start's action replaces the layer's inside
+    the gate's window (:class:`agents.contact_gate.GatedModel`).
     """
     import torch
 
@@ -220,24 +232,31 @@ def population_costs(model, venv, normalizer, layers, seeds: Sequence[int], para
                 z = net[:last + 1](features).reshape(P, K, -1)
                 h = net[last + 1:](z + hidden_shift)
         mean = np.einsum("pkh,pah->pka", h.numpy().reshape(P, K, -1), weights) + bias[:, None, :]
-        obs, r, term, trunc, _ = venv.step(np.clip(mean.reshape(P * K, n_act), low, high))
+        action = np.clip(mean.reshape(P * K, n_act), low, high)
+        if gate is not None:
+            near = gate[0].near(obs)
+            if near.any():
+                action[near] = gate[1].predict(norm(obs[near]), deterministic=True)[0]
+        obs, r, term, trunc, _ = venv.step(action)
         ret[running] += r[running]
         steps += int(running.sum())
         running &= ~(np.asarray(term) | np.asarray(trunc))
     return -ret.reshape(P, K), steps
 
 
-def rig_costs(cfg: dict, model, normalizer, layer, seed: int, venvs: dict, parameters: str = "output") -> dict:
+def rig_costs(cfg: dict, model, normalizer, layer, seed: int, venvs: dict, parameters: str = "output",
+              gate=None) -> dict:
     """The nominal plant's episode cost of ``model`` with output ``layer`` under each impact model of
     :func:`impact_groups` (the plant is deterministic: ``seed`` does not change it).  ``venvs``
-    caches a one-sub-env nominal vector env per impact model (the caller closes them)."""
+    caches a one-sub-env nominal vector env per impact model (the caller closes them); ``gate`` as
+    for :func:`population_costs`."""
     from agents.agent import make_native_vec_env
 
     out = {}
     for imp in impact_groups(cfg):
         if imp not in venvs:
             venvs[imp] = make_native_vec_env(cfg, 1, impact=imp, randomize=False)
-        out[imp] = float(population_costs(model, venvs[imp], normalizer, [layer], [int(seed)], parameters)[0][0, 0])
+        out[imp] = float(population_costs(model, venvs[imp], normalizer, [layer], [int(seed)], parameters, gate)[0][0, 0])
     return out
 
 
@@ -257,13 +276,14 @@ def worst_relative_change(costs: dict, reference: int, tail=None) -> np.ndarray:
 
 
 def cma_es_search(cfg: dict, settings: dict, model, normalizer, seed: int, val_env, val_seeds: Sequence[int],
-                  folder: Path, log=print, rig_reference=None, start_model=None) -> dict:
+                  folder: Path, log=print, rig_reference=None, start_model=None, gate=None) -> dict:
     """Search ``model``'s output layer by CMA-ES (module docstring).  The model is left with the
     best validated layer (the start's if none validated better).  With ``settings["nominal"]`` a
     layer may be kept only if its rig costs (:func:`rig_costs`) are at or below ``rig_reference``
     (impact model -> cost; None: the start layer's).  With ``start_model`` (an SB3 model of the same
     observation normalization: the configuration's start) every candidate's change is against that
-    model's cost on the same plants instead of the start layer's.
+    model's cost on the same plants instead of the start layer's.  With ``gate`` (``(ContactGate,
+    start_model)``) every candidate, and every validation, runs behind the contact gate.
 
     Writes ``<folder>/validation/costs.csv`` (the learning curve: env steps of the search, mean
     cost, success, per-seed costs) and ``<folder>/generations.csv`` (per generation: env steps, the
@@ -316,10 +336,14 @@ def cma_es_search(cfg: dict, settings: dict, model, normalizer, seed: int, val_e
 
     def validate(layer, generation: int) -> float:
         set_output_layer(model, layer, params)
-        mean, success = validate_into_curve(model, val_env, val_seeds, normalizer, folder, steps)
+        if gate is None:
+            mean, success = validate_into_curve(model, val_env, val_seeds, normalizer, folder, steps)
+        else:
+            mean, success = validate_into_curve(GatedModel(model, gate[1], gate[0], normalizer), val_env, val_seeds,
+                                                None, folder, steps)
         keepable = True
         if nominal:
-            costs = rig_costs(cfg, model, normalizer, layer, val_seeds[0], nominal_venvs, params)
+            costs = rig_costs(cfg, model, normalizer, layer, val_seeds[0], nominal_venvs, params, gate)
             if not reference:
                 reference.update(costs)
             keepable = all(costs[imp] <= reference[imp] for imp in impacts)
@@ -341,7 +365,7 @@ def cma_es_search(cfg: dict, settings: dict, model, normalizer, seed: int, val_e
             for label, impact, on_rig in groups:
                 costs[label], taken = population_costs(model, group_env(venvs, label, n_layers, impact, on_rig),
                                                        normalizer, layers,
-                                                       plants[:1] if on_rig else plants, params)
+                                                       plants[:1] if on_rig else plants, params, gate)
                 steps += taken
             scored = costs
             if start_model is not None:  # the configuration's start on the same plants, as one more row
@@ -385,7 +409,7 @@ def search_run(run, log=print) -> dict:
 
     Returns the search's result (``search/result.json``): env steps, the start's and the kept
     model's validation cost, the kept generation, ``start_from``."""
-    from agents.agent import load_agent
+    from agents.agent import contact_gate_of, load_agent
 
     run = Path(run)
     cfg, settings = _checked_run(run, needs_model=True)
@@ -396,16 +420,22 @@ def search_run(run, log=print) -> dict:
     if not (folder / "start_model.zip").is_file():  # a search stopped part-way restarts from the same model
         shutil.copyfile(run / "model.zip", folder / "start_model.zip")
     shutil.copyfile(folder / "start_model.zip", run / "model.zip")
+    if settings["gated"]:  # the gate's start in the agent's layout, so that the run loads as a gated agent
+        (run / GATE_START_FILE).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(run / "distill" / "distilled.zip", run / GATE_START_FILE)
     agent = load_agent(run)
     seeds = validation_seeds(cfg)
     model, start_from, reference, distilled = agent.model, "model", None, None
-    if (settings["nominal"] or settings["reference"] == "start") and (run / "distill" / "distilled.zip").is_file():
+    if (settings["nominal"] or settings["reference"] == "start" or settings["gated"]) and \
+            (run / "distill" / "distilled.zip").is_file():
         distilled = type(agent.model).load(str(run / "distill" / "distilled.zip"), device="cpu")
+    gate = (contact_gate_of(cfg), distilled) if settings["gated"] else None
     if settings["nominal"] and distilled is not None:
         venvs = {}
         try:
             reference = rig_costs(cfg, distilled, agent.obs_normalizer, output_layer(distilled), seeds[0], venvs)
-            own = rig_costs(cfg, agent.model, agent.obs_normalizer, output_layer(agent.model), seeds[0], venvs)
+            own = rig_costs(cfg, agent.model, agent.obs_normalizer, output_layer(agent.model), seeds[0], venvs,
+                            gate=gate)
         finally:
             for v in venvs.values():
                 v.close()
@@ -418,7 +448,7 @@ def search_run(run, log=print) -> dict:
     val_env = make_validation_env(cfg, len(seeds))
     try:
         res = cma_es_search(cfg, settings, model, agent.obs_normalizer, int(cfg.get("seed", 0)), val_env, seeds,
-                            folder, log=log, rig_reference=reference, start_model=start_model)
+                            folder, log=log, rig_reference=reference, start_model=start_model, gate=gate)
     finally:
         val_env.close()
     if res["generation"] > 0 or start_from == "distilled":
@@ -426,9 +456,25 @@ def search_run(run, log=print) -> dict:
         shutil.copyfile(folder / "searched_model.zip", run / "model.zip")
     result = {k: (int(v) if k in ("env_steps", "generation") else float(v)) for k, v in res.items() if k != "final_layer"}
     result["start_from"] = start_from
+    if gate is not None:  # the gate stays only with a layer found behind it; else the run's model acts alone
+        result["gated"] = res["generation"] > 0
+        if not result["gated"]:
+            _drop_gate(run, cfg)
+            log("no layer was kept behind the contact gate: the run's model acts without it")
     np.save(folder / "final_layer.npy", res["final_layer"])
     (folder / "result.json").write_text(json.dumps(result, indent=1) + "\n", encoding="utf-8")
     return result
+
+
+def _drop_gate(run: Path, cfg: dict) -> None:
+    """Take the contact gate out of a run: its ``contact_gate`` config section and its start's file."""
+    import yaml
+
+    out = {k: v for k, v in cfg.items() if k != "contact_gate"}
+    tmp = run / "config.yaml.tmp"
+    tmp.write_text(yaml.safe_dump(out, sort_keys=False), encoding="utf-8")
+    tmp.replace(run / "config.yaml")
+    (run / GATE_START_FILE).unlink(missing_ok=True)
 
 
 def _checked_run(run: Path, needs_model: bool) -> tuple:
@@ -447,6 +493,9 @@ def _checked_run(run: Path, needs_model: bool) -> tuple:
     if settings["reference"] == "start" and not (run / "distill" / "distilled.zip").is_file():
         raise ConfigError(f"{run}: policy_search.reference = 'start' needs the configuration's start, "
                           f"distill/distilled.zip (a distilled run)")
+    if settings["gated"] and (gate_settings(cfg) is None or not (run / "distill" / "distilled.zip").is_file()):
+        raise ConfigError(f"{run}: policy_search.gated = true needs a contact_gate section in the config and the "
+                          f"configuration's start, distill/distilled.zip (a distilled run)")
     return cfg, settings
 
 

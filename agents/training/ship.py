@@ -5,7 +5,8 @@
 Each run folder ``<config>_seed<N>`` gives ``<to>/<config>_seed<N>/`` with ``model.zip``,
 ``config.yaml``, ``obs_normalizer.npz`` (when trained with normalized observations) and the
 learning curve ``validation/costs.csv`` (and, after a policy search, ``search/`` with its curve
-``search/validation/costs.csv``, its generations and its result).  A run that started from a distilled policy
+``search/validation/costs.csv``, its generations and its result; behind a contact gate, the
+gate's start ``contact_gate/start.zip``).  A run that started from a distilled policy
 (``<run>/distill/distilled.zip``) also gives its start as an agent of its own,
 ``<to>/<config>_start_seed<N>/`` (the distilled policy and its normalizer, the config renamed
 ``<config>_start``), and ``distill/rounds.csv``, the DAgger curve: per round the mixture weight,
@@ -25,6 +26,7 @@ import numpy as np
 import yaml
 
 from agents.agent import load_config
+from agents.contact_gate import START_FILE as GATE_START_FILE
 
 __all__ = ["ship_run", "dagger_rounds", "main"]
 
@@ -85,15 +87,21 @@ def ship_run(run: Path, to: Path) -> list:
         for name in ("result.json", "generations.csv", "validation/costs.csv") + optional:
             if name not in optional or (run / "search" / name).is_file():
                 shutil.copyfile(run / "search" / name, out / "search" / name)
+    if (run / GATE_START_FILE).is_file():  # the start behind the contact gate (agents.contact_gate)
+        (out / GATE_START_FILE).parent.mkdir(exist_ok=True)
+        shutil.copyfile(run / GATE_START_FILE, out / GATE_START_FILE)
     start = run / "distill" / "distilled.zip"
     if start.is_file():
         rows = dagger_rounds(run / "distill")
         (out / "distill").mkdir(exist_ok=True)
-        with open(out / "distill" / "rounds.csv", "w", newline="", encoding="utf-8") as fh:
-            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
-        start_cfg = {**{k: v for k, v in cfg.items() if k != "policy_search"},  # the start is not searched
+        if rows:
+            with open(out / "distill" / "rounds.csv", "w", newline="", encoding="utf-8") as fh:
+                w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+                w.writeheader()
+                w.writerows(rows)
+        elif (run / "distill" / "rounds.csv").is_file():  # a run made of a shipped agent: its labels are not shipped
+            shutil.copyfile(run / "distill" / "rounds.csv", out / "distill" / "rounds.csv")
+        start_cfg = {**{k: v for k, v in cfg.items() if k not in ("policy_search", "contact_gate")},  # the start alone
                      "name": f"{cfg['name']}_start", "start_of": cfg["name"]}
         dest = to / f"{cfg['name']}_start_seed{cfg['seed']}"
         _copy_agent(start, run / "distill" / "obs_normalizer.npz", start_cfg, dest)

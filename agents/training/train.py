@@ -186,12 +186,16 @@ def _check_distill(cfg: dict) -> bool:
     checked (ConfigError before any run folder is made)."""
     from agents.training.distill import DistillSettings
     from agents.training.fine_tune import fine_tune_settings
+    from agents.contact_gate import gate_settings
     from agents.training.policy_search import search_settings
 
     if cfg.get("fine_tune") and cfg["algo"] != "ppo":
         raise ConfigError(f"config '{cfg['name']}': fine_tune (the value warm-up) needs algo: ppo, not {cfg['algo']!r}")
     fine_tune_settings(cfg)
-    search_settings(cfg)
+    search = search_settings(cfg)
+    if gate_settings(cfg) is not None and not (search or {}).get("gated") and not cfg.get("start_of"):
+        raise ConfigError(f"config '{cfg['name']}': contact_gate is put in place by the gated policy search: "
+                          "it needs policy_search with gated: true")
     if not cfg.get("distill"):
         return False
     if cfg["algo"] != "ppo":
