@@ -149,6 +149,7 @@ def gated_search_run(tmp_path, nominal: bool, damage: float = 0.0):
     (run / START_FILE).unlink()  # a run before its search: the search puts the start there
     (run / "distill").mkdir(exist_ok=True)
     shutil.copyfile(START + "/model.zip", run / "distill" / "distilled.zip")
+    shutil.copyfile(START + "/obs_normalizer.npz", run / "distill" / "obs_normalizer.npz")  # a distilled run's
     cfg = load_config(run / "config.yaml")
     cfg.update(seed=0, eval={"freq": 1, "episodes": 4},
                policy_search={"generations": 2, "episodes": 2, "sigma": 2e-3, "popsize": 6, "validate_every": 2,
@@ -171,8 +172,11 @@ def test_gated_search_keeps_its_layer_behind_the_gate(tmp_path):
     assert cost == pytest.approx(res["best"], rel=1e-9)
     from agents.training.ship import ship_run
 
-    shipped = load_agent(ship_run(run, tmp_path / "shipped")[0])  # the shipped agent brings its gate's start
+    folders = ship_run(run, tmp_path / "shipped")
+    shipped = load_agent(folders[0])  # the shipped agent brings its gate's start
     assert np.mean(validation_costs(shipped.gated, val_env, validation_seeds(cfg))) == pytest.approx(cost, rel=1e-12)
+    start = load_agent(folders[1])  # and its start, an agent of its own that acts alone
+    assert start.gated is None and "contact_gate" not in start.config and "policy_search" not in start.config
 
 
 def test_gated_search_that_keeps_no_layer_drops_the_gate(tmp_path, monkeypatch):
