@@ -409,7 +409,7 @@ def search_run(run, log=print) -> dict:
 
     Returns the search's result (``search/result.json``): env steps, the start's and the kept
     model's validation cost, the kept generation, ``start_from``."""
-    from agents.agent import contact_gate_of, load_agent
+    from agents.agent import load_agent
 
     run = Path(run)
     cfg, settings = _checked_run(run, needs_model=True)
@@ -425,11 +425,12 @@ def search_run(run, log=print) -> dict:
         shutil.copyfile(run / "distill" / "distilled.zip", run / GATE_START_FILE)
     agent = load_agent(run)
     seeds = validation_seeds(cfg)
-    model, start_from, reference, distilled = agent.model, "model", None, None
-    if (settings["nominal"] or settings["reference"] == "start" or settings["gated"]) and \
-            (run / "distill" / "distilled.zip").is_file():
+    model, start_from, reference, distilled, gate = agent.model, "model", None, None, None
+    if settings["gated"]:  # the run loaded as a gated agent: its gate, and its start (the distilled policy's copy)
+        distilled = agent.gated.start_model
+        gate = (agent.gated.gate, distilled)
+    elif (settings["nominal"] or settings["reference"] == "start") and (run / "distill" / "distilled.zip").is_file():
         distilled = type(agent.model).load(str(run / "distill" / "distilled.zip"), device="cpu")
-    gate = (contact_gate_of(cfg), distilled) if settings["gated"] else None
     if settings["nominal"] and distilled is not None:
         venvs = {}
         try:

@@ -193,7 +193,7 @@ def _check_distill(cfg: dict) -> bool:
         raise ConfigError(f"config '{cfg['name']}': fine_tune (the value warm-up) needs algo: ppo, not {cfg['algo']!r}")
     fine_tune_settings(cfg)
     search = search_settings(cfg)
-    if gate_settings(cfg) is not None and not (search or {}).get("gated") and not cfg.get("start_of"):
+    if gate_settings(cfg) is not None and not (search or {}).get("gated"):
         raise ConfigError(f"config '{cfg['name']}': contact_gate is put in place by the gated policy search: "
                           "it needs policy_search with gated: true")
     if not cfg.get("distill"):
