@@ -494,7 +494,7 @@ def _checked_run(run: Path, needs_model: bool) -> tuple:
     if settings["reference"] == "start" and not (run / "distill" / "distilled.zip").is_file():
         raise ConfigError(f"{run}: policy_search.reference = 'start' needs the configuration's start, "
                           f"distill/distilled.zip (a distilled run)")
-    if settings["gated"] and (gate_settings(cfg) is None or not (run / "distill" / "distilled.zip").is_file()):
+    if settings["gated"] and not (run / "distill" / "distilled.zip").is_file():  # search_settings checked the section
         raise ConfigError(f"{run}: policy_search.gated = true needs a contact_gate section in the config and the "
                           f"configuration's start, distill/distilled.zip (a distilled run)")
     return cfg, settings
