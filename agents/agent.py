@@ -22,6 +22,7 @@ import numpy as np
 
 import sc_gym
 from agents.contact_gate import START_FILE as GATE_START_FILE, ContactGate, GatedModel, gate_settings
+from agents.scenario_switch import SwitchedPolicy, check_switch_pair, switch_settings
 from sc_gym.physics.params import ConfigError, read_yaml
 from sc_gym.env.wrappers import ResidualWrapper
 
@@ -251,7 +252,7 @@ class Agent:
     """
 
     def __init__(self, model, config: dict, path: Path, obs_normalizer: Optional[ObsNormalizer] = None,
-                 start_model=None):
+                 start_model=None, p_present_agent: Optional["Agent"] = None):
         self.model = model
         self.obs_normalizer = obs_normalizer
         #: with a ``contact_gate`` config section: the policy and its start behind the gate
@@ -262,6 +263,15 @@ class Agent:
             if start_model is None:
                 raise ConfigError(f"agent {Path(path)}: its config has a contact_gate section, so it needs its start's model")
             self.gated = GatedModel(model, start_model, contact_gate_of(config), obs_normalizer)
+        #: with a ``scenario_switch`` config section: this policy when P is absent, ``p_present_agent``
+        #: when it is present (:class:`agents.scenario_switch.SwitchedPolicy`); else None
+        self.switched = None
+        if switch_settings(config) is not None:
+            if p_present_agent is None:
+                raise ConfigError(f"agent {Path(path)}: its config has a scenario_switch section, so it needs the "
+                                  "agent that acts when P is present")
+            self.switched = SwitchedPolicy(self._own_action, p_present_agent,
+                                           p_present_agent.config.get("observe_p_present", False))
         self.config = config
         self.path = Path(path)
         # the folder's name: unique per run (runs/<name>_seed<N>) and per shipped agent
@@ -275,7 +285,14 @@ class Agent:
 
     def predict(self, obs, deterministic: bool = True) -> np.ndarray:
         """The action for an observation (or a batch), normalized as in training first (behind the
-        contact gate, the start's action inside its window: docs/agents.md)."""
+        contact gate, the start's action inside its window; with a scenario switch, the inner
+        agent's on the observations whose ``p_present`` bit is 1: docs/agents.md)."""
+        if self.switched is not None:
+            return self.switched.predict(obs, deterministic=deterministic)
+        return self._own_action(obs, deterministic)
+
+    def _own_action(self, obs, deterministic: bool = True) -> np.ndarray:
+        """This agent's own policy (behind its contact gate, if any) on the raw observation."""
         if self.gated is not None:
             return self.gated.predict(obs, deterministic=deterministic)[0]
         if self.obs_normalizer is not None:
@@ -373,6 +390,14 @@ def check_agent(path) -> tuple:
             raise ConfigError(f"agent folder {p}: its config has a contact_gate section but {GATE_START_FILE} "
                               "(the start's model, docs/agents.md) is missing")
         _check_fit(p, cfg, _saved_model_data(start), algorithm_classes())
+    switch = switch_settings(cfg)
+    if switch is not None:  # the agent that acts when P is present: a whole agent folder, checked as this one
+        inner = p / switch["p_present"]
+        if not inner.is_dir():
+            raise ConfigError(f"agent folder {p}: its config has scenario_switch.p_present = {switch['p_present']!r} "
+                              f"but {inner} is not a folder")
+        inner_cfg, _ = check_agent(inner)
+        check_switch_pair(cfg, inner_cfg, f"agent folder {inner}")
     return cfg, normalizer
 
 
@@ -388,7 +413,10 @@ def load_agent(path) -> Agent:
     torch.set_num_threads(1)
     files = ["model.zip"] + ([GATE_START_FILE] if gate_settings(cfg) is not None else [])
     models = [_load_model(p / f, cfg) for f in files]
-    return Agent(models[0], cfg, p, normalizer, start_model=models[1] if len(models) > 1 else None)
+    switch = switch_settings(cfg)
+    inner = load_agent(p / switch["p_present"]) if switch is not None else None
+    return Agent(models[0], cfg, p, normalizer, start_model=models[1] if len(models) > 1 else None,
+                 p_present_agent=inner)
 
 
 def _load_model(path: Path, cfg: dict):

@@ -20,8 +20,8 @@ from agents.training import policy_search as ps
 from agents.training.validation import make_validation_env, validation_costs, validation_seeds
 from sc_gym import ConfigError
 
-SHIPPED = "agents/pretrained/ppo_speed_distill_seed0"
-START = "agents/pretrained/ppo_speed_distill_start_seed0"
+SHIPPED = "agents/pretrained/ppo_speed_switch_seed0/p_present"  # the shipped ppo_speed_distill seed 0, with P
+START = "agents/pretrained/ppo_speed_switch_start_seed0/p_present"
 
 
 def gated_folder(tmp_path, distance_m=0.05, penetration_m=0.005, impact="cfm", name="gated"):

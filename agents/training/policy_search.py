@@ -34,6 +34,9 @@ low-noise alternative: CMA-ES (Hansen 2016, by ``pycma``) on the mean's output l
   configuration's start acting in B's last centimetres before P and in the contact; the run
   ships the start as ``contact_gate/start.zip``.  A search that keeps generation 0 drops the gate
   (its section leaves the run's ``config.yaml``): the run's model acts alone as before.
+* **The impact models** (``impacts``: a list). The search scores, guards and validates only on
+  those impact models of the config's env (default: all), e.g. ``[gmb, cfm, cfm_emc]`` for the
+  policy that a scenario switch (:mod:`agents.scenario_switch`) hands the episodes with P.
 * Every ``validate_every`` generations, and at the start and the end, the CMA-ES mean is validated
   on the config's validation seeds; the kept layer is the best validated one, the start included
   (:func:`~agents.training.validation.selection_key`), as for PPO's checkpoints.
@@ -79,12 +82,13 @@ from agents.training.validation import (VALIDATION_SEED_OFFSET, make_validation_
                                         validate_into_curve, validation_seeds)
 from sc_gym.physics.params import ConfigError
 
-__all__ = ["SEARCH_DEFAULTS", "search_settings", "impact_groups", "output_layer", "set_output_layer",
+__all__ = ["SEARCH_DEFAULTS", "search_settings", "searched_config", "impact_groups", "output_layer", "set_output_layer",
            "population_costs", "rig_costs", "worst_relative_change", "cma_es_search", "search_run", "main"]
 
 #: the ``policy_search`` fields and their defaults (``popsize`` None: pycma's, 4 + 3 ln n)
 SEARCH_DEFAULTS = {"generations": 30, "episodes": 12, "sigma": 5e-4, "popsize": None, "validate_every": 10,
-                   "nominal": False, "tail": None, "reference": "search", "parameters": "output", "gated": False}
+                   "nominal": False, "tail": None, "reference": "search", "parameters": "output", "gated": False,
+                   "impacts": None}
 
 #: what a candidate's change is measured against (``reference``)
 REFERENCES = ("search", "start")
@@ -113,8 +117,16 @@ def search_settings(cfg: dict):
         elif key == "sigma":
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not (np.isfinite(v) and v > 0):
                 raise ConfigError(f"config '{name}': policy_search.sigma = {v!r}: must be a number > 0")
-        elif key == "popsize" and v is None:
+        elif key in ("popsize", "impacts") and v is None:
             continue
+        elif key == "impacts":
+            from sc_gym.env.single import impact_choices
+
+            allowed = impact_choices((cfg.get("env_kwargs") or {}).get("impact", "none"))
+            ok = isinstance(v, list) and v and all(isinstance(m, str) for m in v) and len(set(v)) == len(v)
+            if not ok or not set(v) <= set(allowed):
+                raise ConfigError(f"config '{name}': policy_search.impacts = {v!r}: must be a list of distinct impact "
+                                  f"models of the config's env ({list(allowed)}), or null for all of them")
         elif key == "parameters":
             if v not in PARAMETERS:
                 raise ConfigError(f"config '{name}': policy_search.parameters = {v!r}: must be one of {list(PARAMETERS)}")
@@ -135,6 +147,15 @@ def search_settings(cfg: dict):
         raise ConfigError(f"config '{name}': policy_search needs algo: ppo (an SB3 policy with an action_net), "
                           f"not {cfg.get('algo')!r}")
     return out
+
+
+def searched_config(cfg: dict, settings: dict) -> dict:
+    """The config the search scores and validates on: the config itself, or with ``impacts`` its
+    env's impact models narrowed to those (the episodes the searched policy acts in, for the inner
+    agent of a scenario switch: agents.scenario_switch)."""
+    if settings.get("impacts") is None:
+        return cfg
+    return {**cfg, "env_kwargs": {**cfg["env_kwargs"], "impact": list(settings["impacts"])}}
 
 
 def impact_groups(cfg: dict) -> tuple:
@@ -413,6 +434,7 @@ def search_run(run, log=print) -> dict:
 
     run = Path(run)
     cfg, settings = _checked_run(run, needs_model=True)
+    cfg = searched_config(cfg, settings)
     folder = run / "search"
     if (folder / "result.json").is_file():
         return json.loads((folder / "result.json").read_text(encoding="utf-8"))

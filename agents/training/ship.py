@@ -25,10 +25,11 @@ from typing import Sequence
 import numpy as np
 import yaml
 
-from agents.agent import load_config
+from agents.agent import check_agent, load_config
 from agents.contact_gate import START_FILE as GATE_START_FILE
+from agents.scenario_switch import SWITCH_FIELDS
 
-__all__ = ["ship_run", "dagger_rounds", "main"]
+__all__ = ["ship_run", "ship_switch", "dagger_rounds", "main"]
 
 
 def dagger_rounds(distill_folder: Path) -> list:
@@ -109,11 +110,45 @@ def ship_run(run: Path, to: Path) -> list:
     return written
 
 
+def ship_switch(absent: Path, present: Path, dest: Path) -> Path:
+    """Compose the scenario-switched agent ``dest`` (its folder name is its name) of two agent folders:
+    ``absent``'s files (its curves included) with its config renamed and given the section
+    ``scenario_switch: {p_present: p_present}``, and a copy of ``present`` in ``dest/p_present``.
+    A start (``absent``'s config has ``start_of``) keeps it, as ``<name without _start>``.  The
+    result is checked as :func:`agents.agent.load_agent` checks it; ``dest`` must not exist."""
+    absent, present, dest = Path(absent), Path(present), Path(dest)
+    if dest.exists():
+        raise SystemExit(f"{dest} exists; a switched agent is written to a new folder")
+    for folder in (absent, present):
+        check_agent(folder)
+    cfg = load_config(absent / "config.yaml")
+    name = dest.name.rsplit("_seed", 1)[0]
+    cfg = {**cfg, "name": name, "scenario_switch": {SWITCH_FIELDS[0]: "p_present"}}
+    if "start_of" in cfg:
+        cfg["start_of"] = name[:-len("_start")] if name.endswith("_start") else name
+    shutil.copytree(absent, dest)
+    shutil.copytree(present, dest / "p_present")
+    (dest / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False), encoding="utf-8")
+    try:
+        check_agent(dest)
+    except Exception:
+        shutil.rmtree(dest)
+        raise
+    return dest
+
+
 def main(argv: Sequence[str] = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m agents.training.ship", description=__doc__.splitlines()[0])
-    ap.add_argument("runs", nargs="+", help="finished run folders (runs/<config>_seed<N>)")
+    ap.add_argument("runs", nargs="*", help="finished run folders (runs/<config>_seed<N>)")
     ap.add_argument("--to", default=str(Path(__file__).resolve().parents[1] / "pretrained"))
+    ap.add_argument("--switch", nargs=3, metavar=("ABSENT", "PRESENT", "NAME"),
+                    help="compose the scenario-switched agent <to>/NAME of two agent folders (agents.scenario_switch)")
     args = ap.parse_args(argv)
+    if args.switch:
+        absent, present, name = args.switch
+        print(ship_switch(Path(absent), Path(present), Path(args.to) / name))
+    elif not args.runs:
+        ap.error("give run folders, or --switch ABSENT PRESENT NAME")
     for run in args.runs:
         for folder in ship_run(Path(run), Path(args.to)):
             print(folder)
