@@ -383,3 +383,34 @@ def test_output_and_bias_search_undoes_a_damaged_bias_and_moves_the_hidden_bias(
     val_env = make_validation_env(cfg, 4)
     cost = np.mean(validation_costs(again.model, val_env, validation_seeds(cfg), again.obs_normalizer))
     assert cost == pytest.approx(res["best"], rel=1e-9)
+
+
+def test_impacts_narrow_the_scores_the_rig_guard_and_the_validation(tmp_path):
+    """``impacts: [cfm]`` on a config of none and cfm: the generations and the rig guard carry cfm
+    only, and the search's validation costs are the policy's own episodes on the validation env
+    with cfm alone (not on the config's mix); the run's config is left as it was."""
+    run, cfg = nominal_search_run(tmp_path)
+    cfg["policy_search"] = {**cfg["policy_search"], "generations": 2, "validate_every": 2, "impacts": ["cfm"]}
+    (run / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False), encoding="utf-8")
+    narrowed = ps.searched_config(cfg, ps.search_settings(cfg))
+    assert narrowed["env_kwargs"]["impact"] == ["cfm"] and ps.impact_groups(narrowed) == ("cfm",)
+    start = load_agent(run)
+    seeds = validation_seeds(cfg)
+    own = {}
+    for label, c in (("cfm", narrowed), ("mix", cfg)):
+        env = make_validation_env(c, len(seeds))
+        own[label] = np.mean(validation_costs(start.model, env, seeds, start.obs_normalizer))
+        env.close()
+    res = ps.search_run(run, log=lambda s: None)
+    gens = np.genfromtxt(run / "search" / "generations.csv", delimiter=",", names=True)
+    assert [n for n in gens.dtype.names if n.startswith("mean_change")] == ["mean_change_cfm", "mean_change_cfm_nominal"]
+    rows = np.genfromtxt(run / "search" / "validation" / "nominal.csv", delimiter=",", names=True)
+    assert [n for n in rows.dtype.names if n.startswith("nominal_")] == ["nominal_cfm"]
+    assert res["start"] == pytest.approx(own["cfm"], rel=1e-9) and own["cfm"] != pytest.approx(own["mix"], rel=1e-3)
+    assert load_config(run / "config.yaml")["env_kwargs"]["impact"] == ["none", "cfm"]
+    with pytest.raises(ConfigError, match=r"policy_search\.impacts = \['gmb'\]: must be a list of distinct impact "
+                                          r"models of the config's env \(\['none', 'cfm'\]\)"):
+        ps.search_settings({**cfg, "policy_search": {"impacts": ["gmb"]}})
+    for bad in ("cfm", [], ["cfm", "cfm"], [1]):
+        with pytest.raises(ConfigError, match="policy_search.impacts = "):
+            ps.search_settings({**cfg, "policy_search": {"impacts": bad}})
