@@ -55,3 +55,11 @@ policy_search:
   generations: 30
   episodes: 12
   sigma: 0.0005
+  validate_every: 5
+  nominal: true
+  reference: start
+  parameters: output+bias
+  impacts:
+  - gmb
+  - cfm
+  - cfm_emc
