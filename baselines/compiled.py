@@ -342,7 +342,8 @@ def law_current(code, tau, xc, q, dq, u_prev, x_P, v_P, cp, vec, table, mkm, akm
     u_prev : float
         The current applied over the previous control step (A; 0 at the start).
     x_P, v_P : float
-        The free slider P's position (m) and speed (m/tau).
+        The free slider P's position (m) and speed (m/tau); ``x_P`` NaN when the episode has no P
+        (the impact feed-forward then gives 0).
     cp, vec, table : ndarray
         The law's packed parameters (:class:`CompiledLaw`).
     mkm : KernelModel

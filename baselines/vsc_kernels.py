@@ -213,7 +213,8 @@ def impact_pulse(q, dq, x_P, v_P, side, restitution, m_P, dt, omega, km):
     gap ``-xi = side (x_P - x_B)`` (m) at ``xi' = side (x_B' - v_P)``; the mechanism's effective mass at
     B is ``m_e = 1 / (Mhat^-1[0, 0] (dx_B/dtheta)^2)`` (kg); the GMB exchange with restitution r takes
     ``dv_B = -(1 + r) m_P / (m_e + m_P) (v_B - v_P)``, i.e. ``dtheta' = dv_B / (dx_B/dtheta)``; the pulse
-    is ``-dtheta' / (bq dt)`` with ``bq`` the input gain (rad/tau^2 per A, :func:`theta_terms`)."""
+    is ``-dtheta' / (bq dt)`` with ``bq`` the input gain (rad/tau^2 per A, :func:`theta_terms`).
+    ``x_P`` NaN (no P in the episode) gives 0: every comparison with the gap is false."""
     prm = km[0]
     nq = q.shape[0]
     _, _, _, xB, dxB = kinematics(q[0], omega * dq[0], prm)

@@ -310,7 +310,11 @@ def step_envs(lo, hi, mask, ACT, UB, table, arrays):
                 u_base = vsc_law(t0, xcv, yq, yd, cp, L_v, gstar_v, bq, cn)
             else:
                 _compose(xr, xo, n_shared, xcv)
-                u_base = law_current(law, t0, xcv, yq, yd, row[lay[LY_UP]], y[2 * k], y[2 * k + 1], cp, vec, tab, mkm,
+                # an episode without P (impact model none) shows the base no P: NaN for its position,
+                # so that a feed-forward made for the scenario's impact (lqr_speed's pulse) stays off
+                # in the none episodes of a mix, as in an env of impact none (docs/env.md)
+                x_P = y[2 * k] if pl[PL_CODE] != 0.0 else np.nan
+                u_base = law_current(law, t0, xcv, yq, yd, row[lay[LY_UP]], x_P, y[2 * k + 1], cp, vec, tab, mkm,
                                      akm)
             u_res = cfg[CF_SCALE] * ACT[i]
             u_cmd = u_base + u_res
