@@ -55,6 +55,12 @@ policy_search:
   generations: 30
   episodes: 12
   sigma: 0.0005
+  validate_every: 5
+  nominal: true
+  reference: start
+  parameters: output+bias
+  impacts:
+  - none
 seed: 1
 scenario_switch:
   p_present: p_present
