@@ -143,3 +143,17 @@ def test_ship_switch_refuses_and_leaves_nothing(tmp_path, capsys):
     with pytest.raises(ConfigError, match="observe_p_present"):  # the absent agent must see the bit
         ship_switch(f"{SWITCHED}/p_present", f"{SWITCHED}/p_present", tmp_path / "nobit_seed0")
     assert not (tmp_path / "nobit_seed0").exists()
+
+
+def test_training_and_search_refuse_a_switched_config(tmp_path):
+    """A switch is composed of two trained agents: training or searching its config is refused by
+    name (each policy is trained and searched in its own run)."""
+    from agents.training import policy_search as ps
+    from agents.training.train import train
+
+    cfg = load_config(f"{SWITCHED}/config.yaml")
+    with pytest.raises(ConfigError, match="policy_search on a scenario-switched agent"):
+        ps.search_settings(cfg)
+    with pytest.raises(ConfigError, match="scenario_switch is composed after training"):
+        train({k: v for k, v in cfg.items() if k != "policy_search"}, seed=0, out_root=tmp_path)
+    assert not any(tmp_path.iterdir())  # no run folder

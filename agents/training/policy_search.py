@@ -143,6 +143,9 @@ def search_settings(cfg: dict):
     if out["gated"] and gate_settings(cfg) is None:
         raise ConfigError(f"config '{name}': policy_search.gated = true needs a contact_gate section "
                           "(e.g. contact_gate: {distance_m: 0.05})")
+    if cfg.get("scenario_switch") is not None:
+        raise ConfigError(f"config '{name}': policy_search on a scenario-switched agent: search each of its two "
+                          "policies' runs (with policy_search.impacts), then compose them (agents.training.ship --switch)")
     if cfg.get("algo") != "ppo":
         raise ConfigError(f"config '{name}': policy_search needs algo: ppo (an SB3 policy with an action_net), "
                           f"not {cfg.get('algo')!r}")

@@ -193,6 +193,9 @@ def _check_distill(cfg: dict) -> bool:
         raise ConfigError(f"config '{cfg['name']}': fine_tune (the value warm-up) needs algo: ppo, not {cfg['algo']!r}")
     fine_tune_settings(cfg)
     search = search_settings(cfg)
+    if cfg.get("scenario_switch") is not None:
+        raise ConfigError(f"config '{cfg['name']}': scenario_switch is composed after training, of two trained agents "
+                          "(python -m agents.training.ship --switch ABSENT PRESENT NAME); train each policy's config")
     if gate_settings(cfg) is not None and not (search or {}).get("gated"):
         raise ConfigError(f"config '{cfg['name']}': contact_gate is put in place by the gated policy search: "
                           "it needs policy_search with gated: true")
