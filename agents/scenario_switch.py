@@ -85,16 +85,13 @@ class SwitchedPolicy:
         batch = obs[None] if obs.ndim == 1 else obs
         has_p = batch[:, -1] > 0.5
         out = None
-        for rows, act in ((~has_p, self._absent), (has_p, self._present)):
+        for rows, act in ((~has_p, self.absent), (has_p, self._present)):
             if rows.any():
                 a = np.asarray(act(batch[rows], deterministic))
                 if out is None:
                     out = np.empty((len(batch),) + a.shape[1:], a.dtype)
                 out[rows] = a
         return out[0] if obs.ndim == 1 else out
-
-    def _absent(self, obs, deterministic):
-        return self.absent(obs, deterministic)
 
     def _present(self, obs, deterministic):
         return self.present.predict(obs if self.present_sees_bit else obs[:, :-1], deterministic=deterministic)

@@ -123,8 +123,11 @@ def search_settings(cfg: dict):
             from sc_gym.env.single import impact_choices
 
             allowed = impact_choices((cfg.get("env_kwargs") or {}).get("impact", "none"))
-            ok = isinstance(v, list) and v and all(isinstance(m, str) for m in v) and len(set(v)) == len(v)
-            if not ok or not set(v) <= set(allowed):
+            try:  # the env's own rule for a list of models (non-empty, known, distinct)
+                chosen = impact_choices(v) if isinstance(v, list) else None
+            except ConfigError:
+                chosen = None
+            if chosen is None or not set(chosen) <= set(allowed):
                 raise ConfigError(f"config '{name}': policy_search.impacts = {v!r}: must be a list of distinct impact "
                                   f"models of the config's env ({list(allowed)}), or null for all of them")
         elif key == "parameters":
